@@ -1,0 +1,51 @@
+# vkd20: every target installs what it needs on a fresh Debian 12 machine.
+VENV     := .venv
+PY       := $(VENV)/bin/python
+STAMP    := $(VENV)/.installed
+APT_PKGS := mesa-vulkan-drivers libvulkan1 glslang-tools spirv-tools vulkan-validationlayers
+SUDO     := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+.PHONY: deps venv spv spv-if-stale render test lint assets bench figures tess-sheet docs clean
+
+deps:  ## the apt packages, installing only the missing ones
+	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	python3 -c 'import ensurepip, venv' 2>/dev/null || missing="$$missing python3-venv"; \
+	if [ -n "$$missing" ]; then echo "installing:$$missing"; \
+	  $(SUDO) apt-get update -q && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends $$missing; fi
+
+$(STAMP): pyproject.toml | deps
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $@
+
+venv: $(STAMP)
+
+spv: deps  ## compile every GLSL variant with glslangValidator -V, spirv-val each, write the manifest
+	python3 -m vkd20.spirv
+
+spv-if-stale: deps
+	python3 -m vkd20.spirv --if-stale
+
+render: $(STAMP) spv-if-stale  ## the default scene -> d20.png
+	$(PY) -m vkd20 render
+
+test: $(STAMP) spv-if-stale
+	$(PY) -m ruff check vkd20 tests
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(PY) -m ruff check vkd20 tests
+
+assets: $(STAMP)
+	$(PY) -m vkd20 assets
+
+bench: $(STAMP) spv-if-stale
+	$(PY) -m vkd20 bench
+
+figures: $(STAMP) spv-if-stale
+	$(PY) -m vkd20 figures
+	$(PY) -m vkd20 tess-sheet
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache d20.png d20.png.json tests/failures

@@ -1,0 +1,47 @@
+#version 450
+// Vertex stage of the die. Without DISPLACEMENT it transforms to clip space (the lab's Lab-2 shader).
+// With DISPLACEMENT it only passes object-space geometry on, as the lab's bare-bones 3.4 vertex shader:
+// the tessellation evaluation stage displaces first and applies model/view/projection afterwards.
+#extension GL_GOOGLE_include_directive : require
+#include "frame.glsl"
+
+layout(location = 0) in vec3 Position;
+layout(location = 1) in vec3 Normal;
+layout(location = 2) in vec2 TexCoord;
+#ifdef NORMALMAP
+layout(location = 3) in vec4 Tangent;   // xyz tangent, w handedness of the UV map
+#endif
+
+#ifdef DISPLACEMENT
+layout(location = 0) out vec3 vPosition;
+layout(location = 1) out vec3 vNormal;
+layout(location = 2) out vec2 vTexCoord;
+#ifdef NORMALMAP
+layout(location = 3) out vec4 vTangent;
+#endif
+void main() {
+    vPosition = Position;
+    vNormal = Normal;
+    vTexCoord = TexCoord;
+#ifdef NORMALMAP
+    vTangent = Tangent;
+#endif
+}
+#else
+layout(location = 0) out vec3 fWorldPos;
+layout(location = 1) out vec3 fNormal;
+layout(location = 2) out vec2 fTexCoord;
+#ifdef NORMALMAP
+layout(location = 3) out vec4 fTangent;
+#endif
+void main() {
+    vec4 world = u.model * vec4(Position, 1.0);
+    fWorldPos = world.xyz;
+    fNormal = mat3(u.normal_matrix) * Normal;
+    fTexCoord = TexCoord;
+#ifdef NORMALMAP
+    fTangent = vec4(mat3(u.model) * Tangent.xyz, Tangent.w);
+#endif
+    gl_Position = u.proj * u.view * world;
+}
+#endif

@@ -1,0 +1,19 @@
+// The one uniform block every stage reads (std140, set 0, binding 0).
+// Mirrors vkd20/frame_uniforms.py: change both together.
+layout(std140, set = 0, binding = 0) uniform Frame {
+    mat4 model;
+    mat4 view;
+    mat4 proj;
+    mat4 normal_matrix;   // inverse-transpose of model (upper 3x3 used)
+    mat4 inv_view_proj;   // clip -> world, for the environment background
+    vec4 eye;             // world-space camera position
+    vec4 light_pos;       // world-space point light
+    vec4 light_color;     // linear rgb * intensity
+    vec4 ambient;         // linear rgb
+    vec4 base_color;      // linear rgb multiplied into the albedo
+    vec4 material;        // x specular, y shininess, z reflectivity r, w specular mode (0 blinn-phong, 1 lab)
+    vec4 depth_range;     // x near, y far (for the linear depth view)
+    vec4 tess;            // x inner level, y outer level, z displacement scale, w normal step (edge fraction)
+    vec4 disp_kernel;     // x kernel radius (taps), y sigma (texels), z sampling (0 nearest, 1 bilinear, 2 gaussian)
+    ivec4 modes;          // x view (0 shaded 1 albedo 2 normal 3 uv 4 depth 5 tangent), y bumps "in"
+} u;

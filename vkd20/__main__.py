@@ -1,0 +1,5 @@
+import sys
+
+from vkd20.cli import main
+
+sys.exit(main())

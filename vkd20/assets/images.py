@@ -1,0 +1,78 @@
+"""Reading texture images from disk: every failure is a one-line UserError naming the file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+
+from vkd20.assets.cubes import FACES
+from vkd20.errors import UserError
+
+
+def _open(path: Path) -> Image.Image:
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"image not found: {path}")
+    try:
+        img = Image.open(path)
+        img.load()
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+        raise UserError(f"cannot decode image {path}: {exc}") from exc
+    return img
+
+
+def read_rgba8(path: Path) -> np.ndarray:
+    """Any 8-bit colour or grey image as H x W x 4 uint8 (the lab's lodepng_decode32_file)."""
+    img = _open(path)
+    if img.mode in ("I;16", "I;16B", "I"):
+        raise UserError(f"{path}: a 16-bit image where an 8-bit colour image is expected")
+    return np.asarray(img.convert("RGBA"))
+
+
+def read_gray16(path: Path) -> np.ndarray:
+    """A greyscale displacement map as H x W uint16; 8-bit input is widened (x257) exactly."""
+    img = _open(path)
+    if img.mode in ("I;16", "I;16B", "I;16L"):
+        return np.asarray(img, dtype=np.uint16)
+    if img.mode == "I":
+        a = np.asarray(img)
+        if a.min() < 0 or a.max() > 65535:
+            raise UserError(f"{path}: values outside 0..65535")
+        return a.astype(np.uint16)
+    return np.asarray(img.convert("L"), dtype=np.uint16) * 257
+
+
+def cube_face_paths(source: Path) -> list[Path]:
+    """A folder holding posx.png ... (or NAME_posx.png), or a prefix like data/cube-room."""
+    source = Path(source)
+    if source.is_dir():
+        plain = [source / f"{f}.png" for f in FACES]
+        if all(p.is_file() for p in plain):
+            return plain
+        prefixed = [source / f"{source.name}_{f}.png" for f in FACES]
+        if all(p.is_file() for p in prefixed):
+            return prefixed
+        return plain
+    return [source.with_name(f"{source.name}_{f}.png") for f in FACES]
+
+
+def read_cube_faces(paths: list[Path]) -> list[np.ndarray]:
+    """Six faces, each square, all one size and mode; errors name the face and what is wrong."""
+    if len(paths) != 6:
+        raise UserError(f"a cube map needs 6 face images, got {len(paths)}")
+    faces, first = [], None
+    for name, path in zip(FACES, paths, strict=True):
+        img = _open(path)
+        w, h = img.size
+        if w != h:
+            raise UserError(f"cube face {name} ({path}) is not square: {w}x{h}")
+        if first is None:
+            first = (name, w, img.mode)
+        elif w != first[1]:
+            raise UserError(f"cube face {name} ({path}) is {w}x{h} but {first[0]} is {first[1]}x{first[1]}")
+        elif img.mode != first[2]:
+            raise UserError(f"cube face {name} ({path}) has mode {img.mode} but {first[0]} has {first[2]}")
+        faces.append(np.asarray(img.convert("RGBA")))
+    return faces

@@ -1,0 +1,50 @@
+"""One module per lab technique. Each declares everything the technique adds to a frame:
+
+- `define`: the shader define that compiles its code in (a SPIR-V variant, not a runtime branch);
+- `binding`: the descriptor it adds (binding number, GLSL name, stages);
+- `features`: device features it needs;
+- `scene_keys`: the scene keys it reads;
+- `load(scene)`: the image(s) it reads, decodes and uploads; only called when the effect is on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vkd20.gpu.pipeline import BindingSpec
+from vkd20.scene import EFFECTS, Scene
+
+
+@dataclass(frozen=True)
+class TextureSource:
+    """Decoded texels ready to upload (row 0 first in memory), plus what the sidecar reports."""
+
+    name: str
+    paths: tuple[Path, ...]
+    layers: tuple[np.ndarray, ...] = field(compare=False)
+    format: int
+    cube: bool = False
+    mipmaps: bool = True
+
+
+@dataclass(frozen=True)
+class Effect:
+    name: str
+    define: str
+    binding: BindingSpec
+    scene_keys: tuple[str, ...]
+    load: Callable[[Scene], TextureSource]
+    source_paths: Callable[[Scene], tuple[Path, ...]]
+    features: Callable[[Scene], frozenset[str]] = lambda scene: frozenset()
+
+
+def registry() -> dict[str, Effect]:
+    from vkd20.effects import displacement, envmap, normalmap, texture
+
+    effects = {m.EFFECT.name: m.EFFECT for m in (texture, envmap, normalmap, displacement)}
+    assert tuple(effects) == EFFECTS
+    return effects

@@ -1,0 +1,34 @@
+"""Lab 3.2, environment mapping: a mirror-like reflection from a cube image, r*env + (1-r)*brdf.
+
+GL -> Vulkan: one GL_TEXTURE_CUBE_MAP filled face by face through GL_TEXTURE_CUBE_MAP_POSITIVE_X + i
+becomes one VkImage with 6 array layers and VK_IMAGE_CREATE_CUBE_COMPATIBLE_BIT (layer i = face i, same
+order), seen through a VK_IMAGE_VIEW_TYPE_CUBE view; samplerCube reads it through binding 2. Cube
+sampling is always seamless in Vulkan (GL needs GL_TEXTURE_CUBE_MAP_SEAMLESS).
+Scene keys: textures.environment, material.reflectivity, background. Shader: ENVMAP in d20.frag.
+"""
+
+from __future__ import annotations
+
+from vkd20.assets.images import cube_face_paths, read_cube_faces
+from vkd20.effects import Effect, TextureSource
+from vkd20.gpu.pipeline import BindingSpec
+from vkd20.gpu.vk import vk
+from vkd20.scene import Scene
+
+
+def paths(scene: Scene):
+    return tuple(cube_face_paths(scene.resolve(scene.textures.environment)))
+
+
+def load(scene: Scene) -> TextureSource:
+    files = paths(scene)
+    faces = read_cube_faces(list(files))   # not flipped: the cube face table indexes t from the top row
+    return TextureSource("environment", files, tuple(faces), vk.VK_FORMAT_R8G8B8A8_SRGB, cube=True,
+                         mipmaps=True)
+
+
+EFFECT = Effect(
+    name="envmap", define="ENVMAP",
+    binding=BindingSpec(2, "environment", "samplerCube", ("fragment",)),
+    scene_keys=("textures.environment", "material.reflectivity", "background"),
+    load=load, source_paths=paths)

@@ -1,0 +1,41 @@
+"""Lab 3.1, texture mapping: the number atlas sets the albedo of the Blinn-Phong die.
+
+GL -> Vulkan: glGenTextures/glBindTexture/glTexImage2D become a VkImage (R8G8B8A8_SRGB, so the
+sampler decodes sRGB to linear) filled through a staging buffer; glGenerateMipmap becomes a chain of
+vkCmdBlitImage; glTexParameteri becomes a VkSampler (scene [sampler]); "texture unit 0" plus
+glUniform1i becomes binding 1 of descriptor set 0, a combined image sampler.
+Scene keys: textures.albedo, sampler.*, material.specular_mode. Shader: TEXTURE in d20.frag.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vkd20.assets.images import read_rgba8
+from vkd20.effects import Effect, TextureSource
+from vkd20.gpu.pipeline import BindingSpec
+from vkd20.gpu.vk import vk
+from vkd20.scene import Scene
+
+
+def paths(scene: Scene):
+    return (scene.resolve(scene.textures.albedo),)
+
+
+def load(scene: Scene) -> TextureSource:
+    (path,) = paths(scene)
+    # Rows reversed so that v = 0 is the image's bottom row, as OBJ's and GL's texture coordinates say.
+    texels = np.ascontiguousarray(read_rgba8(path)[::-1])
+    return TextureSource("albedo", (path,), (texels,), vk.VK_FORMAT_R8G8B8A8_SRGB,
+                         mipmaps=scene.sampler.mipmap != "none")
+
+
+def features(scene: Scene) -> frozenset[str]:
+    return frozenset({"samplerAnisotropy"}) if scene.sampler.anisotropy > 1 else frozenset()
+
+
+EFFECT = Effect(
+    name="texture", define="TEXTURE",
+    binding=BindingSpec(1, "albedo_map", "sampler2D", ("fragment",)),
+    scene_keys=("textures.albedo", "sampler", "material.specular_mode"),
+    load=load, source_paths=paths, features=features)

@@ -1,0 +1,240 @@
+"""Buffers, images, samplers, staging uploads, mip generation by blits, and readback to numpy."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vkd20.errors import RenderError
+from vkd20.gpu.context import Context
+from vkd20.gpu.vk import ffi, vk
+
+HOST = vk.VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | vk.VK_MEMORY_PROPERTY_HOST_COHERENT_BIT
+DEVICE = vk.VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT
+
+
+class Buffer:
+    """A host-visible buffer (staging, uniforms, vertices, readback)."""
+
+    def __init__(self, ctx: Context, size: int, usage: int):
+        self.ctx, self.size = ctx, int(size)
+        self.buffer = vk.vkCreateBuffer(ctx.device, vk.VkBufferCreateInfo(
+            size=self.size, usage=usage, sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE), None)
+        req = vk.vkGetBufferMemoryRequirements(ctx.device, self.buffer)
+        self.memory = vk.vkAllocateMemory(ctx.device, vk.VkMemoryAllocateInfo(
+            allocationSize=req.size, memoryTypeIndex=ctx.memory_type(req.memoryTypeBits, HOST)), None)
+        vk.vkBindBufferMemory(ctx.device, self.buffer, self.memory, 0)
+
+    def write(self, data: bytes | np.ndarray, offset: int = 0) -> None:
+        raw = data.tobytes() if isinstance(data, np.ndarray) else bytes(data)
+        if offset + len(raw) > self.size:
+            raise RenderError(f"write of {len(raw)} bytes at {offset} overflows a {self.size}-byte buffer")
+        mapped = vk.vkMapMemory(self.ctx.device, self.memory, offset, len(raw), 0)
+        mapped[:] = raw
+        vk.vkUnmapMemory(self.ctx.device, self.memory)
+
+    def read(self, size: int | None = None) -> bytes:
+        n = self.size if size is None else size
+        mapped = vk.vkMapMemory(self.ctx.device, self.memory, 0, n, 0)
+        data = bytes(mapped)  # copy before unmapping: the mapping dies with vkUnmapMemory
+        vk.vkUnmapMemory(self.ctx.device, self.memory)
+        return data
+
+    def close(self) -> None:
+        if self.buffer is not None:
+            vk.vkDestroyBuffer(self.ctx.device, self.buffer, None)
+            vk.vkFreeMemory(self.ctx.device, self.memory, None)
+            self.buffer = None
+
+
+@dataclass(frozen=True)
+class ImageSpec:
+    width: int
+    height: int
+    format: int
+    usage: int
+    mip_levels: int = 1
+    layers: int = 1
+    samples: int = 1
+    cube: bool = False
+
+    @property
+    def aspect(self) -> int:
+        if self.format in (vk.VK_FORMAT_D32_SFLOAT, vk.VK_FORMAT_D16_UNORM):
+            return vk.VK_IMAGE_ASPECT_DEPTH_BIT
+        return vk.VK_IMAGE_ASPECT_COLOR_BIT
+
+
+class Image:
+    """An optimal-tiling image with one view (2D, or cube when spec.cube)."""
+
+    def __init__(self, ctx: Context, spec: ImageSpec):
+        self.ctx, self.spec = ctx, spec
+        info = vk.VkImageCreateInfo(
+            flags=vk.VK_IMAGE_CREATE_CUBE_COMPATIBLE_BIT if spec.cube else 0,
+            imageType=vk.VK_IMAGE_TYPE_2D, format=spec.format,
+            extent=vk.VkExtent3D(width=spec.width, height=spec.height, depth=1),
+            mipLevels=spec.mip_levels, arrayLayers=spec.layers, samples=spec.samples,
+            tiling=vk.VK_IMAGE_TILING_OPTIMAL, usage=spec.usage, sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE,
+            initialLayout=vk.VK_IMAGE_LAYOUT_UNDEFINED)
+        self.image = vk.vkCreateImage(ctx.device, info, None)
+        req = vk.vkGetImageMemoryRequirements(ctx.device, self.image)
+        self.memory = vk.vkAllocateMemory(ctx.device, vk.VkMemoryAllocateInfo(
+            allocationSize=req.size, memoryTypeIndex=ctx.memory_type(req.memoryTypeBits, DEVICE)), None)
+        vk.vkBindImageMemory(ctx.device, self.image, self.memory, 0)
+        rng = self.subresource_range()
+        view_info = vk.VkImageViewCreateInfo(
+            image=self.image, viewType=vk.VK_IMAGE_VIEW_TYPE_CUBE if spec.cube else vk.VK_IMAGE_VIEW_TYPE_2D,
+            format=spec.format, subresourceRange=rng)
+        self.view = vk.vkCreateImageView(ctx.device, view_info, None)
+
+    def subresource_range(self, base_mip: int = 0, mips: int | None = None):
+        return vk.VkImageSubresourceRange(
+            aspectMask=self.spec.aspect, baseMipLevel=base_mip,
+            levelCount=self.spec.mip_levels - base_mip if mips is None else mips,
+            baseArrayLayer=0, layerCount=self.spec.layers)
+
+    def barrier(self, cb, old: int, new: int, src_access: int, dst_access: int, src_stage: int,
+                dst_stage: int, base_mip: int = 0, mips: int | None = None) -> None:
+        rng = self.subresource_range(base_mip, mips)
+        b = vk.VkImageMemoryBarrier(
+            srcAccessMask=src_access, dstAccessMask=dst_access, oldLayout=old, newLayout=new,
+            srcQueueFamilyIndex=vk.VK_QUEUE_FAMILY_IGNORED, dstQueueFamilyIndex=vk.VK_QUEUE_FAMILY_IGNORED,
+            image=self.image, subresourceRange=rng)
+        vk.vkCmdPipelineBarrier(cb, src_stage, dst_stage, 0, 0, None, 0, None, 1, [b])
+
+    def close(self) -> None:
+        if self.image is not None:
+            vk.vkDestroyImageView(self.ctx.device, self.view, None)
+            vk.vkDestroyImage(self.ctx.device, self.image, None)
+            vk.vkFreeMemory(self.ctx.device, self.memory, None)
+            self.image = None
+
+
+def mip_count(width: int, height: int) -> int:
+    return int(max(width, height)).bit_length()
+
+
+# numpy dtype and channel count -> (format name in the sidecar, texel size)
+_FORMAT_NAMES = {
+    vk.VK_FORMAT_R8G8B8A8_SRGB: "R8G8B8A8_SRGB",
+    vk.VK_FORMAT_R8G8B8A8_UNORM: "R8G8B8A8_UNORM",
+    vk.VK_FORMAT_R16_UNORM: "R16_UNORM",
+    vk.VK_FORMAT_R32G32B32A32_SFLOAT: "R32G32B32A32_SFLOAT",
+}
+
+
+def format_name(fmt: int) -> str:
+    return _FORMAT_NAMES.get(fmt, str(fmt))
+
+
+def upload_texture(ctx: Context, layers: list[np.ndarray], fmt: int, *, mipmaps: bool, cube: bool = False) -> Image:
+    """Upload level 0 of every layer through one staging buffer, then build the mip chain by blits.
+
+    layers: H x W x C arrays (uint8 or uint16) already in the texel layout of `fmt`, row 0 first in memory.
+    """
+    h, w = layers[0].shape[:2]
+    levels = mip_count(w, h) if mipmaps else 1
+    blit_bits = (vk.VK_FORMAT_FEATURE_BLIT_SRC_BIT | vk.VK_FORMAT_FEATURE_BLIT_DST_BIT
+                 | vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT)
+    if levels > 1 and not ctx.format_supports(fmt, blit_bits):
+        raise RenderError(f"format {format_name(fmt)} cannot be blitted with linear filtering for mipmaps")
+    spec = ImageSpec(w, h, fmt, vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT | vk.VK_IMAGE_USAGE_TRANSFER_DST_BIT
+                     | vk.VK_IMAGE_USAGE_SAMPLED_BIT, mip_levels=levels, layers=len(layers), cube=cube)
+    raw = b"".join(np.ascontiguousarray(layer).tobytes() for layer in layers)
+    layer_bytes = len(raw) // len(layers)
+    staging = Buffer(ctx, len(raw), vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
+    image = Image(ctx, spec)
+    try:
+        staging.write(raw)
+
+        def record(cb):
+            image.barrier(cb, vk.VK_IMAGE_LAYOUT_UNDEFINED, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0,
+                          vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
+                          vk.VK_PIPELINE_STAGE_TRANSFER_BIT)
+            regions = [vk.VkBufferImageCopy(
+                bufferOffset=i * layer_bytes, bufferRowLength=0, bufferImageHeight=0,
+                imageSubresource=vk.VkImageSubresourceLayers(aspectMask=spec.aspect, mipLevel=0,
+                                                              baseArrayLayer=i, layerCount=1),
+                imageOffset=vk.VkOffset3D(x=0, y=0, z=0),
+                imageExtent=vk.VkExtent3D(width=w, height=h, depth=1)) for i in range(len(layers))]
+            vk.vkCmdCopyBufferToImage(cb, staging.buffer, image.image, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                                      len(regions), regions)
+            _record_mips(cb, image)
+        ctx.run(record)
+    except BaseException:
+        image.close()
+        raise
+    finally:
+        staging.close()
+    return image
+
+
+def _record_mips(cb, image: Image) -> None:
+    """Level i-1 -> level i by linear blits (glGenerateMipmap), ending in SHADER_READ_ONLY."""
+    spec = image.spec
+    w, h = spec.width, spec.height
+    for level in range(1, spec.mip_levels):
+        image.barrier(cb, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL,
+                      vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_ACCESS_TRANSFER_READ_BIT,
+                      vk.VK_PIPELINE_STAGE_TRANSFER_BIT, vk.VK_PIPELINE_STAGE_TRANSFER_BIT, level - 1, 1)
+        nw, nh = max(1, w // 2), max(1, h // 2)
+        src = vk.VkImageSubresourceLayers(aspectMask=spec.aspect, mipLevel=level - 1, baseArrayLayer=0,
+                                          layerCount=spec.layers)
+        dst = vk.VkImageSubresourceLayers(aspectMask=spec.aspect, mipLevel=level, baseArrayLayer=0,
+                                          layerCount=spec.layers)
+        blit = vk.VkImageBlit(srcSubresource=src, srcOffsets=[vk.VkOffset3D(x=0, y=0, z=0),
+                                                              vk.VkOffset3D(x=w, y=h, z=1)],
+                              dstSubresource=dst, dstOffsets=[vk.VkOffset3D(x=0, y=0, z=0),
+                                                              vk.VkOffset3D(x=nw, y=nh, z=1)])
+        vk.vkCmdBlitImage(cb, image.image, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, image.image,
+                          vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, [blit], vk.VK_FILTER_LINEAR)
+        image.barrier(cb, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
+                      vk.VK_ACCESS_TRANSFER_READ_BIT, vk.VK_ACCESS_SHADER_READ_BIT,
+                      vk.VK_PIPELINE_STAGE_TRANSFER_BIT, vk.VK_PIPELINE_STAGE_ALL_GRAPHICS_BIT, level - 1, 1)
+        w, h = nw, nh
+    last = spec.mip_levels - 1
+    image.barrier(cb, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
+                  vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_ACCESS_SHADER_READ_BIT,
+                  vk.VK_PIPELINE_STAGE_TRANSFER_BIT, vk.VK_PIPELINE_STAGE_ALL_GRAPHICS_BIT, last, 1)
+
+
+@dataclass(frozen=True)
+class SamplerSettings:
+    filter: str = "linear"        # nearest | linear           (GL_TEXTURE_MAG/MIN_FILTER)
+    mipmap: str = "linear"        # none | nearest | linear    (the *_MIPMAP_* part of MIN_FILTER)
+    wrap: str = "clamp"           # repeat | mirror | clamp | border   (GL_TEXTURE_WRAP_S/T)
+    anisotropy: float = 1.0       # 1 = off
+
+
+_WRAP = {"repeat": vk.VK_SAMPLER_ADDRESS_MODE_REPEAT, "mirror": vk.VK_SAMPLER_ADDRESS_MODE_MIRRORED_REPEAT,
+         "clamp": vk.VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE, "border": vk.VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_BORDER}
+_FILTER = {"nearest": vk.VK_FILTER_NEAREST, "linear": vk.VK_FILTER_LINEAR}
+
+
+class Sampler:
+    def __init__(self, ctx: Context, s: SamplerSettings, *, cube: bool = False):
+        self.ctx = ctx
+        # Cube maps are sampled seamlessly in Vulkan whatever the address mode; clamp is the honest one.
+        wrap = vk.VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE if cube else _WRAP[s.wrap]
+        info = vk.VkSamplerCreateInfo(
+            magFilter=_FILTER[s.filter], minFilter=_FILTER[s.filter],
+            mipmapMode=(vk.VK_SAMPLER_MIPMAP_MODE_LINEAR if s.mipmap == "linear"
+                        else vk.VK_SAMPLER_MIPMAP_MODE_NEAREST),
+            addressModeU=wrap, addressModeV=wrap, addressModeW=wrap,
+            anisotropyEnable=vk.VK_TRUE if s.anisotropy > 1 else vk.VK_FALSE,
+            maxAnisotropy=float(s.anisotropy),
+            minLod=0.0, maxLod=0.0 if s.mipmap == "none" else 1000.0,
+            borderColor=vk.VK_BORDER_COLOR_FLOAT_OPAQUE_BLACK)
+        self.sampler = vk.vkCreateSampler(ctx.device, info, None)
+
+    def close(self) -> None:
+        if self.sampler is not None:
+            vk.vkDestroySampler(self.ctx.device, self.sampler, None)
+            self.sampler = None
+
+
+def as_bytes(array: np.ndarray):
+    """A cffi view of a numpy array for `const void*` fields (keep the array alive meanwhile)."""
+    return ffi.from_buffer(np.ascontiguousarray(array))

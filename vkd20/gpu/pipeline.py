@@ -1,0 +1,161 @@
+"""Descriptor sets and graphics pipelines (the Vulkan replacement for a linked GL program)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from vkd20.gpu.context import Context
+from vkd20.gpu.vk import vk
+from vkd20.spirv import ShaderCode
+
+STAGE_BITS = {
+    "vertex": vk.VK_SHADER_STAGE_VERTEX_BIT,
+    "tessellation_control": vk.VK_SHADER_STAGE_TESSELLATION_CONTROL_BIT,
+    "tessellation_evaluation": vk.VK_SHADER_STAGE_TESSELLATION_EVALUATION_BIT,
+    "fragment": vk.VK_SHADER_STAGE_FRAGMENT_BIT,
+}
+_DESCRIPTOR_TYPES = {"uniform": vk.VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,
+                     "sampler2D": vk.VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+                     "samplerCube": vk.VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER}
+
+
+@dataclass(frozen=True)
+class BindingSpec:
+    binding: int
+    name: str
+    kind: str                 # uniform | sampler2D | samplerCube
+    stages: tuple[str, ...]
+
+    def as_dict(self) -> dict:
+        return {"binding": self.binding, "name": self.name, "type": self.kind, "stages": list(self.stages)}
+
+
+class DescriptorSet:
+    """One set layout, a pool sized for it, and the one set allocated from it."""
+
+    def __init__(self, ctx: Context, bindings: tuple[BindingSpec, ...]):
+        self.ctx, self.bindings = ctx, bindings
+        layout_bindings = []
+        for b in bindings:
+            stages = 0
+            for s in b.stages:
+                stages |= STAGE_BITS[s]
+            layout_bindings.append(vk.VkDescriptorSetLayoutBinding(
+                binding=b.binding, descriptorType=_DESCRIPTOR_TYPES[b.kind], descriptorCount=1,
+                stageFlags=stages))
+        self.layout = vk.vkCreateDescriptorSetLayout(ctx.device, vk.VkDescriptorSetLayoutCreateInfo(
+            pBindings=layout_bindings), None)
+        sizes = []
+        for kind in sorted({_DESCRIPTOR_TYPES[b.kind] for b in bindings}):
+            count = sum(1 for b in bindings if _DESCRIPTOR_TYPES[b.kind] == kind)
+            sizes.append(vk.VkDescriptorPoolSize(type=kind, descriptorCount=count))
+        self.pool = vk.vkCreateDescriptorPool(ctx.device, vk.VkDescriptorPoolCreateInfo(
+            maxSets=1, pPoolSizes=sizes), None)
+        self.set = vk.vkAllocateDescriptorSets(ctx.device, vk.VkDescriptorSetAllocateInfo(
+            descriptorPool=self.pool, pSetLayouts=[self.layout]))[0]
+
+    def write(self, uniform: tuple[object, int], images: dict[int, tuple[object, object]]) -> None:
+        """uniform = (VkBuffer, size); images = {binding: (VkImageView, VkSampler)}."""
+        buffer_info = vk.VkDescriptorBufferInfo(buffer=uniform[0], offset=0, range=uniform[1])
+        image_infos = {b: vk.VkDescriptorImageInfo(sampler=s, imageView=v,
+                                                   imageLayout=vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL)
+                       for b, (v, s) in images.items()}
+        writes = []
+        for b in self.bindings:
+            if b.kind == "uniform":
+                writes.append(vk.VkWriteDescriptorSet(
+                    dstSet=self.set, dstBinding=b.binding, descriptorCount=1,
+                    descriptorType=vk.VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, pBufferInfo=[buffer_info]))
+            else:
+                writes.append(vk.VkWriteDescriptorSet(
+                    dstSet=self.set, dstBinding=b.binding, descriptorCount=1,
+                    descriptorType=vk.VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+                    pImageInfo=[image_infos[b.binding]]))
+        vk.vkUpdateDescriptorSets(self.ctx.device, len(writes), writes, 0, None)
+
+    def close(self) -> None:
+        vk.vkDestroyDescriptorPool(self.ctx.device, self.pool, None)
+        vk.vkDestroyDescriptorSetLayout(self.ctx.device, self.layout, None)
+
+
+@dataclass(frozen=True)
+class VertexLayout:
+    stride: int
+    attributes: tuple[tuple[int, int, int], ...]   # (location, VkFormat, byte offset)
+
+
+@dataclass(frozen=True)
+class PipelineSpec:
+    shaders: tuple[tuple[str, ShaderCode], ...]     # (stage name, code), in pipeline order
+    vertex_layout: VertexLayout | None
+    patch_control_points: int = 0                   # 0: triangle list; 3: patch list
+    cull_back: bool = True
+    depth_write: bool = True
+    depth_test: bool = True
+    wireframe: bool = False
+    depth_bias: bool = False
+
+
+class GraphicsPipeline:
+    def __init__(self, ctx: Context, spec: PipelineSpec, set_layout, render_pass, samples: int):
+        self.ctx, self.spec = ctx, spec
+        self.modules = []
+        stages = []
+        for stage, code in spec.shaders:
+            module = vk.vkCreateShaderModule(ctx.device, vk.VkShaderModuleCreateInfo(
+                codeSize=len(code.code), pCode=code.code), None)
+            self.modules.append(module)
+            stages.append(vk.VkPipelineShaderStageCreateInfo(stage=STAGE_BITS[stage], module=module,
+                                                             pName="main"))
+        self.layout = vk.vkCreatePipelineLayout(ctx.device, vk.VkPipelineLayoutCreateInfo(
+            pSetLayouts=[set_layout]), None)
+        vl = spec.vertex_layout
+        if vl is not None:
+            vb = vk.VkVertexInputBindingDescription(binding=0, stride=vl.stride,
+                                                    inputRate=vk.VK_VERTEX_INPUT_RATE_VERTEX)
+            attrs = [vk.VkVertexInputAttributeDescription(location=loc, binding=0, format=fmt, offset=off)
+                     for loc, fmt, off in vl.attributes]
+            vertex_input = vk.VkPipelineVertexInputStateCreateInfo(pVertexBindingDescriptions=[vb],
+                                                                   pVertexAttributeDescriptions=attrs)
+        else:
+            vertex_input = vk.VkPipelineVertexInputStateCreateInfo()
+        tess = spec.patch_control_points > 0
+        assembly = vk.VkPipelineInputAssemblyStateCreateInfo(
+            topology=vk.VK_PRIMITIVE_TOPOLOGY_PATCH_LIST if tess else vk.VK_PRIMITIVE_TOPOLOGY_TRIANGLE_LIST)
+        tess_state = (vk.VkPipelineTessellationStateCreateInfo(patchControlPoints=spec.patch_control_points)
+                      if tess else None)
+        viewport = vk.VkPipelineViewportStateCreateInfo(viewportCount=1, scissorCount=1)
+        raster = vk.VkPipelineRasterizationStateCreateInfo(
+            polygonMode=vk.VK_POLYGON_MODE_LINE if spec.wireframe else vk.VK_POLYGON_MODE_FILL,
+            cullMode=vk.VK_CULL_MODE_BACK_BIT if spec.cull_back else vk.VK_CULL_MODE_NONE,
+            # The projection flips y for Vulkan's y-down clip space, so an outward CCW triangle is still
+            # counter-clockwise in framebuffer coordinates.
+            frontFace=vk.VK_FRONT_FACE_COUNTER_CLOCKWISE, lineWidth=1.0,
+            depthBiasEnable=vk.VK_TRUE if spec.depth_bias else vk.VK_FALSE,
+            depthBiasConstantFactor=-2.0 if spec.depth_bias else 0.0,
+            depthBiasSlopeFactor=-1.0 if spec.depth_bias else 0.0)
+        multisample = vk.VkPipelineMultisampleStateCreateInfo(rasterizationSamples=samples, minSampleShading=1.0)
+        depth = vk.VkPipelineDepthStencilStateCreateInfo(
+            depthTestEnable=vk.VK_TRUE if spec.depth_test else vk.VK_FALSE,
+            depthWriteEnable=vk.VK_TRUE if spec.depth_write else vk.VK_FALSE,
+            depthCompareOp=vk.VK_COMPARE_OP_LESS_OR_EQUAL, maxDepthBounds=1.0)
+        attachment = vk.VkPipelineColorBlendAttachmentState(colorWriteMask=0xF)
+        blend = vk.VkPipelineColorBlendStateCreateInfo(pAttachments=[attachment])
+        dynamic = vk.VkPipelineDynamicStateCreateInfo(
+            pDynamicStates=[vk.VK_DYNAMIC_STATE_VIEWPORT, vk.VK_DYNAMIC_STATE_SCISSOR])
+        info = vk.VkGraphicsPipelineCreateInfo(
+            pStages=stages, pVertexInputState=vertex_input, pInputAssemblyState=assembly,
+            pTessellationState=tess_state, pViewportState=viewport, pRasterizationState=raster,
+            pMultisampleState=multisample, pDepthStencilState=depth, pColorBlendState=blend,
+            pDynamicState=dynamic, layout=self.layout, renderPass=render_pass, subpass=0)
+        self.pipeline = vk.vkCreateGraphicsPipelines(ctx.device, None, 1, [info], None)[0]
+
+    @property
+    def stage_names(self) -> list[str]:
+        return [s for s, _ in self.spec.shaders]
+
+    def close(self) -> None:
+        vk.vkDestroyPipeline(self.ctx.device, self.pipeline, None)
+        vk.vkDestroyPipelineLayout(self.ctx.device, self.layout, None)
+        for m in self.modules:
+            vk.vkDestroyShaderModule(self.ctx.device, m, None)

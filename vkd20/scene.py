@@ -1,0 +1,331 @@
+"""Scenes: dataclasses, TOML loading and validation. Every error is one line naming the key.
+
+A scene file is TOML; every key is optional and defaults to the `full` preset's value:
+
+    effects = ["texture", "envmap", "normalmap", "displacement"]
+    size = [800, 800]          samples = 4          view = "shaded"
+    background = [0.1, 0.1, 0.12]   # or "environment"
+    mesh = "d20"               # or a path to an OBJ file with vt
+    [camera]   eye, target, up, fov_y, near, far
+    [light]    position, color, intensity, ambient
+    [material] base_color, specular, shininess, specular_mode, reflectivity, bumps
+    [sampler]  filter, mipmap, wrap, anisotropy
+    [textures] albedo, normal, displacement, environment
+    [displacement] scale, inner, outer, spacing, sampling, kernel_radius, sigma, normal_step, patches_per_draw
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from vkd20.errors import UserError
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA_DIR = ROOT / "data"
+PRESET_DIR = DATA_DIR / "scenes"
+EFFECTS = ("texture", "envmap", "normalmap", "displacement")   # pipeline order of the techniques
+VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent")
+SPACINGS = {"equal": "equal_spacing", "fractional_even": "fractional_even_spacing",
+            "fractional_odd": "fractional_odd_spacing"}
+SAMPLINGS = ("nearest", "bilinear", "gaussian")
+Vec3 = tuple[float, float, float]
+DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
+
+
+@dataclass(frozen=True)
+class Camera:
+    eye: Vec3 = (1.6, 1.25, 3.45)
+    target: Vec3 = (0.0, 0.0, 0.0)
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov_y: float = 35.0     # degrees
+    near: float = 0.1
+    far: float = 20.0
+
+
+@dataclass(frozen=True)
+class Light:
+    position: Vec3 = (3.0, 4.0, 4.0)
+    color: Vec3 = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+    ambient: Vec3 = (0.08, 0.08, 0.09)
+
+
+@dataclass(frozen=True)
+class Material:
+    base_color: Vec3 = (1.0, 1.0, 1.0)
+    specular: float = 0.35
+    shininess: float = 48.0
+    specular_mode: str = "blinn-phong"   # or "lab": exponent 1 + tex.r * 100
+    reflectivity: float = 0.25           # r in r*env + (1-r)*brdf
+    bumps: str = "out"                   # "in" negates the normal map's xy (cavities)
+
+
+@dataclass(frozen=True)
+class SamplerOptions:
+    filter: str = "linear"
+    mipmap: str = "linear"
+    wrap: str = "clamp"
+    anisotropy: float = 1.0
+
+
+@dataclass(frozen=True)
+class Textures:
+    albedo: str = "numberline_hires.png"
+    normal: str = "numberline_nmap_hires.png"
+    displacement: str = "numberline_df_inv.png"
+    environment: str = "cube-room"       # a prefix (NAME_posx.png ...) or a folder
+
+
+@dataclass(frozen=True)
+class Displacement:
+    scale: float = -0.1                  # negative: engraved
+    inner: float = 64.0
+    outer: float = 1.0
+    spacing: str = "equal"
+    sampling: str = "gaussian"
+    kernel_radius: int = 2               # (2r+1)^2 taps
+    sigma: float = 1.0                   # texels
+    normal_step: float = 0.01            # fraction of each patch edge
+    patches_per_draw: int = 1            # lavapipe slows superlinearly on big tessellated draws
+
+
+@dataclass(frozen=True)
+class Scene:
+    effects: tuple[str, ...] = EFFECTS
+    size: tuple[int, int] = (800, 800)
+    samples: int = 4
+    view: str = "shaded"
+    background: Vec3 | str = DEFAULT_BACKGROUND
+    mesh: str = "d20"
+    camera: Camera = field(default_factory=Camera)
+    light: Light = field(default_factory=Light)
+    material: Material = field(default_factory=Material)
+    sampler: SamplerOptions = field(default_factory=SamplerOptions)
+    textures: Textures = field(default_factory=Textures)
+    displacement: Displacement = field(default_factory=Displacement)
+    base_dir: str = field(default=str(DATA_DIR), compare=False)   # relative texture/mesh paths
+
+    def has(self, effect: str) -> bool:
+        return effect in self.effects
+
+    def resolve(self, path: str) -> Path:
+        p = Path(path).expanduser()
+        if p.is_absolute():
+            return p
+        if (Path(self.base_dir) / p).exists() or not (DATA_DIR / p).exists():
+            return Path(self.base_dir) / p
+        return DATA_DIR / p
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("base_dir")
+        return _listify(d)
+
+
+def _listify(obj):
+    if isinstance(obj, dict):
+        return {k: _listify(v) for k, v in obj.items()}
+    if isinstance(obj, tuple | list):
+        return [_listify(v) for v in obj]
+    return obj
+
+
+# ---- validation ----------------------------------------------------------------------------------
+def _number(key: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise UserError(f"{key}: expected a number, got {v!r}")
+    if not math.isfinite(v):
+        raise UserError(f"{key}: must be finite, got {v!r}")
+    return float(v)
+
+
+def _range(key: str, v: Any, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+           integer: bool = False) -> float | int:
+    x = _number(key, v)
+    if integer and x != int(x):
+        raise UserError(f"{key}: expected an integer, got {v!r}")
+    if lo is not None and (x < lo or (lo_open and x == lo)):
+        raise UserError(f"{key}: must be {'>' if lo_open else '>='} {lo:g}, got {v!r}")
+    if hi is not None and x > hi:
+        raise UserError(f"{key}: must be <= {hi:g}, got {v!r}")
+    return int(x) if integer else x
+
+
+def _vec3(key: str, v: Any, lo: float | None = None, hi: float | None = None) -> Vec3:
+    if not isinstance(v, list | tuple) or len(v) != 3:
+        raise UserError(f"{key}: expected a list of 3 numbers, got {v!r}")
+    return tuple(_range(f"{key}[{i}]", x, lo, hi) for i, x in enumerate(v))  # type: ignore[return-value]
+
+
+def _choice(key: str, v: Any, choices) -> str:
+    if v not in choices:
+        raise UserError(f"{key}: must be one of {', '.join(choices)}; got {v!r}")
+    return v
+
+
+def _string(key: str, v: Any) -> str:
+    if not isinstance(v, str) or not v:
+        raise UserError(f"{key}: expected a non-empty string, got {v!r}")
+    return v
+
+
+_CHECKS = {
+    "camera": {"eye": _vec3, "target": _vec3, "up": _vec3,
+               "fov_y": lambda k, v: _range(k, v, 0, 179, lo_open=True),
+               "near": lambda k, v: _range(k, v, 0, lo_open=True),
+               "far": lambda k, v: _range(k, v, 0, lo_open=True)},
+    "light": {"position": _vec3, "color": lambda k, v: _vec3(k, v, 0), "intensity": lambda k, v: _range(k, v, 0),
+              "ambient": lambda k, v: _vec3(k, v, 0)},
+    "material": {"base_color": lambda k, v: _vec3(k, v, 0, 1), "specular": lambda k, v: _range(k, v, 0),
+                 "shininess": lambda k, v: _range(k, v, 0),
+                 "specular_mode": lambda k, v: _choice(k, v, ("blinn-phong", "lab")),
+                 "reflectivity": lambda k, v: _range(k, v, 0, 1),
+                 "bumps": lambda k, v: _choice(k, v, ("out", "in"))},
+    "sampler": {"filter": lambda k, v: _choice(k, v, ("nearest", "linear")),
+                "mipmap": lambda k, v: _choice(k, v, ("none", "nearest", "linear")),
+                "wrap": lambda k, v: _choice(k, v, ("repeat", "mirror", "clamp", "border")),
+                "anisotropy": lambda k, v: _range(k, v, 1, 16)},
+    "textures": {"albedo": _string, "normal": _string, "displacement": _string, "environment": _string},
+    # Tessellation levels are range-checked (and clamped with a warning) against the device later.
+    "displacement": {"scale": _range, "inner": _range, "outer": _range,
+                     "spacing": lambda k, v: _choice(k, v, tuple(SPACINGS)),
+                     "sampling": lambda k, v: _choice(k, v, SAMPLINGS),
+                     "kernel_radius": lambda k, v: _range(k, v, 0, 8, integer=True),
+                     "sigma": lambda k, v: _range(k, v, 0, lo_open=True),
+                     "normal_step": lambda k, v: _range(k, v, 0, 0.5, lo_open=True),
+                     "patches_per_draw": lambda k, v: _range(k, v, 1, integer=True)},
+}
+_SECTIONS = {"camera": Camera, "light": Light, "material": Material, "sampler": SamplerOptions,
+             "textures": Textures, "displacement": Displacement}
+
+
+def parse_effects(key: str, v: Any) -> tuple[str, ...]:
+    if isinstance(v, str):
+        v = [] if v.strip() in ("", "none") else [s.strip() for s in v.split(",")]
+    if not isinstance(v, list | tuple):
+        raise UserError(f"{key}: expected a list of effects, got {v!r}")
+    for e in v:
+        if e not in EFFECTS:
+            raise UserError(f"{key}: unknown effect {e!r} (known: {', '.join(EFFECTS)}, or none)")
+    return tuple(e for e in EFFECTS if e in v)     # canonical order, duplicates dropped
+
+
+def parse_size(key: str, v: Any) -> tuple[int, int]:
+    if isinstance(v, str):
+        parts = v.lower().split("x")
+        try:
+            v = [int(p) for p in parts]
+        except ValueError:
+            raise UserError(f"{key}: expected WxH, got {v!r}") from None
+    if not isinstance(v, list | tuple) or len(v) != 2:
+        raise UserError(f"{key}: expected [width, height], got {v!r}")
+    w, h = (_range(f"{key}[{i}]", x, 1, 16384, integer=True) for i, x in enumerate(v))
+    return w, h
+
+
+def parse_background(key: str, v: Any) -> Vec3 | str:
+    if v == "environment":
+        return v
+    if isinstance(v, str):
+        try:
+            v = [float(x) for x in v.split(",")]
+        except ValueError:
+            raise UserError(f"{key}: expected R,G,B in 0..1 or 'environment', got {v!r}") from None
+    return _vec3(key, v, 0, 1)
+
+
+_TOP = {
+    "effects": parse_effects, "size": parse_size,
+    "samples": lambda k, v: int(_choice(k, v, (1, 4))),
+    "view": lambda k, v: _choice(k, v, VIEWS), "background": parse_background, "mesh": _string,
+}
+
+
+def scene_from_dict(data: dict[str, Any], origin: str = "scene", base_dir: Path | None = None) -> Scene:
+    """Validate a (TOML-shaped) dict into a Scene; keys absent take the defaults."""
+    if not isinstance(data, dict):
+        raise UserError(f"{origin}: expected a table of keys")
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in _TOP:
+            kwargs[key] = _TOP[key](f"{origin}: {key}", value)
+        elif key in _SECTIONS:
+            if not isinstance(value, dict):
+                raise UserError(f"{origin}: [{key}] must be a table")
+            cls = _SECTIONS[key]
+            known = {f.name for f in fields(cls)}
+            sect = {}
+            for k, v in value.items():
+                if k not in known:
+                    raise UserError(f"{origin}: unknown key {key}.{k} (known: {', '.join(sorted(known))})")
+                sect[k] = _CHECKS[key][k](f"{origin}: {key}.{k}", v)
+            kwargs[key] = cls(**sect)
+        else:
+            known = sorted([*_TOP, *_SECTIONS])
+            raise UserError(f"{origin}: unknown key {key!r} (known: {', '.join(known)})")
+    scene = Scene(**kwargs, base_dir=str(base_dir or DATA_DIR))
+    check(scene, origin)
+    return scene
+
+
+def check(scene: Scene, origin: str = "scene") -> None:
+    """Cross-key rules that a single key cannot express."""
+    c = scene.camera
+    if c.far <= c.near:
+        raise UserError(f"{origin}: camera.far ({c.far:g}) must be greater than camera.near ({c.near:g})")
+    if math.dist(c.eye, c.target) == 0:
+        raise UserError(f"{origin}: camera.eye and camera.target coincide")
+    d = [e - t for e, t in zip(c.eye, c.target, strict=True)]
+    cross = (d[1] * c.up[2] - d[2] * c.up[1], d[2] * c.up[0] - d[0] * c.up[2], d[0] * c.up[1] - d[1] * c.up[0])
+    if math.hypot(*cross) < 1e-9 * math.hypot(*d) * max(math.hypot(*c.up), 1e-300):
+        raise UserError(f"{origin}: camera.up is parallel to the viewing direction (or zero)")
+    if scene.background == "environment" and not scene.has("envmap"):
+        raise UserError(f"{origin}: background = 'environment' needs the envmap effect")
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+
+
+def load_scene(source: str | Path | None = None) -> Scene:
+    """A preset name (see data/scenes/), a TOML file path, or None for the `full` preset."""
+    if source is None:
+        source = "full"
+    path = Path(source)
+    if not path.suffix and not path.exists():
+        preset = PRESET_DIR / f"{source}.toml"
+        if not preset.is_file():
+            raise UserError(f"no scene file or preset named {source!r} (presets: {', '.join(preset_names())})")
+        path = preset
+    if not path.is_file():
+        raise UserError(f"scene file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a text (TOML) file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML: {exc}") from None
+    base = path.parent if path.parent.resolve() != PRESET_DIR.resolve() else DATA_DIR
+    return scene_from_dict(data, origin=str(path), base_dir=base)
+
+
+def with_overrides(scene: Scene, **changes: Any) -> Scene:
+    """Replace top-level fields or `section.key` entries, validating each like a file key."""
+    top, sections = {}, {}
+    for key, value in changes.items():
+        if "." in key:
+            sect, k = key.split(".", 1)
+            sections.setdefault(sect, {})[k] = value
+        else:
+            top[key] = value
+    data: dict[str, Any] = {k: _TOP[k](k, v) for k, v in top.items()}
+    for sect, vals in sections.items():
+        cur = getattr(scene, sect)
+        data[sect] = replace(cur, **{k: _CHECKS[sect][k](f"{sect}.{k}", v) for k, v in vals.items()})
+    out = replace(scene, **data)
+    check(out, "options")
+    return out

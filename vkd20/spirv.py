@@ -1,0 +1,163 @@
+"""SPIR-V variants: which are built, where they live, and whether they are current.
+
+Standard library only, so that `make spv` runs before any virtual environment exists.
+Each variant is one GLSL source compiled with a set of defines (one per enabled effect); the manifest
+records a digest of the source and everything it includes, so a run can tell when `make spv` is due.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import re
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from vkd20.errors import UserError
+
+ROOT = Path(__file__).resolve().parent.parent
+GLSL_DIR = ROOT / "shaders" / "glsl"
+SPV_DIR = ROOT / "shaders" / "spv"
+MANIFEST = SPV_DIR / "manifest.json"
+
+SPACINGS = ("equal_spacing", "fractional_even_spacing", "fractional_odd_spacing")
+
+
+def _subsets(names: tuple[str, ...]) -> list[dict[str, str]]:
+    out = []
+    for k in range(len(names) + 1):
+        for combo in itertools.combinations(names, k):
+            out.append({n: "1" for n in combo})
+    return out
+
+
+def variants() -> list[tuple[str, dict[str, str]]]:
+    """Every (source, defines) pair the renderer can ask for."""
+    out: list[tuple[str, dict[str, str]]] = []
+    out += [("d20.vert", d) for d in _subsets(("DISPLACEMENT", "NORMALMAP"))]
+    out += [("d20.tesc", d) for d in _subsets(("NORMALMAP",))]
+    for spacing in SPACINGS:
+        out += [("d20.tese", {**d, "SPACING": spacing}) for d in _subsets(("NORMALMAP",))]
+    out += [("d20.frag", d) for d in _subsets(("TEXTURE", "ENVMAP", "NORMALMAP"))]
+    out += [("wire.frag", d) for d in _subsets(("NORMALMAP",))]
+    out += [("background.vert", {}), ("background.frag", {})]
+    return out
+
+
+def variant_name(source: str, defines: dict[str, str]) -> str:
+    parts = [k if v == "1" else f"{k}-{v}" for k, v in sorted(defines.items())]
+    return ".".join([source, *parts]) + ".spv"
+
+
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)
+
+
+def source_digest(source: str) -> str:
+    """sha256 over the source and, recursively, every file it includes."""
+    h = hashlib.sha256()
+    seen: set[str] = set()
+
+    def add(name: str) -> None:
+        if name in seen:
+            return
+        seen.add(name)
+        text = (GLSL_DIR / name).read_bytes()
+        h.update(name.encode() + b"\0" + text + b"\0")
+        for inc in _INCLUDE.findall(text.decode()):
+            add(inc)
+
+    add(source)
+    return h.hexdigest()
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@dataclass(frozen=True)
+class ShaderCode:
+    name: str
+    code: bytes
+
+
+class ShaderLibrary:
+    """Reads the manifest once; hands out current SPIR-V or a one-line error saying `make spv`."""
+
+    def __init__(self, manifest: Path = MANIFEST):
+        if not manifest.is_file():
+            raise UserError(f"missing SPIR-V manifest {manifest}: run `make spv`")
+        try:
+            self._entries = json.loads(manifest.read_text())["variants"]
+        except (ValueError, KeyError) as exc:
+            raise UserError(f"corrupt SPIR-V manifest {manifest}: run `make spv`") from exc
+        self._dir = manifest.parent
+        self._digests: dict[str, str] = {}
+
+    def get(self, source: str, defines: dict[str, str]) -> ShaderCode:
+        name = variant_name(source, defines)
+        entry = self._entries.get(name)
+        spv = self._dir / name
+        if entry is None or not spv.is_file():
+            raise UserError(f"missing SPIR-V variant {name}: run `make spv`")
+        if source not in self._digests:
+            self._digests[source] = source_digest(source)
+        if entry["source_sha256"] != self._digests[source]:
+            raise UserError(f"stale SPIR-V: shaders/glsl/{source} changed since `make spv`; run `make spv`")
+        code = spv.read_bytes()
+        if hashlib.sha256(code).hexdigest() != entry["spv_sha256"]:
+            raise UserError(f"SPIR-V file {name} does not match its manifest: run `make spv`")
+        return ShaderCode(name, code)
+
+
+def stale_variants(manifest: Path = MANIFEST) -> list[str]:
+    """Names of variants whose committed SPIR-V does not match the current sources (for tests)."""
+    try:
+        entries = json.loads(manifest.read_text())["variants"]
+    except (OSError, ValueError, KeyError):
+        return ["manifest"]
+    bad = []
+    for source, defines in variants():
+        name = variant_name(source, defines)
+        e = entries.get(name)
+        spv = manifest.parent / name
+        if (e is None or not spv.is_file() or e["source_sha256"] != source_digest(source)
+                or e["spv_sha256"] != _file_digest(spv)):
+            bad.append(name)
+    return bad
+
+
+def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val") -> int:
+    SPV_DIR.mkdir(parents=True, exist_ok=True)
+    entries = {}
+    for source, defines in variants():
+        name = variant_name(source, defines)
+        out = SPV_DIR / name
+        cmd = [glslang, "-V", "--target-env", "vulkan1.1", *[f"-D{k}={v}" for k, v in sorted(defines.items())],
+               "-o", str(out), str(GLSL_DIR / source)]
+        for step in (cmd, [spirv_val, "--target-env", "vulkan1.1", str(out)]):
+            res = subprocess.run(step, capture_output=True, text=True)
+            if res.returncode != 0:
+                sys.stderr.write(res.stdout + res.stderr)
+                print(f"error: {' '.join(step)} failed", file=sys.stderr)
+                return 1
+        entries[name] = {"source": source, "defines": defines, "source_sha256": source_digest(source),
+                         "spv_sha256": _file_digest(out)}
+    for old in SPV_DIR.glob("*.spv"):
+        if old.name not in entries:
+            old.unlink()
+    MANIFEST.write_text(json.dumps({"variants": entries}, indent=1, sort_keys=True) + "\n")
+    print(f"compiled and validated {len(entries)} SPIR-V variants into {SPV_DIR.relative_to(ROOT)}/")
+    return 0
+
+
+if __name__ == "__main__":
+    if "--if-stale" in sys.argv[1:]:
+        stale = stale_variants()
+        if not stale:
+            print("SPIR-V is current")
+            sys.exit(0)
+        print(f"{len(stale)} SPIR-V variant(s) stale, rebuilding")
+    sys.exit(build())
