@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-import glm
+from pyglm import glm
 import numpy as np
 
 from vkd20.scene import Camera

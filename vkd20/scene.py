@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -314,18 +314,14 @@ def load_scene(source: str | Path | None = None) -> Scene:
 
 
 def with_overrides(scene: Scene, **changes: Any) -> Scene:
-    """Replace top-level fields or `section.key` entries, validating each like a file key."""
-    top, sections = {}, {}
+    """Replace top-level keys or `section.key` entries; validated exactly like keys of a scene file."""
+    data = scene.as_dict()
     for key, value in changes.items():
-        if "." in key:
-            sect, k = key.split(".", 1)
-            sections.setdefault(sect, {})[k] = value
+        sect, dot, k = key.partition(".")
+        if dot:
+            if sect not in _SECTIONS:
+                raise UserError(f"options: unknown section {sect!r} in {key!r}")
+            data[sect][k] = value
         else:
-            top[key] = value
-    data: dict[str, Any] = {k: _TOP[k](k, v) for k, v in top.items()}
-    for sect, vals in sections.items():
-        cur = getattr(scene, sect)
-        data[sect] = replace(cur, **{k: _CHECKS[sect][k](f"{sect}.{k}", v) for k, v in vals.items()})
-    out = replace(scene, **data)
-    check(out, "options")
-    return out
+            data[key] = value
+    return scene_from_dict(data, origin="options", base_dir=Path(scene.base_dir))

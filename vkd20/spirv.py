@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import os
 import re
 import subprocess
 import sys
@@ -86,7 +87,10 @@ class ShaderCode:
 class ShaderLibrary:
     """Reads the manifest once; hands out current SPIR-V or a one-line error saying `make spv`."""
 
-    def __init__(self, manifest: Path = MANIFEST):
+    def __init__(self, manifest: Path | None = None):
+        if manifest is None:   # VKD20_SPV_DIR points at another compiled set (tests use it)
+            override = os.environ.get("VKD20_SPV_DIR")
+            manifest = Path(override) / "manifest.json" if override else MANIFEST
         if not manifest.is_file():
             raise UserError(f"missing SPIR-V manifest {manifest}: run `make spv`")
         try:

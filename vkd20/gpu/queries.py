@@ -7,18 +7,20 @@ import numpy as np
 from vkd20.gpu.context import Context
 from vkd20.gpu.vk import ffi, vk
 
-# (sidecar name, flag bit, needs the tessellationShader feature); result order = ascending bit order.
+# (sidecar name, flag bit). Results come back in ascending bit order. The tessellation counters are
+# queried on every device (validation accepts them without the tessellationShader feature), so a scene
+# without displacement reports real zeros rather than missing keys.
 STATISTICS = [
-    ("input_assembly_vertices", vk.VK_QUERY_PIPELINE_STATISTIC_INPUT_ASSEMBLY_VERTICES_BIT, False),
-    ("input_assembly_primitives", vk.VK_QUERY_PIPELINE_STATISTIC_INPUT_ASSEMBLY_PRIMITIVES_BIT, False),
-    ("vertex_shader_invocations", vk.VK_QUERY_PIPELINE_STATISTIC_VERTEX_SHADER_INVOCATIONS_BIT, False),
-    ("clipping_invocations", vk.VK_QUERY_PIPELINE_STATISTIC_CLIPPING_INVOCATIONS_BIT, False),
-    ("clipping_primitives", vk.VK_QUERY_PIPELINE_STATISTIC_CLIPPING_PRIMITIVES_BIT, False),
-    ("fragment_shader_invocations", vk.VK_QUERY_PIPELINE_STATISTIC_FRAGMENT_SHADER_INVOCATIONS_BIT, False),
+    ("input_assembly_vertices", vk.VK_QUERY_PIPELINE_STATISTIC_INPUT_ASSEMBLY_VERTICES_BIT),
+    ("input_assembly_primitives", vk.VK_QUERY_PIPELINE_STATISTIC_INPUT_ASSEMBLY_PRIMITIVES_BIT),
+    ("vertex_shader_invocations", vk.VK_QUERY_PIPELINE_STATISTIC_VERTEX_SHADER_INVOCATIONS_BIT),
+    ("clipping_invocations", vk.VK_QUERY_PIPELINE_STATISTIC_CLIPPING_INVOCATIONS_BIT),
+    ("clipping_primitives", vk.VK_QUERY_PIPELINE_STATISTIC_CLIPPING_PRIMITIVES_BIT),
+    ("fragment_shader_invocations", vk.VK_QUERY_PIPELINE_STATISTIC_FRAGMENT_SHADER_INVOCATIONS_BIT),
     ("tessellation_control_shader_patches",
-     vk.VK_QUERY_PIPELINE_STATISTIC_TESSELLATION_CONTROL_SHADER_PATCHES_BIT, True),
+     vk.VK_QUERY_PIPELINE_STATISTIC_TESSELLATION_CONTROL_SHADER_PATCHES_BIT),
     ("tessellation_evaluation_shader_invocations",
-     vk.VK_QUERY_PIPELINE_STATISTIC_TESSELLATION_EVALUATION_SHADER_INVOCATIONS_BIT, True),
+     vk.VK_QUERY_PIPELINE_STATISTIC_TESSELLATION_EVALUATION_SHADER_INVOCATIONS_BIT),
 ]
 
 
@@ -27,8 +29,7 @@ class FrameQueries:
 
     def __init__(self, ctx: Context):
         self.ctx = ctx
-        tess = "tessellationShader" in ctx.features
-        self.stats = sorted([(bit, name) for name, bit, needs_tess in STATISTICS if tess or not needs_tess])
+        self.stats = sorted([(bit, name) for name, bit in STATISTICS])
         flags = 0
         for bit, _ in self.stats:
             flags |= bit

@@ -1,0 +1,108 @@
+"""Analytic references in numpy: ray casting triangle meshes through the sidecar's matrices."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def pixel_rays(sidecar: dict) -> tuple[np.ndarray, np.ndarray]:
+    """World-space origin and unit direction of the ray through every pixel centre (H, W, 3)."""
+    w, h = sidecar["size"]
+    m = sidecar["matrices"]
+    pv = np.array(m["projection"]) @ np.array(m["view"]) @ np.array(m["model"])
+    inv = np.linalg.inv(pv)
+    xs = (np.arange(w) + 0.5) / w * 2 - 1
+    ys = (np.arange(h) + 0.5) / h * 2 - 1        # Vulkan NDC: y down, row 0 at the top
+    X, Y = np.meshgrid(xs, ys)
+    def unproject(z):
+        p = np.stack([X, Y, np.full_like(X, z), np.ones_like(X)], axis=-1) @ inv.T
+        return p[..., :3] / p[..., 3:4]
+    near, far = unproject(0.0), unproject(1.0)
+    d = far - near
+    return near, d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def raycast(positions: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> dict[str, np.ndarray]:
+    """Nearest front-or-back hit of each ray with triangles (3F, 3): face id (-1 = miss), t, barycentrics."""
+    tri = positions.reshape(-1, 3, 3)
+    shape = origin.shape[:-1]
+    o = origin.reshape(-1, 3)
+    d = direction.reshape(-1, 3)
+    best_t = np.full(len(o), np.inf)
+    face = np.full(len(o), -1)
+    bary = np.zeros((len(o), 3))
+    for f, (a, b, c) in enumerate(tri):       # Moller-Trumbore
+        e1, e2 = b - a, c - a
+        pvec = np.cross(d, e2)
+        det = pvec @ e1
+        ok = np.abs(det) > 1e-12
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        tvec = o - a
+        u = np.sum(tvec * pvec, axis=1) * inv
+        qvec = np.cross(tvec, e1)
+        v = np.sum(d * qvec, axis=1) * inv
+        t = (qvec @ e2) * inv
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < best_t)
+        best_t = np.where(hit, t, best_t)
+        face = np.where(hit, f, face)
+        bary[hit] = np.stack([1 - u - v, u, v], axis=1)[hit]
+    return {"face": face.reshape(shape), "t": best_t.reshape(shape), "bary": bary.reshape(shape + (3,))}
+
+
+def interior(face: np.ndarray, radius: int = 1) -> np.ndarray:
+    """Pixels whose (2r+1)^2 neighbourhood all hit the same face (away from edges and silhouettes)."""
+    ok = face >= 0
+    h, w = face.shape
+    pad = np.pad(face, radius, constant_values=-2)
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            ok &= pad[radius + dy:radius + dy + h, radius + dx:radius + dx + w] == face
+    return ok
+
+
+def project(points: np.ndarray, sidecar: dict) -> np.ndarray:
+    """World points (N, 3) -> pixel coordinates (N, 2), x right, y down from the top-left corner."""
+    w, h = sidecar["size"]
+    m = sidecar["matrices"]
+    pv = np.array(m["projection"]) @ np.array(m["view"]) @ np.array(m["model"])
+    clip = np.c_[points, np.ones(len(points))] @ pv.T
+    ndc = clip[:, :2] / clip[:, 3:4]
+    return np.stack([(ndc[:, 0] + 1) / 2 * w, (ndc[:, 1] + 1) / 2 * h], axis=1)
+
+
+def _cross2(a, b) -> float:
+    return a[0] * b[1] - a[1] * b[0]
+
+
+def convex_hull(pts: np.ndarray) -> np.ndarray:
+    """Andrew's monotone chain; counter-clockwise in a y-down frame is irrelevant for filling."""
+    p = sorted(map(tuple, pts))
+    def half(seq):
+        out = []
+        for q in seq:
+            while len(out) >= 2 and _cross2(np.subtract(out[-1], out[-2]), np.subtract(q, out[-2])) <= 0:
+                out.pop()
+            out.append(q)
+        return out
+    lower, upper = half(p), half(reversed(p))
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def polygon_mask(poly: np.ndarray, w: int, h: int, erode: float = 0.0) -> np.ndarray:
+    """Pixel centres inside a convex polygon (optionally at least `erode` pixels inside)."""
+    ys, xs = np.mgrid[0:h, 0:w] + 0.5
+    inside = np.ones((h, w), bool)
+    n = len(poly)
+    area = 0.5 * sum(poly[i][0] * poly[(i + 1) % n][1] - poly[(i + 1) % n][0] * poly[i][1] for i in range(n))
+    s = 1.0 if area > 0 else -1.0
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        e = b - a
+        cross = s * (e[0] * (ys - a[1]) - e[1] * (xs - a[0]))
+        inside &= cross / np.hypot(*e) >= erode
+    return inside
+
+
+def srgb_encode(x):
+    x = np.clip(x, 0, 1)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)

@@ -1,0 +1,183 @@
+"""The command line: outputs, sidecars, and one-line errors (exit 2, no traceback, no file) on bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from vkd20.cli import main
+from vkd20.mesh import d20, read_obj
+from vkd20.spirv import SPV_DIR, stale_variants
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(code: int, err: str, expect: str, want_code: int = 2) -> None:
+    assert code == want_code, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("error:") and "Traceback" not in err
+    assert expect in lines[0], lines[0]
+
+
+def test_render_writes_png_and_sidecar(tmp_path, capsys):
+    out = tmp_path / "die.png"
+    code, stdout, err = run_cli(capsys, "render", "-o", str(out), "--size", "120x90", "--scene", "lab3-1-texture",
+                                "--camera", "30,20,4", "--samples", "1")
+    assert code == 0, err
+    assert stdout.strip() == str(out)
+    img = np.asarray(Image.open(out))
+    assert img.shape == (90, 120, 3) and img.dtype == np.uint8
+    side = json.loads((tmp_path / "die.png.json").read_text())
+    for key in ("scene", "effects", "view", "size", "matrices", "device", "timings", "textures"):
+        assert key in side
+    assert side["size"] == [120, 90] and side["effects"] == ["texture"]
+    assert side["device"]["name"].startswith("llvmpipe") and "Mesa" in side["device"]["driver"]
+    assert np.array(side["matrices"]["projection"]).shape == (4, 4)
+
+
+def test_render_npy_is_float_linear_rgba_with_row_zero_on_top(tmp_path, capsys):
+    out = tmp_path / "die.npy"
+    code, _, err = run_cli(capsys, "render", "-o", str(out), "--size", "64x48", "--effects", "none",
+                           "--view", "uv", "--background", "0,0,0")
+    assert code == 0, err
+    a = np.load(out)
+    assert a.shape == (48, 64, 4) and a.dtype == np.float32 and np.isfinite(a).all()
+    rows = np.where(a[..., 3] > 0.5)[0]
+    # The die's top vertex (+Y) is near the top rows: v (up in the texture) is not what decides this,
+    # the mask is: the die is centred, so covered rows span both halves.
+    assert rows.min() < 24 < rows.max()
+
+
+def test_export_mesh_round_trips(tmp_path, capsys):
+    out = tmp_path / "d20.obj"
+    code, _, err = run_cli(capsys, "export-mesh", "-o", str(out))
+    assert code == 0, err
+    text = out.read_text()
+    assert [ln for ln in text.splitlines() if ln.startswith("g ")] == [f"g n{i}" for i in range(1, 21)]
+    m = read_obj(out)
+    ref = d20()
+    assert np.allclose(m.positions, ref.positions, atol=1e-8)
+    assert np.allclose(m.uvs, ref.uvs, atol=1e-8)
+    assert np.allclose(m.normals, ref.normals, atol=1e-8)
+    assert m.face_names == ref.face_names
+
+
+def test_info_answers_the_labs_questions(capsys):
+    code, out, _ = run_cli(capsys, "info")
+    assert code == 0
+    assert "llvmpipe" in out
+    assert "maxPerStageDescriptorSamplers" in out and "maxTessellationGenerationLevel): 64" in out
+
+
+def _scene(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return p
+
+
+BAD = [
+    ("missing png", '[textures]\nalbedo = "MISSING"\n', "image not found"),
+    ("not toml", "this is = = not toml", "not valid TOML"),
+    ("unknown key", "[material]\nshiny = 3\n", "unknown key material.shiny"),
+    ("unknown top key", "colour = 3\n", "unknown key 'colour'"),
+    ("bad range", "[material]\nreflectivity = 1.5\n", "material.reflectivity"),
+    ("negative size", "size = [-4, 10]\n", "size[0]"),
+    ("unknown view", 'view = "xray"\n', "view: must be one of"),
+    ("unknown effect", 'effects = ["texture", "glow"]\n', "unknown effect 'glow'"),
+    ("near far", "[camera]\nnear = 5.0\nfar = 1.0\n", "camera.far"),
+    ("nan", "[camera]\nfov_y = nan\n", "camera.fov_y: must be finite"),
+]
+
+
+@pytest.mark.parametrize("name,text,expect", BAD, ids=[b[0] for b in BAD])
+def test_bad_scene_is_a_one_line_error(tmp_path, capsys, name, text, expect):
+    scene = _scene(tmp_path, text.replace("MISSING", str(tmp_path / "nope.png")))
+    out = tmp_path / "out.png"
+    code, _, err = run_cli(capsys, "render", "--scene", str(scene), "-o", str(out), "--size", "32x32",
+                           "--effects", "texture")
+    assert_one_line_error(code, err, expect)
+    assert not out.exists() and not Path(f"{out}.json").exists()
+
+
+def test_corrupt_png_is_a_one_line_error(tmp_path, capsys):
+    bad = tmp_path / "corrupt.png"
+    bad.write_bytes(b"\x89PNG\r\n\x1a\n" + b"garbage" * 20)
+    scene = _scene(tmp_path, f'effects = ["texture"]\n[textures]\nalbedo = "{bad}"\n')
+    out = tmp_path / "out.png"
+    code, _, err = run_cli(capsys, "render", "--scene", str(scene), "-o", str(out), "--size", "32x32")
+    assert_one_line_error(code, err, "cannot decode image")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("argv,expect", [
+    (["--size", "0x10"], "size[0]"),
+    (["--size", "axb"], "expected WxH"),
+    (["--view", "xray"], "view"),
+    (["--effects", "texture,glow"], "unknown effect"),
+    (["--samples", "3"], "invalid choice"),
+    (["--camera", "1,2"], "--camera"),
+    (["--background", "1,2,3"], "background[1]"),
+    (["--scene", "no-such-preset"], "no scene file or preset"),
+    (["-o", "x.jpg"], "must end in .png or .npy"),
+    (["--set", "displacement.inner=abc"], "displacement.inner: expected a number"),
+    (["--set", "material.bogus=1"], "material.bogus"),
+])
+def test_bad_options_are_one_line_errors(tmp_path, capsys, monkeypatch, argv, expect):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_cli(capsys, "render", *argv)
+    assert_one_line_error(code, err, expect)
+    assert not list(tmp_path.iterdir())
+
+
+def test_committed_spirv_is_current():
+    assert stale_variants() == []
+
+
+def test_stale_spirv_is_a_one_line_error(tmp_path, capsys, monkeypatch):
+    spv = tmp_path / "spv"
+    shutil.copytree(SPV_DIR, spv)
+    manifest = json.loads((spv / "manifest.json").read_text())
+    for entry in manifest["variants"].values():
+        if entry["source"] == "d20.frag":
+            entry["source_sha256"] = "0" * 64          # as if d20.frag changed after `make spv`
+    (spv / "manifest.json").write_text(json.dumps(manifest))
+    monkeypatch.setenv("VKD20_SPV_DIR", str(spv))
+    out = tmp_path / "o.png"
+    code, _, err = run_cli(capsys, "render", "-o", str(out), "--size", "16x16")
+    assert_one_line_error(code, err, "stale SPIR-V")
+    assert "make spv" in err and not out.exists()
+    (spv / "manifest.json").unlink()
+    code, _, err = run_cli(capsys, "render", "-o", str(out), "--size", "16x16")
+    assert_one_line_error(code, err, "missing SPIR-V")
+
+
+def test_validate_flag_runs_clean_in_its_own_process(tmp_path):
+    out = tmp_path / "v.png"
+    p = subprocess.run([sys.executable, "-m", "vkd20", "render", "--validate", "-o", str(out), "--size", "64x64"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert out.exists() and p.stderr == ""
+
+
+def test_no_vulkan_driver_names_the_package(tmp_path):
+    env = {"PATH": "/usr/bin:/bin", "VK_ICD_FILENAMES": str(tmp_path / "none.json"),
+           "VK_DRIVER_FILES": str(tmp_path / "none.json"), "HOME": str(tmp_path)}
+    p = subprocess.run([sys.executable, "-m", "vkd20", "render", "-o", str(tmp_path / "x.png")],
+                       capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert "mesa-vulkan-drivers" in p.stderr and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
