@@ -17,6 +17,12 @@ def face_directions(face: int, size: int, supersample: int = 1) -> np.ndarray:
     n = size * supersample
     c = (np.arange(n) + 0.5) / n * 2 - 1
     sc, tc = np.meshgrid(c, c)          # sc varies along columns, tc along rows
+    return direction(face, sc, tc)
+
+
+def direction(face: int, sc: np.ndarray, tc: np.ndarray) -> np.ndarray:
+    """Inverse of the face table: the direction whose major axis is `face` with these (sc, tc) in [-1, 1]."""
+    sc, tc = np.broadcast_arrays(np.asarray(sc, dtype=np.float64), np.asarray(tc, dtype=np.float64))
     one = np.ones_like(sc)
     d = {
         0: (one, -tc, -sc),
@@ -100,8 +106,8 @@ def cube_test_faces(size: int = 256) -> dict[str, np.ndarray]:
 
 
 # ---- cube-room ----------------------------------------------------------------------------------
-ROOM_MIN = np.array([-3.0, -1.0, -3.5])
-ROOM_MAX = np.array([3.0, 2.4, 3.0])
+ROOM_MIN = np.array([-2.8, -1.0, -3.5])   # no room corner on a cube seam (|x| != |z|)
+ROOM_MAX = np.array([3.4, 2.4, 3.1])
 SUN = np.array([0.35, 0.45, -0.82]) / np.linalg.norm([0.35, 0.45, -0.82])
 
 
