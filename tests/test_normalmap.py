@@ -115,7 +115,7 @@ def test_normal_view_equals_the_analytic_tbn(render, mirrored_obj, which):
         assert dev.max() < 0.02 and np.median(dev) < 0.008, (dev.max(), np.median(dev))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def cell_gradient(number: int) -> tuple[np.ndarray, np.ndarray]:
     gy, gx = np.gradient(atlas.cell_maps(number)["height"])
     return gy, gx

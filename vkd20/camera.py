@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import math
 
-from pyglm import glm
 import numpy as np
+from pyglm import glm
 
 from vkd20.scene import Camera
 
