@@ -88,7 +88,8 @@ def test_unused_asset_paths_are_never_opened(render, tmp_path, monkeypatch):
     monkeypatch.setattr(Image, "open", lambda p, *a, **k: (opened.append(str(p)), real_open(p, *a, **k))[1])
     scene = with_overrides(load_scene("lab3-1-texture"), size=[32, 32], **{
         "textures.normal": str(corrupt), "textures.displacement": str(tmp_path / "missing.png"),
-        "textures.environment": str(tmp_path / "no-such-cube"), "textures.albedo": str(DATA_DIR / "numberline_hires.png")})
+        "textures.environment": str(tmp_path / "no-such-cube"),
+        "textures.albedo": str(DATA_DIR / "numberline_hires.png")})
     fresh = Renderer()          # its own texture cache, so the albedo really is read again
     try:
         res = fresh.render(scene)

@@ -112,7 +112,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"driver: {info.driver}")
     print(f"Vulkan: {info.api_version}")
     print("the lab's questions, answered by this device:")
-    print(f"  texture units per shader stage (maxPerStageDescriptorSamplers): {lim['max_per_stage_descriptor_samplers']}")
+    print("  texture units per shader stage (maxPerStageDescriptorSamplers): "
+          f"{lim['max_per_stage_descriptor_samplers']}")
     print(f"  sampled images per stage (maxPerStageDescriptorSampledImages): "
           f"{lim['max_per_stage_descriptor_sampled_images']}")
     print(f"  samplers per descriptor set (maxDescriptorSetSamplers): {lim['max_descriptor_set_samplers']}")
