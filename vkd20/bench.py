@@ -1,13 +1,420 @@
-"""Accuracy-versus-time study (filled in by the bench issue)."""
+"""`python -m vkd20 bench`: what accuracy costs in time, measured side by side in one run.
+
+Studies (--study):
+- accuracy (default): every quality knob swept one at a time from the default scene, plus small grids
+  where knobs interact; each configuration timed (GPU timestamps and wall clock, medians after warm-up)
+  and compared with a reference at the highest settings, 2x2 supersampled with 4x MSAA: FLIP (main
+  metric), PSNR, and for displacement the mean depth error. Writes CSV, a markdown table and a plot.
+- effects: GPU and wall time of each preset and of each effect added to texture-only.
+- draws: one tessellated draw versus the shipped per-patch strategy (same image).
+"""
 
 from __future__ import annotations
 
 import argparse
+import csv
+import io
+import math
+import statistics
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vkd20.errors import UserError
+
+STUDIES = ("accuracy", "effects", "draws")
+KNOBS = ("inner", "outer", "spacing", "sampling", "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
+DEFAULT_LEVELS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
+QUICK_LEVELS = (1, 4, 16, 64)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--quick", action="store_true")
+    p.add_argument("--study", default="accuracy", help=f"one of {', '.join(STUDIES)}, or all")
+    p.add_argument("--quick", action="store_true", help="a small grid, few repeats (a minute on 2 cores)")
+    p.add_argument("--knobs", help=f"comma list of {', '.join(KNOBS)} (default: all)")
+    p.add_argument("--levels", help="tessellation levels for the inner/outer sweeps: 1,2,4 or START:STOP:STEP")
+    p.add_argument("--size", default=None, help="WxH of the compared images (default 256x256; quick 128x128)")
+    p.add_argument("--repeats", type=int, default=None, help="timed frames per configuration (after warm-up)")
+    p.add_argument("--warmup", type=int, default=2, help="untimed frames first (lavapipe compiles on first draw)")
+    p.add_argument("--scene", default="full", help="scene the accuracy study starts from")
+    p.add_argument("-o", "--output", default="docs/bench", help="folder for CSV, markdown and plot")
 
 
+def _parse_levels(text: str | None, quick: bool) -> tuple[float, ...]:
+    if text is None:
+        return QUICK_LEVELS if quick else DEFAULT_LEVELS
+    try:
+        if ":" in text:
+            parts = [float(x) for x in text.split(":")]
+            start, stop = parts[0], parts[1]
+            step = parts[2] if len(parts) > 2 else 1.0
+            if step <= 0:
+                raise UserError(f"--levels: step must be positive, got {step:g}")
+            values = tuple(np.arange(start, stop + step / 2, step).tolist()) if stop >= start else ()
+        else:
+            values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise UserError(f"--levels: expected numbers like 1,2,4 or 1:64:8, got {text!r}") from None
+    if not values:
+        raise UserError(f"--levels: the range {text!r} is empty")
+    bad = [v for v in values if not (1 <= v <= 64) or not math.isfinite(v)]
+    if bad:
+        raise UserError(f"--levels: tessellation levels must lie in [1, 64], got {bad[0]:g}")
+    return values
+
+
+def _parse_list(text: str | None, known: tuple[str, ...], what: str) -> tuple[str, ...]:
+    if text is None:
+        return known
+    items = tuple(x.strip() for x in text.split(",") if x.strip())
+    if not items:
+        raise UserError(f"--{what}: empty list")
+    for x in items:
+        if x not in known:
+            raise UserError(f"--{what}: unknown {what.rstrip('s')} {x!r} (known: {', '.join(known)})")
+    return items
+
+
+# ---- measuring ------------------------------------------------------------------------------------
+@dataclass
+class Timing:
+    gpu_ms: list[float] = field(default_factory=list)
+    wall_ms: list[float] = field(default_factory=list)
+
+    def row(self) -> dict[str, float]:
+        g = sorted(self.gpu_ms)
+        q = statistics.quantiles(g, n=4) if len(g) > 1 else [g[0], g[0], g[0]]
+        return {"gpu_ms_median": statistics.median(g), "gpu_ms_p25": q[0], "gpu_ms_p75": q[2],
+                "wall_ms_median": statistics.median(self.wall_ms)}
+
+
+def measure(renderer, scene, repeats: int, warmup: int):
+    """Warm up (pipeline compile, uploads), then time `repeats` frames. Returns (Timing, last result)."""
+    for _ in range(warmup):
+        result = renderer.render(scene)
+    t = Timing()
+    for _ in range(repeats):
+        w0 = time.perf_counter()
+        result = renderer.render(scene)
+        t.wall_ms.append((time.perf_counter() - w0) * 1e3)
+        t.gpu_ms.append(result.sidecar["timings"]["gpu_ms"])
+    return t, result
+
+
+def _progress(items, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(items, desc=desc, disable=not sys.stderr.isatty(), leave=False)
+
+
+def _srgb(img: np.ndarray) -> np.ndarray:
+    from vkd20.assets.cubes import srgb_encode
+
+    return srgb_encode(img[..., :3]).astype(np.float32)
+
+
+def _downsample(img: np.ndarray, k: int) -> np.ndarray:
+    h, w = img.shape[0] // k, img.shape[1] // k
+    return img[:h * k, :w * k].reshape(h, k, w, k, -1).mean(axis=(1, 3))
+
+
+def _resize(img: np.ndarray, w: int, h: int) -> np.ndarray:
+    from PIL import Image
+
+    return np.stack([np.asarray(Image.fromarray(img[..., c].astype(np.float32), mode="F").resize(
+        (w, h), Image.BILINEAR)) for c in range(img.shape[2])], axis=-1)
+
+
+def flip_error(reference_srgb: np.ndarray, test_srgb: np.ndarray) -> float:
+    import flip_evaluator as flip
+
+    _, mean, _ = flip.evaluate(np.ascontiguousarray(reference_srgb), np.ascontiguousarray(test_srgb), "LDR",
+                               applyMagma=False)
+    return float(mean)
+
+
+def psnr(reference_srgb: np.ndarray, test_srgb: np.ndarray) -> float:
+    mse = float(np.mean((reference_srgb - test_srgb) ** 2))
+    return float("inf") if mse == 0 else 10 * math.log10(1.0 / mse)
+
+
+# ---- the accuracy study ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Config:
+    knob: str
+    setting: str
+    changes: tuple[tuple[str, object], ...] = ()
+    scale: float = 1.0      # render at scale x size, resample to size (the resolution knob)
+
+
+HIGHEST = (("displacement.inner", 64), ("displacement.outer", 64), ("displacement.sampling", "gaussian"),
+           ("displacement.kernel_radius", 3), ("displacement.sigma", 1.5), ("sampler.filter", "linear"),
+           ("sampler.mipmap", "linear"), ("sampler.anisotropy", 16), ("samples", 4))
+
+
+def configs(knobs: tuple[str, ...], levels: tuple[float, ...], quick: bool) -> list[Config]:
+    out: list[Config] = [Config("default", "default")]
+    if "inner" in knobs:
+        out += [Config("inner", f"{v:g}", (("displacement.inner", v),)) for v in levels]
+    if "outer" in knobs:
+        out += [Config("outer", f"{v:g}", (("displacement.outer", v),)) for v in levels]
+    if "spacing" in knobs:
+        for level in ((7.5,) if quick else (7.5, 24.5)):
+            out += [Config("spacing", f"{sp} @ {level:g}", (("displacement.spacing", sp), ("displacement.inner", level),
+                                                            ("displacement.outer", level)))
+                    for sp in ("equal", "fractional_even", "fractional_odd")]
+    if "sampling" in knobs:
+        out += [Config("sampling", "nearest", (("displacement.sampling", "nearest"),)),
+                Config("sampling", "bilinear", (("displacement.sampling", "bilinear"),))]
+        kernels = ((1, 0.7), (2, 1.0)) if quick else ((1, 0.7), (2, 1.0), (3, 1.5))
+        out += [Config("sampling", f"gaussian r{r} s{s:g}", (("displacement.sampling", "gaussian"),
+                                                             ("displacement.kernel_radius", r),
+                                                             ("displacement.sigma", s))) for r, s in kernels]
+    if "msaa" in knobs:
+        out += [Config("msaa", f"{n}x", (("samples", n),)) for n in (1, 4)]
+    if "filtering" in knobs:
+        out += [Config("filtering", "nearest", (("sampler.filter", "nearest"), ("sampler.mipmap", "none"))),
+                Config("filtering", "bilinear", (("sampler.filter", "linear"), ("sampler.mipmap", "none"))),
+                Config("filtering", "trilinear", (("sampler.filter", "linear"), ("sampler.mipmap", "linear")))]
+        out += [Config("filtering", f"anisotropy {a}", (("sampler.anisotropy", a),))
+                for a in ((4, 16) if quick else (2, 4, 8, 16))]
+    if "resolution" in knobs:
+        out += [Config("resolution", f"{s:g}x", (), s) for s in ((0.5,) if quick else (0.5, 0.75))]
+    if "grid-tess" in knobs:
+        grid = (8, 64) if quick else (8, 24, 64)
+        out += [Config("grid-tess", f"inner {i} outer {o}", (("displacement.inner", i), ("displacement.outer", o)))
+                for i in grid for o in grid]
+    if "grid-aa" in knobs:
+        out += [Config("grid-aa", f"{n}x, {f}", (("samples", n),) + ch)
+                for n in (1, 4) for f, ch in (("bilinear", (("sampler.mipmap", "none"),)),
+                                              ("trilinear", ()),
+                                              ("aniso 8", (("sampler.anisotropy", 8),)))]
+    return out
+
+
+COLUMNS = ["knob", "setting", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75", "wall_ms_median", "flip_mean",
+           "psnr_db", "depth_err_mean", "triangles", "pareto", "is_default"]
+
+
+def pareto_front(rows: list[dict]) -> set[int]:
+    """Indices of rows no other row beats on both GPU time and FLIP error."""
+    front = set()
+    for i, a in enumerate(rows):
+        dominated = any(b["gpu_ms_median"] <= a["gpu_ms_median"] and b["flip_mean"] <= a["flip_mean"]
+                        and (b["gpu_ms_median"] < a["gpu_ms_median"] or b["flip_mean"] < a["flip_mean"])
+                        for j, b in enumerate(rows) if j != i)
+        if not dominated:
+            front.add(i)
+    return front
+
+
+def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], repeats: int, warmup: int) -> list[dict]:
+    from vkd20.scene import with_overrides
+
+    w, h = size
+    tess = base.has("displacement")
+    best = with_overrides(base, **dict(HIGHEST))
+    ref_scene = with_overrides(best, size=[2 * w, 2 * h])
+    ref = _srgb(_downsample(renderer.render(ref_scene).image, 2))
+    ref_depth = None
+    if tess:
+        d = renderer.render(with_overrides(best, view="depth", samples=1, size=[2 * w, 2 * h])).image
+        cover = _downsample(d[..., 3:4], 2)[..., 0]
+        ref_depth = (_downsample(d[..., :1] * d[..., 3:4], 2)[..., 0] / np.maximum(cover, 1e-9), cover > 0.999)
+    rows = []
+    for cfg in _progress(cfgs, "accuracy"):
+        changes = dict(cfg.changes)
+        sw, sh = max(1, round(w * cfg.scale)), max(1, round(h * cfg.scale))
+        scene = with_overrides(base, size=[sw, sh], **changes)
+        timing, result = measure(renderer, scene, repeats, warmup)
+        img = result.image if (sw, sh) == (w, h) else _resize(result.image, w, h)
+        test = _srgb(img)
+        row = {"knob": cfg.knob, "setting": cfg.setting, **timing.row(), "flip_mean": flip_error(ref, test),
+               "psnr_db": psnr(ref, test), "depth_err_mean": "",
+               "triangles": result.sidecar["pipeline_statistics"]["clipping_invocations"],
+               "is_default": cfg.knob == "default"}
+        if tess and ref_depth is not None:
+            dimg = renderer.render(with_overrides(scene, view="depth", samples=1)).image
+            if (sw, sh) != (w, h):
+                dimg = _resize(dimg, w, h)
+            both = ref_depth[1] & (dimg[..., 3] > 0.999)
+            span = base.camera.far - base.camera.near
+            row["depth_err_mean"] = float(np.mean(np.abs(dimg[..., 0] - ref_depth[0])[both]) * span)
+        rows.append(row)
+    front = pareto_front(rows)
+    for i, r in enumerate(rows):
+        r["pareto"] = i in front
+    return rows
+
+
+def write_csv(rows: list[dict], path: Path, columns: list[str]) -> None:
+    from vkd20.output import atomic_write_text
+
+    buf = io.StringIO()
+    wr = csv.DictWriter(buf, fieldnames=columns, extrasaction="ignore", lineterminator="\n")
+    wr.writeheader()
+    for r in rows:
+        wr.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else ""
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def markdown_table(rows: list[dict], columns: list[str]) -> str:
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_fmt(r.get(c, "")) for c in columns) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def plot(rows: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from vkd20.output import atomic_write_bytes
+
+    fig, ax = plt.subplots(figsize=(9, 6), dpi=110)
+    knobs = list(dict.fromkeys(r["knob"] for r in rows))
+    for knob in knobs:
+        pts = [r for r in rows if r["knob"] == knob]
+        ax.plot([r["gpu_ms_median"] for r in pts], [r["flip_mean"] for r in pts],
+                "o-" if knob not in ("default", "grid-tess", "grid-aa") else "s", label=knob, alpha=0.8,
+                ms=7 if knob == "default" else 5)
+    front = sorted([r for r in rows if r["pareto"]], key=lambda r: r["gpu_ms_median"])
+    ax.plot([r["gpu_ms_median"] for r in front], [r["flip_mean"] for r in front], "k--", lw=1.2,
+            label="Pareto front")
+    ax.scatter([r["gpu_ms_median"] for r in front], [r["flip_mean"] for r in front], s=90, facecolors="none",
+               edgecolors="k")
+    for r in front:
+        ax.annotate(f"{r['knob']}: {r['setting']}", (r["gpu_ms_median"], r["flip_mean"]), fontsize=7,
+                    xytext=(4, 4), textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set_xlabel("GPU time per frame, ms (median after warm-up, lavapipe)")
+    ax.set_ylabel("mean FLIP error vs reference (lower is better)")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+# ---- effect costs and draw grouping ---------------------------------------------------------------
+EFFECT_COLUMNS = ["scene", "effects", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75", "wall_ms_median",
+                  "gpu_vs_texture_only", "first_frame_ms", "triangles", "textures_mb"]
+
+
+def effects_study(renderer, size, repeats, warmup) -> list[dict]:
+    from vkd20.renderer import Renderer
+    from vkd20.scene import load_scene, with_overrides
+
+    cases = [(name, load_scene(name)) for name in ("lab3-1-texture", "lab3-2-envmap", "lab3-3-normalmap",
+                                                   "lab3-4-displacement", "full")]
+    tex = load_scene("lab3-1-texture")
+    cases += [("texture + envmap", with_overrides(tex, effects=["texture", "envmap"])),
+              ("texture + normalmap", with_overrides(tex, effects=["texture", "normalmap"])),
+              ("texture + displacement", with_overrides(tex, effects=["texture", "displacement"])),
+              ("none (base colour)", with_overrides(tex, effects=[]))]
+    rows = []
+    for name, scene in _progress(cases, "effects"):
+        scene = with_overrides(scene, size=list(size))
+        # First frame on a fresh renderer: device, uploads, pipeline creation and LLVM compile.
+        t0 = time.perf_counter()
+        with Renderer() as fresh:
+            fresh.render(scene)
+        first = (time.perf_counter() - t0) * 1e3
+        timing, res = measure(renderer, scene, repeats, warmup)
+        mb = sum(t["width"] * t["height"] * t["layers"] * (2 if t["format"] == "R16_UNORM" else 4) * 4 / 3
+                 for t in res.sidecar["textures"]) / 2**20
+        rows.append({"scene": name, "effects": "+".join(res.sidecar["effects"]) or "none", **timing.row(),
+                     "first_frame_ms": first, "triangles": res.sidecar["pipeline_statistics"]["clipping_invocations"],
+                     "textures_mb": mb})
+    ref = next(r["gpu_ms_median"] for r in rows if r["scene"] == "lab3-1-texture")
+    for r in rows:
+        r["gpu_vs_texture_only"] = r["gpu_ms_median"] / ref
+    return rows
+
+
+DRAW_COLUMNS = ["patches", "patches_per_draw", "draws", "triangles", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75",
+                "wall_ms_median", "speedup_vs_one_draw", "pixels_differing"]
+
+
+def draws_study(renderer, size, repeats, warmup, workdir: Path) -> list[dict]:
+    """The same image drawn as one tessellated draw or in groups of patches, on 20 and 80 patches."""
+    from vkd20.mesh import d20, subdivide, write_obj
+    from vkd20.scene import load_scene, with_overrides
+
+    meshes = {20: "d20"}
+    split = workdir / "d20-split4.obj"
+    write_obj(subdivide(d20()), split)
+    meshes[80] = str(split)
+    rows = []
+    for patches, mesh in meshes.items():
+        ref_img = None
+        for ppd in _progress([patches, 16, 4, 1], f"draws ({patches} patches)"):
+            scene = with_overrides(load_scene("lab3-4-displacement"), size=list(size), mesh=mesh, **{
+                "displacement.patches_per_draw": ppd, "displacement.inner": 64, "displacement.outer": 64})
+            timing, res = measure(renderer, scene, repeats, warmup)
+            if ref_img is None:
+                ref_img = res.image
+            rows.append({"patches": patches, "patches_per_draw": ppd, "draws": res.sidecar["draws"], **timing.row(),
+                         "triangles": res.sidecar["pipeline_statistics"]["clipping_invocations"],
+                         "pixels_differing": float(np.mean(np.any(res.image != ref_img, axis=-1)))})
+        one = rows[-4]["gpu_ms_median"]
+        for r in rows[-4:]:
+            r["speedup_vs_one_draw"] = one / r["gpu_ms_median"]
+    split.unlink()
+    return rows
+
+
+# ---- entry ----------------------------------------------------------------------------------------
 def run_bench(args: argparse.Namespace) -> int:
-    raise NotImplementedError
+    from vkd20.output import atomic_write_text
+    from vkd20.renderer import Renderer
+    from vkd20.scene import load_scene, parse_size
+
+    studies = STUDIES if args.study == "all" else _parse_list(args.study, STUDIES, "study")
+    knobs = _parse_list(args.knobs, KNOBS, "knobs")
+    levels = _parse_levels(args.levels, args.quick)
+    size = parse_size("--size", args.size or ("128x128" if args.quick else "256x256"))
+    repeats = args.repeats if args.repeats is not None else (3 if args.quick else 7)
+    if repeats < 1 or args.warmup < 0:
+        raise UserError("--repeats must be >= 1 and --warmup >= 0")
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    base = load_scene(args.scene)
+    device = ""
+    with Renderer() as r:
+        device = r.device_info().name
+        header = f"Measured on {device}, {size[0]}x{size[1]}, {repeats} timed frames after {args.warmup} warm-up.\n\n"
+        if "accuracy" in studies:
+            rows = accuracy_study(r, base, configs(knobs, levels, args.quick), size, repeats, args.warmup)
+            write_csv(rows, out / "accuracy.csv", COLUMNS)
+            atomic_write_text(out / "accuracy.md", header + markdown_table(rows, COLUMNS))
+            plot(rows, out / "accuracy.png", f"vkd20 accuracy vs time ({args.scene}, {size[0]}x{size[1]})")
+            print(out / "accuracy.csv")
+        if "effects" in studies:
+            rows = effects_study(r, (512, 512) if not args.quick else size, repeats, args.warmup)
+            write_csv(rows, out / "effects.csv", EFFECT_COLUMNS)
+            atomic_write_text(out / "effects.md", header.replace(f"{size[0]}x{size[1]}", "512x512" if not args.quick
+                                                                 else f"{size[0]}x{size[1]}")
+                              + markdown_table(rows, EFFECT_COLUMNS))
+            print(out / "effects.csv")
+        if "draws" in studies:
+            rows = draws_study(r, (512, 512) if not args.quick else size, repeats, args.warmup, out)
+            write_csv(rows, out / "draws.csv", DRAW_COLUMNS)
+            atomic_write_text(out / "draws.md", header + markdown_table(rows, DRAW_COLUMNS))
+            print(out / "draws.csv")
+    return 0

@@ -121,6 +121,26 @@ def d20() -> Mesh:
     return Mesh(np.concatenate(pos), np.concatenate(nrm), np.concatenate(uv), names)
 
 
+def subdivide(mesh: Mesh) -> Mesh:
+    """Split every triangle into 4 (edge midpoints), UVs interpolated: the same flat die, 4x the patches."""
+    p = mesh.positions.reshape(-1, 3, 3)
+    uv = mesh.uvs.reshape(-1, 3, 2)
+    n = mesh.normals.reshape(-1, 3, 3)
+    pos, uvs, nrm, names = [], [], [], []
+    for f in range(len(p)):
+        a, b, c = p[f]
+        ua, ub, uc = uv[f]
+        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+        uab, ubc, uca = (ua + ub) / 2, (ub + uc) / 2, (uc + ua) / 2
+        for tri, tuv in (((a, ab, ca), (ua, uab, uca)), ((ab, b, bc), (uab, ub, ubc)),
+                         ((ca, bc, c), (uca, ubc, uc)), ((ab, bc, ca), (uab, ubc, uca))):
+            pos.append(tri)
+            uvs.append(tuv)
+            nrm.append(n[f])
+            names.append(mesh.face_names[f])
+    return Mesh(np.array(pos).reshape(-1, 3), np.array(nrm).reshape(-1, 3), np.array(uvs).reshape(-1, 2), names)
+
+
 # ---- OBJ ------------------------------------------------------------------------------------------
 def write_obj(mesh: Mesh, path: Path) -> None:
     """v, vt, vn and one group per face (`g n1` ... `g n20`). OBJ's vt has v up, like ours."""
