@@ -1,0 +1,106 @@
+"""`python -m vkd20 figures`: the documentation's figures, rendered from the shipped presets."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from vkd20.assets.cubes import srgb_encode
+from vkd20.assets.images import read_gray16
+from vkd20.output import atomic_write_bytes, png_bytes
+from vkd20.scene import DATA_DIR, load_scene, with_overrides
+
+
+def _u8(img: np.ndarray) -> np.ndarray:
+    return np.round(srgb_encode(img[..., :3]) * 255).astype(np.uint8)
+
+
+def _labelled(images: list[tuple[str, np.ndarray]], cols: int) -> np.ndarray:
+    h, w = images[0][1].shape[:2]
+    rows = (len(images) + cols - 1) // cols
+    sheet = Image.new("RGB", (cols * w, rows * (h + 18)), (255, 255, 255))
+    draw = ImageDraw.Draw(sheet)
+    for k, (label, img) in enumerate(images):
+        x, y = (k % cols) * w, (k // cols) * (h + 18)
+        sheet.paste(Image.fromarray(img), (x, y + 18))
+        draw.text((x + 4, y + 3), label, fill=(0, 0, 0))
+    return np.asarray(sheet)
+
+
+def coarse_displacement_map(path: Path) -> Path:
+    """An 8-bit map 8x coarser than ours: the lab's situation, where one lookup shows texels."""
+    raw = read_gray16(DATA_DIR / "numberline_df_inv.png").astype(np.float32) / 65535
+    small = Image.fromarray(raw).resize((raw.shape[1] // 8, raw.shape[0] // 8), Image.BILINEAR)
+    Image.fromarray(np.round(np.asarray(small) * 255).astype(np.uint8)).save(path)
+    return path
+
+
+def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
+    """A camera that sees one face at angle_deg from its normal (90 = edge-on)."""
+    from vkd20.mesh import d20
+
+    m = d20()
+    c = m.positions[3 * face:3 * face + 3]
+    centre, n = c.mean(axis=0), m.normals[3 * face]
+    t = c[2] - centre
+    t -= n * np.dot(n, t)
+    t /= np.linalg.norm(t)
+    a = np.radians(angle_deg)
+    return {"camera.eye": list(centre + dist * (np.cos(a) * n - np.sin(a) * t)), "camera.target": list(centre),
+            "camera.fov_y": 40.0}
+
+
+def make_figures(out: Path, size: int = 512) -> list[Path]:
+    from vkd20.renderer import Renderer
+    from vkd20.report.tessellation import closeup
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    def save(name: str, pixels: np.ndarray) -> None:
+        p = out / name
+        atomic_write_bytes(p, png_bytes(pixels, compress_level=9))
+        written.append(p)
+
+    sz = {"size": [size, size]}
+    with Renderer() as r, tempfile.TemporaryDirectory() as tmp:
+        shot = lambda scene, **kw: _u8(r.render(with_overrides(scene, **{**sz, **kw})).image)  # noqa: E731
+        save("lab3-1-texture.png", shot(load_scene("lab3-1-texture")))
+        env = load_scene("lab3-2-envmap")
+        save("lab3-2-envmap.png", _labelled([
+            ("cube-test, reflectivity 0.6", shot(env, **{"textures.environment": "cube-test",
+                                                       "material.reflectivity": 0.6})),
+            ("cube-room, reflectivity 0.45", shot(env))], 2))
+        save("lab3-3-normalmap.png", shot(load_scene("lab3-3-normalmap")))
+        coarse = coarse_displacement_map(Path(tmp) / "coarse.png")
+        cam = {"camera.eye": closeup()["eye"], "camera.target": closeup()["target"], "camera.up": closeup()["up"],
+               "camera.fov_y": 38.0}
+        disp = with_overrides(load_scene("lab3-4-displacement"), **cam)
+        panels = []
+        for label, mp in (("our 16-bit map", None), ("coarse 8-bit map", str(coarse))):
+            for sampling in ("nearest", "gaussian"):
+                extra = {"displacement.sampling": sampling}
+                if mp:
+                    extra["textures.displacement"] = mp
+                how = "one lookup (Fig. 4b)" if sampling == "nearest" else "Gaussian 5x5 (Fig. 4a)"
+                panels.append((f"{label}: {how}", shot(disp, **extra)))
+        save("lab3-4-sampling.png", _labelled(panels, 2))
+        graze = grazing_camera(19, 83.0)
+        disp_scene = load_scene("lab3-4-displacement")
+        bump_scene = with_overrides(disp_scene, effects=["texture", "envmap", "normalmap"])
+        save("lab3-4-vs-normalmap.png", _labelled([
+            ("normal map at 83 degrees: the face stays flat", shot(bump_scene, **graze)),
+            ("displacement at 83 degrees: the engraving cuts the profile", shot(disp_scene, **graze))], 2))
+        save("full.png", shot(load_scene("full")))
+        base = with_overrides(load_scene("full"), size=[256, 256], background=[0, 0, 0])
+        views = []
+        for view in ("shaded", "albedo", "normal", "uv", "depth", "tangent"):
+            img = r.render(with_overrides(base, view=view)).image
+            raw = np.round(np.clip(img[..., :3], 0, 1) * 255).astype(np.uint8)
+            px = _u8(img) if view in ("shaded", "albedo") else raw
+            views.append((f"--view {view}", px))
+        save("views.png", _labelled(views, 3))
+    return written
