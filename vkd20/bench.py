@@ -348,34 +348,44 @@ def effects_study(renderer, size, repeats, warmup) -> list[dict]:
 
 
 DRAW_COLUMNS = ["patches", "patches_per_draw", "draws", "triangles", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75",
-                "wall_ms_median", "speedup_vs_one_draw", "pixels_differing"]
+                "wall_ms_median", "speedup_vs_one_draw", "clipping_primitives", "clipped_ok",
+                "pixels_differing_from_per_patch"]
 
 
-def draws_study(renderer, size, repeats, warmup, workdir: Path) -> list[dict]:
-    """The same image drawn as one tessellated draw or in groups of patches, on 20 and 80 patches."""
+def draws_study(size, repeats, warmup, workdir: Path) -> list[dict]:
+    """The same scene drawn as one tessellated draw or in groups of patches, on 20 and 80 patches.
+
+    Runs on a renderer without the lavapipe draw cap, so that the single big draw really happens.
+    """
     from vkd20.mesh import d20, subdivide, write_obj
+    from vkd20.renderer import Renderer
     from vkd20.scene import load_scene, with_overrides
 
+    renderer = Renderer(lavapipe_draw_cap=False)
     meshes = {20: "d20"}
     split = workdir / "d20-split4.obj"
     write_obj(subdivide(d20()), split)
-    meshes[80] = str(split)
+    meshes[80] = str(split.resolve())
     rows = []
     for patches, mesh in meshes.items():
-        ref_img = None
+        group, images = [], []
         for ppd in _progress([patches, 16, 4, 1], f"draws ({patches} patches)"):
             scene = with_overrides(load_scene("lab3-4-displacement"), size=list(size), mesh=mesh, **{
                 "displacement.patches_per_draw": ppd, "displacement.inner": 64, "displacement.outer": 64})
             timing, res = measure(renderer, scene, repeats, warmup)
-            if ref_img is None:
-                ref_img = res.image
-            rows.append({"patches": patches, "patches_per_draw": ppd, "draws": res.sidecar["draws"], **timing.row(),
-                         "triangles": res.sidecar["pipeline_statistics"]["clipping_invocations"],
-                         "pixels_differing": float(np.mean(np.any(res.image != ref_img, axis=-1)))})
-        one = rows[-4]["gpu_ms_median"]
-        for r in rows[-4:]:
+            st = res.sidecar["pipeline_statistics"]
+            images.append(res.image)
+            group.append({"patches": patches, "patches_per_draw": ppd, "draws": res.sidecar["draws"], **timing.row(),
+                          "triangles": st["clipping_invocations"], "clipping_primitives": st["clipping_primitives"],
+                          "clipped_ok": st["clipping_primitives"] == st["clipping_invocations"]})
+        one = group[0]["gpu_ms_median"]
+        for r, img in zip(group, images, strict=True):
             r["speedup_vs_one_draw"] = one / r["gpu_ms_median"]
+            # The per-patch image (last) is the correct one: lavapipe garbles draws over 2^16 TES vertices.
+            r["pixels_differing_from_per_patch"] = float(np.mean(np.any(img != images[-1], axis=-1)))
+        rows += group
     split.unlink()
+    renderer.close()
     return rows
 
 
@@ -413,8 +423,10 @@ def run_bench(args: argparse.Namespace) -> int:
                               + markdown_table(rows, EFFECT_COLUMNS))
             print(out / "effects.csv")
         if "draws" in studies:
-            rows = draws_study(r, (512, 512) if not args.quick else size, repeats, args.warmup, out)
+            dsize = (512, 512) if not args.quick else size
+            rows = draws_study(dsize, repeats, args.warmup, out)
             write_csv(rows, out / "draws.csv", DRAW_COLUMNS)
-            atomic_write_text(out / "draws.md", header + markdown_table(rows, DRAW_COLUMNS))
+            atomic_write_text(out / "draws.md", header.replace(f"{size[0]}x{size[1]}", f"{dsize[0]}x{dsize[1]}")
+                              + markdown_table(rows, DRAW_COLUMNS))
             print(out / "draws.csv")
     return 0

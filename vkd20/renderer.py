@@ -32,7 +32,11 @@ from vkd20.mesh import Mesh, d20, read_obj
 from vkd20.plan import Plan, make_plan
 from vkd20.scene import Scene
 from vkd20.spirv import ShaderLibrary
+from vkd20.tessellator import vertex_count
 
+# Mesa 22.3's lavapipe corrupts a tessellated draw whose evaluation stage emits more than 2^16 vertices
+# (measured: 20 patches at level 64 = 63380 vertices draw right, 21 patches = 66549 draw garbage).
+LAVAPIPE_TES_VERTICES = 65535
 COLOR_VIEWS = ("shaded", "albedo")   # everything else is data: written raw, never sRGB-encoded
 PRECISIONS = ("float", "8bit")
 
@@ -101,8 +105,11 @@ def _file_key(paths) -> tuple:
 
 
 class Renderer:
-    def __init__(self, *, validation: bool = False, device: str | None = None):
+    def __init__(self, *, validation: bool = False, device: str | None = None, lavapipe_draw_cap: bool = True):
+        """lavapipe_draw_cap: split tessellated draws so none evaluates more than LAVAPIPE_TES_VERTICES
+        vertices (Mesa 22.3's lavapipe renders garbage beyond that; only the draw benchmark turns it off)."""
         self.validation = validation
+        self.lavapipe_draw_cap = lavapipe_draw_cap
         self.counters: Counter = Counter()
         self.shaders = ShaderLibrary()
         self._instance = Instance(validation=validation, device_name=device)
@@ -142,7 +149,7 @@ class Renderer:
         dev.ubo.write(frame_uniforms.pack(scene, mats, levels))
         setup_ms = (time.perf_counter() - t0) * 1e3
 
-        draws = self._draw_ranges(plan, scene, vcount)
+        draws = self._draw_ranges(plan, scene, vcount, levels, ctx, warnings)
         clear = self._clear_color(scene)
         t1 = time.perf_counter()
         q = dev.queries
@@ -243,11 +250,20 @@ class Renderer:
         lin = srgb_decode(np.asarray(scene.background))   # scene colours are sRGB, like the images
         return (float(lin[0]), float(lin[1]), float(lin[2]), 0.0)
 
-    @staticmethod
-    def _draw_ranges(plan: Plan, scene: Scene, vcount: int) -> list[tuple[int, int]]:
+    def _draw_ranges(self, plan: Plan, scene: Scene, vcount: int, levels: tuple[float, float], ctx: Context,
+                     warnings: list[str]) -> list[tuple[int, int]]:
         if not plan.tessellated:
             return [(0, vcount)]
-        n = scene.displacement.patches_per_draw * 3
+        per_draw = scene.displacement.patches_per_draw
+        if self.lavapipe_draw_cap and "llvmpipe" in ctx.device_name.lower():
+            per_patch = vertex_count(levels[0], levels[1], scene.displacement.spacing)
+            cap = max(1, LAVAPIPE_TES_VERTICES // per_patch)
+            if per_draw > cap and per_draw * 3 < vcount:
+                warnings.append(f"displacement.patches_per_draw = {per_draw} would evaluate more than "
+                                f"{LAVAPIPE_TES_VERTICES} vertices in one draw, which lavapipe renders wrongly; "
+                                f"drawing {cap} patches per draw")
+            per_draw = min(per_draw, cap)
+        n = per_draw * 3
         return [(first, min(n, vcount - first)) for first in range(0, vcount, n)]
 
     @staticmethod

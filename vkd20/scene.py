@@ -113,12 +113,14 @@ class Scene:
         return effect in self.effects
 
     def resolve(self, path: str) -> Path:
+        """Relative paths: next to the scene file, else the working directory, else data/."""
         p = Path(path).expanduser()
         if p.is_absolute():
             return p
-        if (Path(self.base_dir) / p).exists() or not (DATA_DIR / p).exists():
-            return Path(self.base_dir) / p
-        return DATA_DIR / p
+        for base in (Path(self.base_dir), Path.cwd(), DATA_DIR):
+            if (base / p).exists():
+                return base / p
+        return Path(self.base_dir) / p
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -42,3 +42,17 @@ def triangle_count(inner: float, outer: tuple[float, float, float] | float, spac
     if rings[-1] == 1:
         count += 1                                          # odd levels end in a centre triangle
     return count
+
+
+def vertex_count(inner: float, outer: tuple[float, float, float] | float, spacing: str = "equal",
+                 max_level: int = 64) -> int:
+    """Distinct vertices (= TES invocations on lavapipe) of one triangle patch."""
+    outers = (outer,) * 3 if isinstance(outer, int | float) else tuple(outer)
+    o = [effective_level(x, spacing, max_level) for x in outers]
+    n = effective_level(inner, spacing, max_level)
+    if n == 1:
+        if all(x == 1 for x in o):
+            return 3
+        n = effective_level(1.0 + 1e-6, spacing, max_level)
+    rings = [n - 2 * k for k in range(1, n // 2 + 1)]
+    return sum(o) + sum(3 * m if m > 0 else 1 for m in rings)
