@@ -100,6 +100,7 @@ BAD = [
     ("unknown effect", 'effects = ["texture", "glow"]\n', "unknown effect 'glow'"),
     ("near far", "[camera]\nnear = 5.0\nfar = 1.0\n", "camera.far"),
     ("nan", "[camera]\nfov_y = nan\n", "camera.fov_y: must be finite"),
+    ("aniso without mips", '[sampler]\nanisotropy = 4\nmipmap = "none"\n', "needs mipmaps"),
 ]
 
 

@@ -12,7 +12,7 @@ from vkd20.assets.images import read_gray16
 from vkd20.camera import orbit_eye
 from vkd20.mesh import d20, icosahedron_vertices
 from vkd20.scene import DATA_DIR
-from vkd20.tessellator import triangle_count
+from vkd20.tessellator import triangle_count, vertex_count
 
 DISP = read_gray16(DATA_DIR / "numberline_df_inv.png").astype(np.float64)[..., None] / 65535
 
@@ -28,6 +28,7 @@ def test_primitive_counts_match_the_tessellator(render, spacing):
         assert st["tessellation_control_shader_patches"] == 20
         want = 20 * triangle_count(inner, outer, spacing)
         assert st["clipping_invocations"] == want, (inner, outer, spacing)
+        assert st["tessellation_evaluation_shader_invocations"] == 20 * vertex_count(inner, outer, spacing)
         assert st["input_assembly_primitives"] == 20
 
 
@@ -192,3 +193,18 @@ def test_sidecar_reports_tessellation(render):
     disp = [t for t in s["textures"] if t["name"] == "displacement"][0]
     assert disp["format"] == "R16_UNORM"
     assert s["tessellation"] == {"inner": 64.0, "outer": 1.0, "spacing": "equal", "patches_per_draw": 1}
+
+
+def test_big_tessellated_draws_are_split_below_lavapipes_limit(render, tmp_path):
+    """80 patches at level 64 in one draw would be 253 520 TES vertices: lavapipe garbles that."""
+    from vkd20.mesh import subdivide, write_obj
+
+    obj = tmp_path / "split.obj"
+    write_obj(subdivide(d20()), obj)
+    res = render({"effects": ["displacement"], "mesh": str(obj), "size": [64, 64], "samples": 1,
+                  "displacement": {"inner": 64, "outer": 64, "patches_per_draw": 80}})
+    st = res.sidecar["pipeline_statistics"]
+    assert st["clipping_invocations"] == 80 * 6144
+    assert st["clipping_primitives"] == st["clipping_invocations"]     # nothing garbled away
+    assert res.sidecar["draws"] == 4                                    # 20 patches (63 380 vertices) each
+    assert any("lavapipe" in w for w in res.sidecar["warnings"])

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vkd20.errors import UserError
+from vkd20.errors import RenderError, UserError
 
 STUDIES = ("accuracy", "effects", "draws")
 KNOBS = ("inner", "outer", "spacing", "sampling", "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
@@ -179,7 +179,8 @@ def configs(knobs: tuple[str, ...], levels: tuple[float, ...], quick: bool) -> l
         out += [Config("filtering", "nearest", (("sampler.filter", "nearest"), ("sampler.mipmap", "none"))),
                 Config("filtering", "bilinear", (("sampler.filter", "linear"), ("sampler.mipmap", "none"))),
                 Config("filtering", "trilinear", (("sampler.filter", "linear"), ("sampler.mipmap", "linear")))]
-        out += [Config("filtering", f"anisotropy {a}", (("sampler.anisotropy", a),))
+        out += [Config("filtering", f"trilinear + anisotropy {a}", (("sampler.mipmap", "linear"),
+                                                                    ("sampler.anisotropy", a)))
                 for a in ((4, 16) if quick else (2, 4, 8, 16))]
     if "resolution" in knobs:
         out += [Config("resolution", f"{s:g}x", (), s) for s in ((0.5,) if quick else (0.5, 0.75))]
@@ -190,8 +191,9 @@ def configs(knobs: tuple[str, ...], levels: tuple[float, ...], quick: bool) -> l
     if "grid-aa" in knobs:
         out += [Config("grid-aa", f"{n}x, {f}", (("samples", n),) + ch)
                 for n in (1, 4) for f, ch in (("bilinear", (("sampler.mipmap", "none"),)),
-                                              ("trilinear", ()),
-                                              ("aniso 8", (("sampler.anisotropy", 8),)))]
+                                              ("trilinear", (("sampler.mipmap", "linear"),)),
+                                              ("trilinear + aniso 8", (("sampler.mipmap", "linear"),
+                                                                       ("sampler.anisotropy", 8))))]
     return out
 
 
@@ -199,16 +201,21 @@ COLUMNS = ["knob", "setting", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75", "wall
            "psnr_db", "depth_err_mean", "triangles", "pareto", "is_default"]
 
 
+ERROR_TIE = 0.01   # FLIP values within 1% of each other are ties
+
+
+def _dominates(b: dict, a: dict) -> bool:
+    """b beats a, allowing for noise: faster means b's interquartile GPU range lies wholly below a's."""
+    faster = b["gpu_ms_p75"] < a["gpu_ms_p25"]
+    slower = a["gpu_ms_p75"] < b["gpu_ms_p25"]
+    better = b["flip_mean"] < a["flip_mean"] * (1 - ERROR_TIE)
+    worse = b["flip_mean"] > a["flip_mean"] * (1 + ERROR_TIE)
+    return (faster and not worse) or (not slower and better)
+
+
 def pareto_front(rows: list[dict]) -> set[int]:
-    """Indices of rows no other row beats on both GPU time and FLIP error."""
-    front = set()
-    for i, a in enumerate(rows):
-        dominated = any(b["gpu_ms_median"] <= a["gpu_ms_median"] and b["flip_mean"] <= a["flip_mean"]
-                        and (b["gpu_ms_median"] < a["gpu_ms_median"] or b["flip_mean"] < a["flip_mean"])
-                        for j, b in enumerate(rows) if j != i)
-        if not dominated:
-            front.add(i)
-    return front
+    """Indices of rows that no other row beats on GPU time and FLIP error (noise-aware, see _dominates)."""
+    return {i for i, a in enumerate(rows) if not any(_dominates(b, a) for j, b in enumerate(rows) if j != i)}
 
 
 def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], repeats: int, warmup: int) -> list[dict]:
@@ -224,12 +231,32 @@ def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], re
         d = renderer.render(with_overrides(best, view="depth", samples=1, size=[2 * w, 2 * h])).image
         cover = _downsample(d[..., 3:4], 2)[..., 0]
         ref_depth = (_downsample(d[..., :1] * d[..., 3:4], 2)[..., 0] / np.maximum(cover, 1e-9), cover > 0.999)
-    rows = []
-    for cfg in _progress(cfgs, "accuracy"):
-        changes = dict(cfg.changes)
+    # Configurations that resolve to the same scene (the default reached from several knobs) are measured
+    # once, so identical settings report identical numbers. Frames are timed in interleaved rounds (every
+    # scene once per round), so drift on a busy machine hits all configurations alike.
+    scenes = []
+    for cfg in cfgs:
         sw, sh = max(1, round(w * cfg.scale)), max(1, round(h * cfg.scale))
-        scene = with_overrides(base, size=[sw, sh], **changes)
-        timing, result = measure(renderer, scene, repeats, warmup)
+        scenes.append(with_overrides(base, size=[sw, sh], **dict(cfg.changes)))
+    unique = list(dict.fromkeys(scenes))
+    timings = {sc: Timing() for sc in unique}
+    last = {}
+    cfg_of = {sc: cfgs[scenes.index(sc)] for sc in unique}
+    for rnd in _progress(range(warmup + repeats), "accuracy rounds"):
+        for sc in unique:
+            try:
+                w0 = time.perf_counter()
+                last[sc] = renderer.render(sc)
+            except RenderError as exc:
+                cfg = cfg_of[sc]
+                raise RenderError(f"{cfg.knob} = {cfg.setting}: {exc}") from exc
+            if rnd >= warmup:
+                timings[sc].wall_ms.append((time.perf_counter() - w0) * 1e3)
+                timings[sc].gpu_ms.append(last[sc].sidecar["timings"]["gpu_ms"])
+    rows = []
+    for cfg, scene in zip(cfgs, scenes, strict=True):
+        timing, result = timings[scene], last[scene]
+        sw, sh = scene.size
         img = result.image if (sw, sh) == (w, h) else _resize(result.image, w, h)
         test = _srgb(img)
         row = {"knob": cfg.knob, "setting": cfg.setting, **timing.row(), "flip_mean": flip_error(ref, test),
@@ -336,8 +363,9 @@ def effects_study(renderer, size, repeats, warmup) -> list[dict]:
             fresh.render(scene)
         first = (time.perf_counter() - t0) * 1e3
         timing, res = measure(renderer, scene, repeats, warmup)
-        mb = sum(t["width"] * t["height"] * t["layers"] * (2 if t["format"] == "R16_UNORM" else 4) * 4 / 3
-                 for t in res.sidecar["textures"]) / 2**20
+        mb = sum(max(1, t["width"] >> lvl) * max(1, t["height"] >> lvl) * t["layers"]
+                 * (2 if t["format"] == "R16_UNORM" else 4)
+                 for t in res.sidecar["textures"] for lvl in range(t["mip_levels"])) / 2**20
         rows.append({"scene": name, "effects": "+".join(res.sidecar["effects"]) or "none", **timing.row(),
                      "first_frame_ms": first, "triangles": res.sidecar["pipeline_statistics"]["clipping_invocations"],
                      "textures_mb": mb})

@@ -285,6 +285,10 @@ def check(scene: Scene, origin: str = "scene") -> None:
     cross = (d[1] * c.up[2] - d[2] * c.up[1], d[2] * c.up[0] - d[0] * c.up[2], d[0] * c.up[1] - d[1] * c.up[0])
     if math.hypot(*cross) < 1e-9 * math.hypot(*d) * max(math.hypot(*c.up), 1e-300):
         raise UserError(f"{origin}: camera.up is parallel to the viewing direction (or zero)")
+    if scene.sampler.anisotropy > 1 and scene.sampler.mipmap == "none":
+        # Anisotropic filtering is defined over a mip chain; lavapipe (Mesa 22.3) takes minutes per frame
+        # on it without one (measured: 95 s for the full scene at 800x800).
+        raise UserError(f"{origin}: sampler.anisotropy > 1 needs mipmaps (sampler.mipmap = nearest or linear)")
     if scene.background == "environment" and not scene.has("envmap"):
         raise UserError(f"{origin}: background = 'environment' needs the envmap effect")
 
