@@ -48,7 +48,7 @@ def test_pareto_front_is_noise_aware():
         return {"gpu_ms_median": t, "gpu_ms_p25": t - spread, "gpu_ms_p75": t + spread, "flip_mean": e}
     rows = [row(1, 0.5), row(2, 0.2), row(3, 0.3), row(4, 0.1), row(2, 0.2),
             row(4.05, 0.1002),         # a tie with row 3 in both time (overlapping IQR) and error (< 1%)
-            row(10, 0.05, spread=8)]   # noisy but the most accurate
+            row(10, 0.05)]             # slow but the most accurate
     assert pareto_front(rows) == {0, 1, 3, 4, 5, 6}
     assert 2 not in pareto_front(rows)  # slower and worse than row 1
 

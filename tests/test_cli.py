@@ -182,3 +182,23 @@ def test_no_vulkan_driver_names_the_package(tmp_path):
     assert p.returncode == 2, p.stderr
     assert "mesa-vulkan-drivers" in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+LEAK = """
+from vkd20.gpu.context import Context, Instance
+from vkd20.gpu.memory import Buffer
+from vkd20.gpu.vk import vk
+inst = Instance(validation=True)
+ctx = Context(inst)
+Buffer(ctx, 256, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT)   # never closed
+ctx.close()
+inst.close()
+print("\\n".join(m.severity + ": " + m.text for m in inst.log.problems()))
+"""
+
+
+def test_validation_catches_objects_leaked_at_device_destruction():
+    """The teardown check in conftest relies on this: a leaked VkBuffer is reported at vkDestroyDevice."""
+    p = subprocess.run([sys.executable, "-c", LEAK], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "error:" in p.stdout and "VkBuffer" in p.stdout, p.stdout

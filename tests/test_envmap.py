@@ -191,3 +191,12 @@ def test_bad_cube_faces_are_one_line_errors(tmp_path, capsys, case, expect):
     code, _, err = run_cli(capsys, "render", "--scene", str(scene), "-o", str(out), "--size", "16x16")
     assert_one_line_error(code, err, expect)
     assert not out.exists()
+
+
+def test_six_listed_face_files_work_like_a_folder(render, coded_cube):
+    files = [str(coded_cube / f"{f}.png") for f in FACES]
+    common = {"effects": ["envmap"], "samples": 1, "size": [64, 64], "material": {"reflectivity": 1.0}}
+    a = render({**common, "textures": {"environment": str(coded_cube)}})
+    b = render({**common, "textures": {"environment": files}})
+    assert np.array_equal(a.image, b.image)
+    assert [t["files"] for t in b.sidecar["textures"]] == [files]

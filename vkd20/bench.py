@@ -322,10 +322,16 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
             label="Pareto front")
     ax.scatter([r["gpu_ms_median"] for r in front], [r["flip_mean"] for r in front], s=90, facecolors="none",
                edgecolors="k")
-    for r in front:
-        ax.annotate(f"{r['knob']}: {r['setting']}", (r["gpu_ms_median"], r["flip_mean"]), fontsize=7,
-                    xytext=(4, 4), textcoords="offset points")
+    seen: set[tuple[float, float]] = set()
+    for r in front:            # one label per distinct point: identical settings share their numbers
+        key = (r["gpu_ms_median"], r["flip_mean"])
+        if key in seen:
+            continue
+        seen.add(key)
+        label = "default" if r["is_default"] is True or r["is_default"] == "True" else f"{r['knob']}: {r['setting']}"
+        ax.annotate(label, key, fontsize=7, xytext=(4, 4), textcoords="offset points")
     ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlabel("GPU time per frame, ms (median after warm-up, lavapipe)")
     ax.set_ylabel("mean FLIP error vs reference (lower is better)")
     ax.set_title(title)

@@ -254,11 +254,11 @@ class Renderer:
                      warnings: list[str]) -> list[tuple[int, int]]:
         if not plan.tessellated:
             return [(0, vcount)]
-        per_draw = scene.displacement.patches_per_draw
+        per_draw = min(scene.displacement.patches_per_draw, vcount // 3)
         if self.lavapipe_draw_cap and "llvmpipe" in ctx.device_name.lower():
             per_patch = vertex_count(levels[0], levels[1], scene.displacement.spacing)
             cap = max(1, LAVAPIPE_TES_VERTICES // per_patch)
-            if per_draw > cap and per_draw * 3 < vcount:
+            if per_draw > cap:
                 warnings.append(f"displacement.patches_per_draw = {per_draw} would evaluate more than "
                                 f"{LAVAPIPE_TES_VERTICES} vertices in one draw, which lavapipe renders wrongly; "
                                 f"drawing {cap} patches per draw")

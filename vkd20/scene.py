@@ -77,7 +77,7 @@ class Textures:
     albedo: str = "numberline_hires.png"
     normal: str = "numberline_nmap_hires.png"
     displacement: str = "numberline_df_inv.png"
-    environment: str = "cube-room"       # a prefix (NAME_posx.png ...) or a folder
+    environment: str | tuple[str, ...] = "cube-room"   # a prefix (NAME_posx.png ...), a folder, or 6 files
 
 
 @dataclass(frozen=True)
@@ -169,6 +169,13 @@ def _choice(key: str, v: Any, choices) -> str:
     return v
 
 
+def _six_paths(key: str, v: Any) -> tuple[str, ...]:
+    if not isinstance(v, list | tuple) or len(v) != 6:
+        raise UserError(f"{key}: expected a prefix, a folder, or a list of 6 face images (+X -X +Y -Y +Z -Z), "
+                        f"got {v!r}")
+    return tuple(_string(f"{key}[{i}]", x) for i, x in enumerate(v))
+
+
 def _string(key: str, v: Any) -> str:
     if not isinstance(v, str) or not v:
         raise UserError(f"{key}: expected a non-empty string, got {v!r}")
@@ -191,7 +198,8 @@ _CHECKS = {
                 "mipmap": lambda k, v: _choice(k, v, ("none", "nearest", "linear")),
                 "wrap": lambda k, v: _choice(k, v, ("repeat", "mirror", "clamp", "border")),
                 "anisotropy": lambda k, v: _range(k, v, 1, 16)},
-    "textures": {"albedo": _string, "normal": _string, "displacement": _string, "environment": _string},
+    "textures": {"albedo": _string, "normal": _string, "displacement": _string,
+                 "environment": lambda k, v: _string(k, v) if isinstance(v, str) else _six_paths(k, v)},
     # Tessellation levels are range-checked (and clamped with a warning) against the device later.
     "displacement": {"scale": _range, "inner": _range, "outer": _range,
                      "spacing": lambda k, v: _choice(k, v, tuple(SPACINGS)),

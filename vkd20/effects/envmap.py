@@ -17,7 +17,10 @@ from vkd20.scene import Scene
 
 
 def paths(scene: Scene):
-    return tuple(cube_face_paths(scene.resolve(scene.textures.environment)))
+    env = scene.textures.environment
+    if isinstance(env, tuple):          # six files, in layer order +X, -X, +Y, -Y, +Z, -Z
+        return tuple(scene.resolve(p) for p in env)
+    return tuple(cube_face_paths(scene.resolve(env)))
 
 
 def load(scene: Scene) -> TextureSource:
