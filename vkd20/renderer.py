@@ -24,7 +24,7 @@ from vkd20.effects import Effect, TextureSource
 from vkd20.errors import RenderError, UserError
 from vkd20.gpu.context import Context, Instance
 from vkd20.gpu.memory import Buffer, Image, Sampler, SamplerSettings, format_name, upload_texture
-from vkd20.gpu.pipeline import DescriptorSet, GraphicsPipeline, PipelineSpec
+from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
 from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import vk
@@ -66,6 +66,7 @@ class _Device:
         self.ctx = Context(instance, features)
         self.shaders, self.counters = shaders, counters
         self.pipelines: dict[tuple, GraphicsPipeline] = {}
+        self.layouts: dict[tuple, DescriptorLayout] = {}
         self.sets: dict[tuple, DescriptorSet] = {}
         self.textures: dict[tuple, _Uploaded] = {}
         self.samplers: dict[tuple, Sampler] = {}
@@ -80,7 +81,7 @@ class _Device:
 
     def close(self) -> None:
         self.ctx.wait_idle()
-        for cache in (self.pipelines, self.sets, self.targets, self.samplers):
+        for cache in (self.pipelines, self.sets, self.layouts, self.targets, self.samplers):
             for obj in cache.values():
                 obj.close()
             cache.clear()
@@ -312,17 +313,17 @@ class Renderer:
     def _descriptor_set(self, dev: _Device, plan: Plan, textures: dict, samplers: dict) -> DescriptorSet:
         key = (plan.bindings, tuple((b, id(textures[b].image), id(samplers[b])) for b in sorted(textures)))
         if key not in dev.sets:
-            ds = DescriptorSet(dev.ctx, plan.bindings)
+            ds = DescriptorSet(dev.ctx, self._set_layout(dev, plan))
             ds.write((dev.ubo.buffer, dev.ubo.size),
                      {b: (textures[b].image.view, samplers[b].sampler) for b in textures})
             dev.sets[key] = ds
         return dev.sets[key]
 
-    def _set_layout(self, dev: _Device, plan: Plan):
-        key = ("layout", plan.bindings)
-        if key not in dev.sets:
-            dev.sets[key] = DescriptorSet(dev.ctx, plan.bindings)
-        return dev.sets[key].layout
+    @staticmethod
+    def _set_layout(dev: _Device, plan: Plan) -> DescriptorLayout:
+        if plan.bindings not in dev.layouts:
+            dev.layouts[plan.bindings] = DescriptorLayout(dev.ctx, plan.bindings)
+        return dev.layouts[plan.bindings]
 
     def _pipeline(self, dev: _Device, plan: Plan, target: RenderTarget, *, wireframe: bool) -> GraphicsPipeline:
         key = ("die", plan.shaders, plan.bindings, plan.vertex_layout, target.format, target.samples, wireframe)
@@ -334,8 +335,8 @@ class Renderer:
                 shaders.append((stage, self.shaders.get(src, dict(defs))))
             spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated else 0,
                                 wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe)
-            dev.pipelines[key] = GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan), target.render_pass,
-                                                  target.samples)
+            dev.pipelines[key] = GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout,
+                                                  target.render_pass, target.samples)
             self.counters["pipelines_created"] += 1
         return dev.pipelines[key]
 
@@ -345,8 +346,8 @@ class Renderer:
             spec = PipelineSpec((("vertex", self.shaders.get("background.vert", {})),
                                  ("fragment", self.shaders.get("background.frag", {}))), None,
                                 cull_back=False, depth_test=False, depth_write=False)
-            dev.pipelines[key] = GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan), target.render_pass,
-                                                  target.samples)
+            dev.pipelines[key] = GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout,
+                                                  target.render_pass, target.samples)
             self.counters["pipelines_created"] += 1
         return dev.pipelines[key]
 

@@ -30,8 +30,8 @@ class BindingSpec:
         return {"binding": self.binding, "name": self.name, "type": self.kind, "stages": list(self.stages)}
 
 
-class DescriptorSet:
-    """One set layout, a pool sized for it, and the one set allocated from it."""
+class DescriptorLayout:
+    """A VkDescriptorSetLayout for one tuple of bindings (shared by every set and pipeline that use them)."""
 
     def __init__(self, ctx: Context, bindings: tuple[BindingSpec, ...]):
         self.ctx, self.bindings = ctx, bindings
@@ -45,14 +45,24 @@ class DescriptorSet:
                 stageFlags=stages))
         self.layout = vk.vkCreateDescriptorSetLayout(ctx.device, vk.VkDescriptorSetLayoutCreateInfo(
             pBindings=layout_bindings), None)
+
+    def close(self) -> None:
+        vk.vkDestroyDescriptorSetLayout(self.ctx.device, self.layout, None)
+
+
+class DescriptorSet:
+    """A pool sized for one layout, and the one set allocated from it."""
+
+    def __init__(self, ctx: Context, layout: DescriptorLayout):
+        self.ctx, self.bindings = ctx, layout.bindings
         sizes = []
-        for kind in sorted({_DESCRIPTOR_TYPES[b.kind] for b in bindings}):
-            count = sum(1 for b in bindings if _DESCRIPTOR_TYPES[b.kind] == kind)
+        for kind in sorted({_DESCRIPTOR_TYPES[b.kind] for b in self.bindings}):
+            count = sum(1 for b in self.bindings if _DESCRIPTOR_TYPES[b.kind] == kind)
             sizes.append(vk.VkDescriptorPoolSize(type=kind, descriptorCount=count))
         self.pool = vk.vkCreateDescriptorPool(ctx.device, vk.VkDescriptorPoolCreateInfo(
             maxSets=1, pPoolSizes=sizes), None)
         self.set = vk.vkAllocateDescriptorSets(ctx.device, vk.VkDescriptorSetAllocateInfo(
-            descriptorPool=self.pool, pSetLayouts=[self.layout]))[0]
+            descriptorPool=self.pool, pSetLayouts=[layout.layout]))[0]
 
     def write(self, uniform: tuple[object, int], images: dict[int, tuple[object, object]]) -> None:
         """uniform = (VkBuffer, size); images = {binding: (VkImageView, VkSampler)}."""
@@ -75,7 +85,6 @@ class DescriptorSet:
 
     def close(self) -> None:
         vk.vkDestroyDescriptorPool(self.ctx.device, self.pool, None)
-        vk.vkDestroyDescriptorSetLayout(self.ctx.device, self.layout, None)
 
 
 @dataclass(frozen=True)
