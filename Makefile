@@ -30,7 +30,8 @@ spv-if-stale: deps
 render: $(STAMP) spv-if-stale  ## the default scene -> d20.png
 	$(PY) -m vkd20 render
 
-test: $(STAMP) spv-if-stale
+test: $(STAMP)  ## the committed SPIR-V must be current (no silent rebuild): `make spv` if this fails
+	python3 -m vkd20.spirv --check
 	$(PY) -m ruff check vkd20 tests
 	$(PY) -m pytest -q
 

@@ -148,6 +148,18 @@ def test_committed_spirv_is_current():
     assert stale_variants() == []
 
 
+@pytest.mark.skipif(shutil.which("glslangValidator") is None, reason="glslang-tools not installed")
+def test_make_spv_reproduces_the_committed_spirv(tmp_path, capsys):
+    """Compiling (and spirv-val'ing) every variant again gives the committed bytes exactly."""
+    from vkd20.spirv import build
+
+    assert build(out_dir=tmp_path) == 0
+    capsys.readouterr()
+    committed = json.loads((SPV_DIR / "manifest.json").read_text())
+    fresh = json.loads((tmp_path / "manifest.json").read_text())
+    assert fresh == committed
+
+
 def test_stale_spirv_is_a_one_line_error(tmp_path, capsys, monkeypatch):
     spv = tmp_path / "spv"
     shutil.copytree(SPV_DIR, spv)

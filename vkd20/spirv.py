@@ -133,12 +133,12 @@ def stale_variants(manifest: Path = MANIFEST) -> list[str]:
     return bad
 
 
-def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val") -> int:
-    SPV_DIR.mkdir(parents=True, exist_ok=True)
+def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val", out_dir: Path = SPV_DIR) -> int:
+    out_dir.mkdir(parents=True, exist_ok=True)
     entries = {}
     for source, defines in variants():
         name = variant_name(source, defines)
-        out = SPV_DIR / name
+        out = out_dir / name
         cmd = [glslang, "-V", "--target-env", "vulkan1.1", *[f"-D{k}={v}" for k, v in sorted(defines.items())],
                "-o", str(out), str(GLSL_DIR / source)]
         for step in (cmd, [spirv_val, "--target-env", "vulkan1.1", str(out)]):
@@ -149,15 +149,23 @@ def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val") -> in
                 return 1
         entries[name] = {"source": source, "defines": defines, "source_sha256": source_digest(source),
                          "spv_sha256": _file_digest(out)}
-    for old in SPV_DIR.glob("*.spv"):
+    for old in out_dir.glob("*.spv"):
         if old.name not in entries:
             old.unlink()
-    MANIFEST.write_text(json.dumps({"variants": entries}, indent=1, sort_keys=True) + "\n")
-    print(f"compiled and validated {len(entries)} SPIR-V variants into {SPV_DIR.relative_to(ROOT)}/")
+    (out_dir / "manifest.json").write_text(json.dumps({"variants": entries}, indent=1, sort_keys=True) + "\n")
+    print(f"compiled and validated {len(entries)} SPIR-V variants into {out_dir}")
     return 0
 
 
 if __name__ == "__main__":
+    if "--check" in sys.argv[1:]:
+        stale = stale_variants()
+        if stale:
+            print(f"error: {len(stale)} committed SPIR-V variant(s) are stale or missing "
+                  f"(e.g. {stale[0]}): run `make spv` and commit shaders/spv", file=sys.stderr)
+            sys.exit(1)
+        print("SPIR-V is current")
+        sys.exit(0)
     if "--if-stale" in sys.argv[1:]:
         stale = stale_variants()
         if not stale:
