@@ -27,6 +27,11 @@ class Plan:
         return [s for s, _, _ in self.shaders]
 
     @property
+    def needs_tangents(self) -> bool:
+        """Tangent frames are computed and uploaded for normal mapping only."""
+        return "normalmap" in self.effects
+
+    @property
     def active(self) -> list[Effect]:
         reg = registry()
         return [reg[e] for e in self.effects]

@@ -62,9 +62,8 @@ class _Uploaded:
 class _Device:
     """One logical device and everything cached on it."""
 
-    def __init__(self, instance: Instance, features: frozenset[str], shaders: ShaderLibrary, counters: Counter):
+    def __init__(self, instance: Instance, features: frozenset[str]):
         self.ctx = Context(instance, features)
-        self.shaders, self.counters = shaders, counters
         self.pipelines: dict[tuple, GraphicsPipeline] = {}
         self.layouts: dict[tuple, DescriptorLayout] = {}
         self.sets: dict[tuple, DescriptorSet] = {}
@@ -145,7 +144,7 @@ class Renderer:
         wire = self._pipeline(dev, plan, target, wireframe=True) if wireframe else None
         background = self._background_pipeline(dev, plan, target) if plan.background else None
         mesh = self._mesh(scene)
-        vbuf, vcount = self._mesh_buffer(dev, scene, mesh, "NORMALMAP" in dict(plan.shaders[-1][2]))
+        vbuf, vcount = self._mesh_buffer(dev, mesh, plan.needs_tangents)
         mats = matrices(scene.camera, width, height)
         dev.ubo.write(frame_uniforms.pack(scene, mats, levels))
         setup_ms = (time.perf_counter() - t0) * 1e3
@@ -199,7 +198,7 @@ class Renderer:
             "textures": [textures[b].describe() for b in sorted(textures)],
             "stages": plan.stages,
             "bindings": [b.as_dict() for b in plan.bindings],
-            "shaders": [self.shaders.get(src, dict(defs)).name for _, src, defs in plan.shaders],
+            "shaders": [code.name for _, code in die.spec.shaders],
             "pipeline_statistics": stats,
             "draws": len(draws) * (2 if wireframe else 1),
             "warnings": warnings,
@@ -207,7 +206,7 @@ class Renderer:
         if plan.tessellated:
             sidecar["tessellation"] = {"inner": levels[0], "outer": levels[1],
                                        "spacing": scene.displacement.spacing,
-                                       "patches_per_draw": scene.displacement.patches_per_draw}
+                                       "patches_per_draw": draws[0][1] // 3}     # after the lavapipe cap
         if self.validation and self.validation_messages:
             sidecar["validation"] = [m.text for m in self.validation_messages]
         return RenderResult(image, pixels if precision == "8bit" else None, sidecar)
@@ -228,7 +227,7 @@ class Renderer:
     # ---- pieces -----------------------------------------------------------------------------------
     def _device(self, plan: Plan) -> _Device:
         if plan.features not in self._devices:
-            self._devices[plan.features] = _Device(self._instance, plan.features, self.shaders, self.counters)
+            self._devices[plan.features] = _Device(self._instance, plan.features)
             self.counters["devices_created"] += 1
         return self._devices[plan.features]
 
@@ -361,7 +360,7 @@ class Renderer:
             self._meshes[key] = d20() if scene.mesh == "d20" else read_obj(scene.resolve(scene.mesh))
         return self._meshes[key]
 
-    def _mesh_buffer(self, dev: _Device, scene: Scene, mesh: Mesh, tangents: bool) -> tuple[Buffer, int]:
+    def _mesh_buffer(self, dev: _Device, mesh: Mesh, tangents: bool) -> tuple[Buffer, int]:
         key = (id(mesh), tangents)
         if key not in dev.meshes:
             data = mesh.vertex_data(tangents)
