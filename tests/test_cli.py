@@ -33,6 +33,16 @@ def assert_one_line_error(code: int, err: str, expect: str, want_code: int = 2) 
     assert expect in lines[0], lines[0]
 
 
+def assert_scene_fails(tmp_path: Path, capsys, toml_text: str, expect: str, *argv: str) -> None:
+    """Render a scene file: exit 2, a one-line error containing `expect`, and no output file."""
+    scene = tmp_path / "s.toml"
+    scene.write_text(toml_text)
+    out = tmp_path / "o.png"
+    code, _, err = run_cli(capsys, "render", "--scene", str(scene), "-o", str(out), "--size", "16x16", *argv)
+    assert_one_line_error(code, err, expect)
+    assert not out.exists() and not Path(f"{out}.json").exists()
+
+
 def test_render_writes_png_and_sidecar(tmp_path, capsys):
     out = tmp_path / "die.png"
     code, stdout, err = run_cli(capsys, "render", "-o", str(out), "--size", "120x90", "--scene", "lab3-1-texture",
@@ -83,12 +93,6 @@ def test_info_answers_the_labs_questions(capsys):
     assert "maxPerStageDescriptorSamplers" in out and "maxTessellationGenerationLevel): 64" in out
 
 
-def _scene(tmp_path: Path, text: str) -> Path:
-    p = tmp_path / "s.toml"
-    p.write_text(text)
-    return p
-
-
 BAD = [
     ("missing png", '[textures]\nalbedo = "MISSING"\n', "image not found"),
     ("not toml", "this is = = not toml", "not valid TOML"),
@@ -106,22 +110,15 @@ BAD = [
 
 @pytest.mark.parametrize("name,text,expect", BAD, ids=[b[0] for b in BAD])
 def test_bad_scene_is_a_one_line_error(tmp_path, capsys, name, text, expect):
-    scene = _scene(tmp_path, text.replace("MISSING", str(tmp_path / "nope.png")))
-    out = tmp_path / "out.png"
-    code, _, err = run_cli(capsys, "render", "--scene", str(scene), "-o", str(out), "--size", "32x32",
-                           "--effects", "texture")
-    assert_one_line_error(code, err, expect)
-    assert not out.exists() and not Path(f"{out}.json").exists()
+    assert_scene_fails(tmp_path, capsys, text.replace("MISSING", str(tmp_path / "nope.png")), expect,
+                       "--effects", "texture")
 
 
 def test_corrupt_png_is_a_one_line_error(tmp_path, capsys):
     bad = tmp_path / "corrupt.png"
     bad.write_bytes(b"\x89PNG\r\n\x1a\n" + b"garbage" * 20)
-    scene = _scene(tmp_path, f'effects = ["texture"]\n[textures]\nalbedo = "{bad}"\n')
-    out = tmp_path / "out.png"
-    code, _, err = run_cli(capsys, "render", "--scene", str(scene), "-o", str(out), "--size", "32x32")
-    assert_one_line_error(code, err, "cannot decode image")
-    assert not out.exists()
+    assert_scene_fails(tmp_path, capsys, f'effects = ["texture"]\n[textures]\nalbedo = "{bad}"\n',
+                       "cannot decode image")
 
 
 @pytest.mark.parametrize("argv,expect", [

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tests.oracle import convex_hull, interior, pixel_rays, polygon_mask, project, raycast
-from tests.test_cli import assert_one_line_error, run_cli
+from tests.test_cli import assert_scene_fails, run_cli
 from tests.test_normalmap import bilinear, face_on
 from vkd20.assets.images import read_gray16
 from vkd20.camera import orbit_eye
@@ -160,12 +160,7 @@ def test_out_of_range_levels_are_clamped_with_a_warning(render, tmp_path, capsys
 @pytest.mark.parametrize("value,expect", [("nan", "must be finite"), ("'abc'", "expected a number"),
                                           ("inf", "must be finite"), ("[1, 2]", "expected a number")])
 def test_bad_levels_are_one_line_errors(tmp_path, capsys, value, expect):
-    scene = tmp_path / "s.toml"
-    scene.write_text(f'effects = ["displacement"]\n[displacement]\ninner = {value}\n')
-    out = tmp_path / "o.png"
-    code, _, err = run_cli(capsys, "render", "--scene", str(scene), "-o", str(out), "--size", "16x16")
-    assert_one_line_error(code, err, expect)
-    assert not out.exists()
+    assert_scene_fails(tmp_path, capsys, f'effects = ["displacement"]\n[displacement]\ninner = {value}\n', expect)
 
 
 def test_displacement_map_is_16_bit_and_zero_at_every_face_border():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.test_cli import assert_one_line_error, run_cli
+from tests.test_cli import assert_one_line_error, assert_scene_fails, run_cli
 from vkd20.renderer import Renderer
 from vkd20.scene import DATA_DIR, load_scene, preset_names, with_overrides
 from vkd20.spirv import SPV_DIR
@@ -157,9 +157,4 @@ def test_a_scene_can_name_an_obj_mesh(render, tmp_path, capsys):
 def test_bad_obj_is_a_one_line_error(tmp_path, capsys, text, expect):
     obj = tmp_path / "bad.obj"
     obj.write_text(text)
-    scene = tmp_path / "s.toml"
-    scene.write_text(f'effects = ["texture"]\nmesh = "{obj}"\n')
-    out = tmp_path / "o.png"
-    code, _, err = run_cli(capsys, "render", "--scene", str(scene), "-o", str(out), "--size", "16x16")
-    assert_one_line_error(code, err, expect)
-    assert not out.exists()
+    assert_scene_fails(tmp_path, capsys, f'effects = ["texture"]\nmesh = "{obj}"\n', expect)

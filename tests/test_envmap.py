@@ -7,7 +7,7 @@ import pytest
 from PIL import Image
 
 from tests.oracle import interior, pixel_rays, raycast, srgb_encode
-from tests.test_cli import assert_one_line_error, run_cli
+from tests.test_cli import assert_scene_fails
 from vkd20.assets.cubes import FACES, TEST_COLORS, direction, select_face
 from vkd20.camera import orbit_eye
 from vkd20.mesh import d20
@@ -185,12 +185,7 @@ def test_bad_cube_faces_are_one_line_errors(tmp_path, capsys, case, expect):
     d = _faces(tmp_path, sizes, skip="posz" if case == "missing" else None)
     if case == "mode":
         Image.new("L", (16, 16), 128).save(d / "negz.png")
-    scene = tmp_path / "s.toml"
-    scene.write_text(f'effects = ["envmap"]\n[textures]\nenvironment = "{d}"\n')
-    out = tmp_path / "o.png"
-    code, _, err = run_cli(capsys, "render", "--scene", str(scene), "-o", str(out), "--size", "16x16")
-    assert_one_line_error(code, err, expect)
-    assert not out.exists()
+    assert_scene_fails(tmp_path, capsys, f'effects = ["envmap"]\n[textures]\nenvironment = "{d}"\n', expect)
 
 
 def test_six_listed_face_files_work_like_a_folder(render, coded_cube):
