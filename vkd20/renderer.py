@@ -125,8 +125,19 @@ class Renderer:
         return self._device(make_plan(Scene(effects=()))).ctx.info()
 
     def render(self, scene: Scene, *, precision: str = "float", wireframe: bool = False) -> RenderResult:
+        """One frame. Bad input raises UserError; a failing Vulkan call raises RenderError."""
         if precision not in PRECISIONS:
             raise UserError(f"precision must be one of {PRECISIONS}")
+        try:
+            return self._render(scene, precision, wireframe)
+        except (vk.VkErrorOutOfHostMemory, vk.VkErrorOutOfDeviceMemory) as exc:
+            w, h = scene.size
+            raise RenderError(f"out of memory rendering {w}x{h} at {scene.samples}x MSAA ({type(exc).__name__}): "
+                              "try a smaller --size or --samples 1") from exc
+        except (vk.VkError, vk.VkException) as exc:
+            raise RenderError(f"a Vulkan call failed: {type(exc).__name__}") from exc
+
+    def _render(self, scene: Scene, precision: str, wireframe: bool) -> RenderResult:
         t0 = time.perf_counter()
         plan = make_plan(scene, frozenset({"fillModeNonSolid"}) if wireframe else frozenset())
         dev = self._device(plan)
@@ -134,6 +145,10 @@ class Renderer:
         warnings: list[str] = []
         levels = self._tess_levels(scene, ctx, warnings) if plan.tessellated else (1.0, 1.0)
         width, height = scene.size
+        lim = ctx.limits
+        if width > lim.maxFramebufferWidth or height > lim.maxFramebufferHeight:
+            raise UserError(f"size {width}x{height} exceeds the device's framebuffer limit "
+                            f"{lim.maxFramebufferWidth}x{lim.maxFramebufferHeight}")
         fmt = (vk.VK_FORMAT_R32G32B32A32_SFLOAT if precision == "float" else
                vk.VK_FORMAT_R8G8B8A8_SRGB if scene.view in COLOR_VIEWS else vk.VK_FORMAT_R8G8B8A8_UNORM)
         target = self._target(dev, width, height, scene.samples, fmt)
