@@ -211,3 +211,41 @@ def test_validation_catches_objects_leaked_at_device_destruction():
     p = subprocess.run([sys.executable, "-c", LEAK], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "error:" in p.stdout and "VkBuffer" in p.stdout, p.stdout
+
+
+UNDECLARED_BINDING = """
+from vkd20.gpu.context import Context, Instance
+from vkd20.gpu.pipeline import BindingSpec, DescriptorLayout, GraphicsPipeline, PipelineSpec
+from vkd20.gpu.target import RenderTarget
+from vkd20.gpu.vk import vk
+from vkd20.plan import make_plan
+from vkd20.scene import load_scene
+from vkd20.spirv import ShaderLibrary
+
+inst = Instance(validation=True)
+ctx = Context(inst, frozenset({"pipelineStatisticsQuery"}))
+lib = ShaderLibrary()
+plan = make_plan(load_scene("lab3-1-texture"))
+# The fragment shader samples binding 1 (the albedo), but this layout declares only binding 0.
+layout = DescriptorLayout(ctx, (BindingSpec(0, "Frame", "uniform", ("vertex", "fragment")),))
+target = RenderTarget(ctx, 8, 8, 1, vk.VK_FORMAT_R8G8B8A8_SRGB)
+spec = PipelineSpec((("vertex", lib.get("d20.vert", {})), ("fragment", lib.get("d20.frag", {"TEXTURE": "1"}))),
+                    plan.vertex_layout)
+try:
+    GraphicsPipeline(ctx, spec, layout.layout, target.render_pass, 1).close()
+except Exception as exc:
+    print("raised", type(exc).__name__)
+target.close()
+layout.close()
+ctx.close()
+inst.close()
+print("\\\\n".join(m.severity + ": " + m.text for m in inst.log.problems()))
+"""
+
+
+def test_a_binding_the_layout_does_not_declare_is_a_validation_error():
+    """docs/porting.md 3.1: GL's wrong texture unit samples black; Vulkan's wrong binding fails validation."""
+    p = subprocess.run([sys.executable, "-c", UNDECLARED_BINDING], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "error:" in p.stdout and "VUID-VkGraphicsPipelineCreateInfo-layout-00756" in p.stdout, p.stdout
+    assert "Set 0 Binding 1" in p.stdout and "not declared in pipeline layout" in p.stdout
