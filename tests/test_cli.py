@@ -222,7 +222,14 @@ from vkd20.plan import make_plan
 from vkd20.scene import load_scene
 from vkd20.spirv import ShaderLibrary
 
+class Echo(list):   # print each message as it arrives: the invalid call may crash the driver afterwards
+    def append(self, m):
+        print(m.severity + ": " + m.text, flush=True)
+        super().append(m)
+
+
 inst = Instance(validation=True)
+inst.log.messages = Echo()
 ctx = Context(inst, frozenset({"pipelineStatisticsQuery"}))
 lib = ShaderLibrary()
 plan = make_plan(load_scene("lab3-1-texture"))
@@ -239,13 +246,14 @@ target.close()
 layout.close()
 ctx.close()
 inst.close()
-print("\\\\n".join(m.severity + ": " + m.text for m in inst.log.problems()))
 """
 
 
 def test_a_binding_the_layout_does_not_declare_is_a_validation_error():
     """docs/porting.md 3.1: GL's wrong texture unit samples black; Vulkan's wrong binding fails validation."""
     p = subprocess.run([sys.executable, "-c", UNDECLARED_BINDING], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 0, p.stderr
+    # The layer reports, then passes the invalid call on: lavapipe may crash on it (undefined behaviour,
+    # exactly what validation is for), so death by a signal after the report is an accepted outcome.
+    assert p.returncode == 0 or p.returncode < 0, p.stderr
     assert "error:" in p.stdout and "VUID-VkGraphicsPipelineCreateInfo-layout-00756" in p.stdout, p.stdout
     assert "Set 0 Binding 1" in p.stdout and "not declared in pipeline layout" in p.stdout
