@@ -72,7 +72,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     scene = scene_from_args(args)
     with Renderer(validation=args.validate, device=args.device) as r:
         result = r.render(scene, precision="8bit" if kind == "png" else "float")
-        problems = r.validation_messages
+    problems = r.validation_messages   # read after close: leaks are reported at vkDestroyDevice
     for w in result.sidecar.get("warnings", []):
         print(f"warning: {w}", file=sys.stderr)
     if problems:

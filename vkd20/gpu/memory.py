@@ -8,7 +8,7 @@ import numpy as np
 
 from vkd20.errors import RenderError
 from vkd20.gpu.context import Context
-from vkd20.gpu.vk import ffi, vk
+from vkd20.gpu.vk import vk
 
 HOST = vk.VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | vk.VK_MEMORY_PROPERTY_HOST_COHERENT_BIT
 DEVICE = vk.VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT
@@ -233,8 +233,3 @@ class Sampler:
         if self.sampler is not None:
             vk.vkDestroySampler(self.ctx.device, self.sampler, None)
             self.sampler = None
-
-
-def as_bytes(array: np.ndarray):
-    """A cffi view of a numpy array for `const void*` fields (keep the array alive meanwhile)."""
-    return ffi.from_buffer(np.ascontiguousarray(array))
