@@ -113,13 +113,10 @@ def hf_energy(img: np.ndarray, mask: np.ndarray) -> float:
 
 @pytest.fixture(scope="module")
 def coarse_map(tmp_path_factory):
-    """The lab's situation: an 8-bit map 8x coarser than ours, where one lookup shows its texels."""
-    from PIL import Image
+    """The lab's situation: an 8-bit map 8x coarser than ours (the figure's map), where one lookup shows texels."""
+    from vkd20.report.figures import coarse_displacement_map
 
-    small = Image.fromarray(DISP[..., 0].astype(np.float32)).resize((640, 128), Image.BILINEAR)
-    path = tmp_path_factory.mktemp("coarse") / "df8.png"
-    Image.fromarray(np.round(np.asarray(small) * 255).astype(np.uint8)).save(path)
-    return path
+    return coarse_displacement_map(tmp_path_factory.mktemp("coarse") / "df8.png")
 
 
 def test_gaussian_sampling_is_smoother_than_one_lookup(render, coarse_map):

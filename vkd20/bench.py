@@ -90,6 +90,14 @@ class Timing:
         return {"gpu_ms_median": statistics.median(g), "gpu_ms_p25": q[0], "gpu_ms_p75": q[2],
                 "wall_ms_median": statistics.median(self.wall_ms)}
 
+    def timed(self, renderer, scene):
+        """Render one frame and record its wall and GPU time."""
+        w0 = time.perf_counter()
+        result = renderer.render(scene)
+        self.wall_ms.append((time.perf_counter() - w0) * 1e3)
+        self.gpu_ms.append(result.sidecar["timings"]["gpu_ms"])
+        return result
+
 
 def measure(renderer, scene, repeats: int, warmup: int):
     """Warm up (pipeline compile, uploads), then time `repeats` frames. Returns (Timing, last result)."""
@@ -97,10 +105,7 @@ def measure(renderer, scene, repeats: int, warmup: int):
         result = renderer.render(scene)
     t = Timing()
     for _ in range(repeats):
-        w0 = time.perf_counter()
-        result = renderer.render(scene)
-        t.wall_ms.append((time.perf_counter() - w0) * 1e3)
-        t.gpu_ms.append(result.sidecar["timings"]["gpu_ms"])
+        result = t.timed(renderer, scene)
     return t, result
 
 
@@ -245,14 +250,10 @@ def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], re
     for rnd in _progress(range(warmup + repeats), "accuracy rounds"):
         for sc in unique:
             try:
-                w0 = time.perf_counter()
-                last[sc] = renderer.render(sc)
+                last[sc] = timings[sc].timed(renderer, sc) if rnd >= warmup else renderer.render(sc)
             except RenderError as exc:
                 cfg = cfg_of[sc]
                 raise RenderError(f"{cfg.knob} = {cfg.setting}: {exc}") from exc
-            if rnd >= warmup:
-                timings[sc].wall_ms.append((time.perf_counter() - w0) * 1e3)
-                timings[sc].gpu_ms.append(last[sc].sidecar["timings"]["gpu_ms"])
     rows = []
     for cfg, scene in zip(cfgs, scenes, strict=True):
         timing, result = timings[scene], last[scene]
@@ -328,7 +329,7 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
         if key in seen:
             continue
         seen.add(key)
-        label = "default" if r["is_default"] is True or r["is_default"] == "True" else f"{r['knob']}: {r['setting']}"
+        label = "default" if r["is_default"] else f"{r['knob']}: {r['setting']}"
         ax.annotate(label, key, fontsize=7, xytext=(4, 4), textcoords="offset points")
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -393,34 +394,40 @@ def draws_study(size, repeats, warmup, workdir: Path) -> list[dict]:
     """
     from vkd20.mesh import d20, subdivide, write_obj
     from vkd20.renderer import Renderer
-    from vkd20.scene import load_scene, with_overrides
 
-    renderer = Renderer(lavapipe_draw_cap=False)
-    meshes = {20: "d20"}
     split = workdir / "d20-split4.obj"
     write_obj(subdivide(d20()), split)
-    meshes[80] = str(split.resolve())
+    meshes = {20: "d20", 80: str(split.resolve())}
     rows = []
-    for patches, mesh in meshes.items():
-        group, images = [], []
-        for ppd in _progress([patches, 16, 4, 1], f"draws ({patches} patches)"):
-            scene = with_overrides(load_scene("lab3-4-displacement"), size=list(size), mesh=mesh, **{
-                "displacement.patches_per_draw": ppd, "displacement.inner": 64, "displacement.outer": 64})
-            timing, res = measure(renderer, scene, repeats, warmup)
-            st = res.sidecar["pipeline_statistics"]
-            images.append(res.image)
-            group.append({"patches": patches, "patches_per_draw": ppd, "draws": res.sidecar["draws"], **timing.row(),
-                          "triangles": st["clipping_invocations"], "clipping_primitives": st["clipping_primitives"],
-                          "clipped_ok": st["clipping_primitives"] == st["clipping_invocations"]})
-        one = group[0]["gpu_ms_median"]
-        for r, img in zip(group, images, strict=True):
-            r["speedup_vs_one_draw"] = one / r["gpu_ms_median"]
-            # The per-patch image (last) is the correct one: lavapipe garbles draws over 2^16 TES vertices.
-            r["pixels_differing_from_per_patch"] = float(np.mean(np.any(img != images[-1], axis=-1)))
-        rows += group
-    split.unlink()
-    renderer.close()
+    with Renderer(lavapipe_draw_cap=False) as renderer:
+        try:
+            for patches, mesh in meshes.items():
+                rows += _draws_for_mesh(renderer, patches, mesh, size, repeats, warmup)
+        finally:
+            split.unlink()
     return rows
+
+
+def _draws_for_mesh(renderer, patches: int, mesh: str, size, repeats: int, warmup: int) -> list[dict]:
+    """One draw, groups of 16 and 4 patches, one patch per draw: timings, clipping counts, image differences."""
+    from vkd20.scene import load_scene, with_overrides
+
+    group, images = [], []
+    for ppd in _progress([patches, 16, 4, 1], f"draws ({patches} patches)"):
+        scene = with_overrides(load_scene("lab3-4-displacement"), size=list(size), mesh=mesh, **{
+            "displacement.patches_per_draw": ppd, "displacement.inner": 64, "displacement.outer": 64})
+        timing, res = measure(renderer, scene, repeats, warmup)
+        st = res.sidecar["pipeline_statistics"]
+        images.append(res.image)
+        group.append({"patches": patches, "patches_per_draw": ppd, "draws": res.sidecar["draws"], **timing.row(),
+                      "triangles": st["clipping_invocations"], "clipping_primitives": st["clipping_primitives"],
+                      "clipped_ok": st["clipping_primitives"] == st["clipping_invocations"]})
+    one = group[0]["gpu_ms_median"]
+    for r, img in zip(group, images, strict=True):
+        r["speedup_vs_one_draw"] = one / r["gpu_ms_median"]
+        # The per-patch image (last) is the correct one: lavapipe garbles draws over 2^16 TES vertices.
+        r["pixels_differing_from_per_patch"] = float(np.mean(np.any(img != images[-1], axis=-1)))
+    return group
 
 
 # ---- entry ----------------------------------------------------------------------------------------

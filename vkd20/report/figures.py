@@ -76,8 +76,9 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
             ("cube-room, reflectivity 0.45", shot(env))], 2))
         save("lab3-3-normalmap.png", shot(load_scene("lab3-3-normalmap")))
         coarse = coarse_displacement_map(Path(tmp) / "coarse.png")
-        cam = {"camera.eye": closeup()["eye"], "camera.target": closeup()["target"], "camera.up": closeup()["up"],
-               "camera.fov_y": 38.0}
+        close = closeup()
+        cam = {"camera.eye": close["eye"], "camera.target": close["target"], "camera.up": close["up"],
+               "camera.fov_y": close["fov_y"]}
         disp = with_overrides(load_scene("lab3-4-displacement"), **cam)
         panels = []
         for label, mp in (("our 16-bit map", None), ("coarse 8-bit map", str(coarse))):
