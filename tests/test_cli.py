@@ -122,13 +122,17 @@ def test_corrupt_png_is_a_one_line_error(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,expect", [
-    (["--size", "0x10"], "size[0]"),
-    (["--size", "axb"], "expected WxH"),
-    (["--view", "xray"], "view"),
-    (["--effects", "texture,glow"], "unknown effect"),
+    (["--size", "0x10"], "--size[0]"),            # a flag's error names the flag, not a scene key
+    (["--size", "axb"], "--size: expected WxH"),
+    (["--size", "100"], "--size: expected WxH"),
+    (["--view", "xray"], "--view: expected one of"),
+    (["--effects", "texture,glow"], "--effects: unknown effect 'glow'"),
     (["--samples", "3"], "invalid choice"),
     (["--camera", "1,2"], "--camera"),
-    (["--background", "1,2,3"], "background[1]"),
+    (["--background", "1,2,3"], "--background[1]"),
+    (["--background", "red"], "--background:"),
+    (["--set", "samples=true"], "--set: samples: must be 1 or 4"),
+    (["--set", "colour=1"], "--set: unknown key 'colour'"),
     (["--scene", "no-such-preset"], "no scene file or preset"),
     (["-o", "x.jpg"], "must end in .png or .npy"),
     (["--set", "displacement.inner=abc"], "displacement.inner: expected a number"),

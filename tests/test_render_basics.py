@@ -8,9 +8,9 @@ import pytest
 from tests.conftest import assert_images_close
 from tests.oracle import convex_hull, interior, pixel_rays, polygon_mask, project, raycast
 from vkd20.assets import layout
-from vkd20.assets.cubes import srgb_encode
 from vkd20.assets.images import read_rgba8
 from vkd20.camera import orbit_eye
+from vkd20.colour import srgb_encode
 from vkd20.mesh import d20, icosahedron_vertices
 from vkd20.scene import DATA_DIR
 

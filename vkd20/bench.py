@@ -16,7 +16,6 @@ import csv
 import io
 import math
 import statistics
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,13 +109,13 @@ def measure(renderer, scene, repeats: int, warmup: int):
 
 
 def _progress(items, desc: str):
-    from tqdm import tqdm
+    from vkd20.progress import iterate
 
-    return tqdm(items, desc=desc, disable=not sys.stderr.isatty(), leave=False)
+    return iterate(items, desc, label=lambda item: str(item[0]) if isinstance(item, tuple) else str(item))
 
 
 def _srgb(img: np.ndarray) -> np.ndarray:
-    from vkd20.assets.cubes import srgb_encode
+    from vkd20.colour import srgb_encode
 
     return srgb_encode(img[..., :3]).astype(np.float32)
 

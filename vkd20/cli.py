@@ -30,8 +30,8 @@ def _parse_set(items: list[str]) -> dict:
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
-        if not sep or "." not in key:
-            raise UserError(f"--set: expected SECTION.KEY=VALUE (e.g. displacement.inner=16), got {item!r}")
+        if not sep or not key:
+            raise UserError(f"--set: expected KEY=VALUE (e.g. displacement.inner=16 or mesh=my.obj), got {item!r}")
         try:
             out[key] = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
@@ -40,27 +40,31 @@ def _parse_set(items: list[str]) -> dict:
 
 
 def scene_from_args(args: argparse.Namespace):
+    """The scene file (or preset), then the flags, then --set; each flag's error names the flag."""
     from vkd20.camera import orbit_eye
-    from vkd20.scene import load_scene, with_overrides
+    from vkd20.scene import VIEWS, load_scene, parse_background, parse_effects, parse_size, with_overrides
 
     scene = load_scene(args.scene)
-    changes: dict = {}
-    for name in ("size", "samples", "view", "effects", "background"):
+    flags = {
+        "size": ("--size", parse_size),
+        "samples": ("--samples", lambda k, v: int(v)),
+        "view": ("--view", lambda k, v: v if v in VIEWS else _bad(k, v, f"one of {', '.join(VIEWS)}")),
+        "effects": ("--effects", parse_effects),
+        "background": ("--background", parse_background),
+    }
+    for name, (flag, parse) in flags.items():
         value = getattr(args, name, None)
         if value is not None:
-            changes[name] = int(value) if name == "samples" else value
-    if "effects" in changes and "background" not in changes and scene.background == "environment":
-        from vkd20.scene import DEFAULT_BACKGROUND, parse_effects
-
-        # The preset's environment background needs envmap: fall back to the plain colour without it.
-        if "envmap" not in parse_effects("--effects", changes["effects"]):
-            changes["background"] = list(DEFAULT_BACKGROUND)
+            scene = with_overrides(scene, origin=flag, **{name: parse(flag, value)})
     if getattr(args, "camera", None):
-        changes["camera.eye"] = orbit_eye(*_parse_camera(args.camera))
-        changes["camera.target"] = (0.0, 0.0, 0.0)
-        changes["camera.up"] = (0.0, 1.0, 0.0)
-    changes.update(_parse_set(getattr(args, "set", None) or []))
-    return with_overrides(scene, **changes) if changes else scene
+        scene = with_overrides(scene, origin="--camera", camera_eye=orbit_eye(*_parse_camera(args.camera)),
+                               camera_target=(0.0, 0.0, 0.0), camera_up=(0.0, 1.0, 0.0))
+    changes = _parse_set(getattr(args, "set", None) or [])
+    return with_overrides(scene, origin="--set", **changes) if changes else scene
+
+
+def _bad(flag: str, value, expected: str):
+    raise UserError(f"{flag}: expected {expected}, got {value!r}")
 
 
 def cmd_render(args: argparse.Namespace) -> int:
@@ -128,17 +132,23 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_assets(args: argparse.Namespace) -> int:
     from vkd20.assets.generate import check_all, write_all
+    from vkd20.resources import DATA_DIR, INSTALLED
 
     if args.check:
         problems = check_all()
         for p in problems:
             print(f"differs: {p}", file=sys.stderr)
         if problems:
-            print("error: data/ does not match the generators; run `python -m vkd20 assets`", file=sys.stderr)
+            print(f"error: {DATA_DIR} does not match the generators; run `python -m vkd20 assets`", file=sys.stderr)
             return 1
-        print("data/ matches the generators")
+        print(f"{DATA_DIR} matches the generators")
         return 0
-    for path in write_all():
+    if args.output is None and INSTALLED:
+        raise UserError("assets: name a folder to write into with -o (the installed package's data is read-only)")
+    out = Path(args.output) if args.output is not None else DATA_DIR
+    if out.exists() and not out.is_dir():
+        raise UserError(f"assets: -o {out} is not a folder")
+    for path in write_all(out):
         print(path)
     return 0
 
@@ -164,57 +174,92 @@ def cmd_figures(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Show defaults, except where the help already says one or there is none (None, False)."""
+
+    def _get_help_string(self, action):
+        if "(default" in (action.help or "") or action.default in (None, False):
+            return action.help
+        return super()._get_help_string(action)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str):  # one line, exit 2 (argparse would print the whole usage)
         print(f"error: {self.prog}: {message}", file=sys.stderr)
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="vkd20", description="Headless Vulkan renderer of a mapped 20-sided die.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+SCENE = "(default: the scene's)"
 
-    r = sub.add_parser("render", help="render a scene to PNG (8-bit sRGB) or NPY (float32 linear RGBA)")
-    r.add_argument("--scene", help="TOML scene file or preset name (default: full)")
-    r.add_argument("-o", "--output", default="d20.png", help="OUT.png or OUT.npy (sidecar: OUT.json)")
-    r.add_argument("--size", help="WxH")
-    r.add_argument("--samples", choices=["1", "4"], help="MSAA samples")
-    r.add_argument("--camera", help="AZ,EL,DIST: orbit the origin (degrees, degrees, distance), +Y up")
-    r.add_argument("--effects", help="comma list of texture,envmap,normalmap,displacement, or none")
-    r.add_argument("--view", help="shaded|albedo|normal|uv|depth|tangent")
-    r.add_argument("--background", help="R,G,B in 0..1 (sRGB) or environment")
-    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="any scene key, e.g. displacement.inner=16")
+
+def build_parser() -> argparse.ArgumentParser:
+    from vkd20 import __version__
+
+    p = _Parser(prog="vkd20", description="Headless Vulkan renderer of a mapped 20-sided die.")
+    p.add_argument("--version", action="version", version=f"vkd20 {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+
+    r = sub.add_parser("render", help="render a scene to PNG (8-bit sRGB) or NPY (float32 linear RGBA)",
+                       description="Render a scene to OUT.png (8-bit sRGB RGB) or OUT.npy (float32 linear RGBA), "
+                                   "each with its JSON sidecar OUT.png.json / OUT.npy.json.")
+    r.add_argument("--scene", default="full", help="TOML scene file or preset name")
+    r.add_argument("-o", "--output", default="d20.png",
+                   help="OUT.png or OUT.npy; the sidecar is written beside it as OUT.png.json (or OUT.npy.json)")
+    r.add_argument("--size", metavar="WxH", help=f"image size in pixels {SCENE}")
+    r.add_argument("--samples", choices=["1", "4"], help=f"MSAA samples {SCENE}")
+    r.add_argument("--camera", metavar="AZ,EL,DIST",
+                   help=f"orbit the origin: azimuth and elevation in degrees, distance; +Y up {SCENE}")
+    r.add_argument("--effects", help=f"comma list of texture,envmap,normalmap,displacement, or none {SCENE}")
+    r.add_argument("--view", help=f"shaded|albedo|normal|uv|depth|tangent {SCENE}")
+    r.add_argument("--background", metavar="R,G,B|environment", help=f"sRGB colour in 0..1, or environment {SCENE}")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="any scene key, top-level or SECTION.KEY, value in TOML syntax; repeatable "
+                        "(e.g. --set displacement.inner=16 --set mesh=my.obj)")
     r.add_argument("--validate", action="store_true", help="Vulkan validation on; any message fails (exit 1)")
     r.add_argument("--device", help="substring of the Vulkan device name (default: prefer lavapipe)")
     r.set_defaults(func=cmd_render)
 
     e = sub.add_parser("export-mesh", help="write the d20 as OBJ (v, vt, vn, one group per face)")
-    e.add_argument("-o", "--output", default="d20.obj")
+    e.add_argument("-o", "--output", default="d20.obj", help="OBJ file to write")
     e.set_defaults(func=cmd_export_mesh)
 
     i = sub.add_parser("info", help="the device and the limits the lab asks about")
-    i.add_argument("--device")
+    i.add_argument("--device", help="substring of the Vulkan device name (default: prefer lavapipe)")
     i.set_defaults(func=cmd_info)
 
-    a = sub.add_parser("assets", help="regenerate data/ deterministically (--check: verify it)")
-    a.add_argument("--check", action="store_true")
+    a = sub.add_parser("assets", help="regenerate the procedural textures deterministically (--check: verify them)")
+    a.add_argument("--check", action="store_true", help="compare the shipped data with a fresh generation")
+    a.add_argument("-o", "--output", default=None,
+                   help="folder to write into (default: the checkout's data/; required for an installed vkd20)")
     a.set_defaults(func=cmd_assets)
 
-    t = sub.add_parser("tess-sheet", help="contact sheet of inner x outer tessellation levels (docs/)")
-    t.add_argument("-o", "--output", default="docs/img/tess-sheet.png")
-    t.add_argument("--quick", action="store_true")
-    t.set_defaults(func=cmd_tess_sheet)
+    t = sub.add_parser("tess-sheet", help="contact sheet of inner x outer tessellation levels (needs [bench])")
+    t.add_argument("-o", "--output", default="docs/img/tess-sheet.png", help="PNG to write")
+    t.add_argument("--quick", action="store_true", help="two levels instead of four")
+    t.set_defaults(func=cmd_tess_sheet, needs_bench=True)
 
     f = sub.add_parser("figures", help="render the documentation figures into a folder")
-    f.add_argument("-o", "--output", default="docs/img")
+    f.add_argument("-o", "--output", default="docs/img", help="folder to write into")
     f.set_defaults(func=cmd_figures)
 
-    b = sub.add_parser("bench", help="accuracy-versus-time study of every quality knob")
+    b = sub.add_parser("bench", help="accuracy-versus-time study of every quality knob (needs [bench])")
     from vkd20.bench import add_arguments
 
     add_arguments(b)
-    b.set_defaults(func=cmd_bench)
+    b.set_defaults(func=cmd_bench, needs_bench=True)
     return p
+
+
+def _require_bench_extra() -> None:
+    import importlib.util
+
+    missing = [m for m in ("flip_evaluator", "matplotlib", "tqdm") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise UserError(f"this command needs {', '.join(missing)}: pip install 'vkd20[bench]'")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -224,6 +269,8 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:      # argparse already printed its one-line usage error
         return 0 if exc.code == 0 else 2
     try:
+        if getattr(args, "needs_bench", False):
+            _require_bench_extra()
         return args.func(args)
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -4,16 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from vkd20.colour import srgb_decode
 from vkd20.scene import SAMPLINGS, VIEWS, Scene
 
 MAT4S = 5
 VEC4S = 9
 SIZE = MAT4S * 64 + VEC4S * 16 + 16     # mat4 x5, vec4 x9, ivec4
-
-
-def _srgb_to_linear(c) -> np.ndarray:
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
 def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float]) -> bytes:
@@ -29,7 +25,7 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         (*(np.asarray(light.color) * light.intensity), 0.0),
         (*light.ambient, 0.0),
         # Colours given in the scene are sRGB, like the images: lighting happens in linear space.
-        (*_srgb_to_linear(m.base_color), 1.0),
+        (*srgb_decode(m.base_color), 1.0),
         (m.specular, m.shininess, m.reflectivity, 1.0 if m.specular_mode == "lab" else 0.0),
         (scene.camera.near, scene.camera.far, 0.0, 0.0),
         (tess_levels[0], tess_levels[1], d.scale, d.normal_step),

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from vkd20.errors import UserError
 from vkd20.output import atomic_write_bytes, json_text, npy_bytes, png_bytes
 
@@ -24,6 +26,7 @@ def sidecar_path(path: Path) -> Path:
 def write_render(path: Path, result, compress_level: int = 6) -> None:
     """Image and sidecar, each written to a temporary name and renamed into place."""
     kind = output_kind(path)
-    data = png_bytes(result.pixels[..., :3], compress_level) if kind == "png" else npy_bytes(result.image)
+    data = (png_bytes(np.ascontiguousarray(result.rgba8[..., :3]), compress_level) if kind == "png"
+            else npy_bytes(result.image))
     atomic_write_bytes(path, data)
     atomic_write_bytes(sidecar_path(path), json_text(result.sidecar).encode())

@@ -13,13 +13,13 @@ from __future__ import annotations
 import os
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from vkd20 import frame_uniforms
-from vkd20.assets.cubes import srgb_decode
 from vkd20.camera import matrices
+from vkd20.colour import srgb_decode
 from vkd20.effects import Effect, TextureSource
 from vkd20.errors import RenderError, UserError
 from vkd20.gpu.context import Context, Instance
@@ -30,7 +30,8 @@ from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import vk
 from vkd20.mesh import Mesh, d20, read_obj
 from vkd20.plan import Plan, make_plan
-from vkd20.scene import Scene
+from vkd20.result import RenderResult
+from vkd20.scene import Scene, with_overrides
 from vkd20.spirv import ShaderLibrary
 from vkd20.tessellator import vertex_count
 
@@ -39,13 +40,6 @@ from vkd20.tessellator import vertex_count
 LAVAPIPE_TES_VERTICES = 65535
 COLOR_VIEWS = ("shaded", "albedo")   # everything else is data: written raw, never sRGB-encoded
 PRECISIONS = ("float", "8bit")
-
-
-@dataclass
-class RenderResult:
-    image: np.ndarray                  # float32 H x W x 4: linear RGB (or raw data) + coverage; row 0 on top
-    pixels: np.ndarray | None          # uint8 H x W x 4 as stored in the 8-bit target (precision="8bit")
-    sidecar: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -115,6 +109,15 @@ class Renderer:
         self._instance = Instance(validation=validation, device_name=device)
         self._devices: dict[frozenset[str], _Device] = {}
         self._meshes: dict[tuple, Mesh] = {}
+        self._closed = False
+
+    def __repr__(self) -> str:
+        state = "closed" if self._closed else f"{len(self._devices)} device(s)"
+        return f"<vkd20.Renderer {state}, {self.counters['frames']} frame(s)>"
+
+    def _check_open(self) -> None:
+        if self._closed:   # its Vulkan handles are gone: using them would crash the interpreter
+            raise RenderError("this Renderer is closed; create a new one")
 
     # ---- public -----------------------------------------------------------------------------------
     @property
@@ -122,14 +125,22 @@ class Renderer:
         return self._instance.log.problems()
 
     def device_info(self):
+        self._check_open()
         return self._device(make_plan(Scene(effects=()))).ctx.info()
 
-    def render(self, scene: Scene, *, precision: str = "float", wireframe: bool = False) -> RenderResult:
-        """One frame. Bad input raises UserError; a failing Vulkan call raises RenderError."""
+    def render(self, scene: Scene, *, precision: str = "float", wireframe: bool = False,
+               depth: bool = False) -> RenderResult:
+        """One frame. precision "float" renders into RGBA32F, "8bit" into the RGBA8 (sRGB for colour views)
+        target that PNG output uses. depth=True adds `.depth` from a second, 1-sample pass of the depth view.
+        Bad input raises UserError; a failing Vulkan call or a closed renderer raises RenderError."""
+        self._check_open()
         if precision not in PRECISIONS:
             raise UserError(f"precision must be one of {PRECISIONS}")
         try:
-            return self._render(scene, precision, wireframe)
+            result = self._render(scene, precision, wireframe)
+            if depth:
+                result.depth = self._depth(scene)
+            return result
         except (vk.VkErrorOutOfHostMemory, vk.VkErrorOutOfDeviceMemory) as exc:
             w, h = scene.size
             raise RenderError(f"out of memory rendering {w}x{h} at {scene.samples}x MSAA ({type(exc).__name__}): "
@@ -195,8 +206,8 @@ class Renderer:
         pixels = target.pixels()
         wall_ms = (time.perf_counter() - t1) * 1e3
         self.counters["frames"] += 1
-        image = self._decode(pixels, fmt, scene.view)
-        if not np.all(np.isfinite(image)):
+        is_float = fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
+        if is_float and not np.isfinite(pixels).all():    # 8-bit pixels are finite by construction
             raise RenderError("the render produced non-finite values (NaN or Inf)")
         info = ctx.info()
         sidecar = {
@@ -224,9 +235,24 @@ class Renderer:
                                        "patches_per_draw": draws[0][1] // 3}     # after the lavapipe cap
         if self.validation and self.validation_messages:
             sidecar["validation"] = [m.text for m in self.validation_messages]
-        return RenderResult(image, pixels if precision == "8bit" else None, sidecar)
+        srgb = scene.view in COLOR_VIEWS
+        if is_float:
+            return RenderResult(image=pixels, sidecar=sidecar, srgb=srgb)
+        return RenderResult(pixels=pixels, sidecar=sidecar, srgb=srgb)
+
+    def _depth(self, scene: Scene) -> np.ndarray:
+        """Eye-space depth per pixel from the depth view, inf where nothing is covered."""
+        res = self._render(with_overrides(scene, view="depth", samples=1, background=[0.0, 0.0, 0.0]), "float",
+                           False)
+        img = res.image
+        near, far = scene.camera.near, scene.camera.far
+        return np.where(img[..., 3] > 0.5, near + img[..., 0] * (far - near), np.inf).astype(np.float32)
 
     def close(self) -> None:
+        """Release every device and the instance; safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
         for dev in self._devices.values():
             dev.close()
         self._devices.clear()
@@ -280,15 +306,6 @@ class Renderer:
             per_draw = min(per_draw, cap)
         n = per_draw * 3
         return [(first, min(n, vcount - first)) for first in range(0, vcount, n)]
-
-    @staticmethod
-    def _decode(pixels: np.ndarray, fmt: int, view: str) -> np.ndarray:
-        if fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT:
-            return pixels.astype(np.float32, copy=False)
-        x = pixels.astype(np.float64) / 255.0
-        if fmt == vk.VK_FORMAT_R8G8B8A8_SRGB:
-            x[..., :3] = srgb_decode(x[..., :3])
-        return x.astype(np.float32)
 
     def _target(self, dev: _Device, w: int, h: int, samples: int, fmt: int) -> RenderTarget:
         key = (w, h, samples, fmt)

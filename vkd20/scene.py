@@ -1,10 +1,11 @@
 """Scenes: dataclasses, TOML loading and validation. Every error is one line naming the key.
 
-A scene file is TOML; every key is optional and defaults to the `full` preset's value:
+A scene file is TOML; every key is optional and defaults to the dataclass defaults below, which are the
+`full` preset (a test keeps `Scene()` and `load_scene("full")` equal):
 
     effects = ["texture", "envmap", "normalmap", "displacement"]
     size = [800, 800]          samples = 4          view = "shaded"
-    background = [0.1, 0.1, 0.12]   # or "environment"
+    background = "environment"   # the default while envmap is on; otherwise [0.1, 0.1, 0.12] (sRGB)
     mesh = "d20"               # or a path to an OBJ file with vt
     [camera]   eye, target, up, fov_y, near, far
     [light]    position, color, intensity, ambient
@@ -18,15 +19,14 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
 from vkd20.errors import UserError
+from vkd20.resources import DATA_DIR, PRESET_DIR
 
-ROOT = Path(__file__).resolve().parent.parent
-DATA_DIR = ROOT / "data"
-PRESET_DIR = DATA_DIR / "scenes"
 EFFECTS = ("texture", "envmap", "normalmap", "displacement")   # pipeline order of the techniques
 VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent")
 SPACINGS = {"equal": "equal_spacing", "fractional_even": "fractional_even_spacing",
@@ -67,7 +67,10 @@ class Material:
 @dataclass(frozen=True)
 class SamplerOptions:
     filter: str = "linear"
-    mipmap: str = "linear"
+    # The full scene's choice (docs/accuracy.md): at its camera the textures are minified about 2x, where
+    # trilinear filtering blurs the digits more than one bilinear tap aliases them. The lab presets that
+    # minify more ask for mipmap = "linear".
+    mipmap: str = "none"
     wrap: str = "clamp"
     anisotropy: float = 1.0
 
@@ -99,7 +102,7 @@ class Scene:
     size: tuple[int, int] = (800, 800)
     samples: int = 4
     view: str = "shaded"
-    background: Vec3 | str = DEFAULT_BACKGROUND
+    background: Vec3 | str | None = None     # None: "environment" with envmap on, else DEFAULT_BACKGROUND
     mesh: str = "d20"
     camera: Camera = field(default_factory=Camera)
     light: Light = field(default_factory=Light)
@@ -109,18 +112,33 @@ class Scene:
     displacement: Displacement = field(default_factory=Displacement)
     base_dir: str = field(default=str(DATA_DIR), compare=False)   # relative texture/mesh paths
 
+    def __post_init__(self) -> None:
+        if self.background is None:
+            object.__setattr__(self, "background", "environment" if "envmap" in self.effects else DEFAULT_BACKGROUND)
+
     def has(self, effect: str) -> bool:
         return effect in self.effects
 
-    def resolve(self, path: str) -> Path:
-        """Relative paths: next to the scene file, else the working directory, else data/."""
+    def resolve(self, path: str, exists: Callable[[Path], bool] = Path.exists) -> Path:
+        """Relative paths: next to the scene file, else the working directory, else the packaged data.
+
+        `exists` says what counts as found (a cube-map prefix is found when its faces are).
+        """
         p = Path(path).expanduser()
         if p.is_absolute():
             return p
         for base in (Path(self.base_dir), Path.cwd(), DATA_DIR):
-            if (base / p).exists():
+            if exists(base / p):
                 return base / p
         return Path(self.base_dir) / p
+
+    def replace(self, **changes: Any) -> Scene:
+        """A validated copy with changes, like `dataclasses.replace` but checked like a scene file.
+
+        Keys: top-level (`size=(256, 256)`), a whole or partial section (`camera={"eye": (0, 0, 4)}` or a
+        `Camera`), or one section key as `camera_eye=(0, 0, 4)`.
+        """
+        return with_overrides(self, **changes)
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -228,9 +246,11 @@ def parse_size(key: str, v: Any) -> tuple[int, int]:
     if isinstance(v, str):
         parts = v.lower().split("x")
         try:
+            if len(parts) != 2:
+                raise ValueError
             v = [int(p) for p in parts]
         except ValueError:
-            raise UserError(f"{key}: expected WxH, got {v!r}") from None
+            raise UserError(f"{key}: expected WxH (e.g. 800x600), got {v!r}") from None
     if not isinstance(v, list | tuple) or len(v) != 2:
         raise UserError(f"{key}: expected [width, height], got {v!r}")
     w, h = (_range(f"{key}[{i}]", x, 1, 16384, integer=True) for i, x in enumerate(v))
@@ -248,9 +268,15 @@ def parse_background(key: str, v: Any) -> Vec3 | str:
     return _vec3(key, v, 0, 1)
 
 
+def _samples(key: str, v: Any) -> int:
+    if isinstance(v, bool):          # True == 1 in Python; a TOML `samples = true` is a mistake, not 1x
+        raise UserError(f"{key}: must be 1 or 4, got {v!r}")
+    return int(_choice(key, v, (1, 4)))
+
+
 _TOP = {
     "effects": parse_effects, "size": parse_size,
-    "samples": lambda k, v: int(_choice(k, v, (1, 4))),
+    "samples": lambda k, v: _samples(k, v),
     "view": lambda k, v: _choice(k, v, VIEWS), "background": parse_background, "mesh": _string,
 }
 
@@ -327,15 +353,35 @@ def load_scene(source: str | Path | None = None) -> Scene:
     return scene_from_dict(data, origin=str(path), base_dir=base)
 
 
-def with_overrides(scene: Scene, **changes: Any) -> Scene:
-    """Replace top-level keys or `section.key` entries; validated exactly like keys of a scene file."""
+def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> Scene:
+    """Replace keys, validated exactly like keys of a scene file.
+
+    A key is top-level (`size`), a section (`camera`, given a dict of some of its keys or a dataclass), or
+    one section key, dotted (`"camera.eye"`, for `**{...}`) or with an underscore (`camera_eye`).
+    Dropping envmap from the effects also drops the environment background unless one is given.
+    """
     data = scene.as_dict()
     for key, value in changes.items():
         sect, dot, k = key.partition(".")
+        if not dot and key not in _TOP and key not in _SECTIONS:
+            sect, under, k = key.partition("_")
+            if not under or sect not in _SECTIONS:
+                known = sorted([*_TOP, *_SECTIONS])
+                raise UserError(f"{origin}: unknown key {key!r} (known: {', '.join(known)}, "
+                                "or SECTION.KEY / SECTION_KEY)")
+            dot = "."
         if dot:
             if sect not in _SECTIONS:
-                raise UserError(f"options: unknown section {sect!r} in {key!r}")
+                raise UserError(f"{origin}: unknown section {sect!r} in {key!r}")
             data[sect][k] = value
+        elif key in _SECTIONS:
+            table = _listify(asdict(value)) if is_dataclass(value) else value
+            if not isinstance(table, dict):
+                raise UserError(f"{origin}: {key}: expected a table (dict) of keys or a {_SECTIONS[key].__name__}")
+            data[key].update(table)
         else:
             data[key] = value
-    return scene_from_dict(data, origin="options", base_dir=Path(scene.base_dir))
+    if "effects" in changes and "background" not in changes and data["background"] == "environment":
+        if "envmap" not in parse_effects(f"{origin}: effects", data["effects"]):
+            data["background"] = list(DEFAULT_BACKGROUND)
+    return scene_from_dict(data, origin=origin, base_dir=Path(scene.base_dir))

@@ -18,10 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vkd20.errors import UserError
+from vkd20.resources import GLSL_DIR, INSTALLED, SPV_DIR, SPV_FIX
 
-ROOT = Path(__file__).resolve().parent.parent
-GLSL_DIR = ROOT / "shaders" / "glsl"
-SPV_DIR = ROOT / "shaders" / "spv"
 MANIFEST = SPV_DIR / "manifest.json"
 
 SPACINGS = ("equal_spacing", "fractional_even_spacing", "fractional_odd_spacing")
@@ -92,11 +90,11 @@ class ShaderLibrary:
             override = os.environ.get("VKD20_SPV_DIR")
             manifest = Path(override) / "manifest.json" if override else MANIFEST
         if not manifest.is_file():
-            raise UserError(f"missing SPIR-V manifest {manifest}: run `make spv`")
+            raise UserError(f"missing SPIR-V manifest {manifest}: {SPV_FIX}")
         try:
             self._entries = json.loads(manifest.read_text())["variants"]
         except (ValueError, KeyError) as exc:
-            raise UserError(f"corrupt SPIR-V manifest {manifest}: run `make spv`") from exc
+            raise UserError(f"corrupt SPIR-V manifest {manifest}: {SPV_FIX}") from exc
         self._dir = manifest.parent
         self._digests: dict[str, str] = {}
 
@@ -105,14 +103,14 @@ class ShaderLibrary:
         entry = self._entries.get(name)
         spv = self._dir / name
         if entry is None or not spv.is_file():
-            raise UserError(f"missing SPIR-V variant {name}: run `make spv`")
+            raise UserError(f"missing SPIR-V variant {name}: {SPV_FIX}")
         if source not in self._digests:
             self._digests[source] = source_digest(source)
         if entry["source_sha256"] != self._digests[source]:
-            raise UserError(f"stale SPIR-V: shaders/glsl/{source} changed since `make spv`; run `make spv`")
+            raise UserError(f"stale SPIR-V: shaders/glsl/{source} changed since it was compiled; {SPV_FIX}")
         code = spv.read_bytes()
         if hashlib.sha256(code).hexdigest() != entry["spv_sha256"]:
-            raise UserError(f"SPIR-V file {name} does not match its manifest: run `make spv`")
+            raise UserError(f"SPIR-V file {name} does not match its manifest: {SPV_FIX}")
         return ShaderCode(name, code)
 
 
@@ -134,6 +132,9 @@ def stale_variants(manifest: Path = MANIFEST) -> list[str]:
 
 
 def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val", out_dir: Path = SPV_DIR) -> int:
+    if INSTALLED and out_dir == SPV_DIR:
+        print("error: this is an installed vkd20: its SPIR-V is shipped, not built here", file=sys.stderr)
+        return 1
     out_dir.mkdir(parents=True, exist_ok=True)
     entries = {}
     for source, defines in variants():

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vkd20.colour import srgb_encode, to_u8
+
 FACES = ("posx", "negx", "posy", "negy", "posz", "negz")
 
 
@@ -50,20 +52,6 @@ def select_face(r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return face, 0.5 * (sc / ma + 1), 0.5 * (tc / ma + 1)
 
 
-def srgb_encode(linear: np.ndarray) -> np.ndarray:
-    c = np.clip(linear, 0.0, 1.0)
-    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055)
-
-
-def srgb_decode(encoded: np.ndarray) -> np.ndarray:
-    c = np.asarray(encoded, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, np.power((c + 0.055) / 1.055, 2.4))
-
-
-def _to_u8(srgb: np.ndarray) -> np.ndarray:
-    return np.round(np.clip(srgb, 0, 1) * 255).astype(np.uint8)
-
-
 # ---- cube-test ----------------------------------------------------------------------------------
 TEST_COLORS = {  # sRGB base colours
     "posx": (0.85, 0.10, 0.10), "negx": (0.10, 0.80, 0.80), "posy": (0.15, 0.75, 0.15),
@@ -101,7 +89,7 @@ def cube_test_faces(size: int = 256) -> dict[str, np.ndarray]:
         outline = np.clip(0.5 - (dist - 0.06) / (2 * px), 0, 1)
         img = img * (1 - outline[..., None]) + 0.0 * outline[..., None]
         img = img * (1 - ink[..., None]) + 1.0 * ink[..., None]
-        out[name] = _to_u8(img)
+        out[name] = to_u8(img)
     return out
 
 
@@ -196,5 +184,5 @@ def cube_room_faces(size: int = 512, supersample: int = 2) -> dict[str, np.ndarr
         lin = room_radiance(d)
         # Box-filter the supersamples in linear space, then encode.
         lin = np.clip(lin, 0, 1).reshape(size, supersample, size, supersample, 3).mean(axis=(1, 3))
-        out[name] = _to_u8(srgb_encode(lin))
+        out[name] = to_u8(srgb_encode(lin))
     return out

@@ -10,8 +10,8 @@ from PIL import Image
 
 from vkd20.assets import atlas, cubes
 from vkd20.output import atomic_write_bytes, png_bytes
-
-DATA_DIR = Path(__file__).resolve().parent.parent.parent / "data"
+from vkd20.progress import Progress
+from vkd20.resources import DATA_DIR
 
 
 def generated() -> dict[str, Callable[[], np.ndarray]]:
@@ -35,10 +35,13 @@ def generated() -> dict[str, Callable[[], np.ndarray]]:
 def write_all(data_dir: Path = DATA_DIR) -> list[Path]:
     data_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, build in generated().items():
-        path = data_dir / name
-        atomic_write_bytes(path, png_bytes(build(), compress_level=9))
-        written.append(path)
+    todo = generated()
+    with Progress("assets", len(todo)) as progress:
+        for name, build in todo.items():
+            path = data_dir / name
+            atomic_write_bytes(path, png_bytes(build(), compress_level=9))
+            written.append(path)
+            progress.step(name)
     return written
 
 

@@ -58,6 +58,11 @@ def cube_face_paths(source: Path) -> list[Path]:
     return [source.with_name(f"{source.name}_{f}.png") for f in FACES]
 
 
+def cube_exists(source: Path) -> bool:
+    """Whether a folder or prefix names a cube map (its +X face is there), for path lookup."""
+    return Path(source).is_dir() or cube_face_paths(source)[0].is_file()
+
+
 def read_cube_faces(paths: list[Path]) -> list[np.ndarray]:
     """Six faces, each square, all one size and mode; errors name the face and what is wrong."""
     if len(paths) != 6:

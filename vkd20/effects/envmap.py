@@ -9,7 +9,7 @@ Scene keys: textures.environment, material.reflectivity, background. Shader: ENV
 
 from __future__ import annotations
 
-from vkd20.assets.images import cube_face_paths, read_cube_faces
+from vkd20.assets.images import cube_exists, cube_face_paths, read_cube_faces
 from vkd20.effects import Effect, TextureSource
 from vkd20.gpu.pipeline import BindingSpec
 from vkd20.gpu.vk import vk
@@ -20,7 +20,7 @@ def paths(scene: Scene):
     env = scene.textures.environment
     if isinstance(env, tuple):          # six files, in layer order +X, -X, +Y, -Y, +Z, -Z
         return tuple(scene.resolve(p) for p in env)
-    return tuple(cube_face_paths(scene.resolve(env)))
+    return tuple(cube_face_paths(scene.resolve(env, exists=cube_exists)))
 
 
 def load(scene: Scene) -> TextureSource:

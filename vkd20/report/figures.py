@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from vkd20.assets.cubes import srgb_encode
 from vkd20.assets.images import read_gray16
+from vkd20.colour import srgb_encode
 from vkd20.output import atomic_write_bytes, png_bytes
-from vkd20.scene import DATA_DIR, load_scene, with_overrides
+from vkd20.resources import DATA_DIR
+from vkd20.scene import load_scene, with_overrides
 
 
 def _u8(img: np.ndarray) -> np.ndarray:
@@ -53,17 +54,23 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
+FIGURE_COUNT = 7     # the save() calls below, for the progress report
+
+
 def make_figures(out: Path, size: int = 512) -> list[Path]:
+    from vkd20.progress import Progress
     from vkd20.renderer import Renderer
     from vkd20.report.tessellation import closeup
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
+    progress = Progress("figures", FIGURE_COUNT)
 
     def save(name: str, pixels: np.ndarray) -> None:
         p = out / name
         atomic_write_bytes(p, png_bytes(pixels, compress_level=9))
         written.append(p)
+        progress.step(name)
 
     sz = {"size": [size, size]}
     with Renderer() as r, tempfile.TemporaryDirectory() as tmp:
@@ -104,4 +111,5 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
             px = _u8(img) if view in ("shaded", "albedo") else raw
             views.append((f"--view {view}", px))
         save("views.png", _labelled(views, 3))
+    progress.close()
     return written

@@ -37,6 +37,7 @@ def contact_sheet(output: Path, quick: bool = False, spacing: str = "equal", siz
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from vkd20.colour import srgb_encode
     from vkd20.renderer import Renderer
     from vkd20.scene import scene_from_dict
 
@@ -44,7 +45,9 @@ def contact_sheet(output: Path, quick: bool = False, spacing: str = "equal", siz
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(len(levels), len(levels), figsize=(3.2 * len(levels), 3.4 * len(levels)), dpi=100)
-    with Renderer() as r:
+    from vkd20.progress import Progress
+
+    with Renderer() as r, Progress("tess-sheet", len(levels) ** 2) as progress:
         for i, inner in enumerate(levels):
             for j, outer in enumerate(levels):
                 scene = scene_from_dict({
@@ -58,14 +61,13 @@ def contact_sheet(output: Path, quick: bool = False, spacing: str = "equal", siz
                 timed = [r.render(scene).sidecar["timings"]["gpu_ms"] for _ in range(1 if quick else 3)]
                 tris = r.render(scene).sidecar["pipeline_statistics"]["clipping_invocations"]
                 ax = axes[i][j]
-                from vkd20.assets.cubes import srgb_encode
-
                 ax.imshow(srgb_encode(res.image[..., :3]))
                 ax.set_xticks([])
                 ax.set_yticks([])
                 ax.set_title(f"inner {inner}, outer {outer}\n{tris // 20} tris/patch "
                              f"(analytic {triangle_count(inner, outer, spacing)}), "
                              f"{statistics.median(timed):.1f} ms", fontsize=8)
+                progress.step(f"inner {inner}, outer {outer}")
     fig.suptitle(f"Tessellation levels ({spacing} spacing): rows inner, columns outer; 20 patches, "
                  "GPU time of the shaded frame on lavapipe", fontsize=10)
     fig.tight_layout()
