@@ -99,3 +99,30 @@ def test_d20_frames_are_orthonormal_and_right_handed():
     for i in range(0, 60, 3):
         check(tg[i, :3], tg[i, 3], m.normals[i])
         assert tg[i, 3] == 1.0
+
+
+def test_vectorised_frames_equal_the_one_triangle_version():
+    """Mesh.tangents uses tangent_frames; it must take the same branch as tangent_frame everywhere."""
+    from vkd20.frames import tangent_frames
+
+    rng = np.random.default_rng(7)
+    cases = []
+    for _ in range(300):
+        p, uv = rng.normal(size=(3, 3)), rng.normal(size=(3, 2))
+        kind = rng.integers(6)
+        if kind == 1:
+            uv[2] = uv[0]                                   # zero-area UV triangle
+        elif kind == 2:
+            uv[2] = uv[0] + 2.5 * (uv[1] - uv[0])           # collinear UVs
+        elif kind == 3:
+            p *= 1e-6 if rng.integers(2) else 1e6          # tiny and huge dice
+        elif kind == 4:
+            uv[:, 0] *= -1                                  # mirrored
+        elif kind == 5:
+            p[2] = p[0] + 1e-9 * rng.normal(size=3)         # sliver
+        cases.append((p, uv, geometric_normal(p) if kind != 5 else np.array([0.0, 0.0, -1.0])))
+    got = tangent_frames(np.array([c[0] for c in cases]), np.array([c[1] for c in cases]),
+                         np.array([c[2] for c in cases]))
+    for (p, uv, n), row in zip(cases, got, strict=True):
+        t, w = tangent_frame(p, uv, n)
+        assert row[3] == w and np.allclose(row[:3], t, atol=1e-12), (p, uv, n)

@@ -56,3 +56,47 @@ def tangent_frame(p: np.ndarray, uv: np.ndarray, n: np.ndarray | None = None) ->
             return t_unit, w
     t_unit, _ = orthonormal_basis(n)
     return t_unit, 1.0
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    length = np.linalg.norm(v, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return v / length[..., None], length
+
+
+def orthonormal_bases(n: np.ndarray) -> np.ndarray:
+    """orthonormal_basis for many unit normals (N, 3): the first basis vector of each."""
+    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
+    a = -1.0 / (sign + n[:, 2])
+    b = n[:, 0] * n[:, 1] * a
+    return np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=1)
+
+
+def tangent_frames(p: np.ndarray, uv: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """tangent_frame for F triangles at once: p (F, 3, 3), uv (F, 3, 2), n (F, 3) -> (F, 4) tangent + w.
+
+    The same rules, branch for branch, as the one-triangle version (a test keeps them equal), in numpy:
+    a million triangles take about a second instead of a minute.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    uv = np.asarray(uv, dtype=np.float64)
+    n, _ = _unit(np.asarray(n, dtype=np.float64))
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    d1, d2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    du1, dv1, du2, dv2 = d1[:, 0:1], d1[:, 1:2], d2[:, 0:1], d2[:, 1:2]
+    det = (du1 * dv2 - dv1 * du2)[:, 0]
+    f1, f2 = np.hypot(d1[:, 0], d1[:, 1]), np.hypot(d2[:, 0], d2[:, 1])
+    usable = (f1 > 0) & (f2 > 0) & (np.abs(det) > UV_DEGENERATE_SINE * f1 * f2)
+    safe = np.where(usable, det, 1.0)[:, None]
+    with np.errstate(over="ignore", invalid="ignore"):
+        t = (dv2 * e1 - dv1 * e2) / safe
+        b = (du1 * e2 - du2 * e1) / safe
+        t_perp = t - n * np.einsum("ij,ij->i", n, t)[:, None]
+        scale = np.maximum(np.linalg.norm(t, axis=1), np.linalg.norm(b, axis=1))
+        t_unit, perp_len = _unit(t_perp)
+        usable &= (perp_len > PARALLEL_TOLERANCE * scale) & np.isfinite(t_perp).all(axis=1)
+        w = np.where(np.einsum("ij,ij->i", np.cross(n, t_unit), b) >= 0, 1.0, -1.0)
+    out = np.empty((len(p), 4))
+    out[:, :3] = np.where(usable[:, None], t_unit, orthonormal_bases(n))
+    out[:, 3] = np.where(usable, w, 1.0)
+    return out

@@ -8,6 +8,7 @@ Opposite faces carry numbers that sum to 21, as on a real die.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from vkd20.assets import layout
 from vkd20.errors import UserError
-from vkd20.frames import tangent_frame
+from vkd20.frames import tangent_frames
 from vkd20.output import atomic_write_text
 
 # The face the default camera looks at most directly gets 20; its opposite gets 1.
@@ -39,12 +40,9 @@ class Mesh:
     def tangents(self) -> np.ndarray:
         """(3F, 4): per-face unit tangent and handedness, computed on first use (normal mapping only)."""
         if self._tangents is None:
-            out = np.zeros((len(self.positions), 4))
-            for f in range(self.face_count):
-                s = slice(3 * f, 3 * f + 3)
-                t, w = tangent_frame(self.positions[s], self.uvs[s], self.normals[3 * f])
-                out[s, :3], out[s, 3] = t, w
-            self._tangents = out
+            per_face = tangent_frames(self.positions.reshape(-1, 3, 3), self.uvs.reshape(-1, 3, 2),
+                                      self.normals[0::3])
+            self._tangents = np.repeat(per_face, 3, axis=0)
         return self._tangents
 
     def vertex_data(self, with_tangents: bool) -> np.ndarray:
@@ -154,13 +152,91 @@ def write_obj(mesh: Mesh, path: Path) -> None:
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
+# Coordinates beyond these cannot be rendered meaningfully in float32 (positions through the projection,
+# texture coordinates to a thousandth of a texel cycle); larger values are refused, not rendered as noise.
+MAX_COORDINATE = 1e6
+MAX_TEXCOORD = 1e4
+
+_V = re.compile(rb"^v[ \t]+([^\n\r#]*)", re.MULTILINE)
+_VT = re.compile(rb"^vt[ \t]+([^\n\r#]*)", re.MULTILINE)
+_FG = re.compile(rb"^([fg])(?:[ \t]+([^\n\r#]*))?", re.MULTILINE)
+
+
 def read_obj(path: Path) -> Mesh:
-    """Triangles (polygons fan-split) with vt required; normals are recomputed per face (flat)."""
+    """Triangles (polygons fan-split) with vt required; normals are recomputed per face (flat).
+
+    Vectorised: a regular file (every face a triangle with positive v/vt or v/vt/vn indices, every v three
+    numbers, every vt two or three) is parsed by numpy in one pass, about a second per million triangles;
+    anything else takes the line-by-line reader, which also names the line of any error. Comments may hold
+    any bytes (the file is read as Latin-1; only ASCII means anything in OBJ).
+    """
     path = Path(path)
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"cannot read mesh {path}: {exc.strerror if isinstance(exc, OSError) else exc}") from exc
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise UserError(f"cannot read mesh {path}: {exc.strerror}") from exc
+    parsed = _read_obj_fast(raw)
+    if parsed is None:
+        parsed = _read_obj_lines(path, raw.decode("latin-1"))
+    p, uv, names = parsed
+    if len(p) == 0:
+        raise UserError(f"{path}: no faces in OBJ file")
+    for what, arr, limit in (("vertex position", p, MAX_COORDINATE), ("texture coordinate", uv, MAX_TEXCOORD)):
+        if not np.isfinite(arr).all():
+            raise UserError(f"{path}: non-finite {what} (nan or inf)")
+        big = float(np.abs(arr).max())
+        if big > limit:
+            raise UserError(f"{path}: {what} {big:.3g} is beyond the supported range +-{limit:g}")
+    c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    length = np.linalg.norm(c, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        normals = np.where((length > 0)[:, None], c / length[:, None], [0.0, 0.0, 1.0])
+    return Mesh(p.reshape(-1, 3), np.repeat(normals, 3, axis=0), uv.reshape(-1, 2), names)
+
+
+def _numbers(lines: list[bytes], dtype, per_line: int) -> np.ndarray | None:
+    """All lines' numbers as an (N, per_line) array, or None if a line has another count or a bad token."""
+    if not lines:
+        return np.zeros((0, per_line), dtype)
+    tokens = b" ".join(lines).split()
+    if len(tokens) != per_line * len(lines):
+        return None
+    try:
+        return np.array(tokens).astype(dtype).reshape(-1, per_line)
+    except ValueError:
+        return None
+
+
+def _read_obj_fast(raw: bytes):
+    vs = _numbers(_V.findall(raw), np.float64, 3)
+    vt_lines = _VT.findall(raw)
+    vts = _numbers(vt_lines, np.float64, 2)
+    if vts is None:                      # u v w: keep u v
+        three = _numbers(vt_lines, np.float64, 3)
+        vts = None if three is None else three[:, :2]
+    records = _FG.findall(raw)
+    faces = [rest for kind, rest in records if kind == b"f"]
+    if vs is None or vts is None or not faces or not faces[0].split():
+        return None
+    first = faces[0].split()[0]
+    per_corner = first.count(b"/") + 1
+    if per_corner not in (2, 3) or b"//" in first:
+        return None
+    idx = _numbers([f.replace(b"/", b" ") for f in faces], np.int64, 3 * per_corner)
+    if (idx is None or idx.min() < 1 or idx[:, 0::per_corner].max() > len(vs)
+            or idx[:, 1::per_corner].max() > len(vts)):
+        return None                      # polygons, relative indices, missing vt, out of range: line by line
+    names, group = [], "g0"
+    for kind, rest in records:
+        if kind == b"g":
+            group = rest.split()[0].decode("latin-1") if rest.split() else group
+        else:
+            names.append(group)
+    return vs[idx[:, 0::per_corner] - 1], vts[idx[:, 1::per_corner] - 1], names
+
+
+def _read_obj_lines(path: Path, text: str):
+    """The general reader: any polygon, relative indices; errors name the line."""
     vs, vts = [], []
     pos, uv, names = [], [], []
     group = "g0"
@@ -200,15 +276,5 @@ def read_obj(path: Path) -> Mesh:
                     names.append(group)
         except ValueError as exc:
             raise UserError(f"{path}:{lineno}: bad OBJ line {line.strip()!r}: {exc}") from exc
-    if not pos:
-        raise UserError(f"{path}: no faces in OBJ file")
-    p = np.array(pos, dtype=np.float64)
-    if not np.all(np.isfinite(p)):
-        raise UserError(f"{path}: non-finite vertex position")
-    normals = []
-    for tri in p:
-        c = np.cross(tri[1] - tri[0], tri[2] - tri[0])
-        length = np.linalg.norm(c)
-        normals.append(c / length if length > 0 else np.array([0.0, 0.0, 1.0]))
-    nrm = np.repeat(np.array(normals), 3, axis=0)
-    return Mesh(p.reshape(-1, 3), nrm, np.array(uv, dtype=np.float64).reshape(-1, 2), names)
+    return (np.array(pos, dtype=np.float64).reshape(-1, 3, 3), np.array(uv, dtype=np.float64).reshape(-1, 3, 2),
+            names)

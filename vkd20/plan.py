@@ -21,6 +21,10 @@ class Plan:
     vertex_layout: VertexLayout
     tessellated: bool
     background: bool
+    # Specialization constants per stage. Why not uniforms: Mesa 22.3's lavapipe "inlines" uniforms that
+    # steer branches and loops by compiling a new shader at every descriptor bind, and never frees the
+    # old one (measured: +0.34 MB and +9 ms per displacement frame; lvp_execute.c update_inline_shader_state).
+    specialization: tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...] = ()
 
     @property
     def stages(self) -> list[str]:
@@ -66,5 +70,6 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
     if nm:
         attrs.append((3, vk.VK_FORMAT_R32G32B32A32_SFLOAT, 8 * f32))
     layout = VertexLayout(stride=(12 if nm else 8) * f32, attributes=tuple(attrs))
+    special = tuple(item for e in on for item in e.specialization(scene))
     return Plan(tuple(scene.effects), tuple(shaders), bindings, frozenset(features), layout, tess,
-                scene.background == "environment")
+                scene.background == "environment", special)

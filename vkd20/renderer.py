@@ -357,7 +357,8 @@ class Renderer:
         return dev.layouts[plan.bindings]
 
     def _pipeline(self, dev: _Device, plan: Plan, target: RenderTarget, *, wireframe: bool) -> GraphicsPipeline:
-        key = ("die", plan.shaders, plan.bindings, plan.vertex_layout, target.format, target.samples, wireframe)
+        key = ("die", plan.shaders, plan.specialization, plan.bindings, plan.vertex_layout, target.format,
+               target.samples, wireframe)
         if key not in dev.pipelines:
             shaders = []
             for stage, src, defs in plan.shaders:
@@ -365,7 +366,8 @@ class Renderer:
                     src, defs = "wire.frag", tuple(d for d in defs if d[0] == "NORMALMAP")
                 shaders.append((stage, self.shaders.get(src, dict(defs))))
             spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated else 0,
-                                wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe)
+                                wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
+                                specialization=plan.specialization)
             dev.pipelines[key] = GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout,
                                                   target.render_pass, target.samples)
             self.counters["pipelines_created"] += 1

@@ -13,6 +13,15 @@ layout(triangles, SPACING, cw) in;
 
 layout(set = 0, binding = 4) uniform sampler2D displacement_map;
 
+// How the map is read is fixed per pipeline by specialization constants (vkd20/effects/displacement.py),
+// not read from the uniform block: with a radius known at compile time the Gaussian loop unrolls and its
+// weights fold to constants, and lavapipe (Mesa 22.3) no longer "inlines" these uniforms by compiling a
+// new TES at every descriptor bind, which cost about 9 ms a frame and leaked about 0.34 MB per frame.
+// GL has no specialization constants: the GL twin would pass them as #defines.
+layout(constant_id = 0) const int SAMPLING = 2;        // 0 nearest texel, 1 bilinear, 2 Gaussian
+layout(constant_id = 1) const int KERNEL_RADIUS = 2;   // Gaussian taps (2r+1)^2
+layout(constant_id = 2) const float SIGMA = 1.0;       // Gaussian sigma in texels
+
 layout(location = 0) in vec3 tcPosition[];
 layout(location = 1) in vec3 tcNormal[];
 layout(location = 2) in vec2 tcTexCoord[];
@@ -30,17 +39,16 @@ layout(location = 3) out vec4 teTangent;
 // One value of the displacement map: a single texel (the lab's jagged Figure 4b), one bilinear tap,
 // or a normalised Gaussian over (2r+1)^2 bilinear taps (Figure 4a).
 float displacement(vec2 uv) {
-    int mode = int(u.disp_kernel.z);
-    if (mode == 0) {
+    if (SAMPLING == 0) {
         ivec2 size = textureSize(displacement_map, 0);
         ivec2 texel = clamp(ivec2(floor(uv * vec2(size))), ivec2(0), size - 1);
         return texelFetch(displacement_map, texel, 0).r;
     }
-    if (mode == 1) {
+    if (SAMPLING == 1) {
         return textureLod(displacement_map, uv, 0.0).r;
     }
-    int radius = int(u.disp_kernel.x);
-    float sigma = u.disp_kernel.y;
+    const int radius = KERNEL_RADIUS;
+    const float sigma = SIGMA;
     vec2 texel = 1.0 / vec2(textureSize(displacement_map, 0));
     float sum = 0.0;
     float weights = 0.0;

@@ -14,6 +14,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 material;        // x specular, y shininess, z reflectivity r, w specular mode (0 blinn-phong, 1 lab)
     vec4 depth_range;     // x near, y far (for the linear depth view)
     vec4 tess;            // x inner level, y outer level, z displacement scale, w normal step (edge fraction)
-    vec4 disp_kernel;     // x kernel radius (taps), y sigma (texels), z sampling (0 nearest, 1 bilinear, 2 gaussian)
+    vec4 disp_kernel;     // x kernel radius, y sigma, z sampling: for the sidecar only; the TES takes them as
+                          // specialization constants (see d20.tese)
     ivec4 modes;          // x view (0 shaded 1 albedo 2 normal 3 uv 4 depth 5 tangent), y bumps "in"
 } u;

@@ -4,7 +4,8 @@
 - `binding`: the descriptor it adds (binding number, GLSL name, stages);
 - `features`: device features it needs;
 - `scene_keys`: the scene keys it reads;
-- `load(scene)`: the image(s) it reads, decodes and uploads; only called when the effect is on.
+- `load(scene)`: the image(s) it reads, decodes and uploads; only called when the effect is on;
+- `specialization(scene)`: specialization constants per stage, for values that steer loops and branches.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ class Effect:
     load: Callable[[Scene], TextureSource]
     source_paths: Callable[[Scene], tuple[Path, ...]]
     features: Callable[[Scene], frozenset[str]] = lambda scene: frozenset()
+    specialization: Callable[[Scene], tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...]] = (
+        lambda scene: ())
 
 
 def registry() -> dict[str, Effect]:

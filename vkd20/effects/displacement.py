@@ -28,8 +28,16 @@ def load(scene: Scene) -> TextureSource:
     return TextureSource("displacement", (path,), (texels,), vk.VK_FORMAT_R16_UNORM, mipmaps=False)
 
 
+def specialization(scene: Scene):
+    """d20.tese's constant_id 0..2: how the map is read, fixed per pipeline (see the shader for why)."""
+    d = scene.displacement
+    sampling = ("nearest", "bilinear", "gaussian").index(d.sampling)
+    return (("tessellation_evaluation", ((0, "i", sampling), (1, "i", d.kernel_radius), (2, "f", d.sigma))),)
+
+
 EFFECT = Effect(
     name="displacement", define="DISPLACEMENT",
     binding=BindingSpec(4, "displacement_map", "sampler2D", ("tessellation_evaluation",)),
     scene_keys=("textures.displacement", "displacement"),
-    load=load, source_paths=paths, features=lambda scene: frozenset({"tessellationShader"}))
+    load=load, source_paths=paths, features=lambda scene: frozenset({"tessellationShader"}),
+    specialization=specialization)

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 
 from vkd20.gpu.context import Context
-from vkd20.gpu.vk import vk
+from vkd20.gpu.vk import ffi, vk
 from vkd20.spirv import ShaderCode
 
 STAGE_BITS = {
@@ -103,6 +104,21 @@ class PipelineSpec:
     depth_test: bool = True
     wireframe: bool = False
     depth_bias: bool = False
+    # Specialization constants per stage: (stage, ((constant_id, "i" | "f", value), ...)). Values that steer
+    # loops and branches belong here, not in the uniform block (see vkd20/plan.py for why on lavapipe).
+    specialization: tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...] = ()
+
+
+def _specialization_info(constants: tuple[tuple[int, str, float], ...], keep: list):
+    """A VkSpecializationInfo of 32-bit constants; its buffers stay alive in `keep` until creation."""
+    data = b"".join(struct.pack("<i" if kind == "i" else "<f", int(v) if kind == "i" else float(v))
+                    for _, kind, v in constants)
+    entries = [vk.VkSpecializationMapEntry(constantID=cid, offset=4 * k, size=4)
+               for k, (cid, _, _) in enumerate(constants)]
+    buf = ffi.new("char[]", data)
+    keep += [entries, buf]
+    return vk.VkSpecializationInfo(mapEntryCount=len(entries), pMapEntries=entries, dataSize=len(data),
+                                   pData=buf)
 
 
 class GraphicsPipeline:
@@ -110,12 +126,16 @@ class GraphicsPipeline:
         self.ctx, self.spec = ctx, spec
         self.modules = []
         stages = []
+        keep: list = []
+        special = dict(spec.specialization)
         for stage, code in spec.shaders:
             module = vk.vkCreateShaderModule(ctx.device, vk.VkShaderModuleCreateInfo(
                 codeSize=len(code.code), pCode=code.code), None)
             self.modules.append(module)
+            info = _specialization_info(special[stage], keep) if special.get(stage) else None
+            keep.append(info)
             stages.append(vk.VkPipelineShaderStageCreateInfo(stage=STAGE_BITS[stage], module=module,
-                                                             pName="main"))
+                                                             pName="main", pSpecializationInfo=info))
         self.layout = vk.vkCreatePipelineLayout(ctx.device, vk.VkPipelineLayoutCreateInfo(
             pSetLayouts=[set_layout]), None)
         vl = spec.vertex_layout
