@@ -11,7 +11,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-from vkd20.errors import RenderError, UserError
+from vkd20.errors import GPUHang, RenderError, UserError
 
 
 def _parse_camera(text: str) -> tuple[float, float, float]:
@@ -68,12 +68,15 @@ def _bad(flag: str, value, expected: str):
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from vkd20.image_io import output_kind, write_render
+    from vkd20.effects import registry
+    from vkd20.image_io import output_kind, refuse_inputs_as_output, write_render
     from vkd20.renderer import Renderer
 
     out = Path(args.output)
     kind = output_kind(out)
     scene = scene_from_args(args)
+    inputs = [p for e in scene.effects for p in registry()[e].source_paths(scene)]
+    refuse_inputs_as_output(out, inputs + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
     with Renderer(validation=args.validate, device=args.device) as r:
         result = r.render(scene, precision="8bit" if kind == "png" else "float")
     problems = r.validation_messages   # read after close: leaks are reported at vkDestroyDevice
@@ -262,7 +265,35 @@ def _require_bench_extra() -> None:
         raise UserError(f"this command needs {', '.join(missing)}: pip install 'vkd20[bench]'")
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that `finally` blocks remove temporary files."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+def _one_line(exc: BaseException, limit: int = 400) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():   # signals belong to the main thread
+        return _main(argv)
+    if hasattr(signal, "SIGXFSZ"):     # beyond `ulimit -f`, fail the write (EFBIG) instead of dying
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    previous_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, previous_term)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -273,18 +304,33 @@ def main(argv: list[str] | None = None) -> int:
             _require_bench_extra()
         return args.func(args)
     except UserError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
         return exc.exit_code
+    except GPUHang as exc:
+        # The runaway work would hold up a normal exit until it drains (minutes): leave now.
+        print(f"error: {_one_line(exc)}", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(exc.exit_code)
     except RenderError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("terminated", file=sys.stderr)
+        return 143
+    except RecursionError:
+        print("error: input nested too deeply", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("error: out of memory (try a smaller --size or --samples 1)", file=sys.stderr)
+        return 1
     except Exception as exc:  # noqa: BLE001 - the promise is one line, never a traceback
         if os.environ.get("VKD20_TRACEBACK"):
             raise
-        print(f"error: internal failure: {type(exc).__name__}: {exc} (set VKD20_TRACEBACK=1 for details)",
+        print(f"error: internal failure: {type(exc).__name__}: {_one_line(exc, 200)} "
+              "(set VKD20_TRACEBACK=1 for details)",
               file=sys.stderr)
         return 1
 

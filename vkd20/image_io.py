@@ -1,21 +1,29 @@
-"""Render results to files: PNG (8-bit sRGB RGB) or NPY (float32 linear RGBA) plus the JSON sidecar."""
+"""Render results to files: PNG (8-bit sRGB RGB) or NPY (float32 linear RGBA) plus the JSON sidecar.
+
+Both files or neither: each is written to a temporary name in the output folder, then both are renamed
+into place; any failure (a full disk, a read-only folder, `ulimit -f`, a signal) removes what it wrote.
+"""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
-from vkd20.errors import UserError
-from vkd20.output import atomic_write_bytes, json_text, npy_bytes, png_bytes
+from vkd20.errors import RenderError, UserError, show
+from vkd20.output import json_text, npy_bytes, png_bytes, temporary_path, write_file
 
 
 def output_kind(path: Path) -> str:
-    suffix = Path(path).suffix.lower()
-    if suffix not in (".png", ".npy"):
-        raise UserError(f"output must end in .png or .npy, got {str(path)!r}")
-    if not Path(path).parent.is_dir():
-        raise UserError(f"output folder does not exist: {Path(path).parent}")
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"cannot write {path}: it is a directory (name a file ending in .png or .npy)")
+    suffix = path.suffix.lower()
+    if suffix not in (".png", ".npy") or not path.stem:
+        raise UserError(f"output must end in .png or .npy, got {show(str(path))}")
+    if not path.parent.is_dir():
+        raise UserError(f"output folder does not exist: {path.parent}")
     return suffix[1:]
 
 
@@ -23,10 +31,35 @@ def sidecar_path(path: Path) -> Path:
     return Path(f"{path}.json")
 
 
+def refuse_inputs_as_output(path: Path, inputs) -> None:
+    """-o must not name a file the scene reads (a texture, the mesh): it would be overwritten silently."""
+    out = {os.path.realpath(path), os.path.realpath(sidecar_path(path))}
+    for p in inputs:
+        if os.path.realpath(p) in out:
+            raise UserError(f"output {path} is one of the scene's input files ({p}): choose another name")
+
+
 def write_render(path: Path, result, compress_level: int = 6) -> None:
-    """Image and sidecar, each written to a temporary name and renamed into place."""
+    """Image and sidecar, both or neither (see the module docstring)."""
+    path = Path(path)
     kind = output_kind(path)
     data = (png_bytes(np.ascontiguousarray(result.rgba8[..., :3]), compress_level) if kind == "png"
             else npy_bytes(result.image))
-    atomic_write_bytes(path, data)
-    atomic_write_bytes(sidecar_path(path), json_text(result.sidecar).encode())
+    side = sidecar_path(path)
+    staged: list[tuple[Path, Path]] = []
+    committed: list[Path] = []
+    try:
+        for final, payload in ((path, data), (side, json_text(result.sidecar).encode())):
+            tmp = temporary_path(final)
+            staged.append((tmp, final))
+            write_file(tmp, payload)
+        for tmp, final in staged:
+            os.replace(tmp, final)
+            committed.append(final)
+    except OSError as exc:
+        for final in committed:          # the image is in place but its sidecar is not: neither
+            final.unlink(missing_ok=True)
+        raise RenderError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)

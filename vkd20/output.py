@@ -11,11 +11,23 @@ import numpy as np
 from PIL import Image
 
 
+def temporary_path(path: Path) -> Path:
+    """A hidden name beside `path` (same folder, so the rename is atomic), unique to this process."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.tmp{os.getpid()}")
+
+
+def write_file(path: Path, data: bytes) -> None:
+    """Write and close: a full disk or `ulimit -f` fails here, before anything is renamed into place."""
+    with open(path, "wb") as f:
+        f.write(data)
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp = temporary_path(path)
     try:
-        tmp.write_bytes(data)
+        write_file(tmp, data)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

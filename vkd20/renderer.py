@@ -13,11 +13,12 @@ from __future__ import annotations
 import os
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from vkd20 import frame_uniforms
+from vkd20.cache import Cache
 from vkd20.camera import matrices
 from vkd20.colour import srgb_decode
 from vkd20.effects import Effect, TextureSource
@@ -33,11 +34,15 @@ from vkd20.plan import Plan, make_plan
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, with_overrides
 from vkd20.spirv import ShaderLibrary
-from vkd20.tessellator import vertex_count
+from vkd20.tessellator import triangle_count, vertex_count
 
 # Mesa 22.3's lavapipe corrupts a tessellated draw whose evaluation stage emits more than 2^16 vertices
 # (measured: 20 patches at level 64 = 63380 vertices draw right, 21 patches = 66549 draw garbage).
 LAVAPIPE_TES_VERTICES = 65535
+# Stated limits, checked before any work: a frame's memory (colour and depth per sample, resolve, readback
+# and its host copy) and a frame's tessellated triangles (4 M take about 10 s on lavapipe at 2 cores).
+FRAME_BUDGET = 2 << 30
+MAX_TESS_TRIANGLES = 4_000_000
 COLOR_VIEWS = ("shaded", "albedo")   # everything else is data: written raw, never sRGB-encoded
 PRECISIONS = ("float", "8bit")
 
@@ -45,7 +50,8 @@ PRECISIONS = ("float", "8bit")
 @dataclass
 class _Uploaded:
     image: Image
-    source: TextureSource
+    source: TextureSource         # without its texels: the upload is all that is kept
+    nbytes: int
 
     def describe(self) -> dict:
         s = self.image.spec
@@ -53,18 +59,35 @@ class _Uploaded:
                 "mip_levels": s.mip_levels, "layers": s.layers, "files": [str(p) for p in self.source.paths]}
 
 
+# What a long-lived Renderer keeps per device, least recently used first out (vkd20/cache.py). A new
+# texture file, output size or mesh per frame therefore holds memory flat instead of growing.
+TEXTURE_BUDGET = 256 << 20        # bytes of uploaded texels (the albedo with mips is 28 MiB)
+MESH_BUDGET = 256 << 20           # bytes of vertex data (a million-triangle OBJ with tangents is 144 MiB)
+MAX_TARGETS = 4                   # render targets (output size x samples x format)
+MAX_PIPELINES = 32
+MAX_SAMPLERS = 16
+MAX_SETS = 32
+MAX_CPU_MESHES = 4
+
+
 class _Device:
-    """One logical device and everything cached on it."""
+    """One logical device and everything cached on it; close() releases in reverse order of creation."""
 
     def __init__(self, instance: Instance, features: frozenset[str]):
         self.ctx = Context(instance, features)
-        self.pipelines: dict[tuple, GraphicsPipeline] = {}
-        self.layouts: dict[tuple, DescriptorLayout] = {}
-        self.sets: dict[tuple, DescriptorSet] = {}
-        self.textures: dict[tuple, _Uploaded] = {}
-        self.samplers: dict[tuple, Sampler] = {}
-        self.meshes: dict[tuple, tuple[Buffer, int]] = {}
-        self.targets: dict[tuple, RenderTarget] = {}
+        # A descriptor set names images and samplers: it goes when either of them goes.
+        self.sets: Cache[DescriptorSet] = Cache("descriptor sets", max_items=MAX_SETS)
+        self.layouts: Cache[DescriptorLayout] = Cache("set layouts", max_items=None)
+        self.pipelines: Cache[GraphicsPipeline] = Cache("pipelines", max_items=MAX_PIPELINES)
+        self.textures: Cache[_Uploaded] = Cache(
+            "textures", max_cost=TEXTURE_BUDGET, cost=lambda up: up.nbytes,
+            close=lambda up: up.image.close(), on_evict=self._drop_sets_naming)
+        self.samplers: Cache[Sampler] = Cache("samplers", max_items=MAX_SAMPLERS, on_evict=self._drop_sets_naming)
+        self.meshes: Cache[tuple[Buffer, int]] = Cache("meshes", max_cost=MESH_BUDGET,
+                                                       cost=lambda m: m[0].size, close=lambda m: m[0].close())
+        self.targets: Cache[RenderTarget] = Cache("targets", max_items=MAX_TARGETS)
+        self.caches = (self.layouts, self.pipelines, self.textures, self.samplers, self.sets, self.meshes,
+                       self.targets)
         try:
             self.ubo = Buffer(self.ctx, frame_uniforms.SIZE, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT)
             self.queries = FrameQueries(self.ctx)
@@ -72,16 +95,21 @@ class _Device:
             self.ctx.close()
             raise
 
+    def _drop_sets_naming(self, key) -> None:
+        self.sets.discard(lambda set_key: key in set_key[1])
+
+    def begin_frame(self) -> None:
+        for cache in self.caches:
+            cache.begin_frame()
+
     def close(self) -> None:
+        if self.ctx.hung:        # abandoned with everything on it (see GPUHang)
+            self.ctx.close()
+            return
         self.ctx.wait_idle()
-        for cache in (self.pipelines, self.sets, self.layouts, self.targets, self.samplers):
-            for obj in cache.values():
-                obj.close()
-            cache.clear()
-        for up in self.textures.values():
-            up.image.close()
-        for buf, _ in self.meshes.values():
-            buf.close()
+        for cache in (self.targets, self.meshes, self.sets, self.samplers, self.textures, self.pipelines,
+                      self.layouts):
+            cache.close()
         self.queries.close()
         self.ubo.close()
         self.ctx.close()
@@ -108,7 +136,7 @@ class Renderer:
         self.shaders = ShaderLibrary()
         self._instance = Instance(validation=validation, device_name=device)
         self._devices: dict[frozenset[str], _Device] = {}
-        self._meshes: dict[tuple, Mesh] = {}
+        self._meshes: Cache[Mesh] = Cache("CPU meshes", max_items=MAX_CPU_MESHES, close=lambda m: None)
         self._closed = False
 
     def __repr__(self) -> str:
@@ -152,6 +180,8 @@ class Renderer:
         t0 = time.perf_counter()
         plan = make_plan(scene, frozenset({"fillModeNonSolid"}) if wireframe else frozenset())
         dev = self._device(plan)
+        dev.begin_frame()
+        self._meshes.begin_frame()
         ctx = dev.ctx
         warnings: list[str] = []
         levels = self._tess_levels(scene, ctx, warnings) if plan.tessellated else (1.0, 1.0)
@@ -160,6 +190,14 @@ class Renderer:
         if width > lim.maxFramebufferWidth or height > lim.maxFramebufferHeight:
             raise UserError(f"size {width}x{height} exceeds the device's framebuffer limit "
                             f"{lim.maxFramebufferWidth}x{lim.maxFramebufferHeight}")
+        need = frame_bytes(width, height, scene.samples, precision)
+        if need > FRAME_BUDGET:
+            raise UserError(f"size {width}x{height} at {scene.samples}x MSAA ({precision}) needs about "
+                            f"{need / 2**30:.1f} GiB of frame memory, above the {FRAME_BUDGET / 2**30:g} GiB budget: "
+                            "use a smaller size or 1 sample")
+        mesh_key, mesh = self._mesh(scene)
+        if plan.tessellated:
+            self._check_tessellation_work(scene, mesh, levels)
         fmt = (vk.VK_FORMAT_R32G32B32A32_SFLOAT if precision == "float" else
                vk.VK_FORMAT_R8G8B8A8_SRGB if scene.view in COLOR_VIEWS else vk.VK_FORMAT_R8G8B8A8_UNORM)
         target = self._target(dev, width, height, scene.samples, fmt)
@@ -169,8 +207,7 @@ class Renderer:
         die = self._pipeline(dev, plan, target, wireframe=False)
         wire = self._pipeline(dev, plan, target, wireframe=True) if wireframe else None
         background = self._background_pipeline(dev, plan, target) if plan.background else None
-        mesh = self._mesh(scene)
-        vbuf, vcount = self._mesh_buffer(dev, mesh, plan.needs_tangents)
+        vbuf, vcount = self._mesh_buffer(dev, mesh_key, mesh, plan.needs_tangents)
         mats = matrices(scene.camera, width, height)
         dev.ubo.write(frame_uniforms.pack(scene, mats, levels))
         setup_ms = (time.perf_counter() - t0) * 1e3
@@ -221,7 +258,7 @@ class Renderer:
             "device": {"name": info.name, "driver": info.driver, "api_version": info.api_version,
                        "features": sorted(ctx.features)},
             "timings": {"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": setup_ms},
-            "textures": [textures[b].describe() for b in sorted(textures)],
+            "textures": [textures[b][1].describe() for b in sorted(textures)],
             "stages": plan.stages,
             "bindings": [b.as_dict() for b in plan.bindings],
             "shaders": [code.name for _, code in die.spec.shaders],
@@ -253,10 +290,11 @@ class Renderer:
         if self._closed:
             return
         self._closed = True
+        hung = any(dev.ctx.hung for dev in self._devices.values())
         for dev in self._devices.values():
             dev.close()
         self._devices.clear()
-        if self._instance is not None:
+        if self._instance is not None and not hung:
             self._instance.close()
 
     def __enter__(self) -> Renderer:
@@ -285,6 +323,18 @@ class Renderer:
         return out[0], out[1]
 
     @staticmethod
+    def _check_tessellation_work(scene: Scene, mesh: Mesh, levels: tuple[float, float]) -> None:
+        """Predict the frame's tessellated triangles from the tessellator's counts; refuse above the budget."""
+        d = scene.displacement
+        per_patch = triangle_count(levels[0], levels[1], d.spacing)
+        total = mesh.face_count * per_patch
+        if total > MAX_TESS_TRIANGLES:
+            raise UserError(f"displacement would generate {total:,} triangles ({mesh.face_count:,} patches x "
+                            f"{per_patch:,} at inner {levels[0]:g} / outer {levels[1]:g}), above the budget of "
+                            f"{MAX_TESS_TRIANGLES:,}: lower displacement.inner and displacement.outer, use a "
+                            "coarser mesh, or leave displacement out of effects")
+
+    @staticmethod
     def _clear_color(scene: Scene) -> tuple[float, float, float, float]:
         if scene.background == "environment":
             return (0.0, 0.0, 0.0, 0.0)
@@ -307,16 +357,19 @@ class Renderer:
         n = per_draw * 3
         return [(first, min(n, vcount - first)) for first in range(0, vcount, n)]
 
-    def _target(self, dev: _Device, w: int, h: int, samples: int, fmt: int) -> RenderTarget:
-        key = (w, h, samples, fmt)
-        if key not in dev.targets:
-            dev.targets[key] = RenderTarget(dev.ctx, w, h, samples, fmt)
-        return dev.targets[key]
+    @staticmethod
+    def _target(dev: _Device, w: int, h: int, samples: int, fmt: int) -> RenderTarget:
+        return dev.targets.get((w, h, samples, fmt), lambda: RenderTarget(dev.ctx, w, h, samples, fmt))
 
-    def _texture(self, dev: _Device, effect: Effect, scene: Scene) -> _Uploaded:
+    def _texture(self, dev: _Device, effect: Effect, scene: Scene) -> tuple[tuple, _Uploaded]:
         paths = effect.source_paths(scene)
-        key = (effect.name, _file_key(paths), scene.sampler.mipmap != "none")
-        if key not in dev.textures:
+        files = _file_key(paths)
+        key = ("texture", effect.name, files, scene.sampler.mipmap != "none")
+        # The same files, changed on disk since: the old upload can never be asked for again.
+        names = [f[0] for f in files]
+        dev.textures.discard(lambda k: k[1] == effect.name and [f[0] for f in k[2]] == names and k[2] != files)
+
+        def upload() -> _Uploaded:
             source = effect.load(scene)      # only now is any file of this effect opened
             limit = dev.ctx.limits.maxImageDimension2D
             h, w = source.layers[0].shape[:2]
@@ -324,9 +377,11 @@ class Renderer:
                 raise UserError(f"{source.paths[0]}: {w}x{h} exceeds the device limit {limit}")
             layers = [_rgba(layer) if layer.ndim == 3 else layer for layer in source.layers]
             image = upload_texture(dev.ctx, layers, source.format, mipmaps=source.mipmaps, cube=source.cube)
-            dev.textures[key] = _Uploaded(image, source)
             self.counters["textures_uploaded"] += 1
-        return dev.textures[key]
+            nbytes = sum(layer.nbytes for layer in layers) * (4 if source.mipmaps else 3) // 3
+            return _Uploaded(image, replace(source, layers=()), nbytes)
+
+        return key, dev.textures.get(key, upload)
 
     def _sampler(self, dev: _Device, effect: Effect, scene: Scene) -> Sampler:
         s = scene.sampler
@@ -336,30 +391,35 @@ class Renderer:
             settings, cube = SamplerSettings("linear", "none", "clamp", 1.0), False
         else:
             settings, cube = SamplerSettings(s.filter, s.mipmap, s.wrap, s.anisotropy), False
-        key = (settings, cube)
-        if key not in dev.samplers:
-            dev.samplers[key] = Sampler(dev.ctx, settings, cube=cube)
-        return dev.samplers[key]
+        key = ("sampler", settings, cube)
+        return key, dev.samplers.get(key, lambda: Sampler(dev.ctx, settings, cube=cube))
 
     def _descriptor_set(self, dev: _Device, plan: Plan, textures: dict, samplers: dict) -> DescriptorSet:
-        key = (plan.bindings, tuple((b, id(textures[b].image), id(samplers[b])) for b in sorted(textures)))
-        if key not in dev.sets:
+        """textures, samplers: binding -> (cache key, object); the set's key names both cache keys."""
+        names = tuple(k for b in sorted(textures) for k in (textures[b][0], samplers[b][0]))
+        key = (plan.bindings, names)
+
+        def write() -> DescriptorSet:
             ds = DescriptorSet(dev.ctx, self._set_layout(dev, plan))
-            ds.write((dev.ubo.buffer, dev.ubo.size),
-                     {b: (textures[b].image.view, samplers[b].sampler) for b in textures})
-            dev.sets[key] = ds
-        return dev.sets[key]
+            try:
+                ds.write((dev.ubo.buffer, dev.ubo.size),
+                         {b: (textures[b][1].image.view, samplers[b][1].sampler) for b in textures})
+            except BaseException:
+                ds.close()
+                raise
+            return ds
+
+        return dev.sets.get(key, write)
 
     @staticmethod
     def _set_layout(dev: _Device, plan: Plan) -> DescriptorLayout:
-        if plan.bindings not in dev.layouts:
-            dev.layouts[plan.bindings] = DescriptorLayout(dev.ctx, plan.bindings)
-        return dev.layouts[plan.bindings]
+        return dev.layouts.get(plan.bindings, lambda: DescriptorLayout(dev.ctx, plan.bindings))
 
     def _pipeline(self, dev: _Device, plan: Plan, target: RenderTarget, *, wireframe: bool) -> GraphicsPipeline:
         key = ("die", plan.shaders, plan.specialization, plan.bindings, plan.vertex_layout, target.format,
                target.samples, wireframe)
-        if key not in dev.pipelines:
+
+        def create() -> GraphicsPipeline:
             shaders = []
             for stage, src, defs in plan.shaders:
                 if wireframe and stage == "fragment":
@@ -368,40 +428,54 @@ class Renderer:
             spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated else 0,
                                 wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
                                 specialization=plan.specialization)
-            dev.pipelines[key] = GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout,
-                                                  target.render_pass, target.samples)
             self.counters["pipelines_created"] += 1
-        return dev.pipelines[key]
+            return GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout, target.render_pass,
+                                    target.samples)
+
+        return dev.pipelines.get(key, create)
 
     def _background_pipeline(self, dev: _Device, plan: Plan, target: RenderTarget) -> GraphicsPipeline:
         key = ("background", plan.bindings, target.format, target.samples)
-        if key not in dev.pipelines:
+
+        def create() -> GraphicsPipeline:
             spec = PipelineSpec((("vertex", self.shaders.get("background.vert", {})),
                                  ("fragment", self.shaders.get("background.frag", {}))), None,
                                 cull_back=False, depth_test=False, depth_write=False)
-            dev.pipelines[key] = GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout,
-                                                  target.render_pass, target.samples)
             self.counters["pipelines_created"] += 1
-        return dev.pipelines[key]
+            return GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout, target.render_pass,
+                                    target.samples)
 
-    def _mesh(self, scene: Scene) -> Mesh:
+        return dev.pipelines.get(key, create)
+
+    def _mesh(self, scene: Scene) -> tuple[tuple, Mesh]:
         if scene.mesh == "d20":
-            key = ("d20",)
-        else:
-            path = scene.resolve(scene.mesh)
-            key = _file_key([path])
-        if key not in self._meshes:
-            self._meshes[key] = d20() if scene.mesh == "d20" else read_obj(scene.resolve(scene.mesh))
-        return self._meshes[key]
+            return ("d20",), self._meshes.get(("d20",), d20)
+        path = scene.resolve(scene.mesh)
+        key = _file_key([path])
+        self._meshes.discard(lambda k: k[0][0] == str(path) and k != key)     # the file changed on disk
+        for dev in self._devices.values():
+            dev.meshes.discard(lambda k: k[0] != key and k[0][0][0] == str(path))
+        return key, self._meshes.get(key, lambda: read_obj(path))
 
-    def _mesh_buffer(self, dev: _Device, mesh: Mesh, tangents: bool) -> tuple[Buffer, int]:
-        key = (id(mesh), tangents)
-        if key not in dev.meshes:
+    @staticmethod
+    def _mesh_buffer(dev: _Device, key: tuple, mesh: Mesh, tangents: bool) -> tuple[Buffer, int]:
+        def upload() -> tuple[Buffer, int]:
             data = mesh.vertex_data(tangents)
             buf = Buffer(dev.ctx, data.nbytes, vk.VK_BUFFER_USAGE_VERTEX_BUFFER_BIT)
-            buf.write(data)
-            dev.meshes[key] = (buf, len(data))
-        return dev.meshes[key]
+            try:
+                buf.write(data)
+            except BaseException:
+                buf.close()
+                raise
+            return buf, len(data)
+
+        return dev.meshes.get((key, tangents), upload)
+
+
+def frame_bytes(width: int, height: int, samples: int, precision: str) -> int:
+    """Bytes a frame needs: colour and depth per sample, the resolve (MSAA), the readback and its copy."""
+    bpp = 16 if precision == "float" else 4
+    return width * height * (samples * (bpp + 4) + (bpp if samples > 1 else 0) + 2 * bpp)
 
 
 def _rgba(layer: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
-from vkd20.errors import UserError
+from vkd20.errors import UserError, show
 from vkd20.resources import DATA_DIR, PRESET_DIR
 
 EFFECTS = ("texture", "envmap", "normalmap", "displacement")   # pipeline order of the techniques
@@ -155,11 +155,21 @@ def _listify(obj):
 
 
 # ---- validation ----------------------------------------------------------------------------------
+# Every number a scene gives lies within +-MAX_VALUE: beyond it float32 arithmetic in the shaders (squared
+# distances, products of intensities) overflows, and a camera there cannot be inverted in float64 either.
+MAX_VALUE = 1e6
+MIN_FOV = 0.01            # degrees; below it the projection's 1/tan overflows float32 precision
+MAX_DEPTH_RATIO = 1e7     # far / near: beyond it a 32-bit depth buffer cannot tell the die's faces apart
+MIN_SIGMA = 0.05          # texels; below it the Gaussian's exp(-d^2 / 2 sigma^2) is 0/0 at the centre
+
+
 def _number(key: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float):
-        raise UserError(f"{key}: expected a number, got {v!r}")
+        raise UserError(f"{key}: expected a number, got {show(v)}")
     if not math.isfinite(v):
-        raise UserError(f"{key}: must be finite, got {v!r}")
+        raise UserError(f"{key}: must be finite, got {show(v)}")
+    if abs(v) > MAX_VALUE:
+        raise UserError(f"{key}: must lie within +-{MAX_VALUE:g}, got {v:g}")
     return float(v)
 
 
@@ -167,42 +177,42 @@ def _range(key: str, v: Any, lo: float | None = None, hi: float | None = None, *
            integer: bool = False) -> float | int:
     x = _number(key, v)
     if integer and x != int(x):
-        raise UserError(f"{key}: expected an integer, got {v!r}")
+        raise UserError(f"{key}: expected an integer, got {show(v)}")
     if lo is not None and (x < lo or (lo_open and x == lo)):
-        raise UserError(f"{key}: must be {'>' if lo_open else '>='} {lo:g}, got {v!r}")
+        raise UserError(f"{key}: must be {'>' if lo_open else '>='} {lo:g}, got {show(v)}")
     if hi is not None and x > hi:
-        raise UserError(f"{key}: must be <= {hi:g}, got {v!r}")
+        raise UserError(f"{key}: must be <= {hi:g}, got {show(v)}")
     return int(x) if integer else x
 
 
 def _vec3(key: str, v: Any, lo: float | None = None, hi: float | None = None) -> Vec3:
     if not isinstance(v, list | tuple) or len(v) != 3:
-        raise UserError(f"{key}: expected a list of 3 numbers, got {v!r}")
+        raise UserError(f"{key}: expected a list of 3 numbers, got {show(v)}")
     return tuple(_range(f"{key}[{i}]", x, lo, hi) for i, x in enumerate(v))  # type: ignore[return-value]
 
 
 def _choice(key: str, v: Any, choices) -> str:
     if v not in choices:
-        raise UserError(f"{key}: must be one of {', '.join(choices)}; got {v!r}")
+        raise UserError(f"{key}: must be one of {', '.join(choices)}; got {show(v)}")
     return v
 
 
 def _six_paths(key: str, v: Any) -> tuple[str, ...]:
     if not isinstance(v, list | tuple) or len(v) != 6:
         raise UserError(f"{key}: expected a prefix, a folder, or a list of 6 face images (+X -X +Y -Y +Z -Z), "
-                        f"got {v!r}")
+                        f"got {show(v)}")
     return tuple(_string(f"{key}[{i}]", x) for i, x in enumerate(v))
 
 
 def _string(key: str, v: Any) -> str:
     if not isinstance(v, str) or not v:
-        raise UserError(f"{key}: expected a non-empty string, got {v!r}")
+        raise UserError(f"{key}: expected a non-empty string, got {show(v)}")
     return v
 
 
 _CHECKS = {
     "camera": {"eye": _vec3, "target": _vec3, "up": _vec3,
-               "fov_y": lambda k, v: _range(k, v, 0, 179, lo_open=True),
+               "fov_y": lambda k, v: _range(k, v, MIN_FOV, 179),
                "near": lambda k, v: _range(k, v, 0, lo_open=True),
                "far": lambda k, v: _range(k, v, 0, lo_open=True)},
     "light": {"position": _vec3, "color": lambda k, v: _vec3(k, v, 0), "intensity": lambda k, v: _range(k, v, 0),
@@ -223,7 +233,7 @@ _CHECKS = {
                      "spacing": lambda k, v: _choice(k, v, tuple(SPACINGS)),
                      "sampling": lambda k, v: _choice(k, v, SAMPLINGS),
                      "kernel_radius": lambda k, v: _range(k, v, 0, 8, integer=True),
-                     "sigma": lambda k, v: _range(k, v, 0, lo_open=True),
+                     "sigma": lambda k, v: _range(k, v, MIN_SIGMA, 64),
                      "normal_step": lambda k, v: _range(k, v, 0, 0.5, lo_open=True),
                      "patches_per_draw": lambda k, v: _range(k, v, 1, integer=True)},
 }
@@ -235,10 +245,10 @@ def parse_effects(key: str, v: Any) -> tuple[str, ...]:
     if isinstance(v, str):
         v = [] if v.strip() in ("", "none") else [s.strip() for s in v.split(",")]
     if not isinstance(v, list | tuple):
-        raise UserError(f"{key}: expected a list of effects, got {v!r}")
+        raise UserError(f"{key}: expected a list of effects, got {show(v)}")
     for e in v:
         if e not in EFFECTS:
-            raise UserError(f"{key}: unknown effect {e!r} (known: {', '.join(EFFECTS)}, or none)")
+            raise UserError(f"{key}: unknown effect {show(e)} (known: {', '.join(EFFECTS)}, or none)")
     return tuple(e for e in EFFECTS if e in v)     # canonical order, duplicates dropped
 
 
@@ -250,9 +260,9 @@ def parse_size(key: str, v: Any) -> tuple[int, int]:
                 raise ValueError
             v = [int(p) for p in parts]
         except ValueError:
-            raise UserError(f"{key}: expected WxH (e.g. 800x600), got {v!r}") from None
+            raise UserError(f"{key}: expected WxH (e.g. 800x600), got {show(v)}") from None
     if not isinstance(v, list | tuple) or len(v) != 2:
-        raise UserError(f"{key}: expected [width, height], got {v!r}")
+        raise UserError(f"{key}: expected [width, height], got {show(v)}")
     w, h = (_range(f"{key}[{i}]", x, 1, 16384, integer=True) for i, x in enumerate(v))
     return w, h
 
@@ -264,13 +274,13 @@ def parse_background(key: str, v: Any) -> Vec3 | str:
         try:
             v = [float(x) for x in v.split(",")]
         except ValueError:
-            raise UserError(f"{key}: expected R,G,B in 0..1 or 'environment', got {v!r}") from None
+            raise UserError(f"{key}: expected R,G,B in 0..1 or 'environment', got {show(v)}") from None
     return _vec3(key, v, 0, 1)
 
 
 def _samples(key: str, v: Any) -> int:
     if isinstance(v, bool):          # True == 1 in Python; a TOML `samples = true` is a mistake, not 1x
-        raise UserError(f"{key}: must be 1 or 4, got {v!r}")
+        raise UserError(f"{key}: must be 1 or 4, got {show(v)}")
     return int(_choice(key, v, (1, 4)))
 
 
@@ -297,12 +307,13 @@ def scene_from_dict(data: dict[str, Any], origin: str = "scene", base_dir: Path 
             sect = {}
             for k, v in value.items():
                 if k not in known:
-                    raise UserError(f"{origin}: unknown key {key}.{k} (known: {', '.join(sorted(known))})")
+                    name = show(k)[1:-1] if isinstance(k, str) else show(k)
+                    raise UserError(f"{origin}: unknown key {key}.{name} (known: {', '.join(sorted(known))})")
                 sect[k] = _CHECKS[key][k](f"{origin}: {key}.{k}", v)
             kwargs[key] = cls(**sect)
         else:
             known = sorted([*_TOP, *_SECTIONS])
-            raise UserError(f"{origin}: unknown key {key!r} (known: {', '.join(known)})")
+            raise UserError(f"{origin}: unknown key {show(key)} (known: {', '.join(known)})")
     scene = Scene(**kwargs, base_dir=str(base_dir or DATA_DIR))
     check(scene, origin)
     return scene
@@ -313,6 +324,9 @@ def check(scene: Scene, origin: str = "scene") -> None:
     c = scene.camera
     if c.far <= c.near:
         raise UserError(f"{origin}: camera.far ({c.far:g}) must be greater than camera.near ({c.near:g})")
+    if c.far / c.near > MAX_DEPTH_RATIO:
+        raise UserError(f"{origin}: camera.far / camera.near = {c.far / c.near:.3g} exceeds {MAX_DEPTH_RATIO:g} "
+                        "(raise camera.near)")
     if math.dist(c.eye, c.target) == 0:
         raise UserError(f"{origin}: camera.eye and camera.target coincide")
     d = [e - t for e, t in zip(c.eye, c.target, strict=True)]
@@ -339,7 +353,7 @@ def load_scene(source: str | Path | None = None) -> Scene:
     if not path.suffix and not path.exists():
         preset = PRESET_DIR / f"{source}.toml"
         if not preset.is_file():
-            raise UserError(f"no scene file or preset named {source!r} (presets: {', '.join(preset_names())})")
+            raise UserError(f"no scene file or preset named {show(str(source))} (presets: {', '.join(preset_names())})")
         path = preset
     if not path.is_file():
         raise UserError(f"scene file not found: {path}")
@@ -349,6 +363,10 @@ def load_scene(source: str | Path | None = None) -> Scene:
         raise UserError(f"{path}: not a text (TOML) file") from None
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise UserError(f"{path}: TOML nested too deeply to be a scene") from None
+    except OSError as exc:
+        raise UserError(f"cannot read scene {path}: {exc.strerror}") from None
     base = path.parent if path.parent.resolve() != PRESET_DIR.resolve() else DATA_DIR
     return scene_from_dict(data, origin=str(path), base_dir=base)
 
@@ -367,12 +385,12 @@ def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> 
             sect, under, k = key.partition("_")
             if not under or sect not in _SECTIONS:
                 known = sorted([*_TOP, *_SECTIONS])
-                raise UserError(f"{origin}: unknown key {key!r} (known: {', '.join(known)}, "
+                raise UserError(f"{origin}: unknown key {show(key)} (known: {', '.join(known)}, "
                                 "or SECTION.KEY / SECTION_KEY)")
             dot = "."
         if dot:
             if sect not in _SECTIONS:
-                raise UserError(f"{origin}: unknown section {sect!r} in {key!r}")
+                raise UserError(f"{origin}: unknown section {sect!r} in {show(key)}")
             data[sect][k] = value
         elif key in _SECTIONS:
             table = _listify(asdict(value)) if is_dataclass(value) else value

@@ -8,18 +8,33 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from vkd20.assets.cubes import FACES
-from vkd20.errors import UserError
+from vkd20.errors import UserError, show
+
+# The largest texture accepted, checked from the header before any pixel is decoded (a "decompression
+# bomb" PNG of 40000x40000 is a few kB on disk and 6 GB in memory). lavapipe's maxImageDimension2D is 16384.
+MAX_IMAGE_SIDE = 16384
+MAX_IMAGE_PIXELS = 16384 * 8192
 
 
 def _open(path: Path) -> Image.Image:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"image not found: {path}")
+    pillow_limit = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None       # our own limit below, stated as a size, instead of Pillow's warning
     try:
         img = Image.open(path)
+        w, h = img.size
+        if max(w, h) > MAX_IMAGE_SIDE or w * h > MAX_IMAGE_PIXELS:
+            raise UserError(f"image {path} is {w}x{h}: textures may be at most {MAX_IMAGE_SIDE} on a side and "
+                            f"{MAX_IMAGE_PIXELS // 2**20} Mpixels")
         img.load()
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
-        raise UserError(f"cannot decode image {path}: {exc}") from exc
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Image.DecompressionBombError) as exc:
+        raise UserError(f"cannot decode image {path}: {show(str(exc), 200)[1:-1]}") from exc
+    except MemoryError:
+        raise UserError(f"cannot decode image {path}: out of memory") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = pillow_limit
     return img
 
 

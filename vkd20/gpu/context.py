@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
-from vkd20.errors import RenderError, UserError
+from vkd20.errors import GPUHang, RenderError, UserError
 from vkd20.gpu.vk import VK_API_1_1, ffi, vk
 
 VALIDATION_LAYER = "VK_LAYER_KHRONOS_validation"
-FENCE_TIMEOUT_NS = 60_000_000_000  # a software rasteriser is slow, but a minute means a hang
+# A software rasteriser is slow, but a minute means a hang. VKD20_FENCE_TIMEOUT_S overrides it (tests).
+FENCE_TIMEOUT_NS = int(float(os.environ.get("VKD20_FENCE_TIMEOUT_S", "60")) * 1e9)
 
 
 @dataclass
@@ -156,6 +158,7 @@ class Context:
 
     def __init__(self, instance: Instance, features: frozenset[str] = frozenset()):
         self.gpu = instance
+        self.hung = False
         self.features = frozenset(features)
         self.physical = instance.physical
         self.properties = instance.properties
@@ -247,18 +250,22 @@ class Context:
         try:
             vk.vkWaitForFences(self.device, 1, [self.fence], vk.VK_TRUE, FENCE_TIMEOUT_NS)
         except vk.VkTimeout as exc:  # the binding raises VK_TIMEOUT as an exception
-            raise RenderError(f"the GPU did not finish within {FENCE_TIMEOUT_NS / 1e9:.0f} s") from exc
+            self.hung = True
+            raise GPUHang(f"the GPU did not finish within {FENCE_TIMEOUT_NS / 1e9:g} s") from exc
 
     def run(self, record: Callable[[object], None]) -> None:
         with self.recording() as cb:
             record(cb)
 
     def wait_idle(self) -> None:
-        if self.device is not None:
+        if self.device is not None and not self.hung:
             vk.vkDeviceWaitIdle(self.device)
 
     # ---- teardown -------------------------------------------------------------------------------
     def close(self) -> None:
+        if self.hung:            # abandoned, see GPUHang: the process is about to exit
+            self.device = None
+            return
         if self.device is not None:
             vk.vkDeviceWaitIdle(self.device)
             if getattr(self, "fence", None):
