@@ -106,3 +106,43 @@ def polygon_mask(poly: np.ndarray, w: int, h: int, erode: float = 0.0) -> np.nda
 def srgb_encode(x):
     x = np.clip(x, 0, 1)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+# The Vulkan specification's cube map face selection table ("Cube Map Face Selection"), written out row by
+# row as the spec prints it, independently of vkd20/assets/cubes.py (which a test checks against this):
+# face: (major axis, its sign, (sc axis, sign), (tc axis, sign)); s = (sc/|ma| + 1)/2, t = (tc/|ma| + 1)/2.
+SPEC_CUBE_TABLE = {
+    0: (0, +1, (2, -1), (1, -1)),   # +rx: sc = -rz, tc = -ry
+    1: (0, -1, (2, +1), (1, -1)),   # -rx: sc = +rz, tc = -ry
+    2: (1, +1, (0, +1), (2, +1)),   # +ry: sc = +rx, tc = +rz
+    3: (1, -1, (0, +1), (2, -1)),   # -ry: sc = +rx, tc = -rz
+    4: (2, +1, (0, +1), (1, -1)),   # +rz: sc = +rx, tc = -ry
+    5: (2, -1, (0, -1), (1, -1)),   # -rz: sc = -rx, tc = -ry
+}
+
+
+def cube_select(r):
+    """(face, s, t) for directions (..., 3); a tie goes to the earlier axis (x, then y, then z)."""
+    r = np.asarray(r, dtype=np.float64)
+    axis = np.argmax(np.abs(r), axis=-1)
+    major = np.take_along_axis(r, axis[..., None], -1)[..., 0]
+    face = 2 * axis + (major < 0)
+    s = np.empty(face.shape)
+    t = np.empty(face.shape)
+    for f, (_, _, (sa, ss), (ta, ts)) in SPEC_CUBE_TABLE.items():
+        sel = face == f
+        ma = np.abs(major[sel])
+        s[sel] = 0.5 * (ss * r[..., sa][sel] / ma + 1)
+        t[sel] = 0.5 * (ts * r[..., ta][sel] / ma + 1)
+    return face, s, t
+
+
+def cube_direction(face: int, sc, tc):
+    """The direction on `face` whose (sc, tc), in [-1, 1], are given: the table read backwards."""
+    axis, sign, (sa, ss), (ta, ts) = SPEC_CUBE_TABLE[face]
+    sc, tc = np.broadcast_arrays(np.asarray(sc, dtype=np.float64), np.asarray(tc, dtype=np.float64))
+    r = np.zeros(sc.shape + (3,))
+    r[..., axis] = sign
+    r[..., sa] = ss * sc
+    r[..., ta] = ts * tc
+    return r

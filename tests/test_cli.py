@@ -62,14 +62,14 @@ def test_render_writes_png_and_sidecar(tmp_path, capsys):
 def test_render_npy_is_float_linear_rgba_with_row_zero_on_top(tmp_path, capsys):
     out = tmp_path / "die.npy"
     code, _, err = run_cli(capsys, "render", "-o", str(out), "--size", "64x48", "--effects", "none",
-                           "--view", "uv", "--background", "0,0,0")
+                           "--view", "uv", "--background", "0,0,0", "--set", "camera.target=[0, -0.9, 0]")
     assert code == 0, err
     a = np.load(out)
     assert a.shape == (48, 64, 4) and a.dtype == np.float32 and np.isfinite(a).all()
     rows = np.where(a[..., 3] > 0.5)[0]
-    # The die's top vertex (+Y) is near the top rows: v (up in the texture) is not what decides this,
-    # the mask is: the die is centred, so covered rows span both halves.
-    assert rows.min() < 24 < rows.max()
+    # Looking below the die puts it in the upper half of the image: row 0 is the top only if so.
+    # (measured: rows 0..24 of 48, mean 10.8; upside down they would be 23..47).
+    assert rows.max() <= 26 and rows.mean() < 14, (rows.min(), rows.max(), rows.mean())
 
 
 def test_export_mesh_round_trips(tmp_path, capsys):
@@ -261,3 +261,40 @@ def test_a_binding_the_layout_does_not_declare_is_a_validation_error():
     assert p.returncode == 0 or p.returncode < 0, p.stderr
     assert "error:" in p.stdout and "VUID-VkGraphicsPipelineCreateInfo-layout-00756" in p.stdout, p.stdout
     assert "Set 0 Binding 1" in p.stdout and "not declared in pipeline layout" in p.stdout
+
+
+def test_written_files_are_the_rendered_pixels(renderer, tmp_path, capsys):
+    """PNG and NPY on disk against the in-memory frame, pixel for pixel: catches a flip or a channel swap."""
+    from vkd20.scene import load_scene
+
+    toml = tmp_path / "s.toml"
+    toml.write_text('effects = ["texture"]\nsize = [72, 40]\nsamples = 1\n[camera]\ntarget = [0.7, -0.5, 0]\n'
+                    "[material]\nbase_color = [1.0, 0.6, 0.2]\n")
+    scene = load_scene(toml)
+    want8 = renderer.render(scene, precision="8bit").rgba8[..., :3]
+    wantf = renderer.render(scene).image
+    assert np.any(want8 != want8[::-1]) and np.any(want8 != want8[:, ::-1])        # not symmetric ...
+    assert np.any(want8[..., 0] != want8[..., 2])                                   # ... nor grey
+    for name in ("o.png", "o.npy"):
+        code, _, err = run_cli(capsys, "render", "--scene", str(toml), "-o", str(tmp_path / name))
+        assert code == 0, err
+    assert np.array_equal(np.asarray(Image.open(tmp_path / "o.png")), want8)
+    assert np.array_equal(np.load(tmp_path / "o.npy"), wantf)
+
+
+def test_sampler_filter_nearest_is_blocky_where_linear_is_smooth(render):
+    """Magnified about 6x: nearest repeats each texel over a block of pixels, linear interpolates."""
+    from tests.test_normalmap import face_on
+
+    mesh = d20()
+    cam = face_on(mesh, 19, dist=0.5)
+    cam["camera"]["fov_y"] = 5.0
+    scene = {"effects": ["texture"], "size": [128, 128], "samples": 1, "view": "albedo", **cam}
+    near = render({**scene, "sampler": {"filter": "nearest", "mipmap": "none"}}).image[..., :3]
+    lin = render({**scene, "sampler": {"filter": "linear", "mipmap": "none"}}).image[..., :3]
+    assert np.abs(near - lin).max() > 0.2
+    dn = np.abs(np.diff(near, axis=1)).max(axis=-1)
+    dl = np.abs(np.diff(lin, axis=1)).max(axis=-1)
+    ramp = dl > 1e-3                      # where linear changes from pixel to pixel (a glyph's edge)
+    assert ramp.sum() > 300
+    assert np.mean(dn[ramp] == 0) > 0.6, np.mean(dn[ramp] == 0)      # nearest: flat inside each texel

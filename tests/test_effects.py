@@ -158,3 +158,48 @@ def test_bad_obj_is_a_one_line_error(tmp_path, capsys, text, expect):
     obj = tmp_path / "bad.obj"
     obj.write_text(text)
     assert_scene_fails(tmp_path, capsys, f'effects = ["texture"]\nmesh = "{obj}"\n', expect)
+
+
+def _dialects(m) -> dict[str, str]:
+    """One mesh in several OBJ dialects: the numpy reader takes the regular ones, the line reader the rest."""
+    n = len(m.positions)
+    v = "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in m.positions.tolist())
+    vt = "".join(f"vt {u!r} {w!r}\n" for u, w in m.uvs.tolist())
+    vn = "".join(f"vn {x!r} {y!r} {z!r}\n" for x, y, z in m.normals.tolist())
+    tri = range(1, n, 3)
+    return {
+        "v/vt": v + vt + "".join(f"f {i}/{i} {i + 1}/{i + 1} {i + 2}/{i + 2}\n" for i in tri),
+        "v/vt/vn": v + vt + vn + "".join(f"f {i}/{i}/{i} {i + 1}/{i + 1}/{i + 1} {i + 2}/{i + 2}/{i + 2}\n"
+                                         for i in tri),
+        "crlf+comments": ("# a comment line\r\n" + (v + vt).replace("\n", "\r\n")
+                          + "".join(f"f {i}/{i} {i + 1}/{i + 1} {i + 2}/{i + 2}\r\n" for i in tri)),
+        "inline-comment": v.replace("\n", " # c\n", 1) + vt + "".join(
+            f"f {i}/{i} {i + 1}/{i + 1} {i + 2}/{i + 2}\n" for i in tri),
+        "relative": v + vt + "".join(f"f {i - n - 1}/{i - n - 1} {i - n}/{i - n} {i - n + 1}/{i - n + 1}\n"
+                                     for i in tri),
+        "vt-uvw": v + vt.replace("\n", " 0\n") + "".join(f"f {i}/{i} {i + 1}/{i + 1} {i + 2}/{i + 2}\n"
+                                                         for i in tri),
+    }
+
+
+@pytest.mark.parametrize("dialect", ["v/vt", "v/vt/vn", "crlf+comments", "inline-comment", "relative", "vt-uvw"])
+def test_obj_dialects_read_the_same(tmp_path, dialect):
+    from vkd20.mesh import d20, read_obj
+
+    m = d20()
+    path = tmp_path / "m.obj"
+    path.write_bytes(_dialects(m)[dialect].encode())
+    got = read_obj(path)
+    assert np.array_equal(got.positions, m.positions) and np.array_equal(got.uvs, m.uvs)
+    assert np.allclose(got.normals, m.normals, atol=1e-12)
+
+
+def test_obj_groups_name_the_faces(tmp_path):
+    from vkd20.mesh import d20, read_obj, write_obj
+
+    path = tmp_path / "d20.obj"
+    write_obj(d20(), path)
+    assert read_obj(path).face_names == d20().face_names
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\ng top\nf 1/1 2/2 3/3\n"
+                    "g\nf 1/1 2/2 3/3\n")
+    assert read_obj(path).face_names == ["g0", "top", "top"]

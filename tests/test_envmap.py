@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.oracle import interior, pixel_rays, raycast, srgb_encode
+from tests.oracle import cube_direction, cube_select, interior, pixel_rays, raycast, srgb_encode
 from tests.test_cli import assert_scene_fails
 from vkd20.assets.cubes import FACES, TEST_COLORS, direction, select_face
 from vkd20.camera import orbit_eye
@@ -45,7 +45,7 @@ def mirror_oracle(sidecar):
     hit = raycast(mesh.positions, o, d)
     n = mesh.normals[3 * np.maximum(hit["face"], 0)]
     r = d - 2 * np.sum(d * n, axis=-1, keepdims=True) * n
-    face, s, t = select_face(r)
+    face, s, t = cube_select(r)
     return hit, face, s, t
 
 
@@ -125,7 +125,7 @@ def test_cube_room_is_continuous_across_seams():
     diffs = []
     for i in range(6):
         for rows_cols, (sc, tc) in edges.values():
-            f2, s2, t2 = select_face(direction(i, sc, tc))
+            f2, s2, t2 = cube_select(cube_direction(i, sc, tc))
             assert np.all(f2 != i)
             col = np.clip((s2 * size).astype(int), 0, size - 1)
             row = np.clip((t2 * size).astype(int), 0, size - 1)
@@ -154,7 +154,7 @@ def test_environment_stays_put_while_the_camera_orbits(render):
         res = render({"effects": ["envmap"], "samples": 1, "size": [96, 96], "background": "environment",
                       "textures": {"environment": "cube-test"}}, **pose)
         _, d = pixel_rays(res.sidecar)
-        face, _, _ = select_face(d)
+        face, _, _ = cube_select(d)
         got = _classify(srgb_encode(res.image[..., :3]))
         bg = (res.image[..., 3] < 0.5) & (got >= 0)
         assert bg.sum() > 2000
@@ -195,3 +195,15 @@ def test_six_listed_face_files_work_like_a_folder(render, coded_cube):
     b = render({**common, "textures": {"environment": files}})
     assert np.array_equal(a.image, b.image)
     assert [t["files"] for t in b.sidecar["textures"]] == [files]
+
+
+def test_package_face_selection_agrees_with_the_spec_table():
+    """vkd20.assets.cubes (used to bake the cube faces) against the tests' own copy of the spec's table."""
+    rng = np.random.default_rng(3)
+    r = rng.normal(size=(20000, 3))
+    r[:100] = np.sign(r[:100]) * 1.0                     # exact ties: x, then y, then z
+    want, got = cube_select(r), select_face(r)
+    assert np.array_equal(want[0], got[0]) and np.allclose(want[1], got[1]) and np.allclose(want[2], got[2])
+    sc, tc = rng.uniform(-1, 1, (2, 500))
+    for face in range(6):
+        assert np.allclose(direction(face, sc, tc), cube_direction(face, sc, tc))

@@ -28,5 +28,6 @@ def test_preset_matches_its_golden(render, preset):
     path = GOLDEN / f"{preset}.png"
     if os.environ.get("VKD20_UPDATE_GOLDENS"):
         Image.fromarray(got).save(path, optimize=True)
+        pytest.skip(f"golden written to {path}: nothing was compared")   # never a pass against itself
     want = np.asarray(Image.open(path).convert("RGB"))
     assert_images_close(f"golden-{preset}", got, want, atol=3, max_outliers=0.01)

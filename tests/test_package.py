@@ -217,3 +217,12 @@ def test_progress_lines_when_not_a_terminal(capsys):
     assert list(iterate(["a", "b"], "work")) == ["a", "b"]
     err = capsys.readouterr().err.splitlines()
     assert err == ["work [1/2] a", "work [2/2] b"]
+
+
+def test_a_scene_built_in_python_is_checked_like_a_file(renderer):
+    from vkd20.scene import Camera
+
+    with pytest.raises(UserError, match=r"camera.eye\[2\]: must lie within"):
+        renderer.render(Scene(camera=Camera(eye=(0.0, 0.0, 1e30))))
+    with pytest.raises(UserError, match="expected a vkd20 Scene"):
+        renderer.render({"effects": ["texture"]})

@@ -7,6 +7,8 @@ Studies (--study):
   metric), PSNR, and for displacement the mean depth error. Writes CSV, a markdown table and a plot.
 - effects: GPU and wall time of each preset and of each effect added to texture-only.
 - draws: one tessellated draw versus the shipped per-patch strategy (same image).
+- memory: RSS of a long-lived Renderer over 500 frames of the full scene on a moving camera.
+- mesh: a 1.3 M-triangle OBJ through the CLI, texture-only, and the full scene refused up front.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 
 from vkd20.errors import RenderError, UserError
 
-STUDIES = ("accuracy", "effects", "draws")
+STUDIES = ("accuracy", "effects", "draws", "memory", "mesh")
 KNOBS = ("inner", "outer", "spacing", "sampling", "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
 DEFAULT_LEVELS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
 QUICK_LEVELS = (1, 4, 16, 64)
@@ -469,4 +471,26 @@ def run_bench(args: argparse.Namespace) -> int:
             atomic_write_text(out / "draws.md", header.replace(f"{size[0]}x{size[1]}", f"{dsize[0]}x{dsize[1]}")
                               + markdown_table(rows, DRAW_COLUMNS))
             print(out / "draws.csv")
+    if "memory" in studies:
+        from vkd20.report.robustness import MEMORY_COLUMNS, memory_study, plot_memory
+
+        msize = (64, 64)
+        frames, warmup = (100, 60) if args.quick else (500, 250)
+        rows = memory_study(msize, frames, warmup)
+        write_csv(rows, out / "memory.csv", MEMORY_COLUMNS)
+        last = rows[-1]
+        atomic_write_text(out / "memory.md", f"Full scene at {msize[0]}x{msize[1]} on {device}, one Renderer, the "
+                          f"camera orbiting; after a {warmup}-frame warm-up orbit the RSS grew "
+                          f"{last['growth_mb']:.2f} MB over {last['frame']} frames.\n\n"
+                          + markdown_table(rows[:: max(1, len(rows) // 10)] + [last], MEMORY_COLUMNS))
+        plot_memory(rows, out / "memory.png", f"RSS of one Renderer, full scene {msize[0]}x{msize[1]}, {device}")
+        print(out / "memory.csv")
+    if "mesh" in studies:
+        from vkd20.report.robustness import MESH_COLUMNS, mesh_study
+
+        rows = mesh_study(out, 1 if args.quick else 3)
+        write_csv(rows, out / "mesh.csv", MESH_COLUMNS)
+        atomic_write_text(out / "mesh.md", f"Whole `python -m vkd20 render` processes on {device}.\n\n"
+                          + markdown_table(rows, MESH_COLUMNS))
+        print(out / "mesh.csv")
     return 0

@@ -47,19 +47,33 @@ def write_render(path: Path, result, compress_level: int = 6) -> None:
             else npy_bytes(result.image))
     side = sidecar_path(path)
     staged: list[tuple[Path, Path]] = []
+    backups: dict[Path, Path] = {}       # final -> a hard link to the file it replaces
     committed: list[Path] = []
     try:
         for final, payload in ((path, data), (side, json_text(result.sidecar).encode())):
             tmp = temporary_path(final)
             staged.append((tmp, final))
             write_file(tmp, payload)
+        for _, final in staged:
+            if final.is_file():
+                backup = final.with_name(f".{final.name}.old{os.getpid()}")
+                try:
+                    os.link(final, backup)
+                    backups[final] = backup
+                except OSError:
+                    pass                  # no hard links here: a failed second rename loses the old file
         for tmp, final in staged:
             os.replace(tmp, final)
             committed.append(final)
     except OSError as exc:
-        for final in committed:          # the image is in place but its sidecar is not: neither
-            final.unlink(missing_ok=True)
+        for final in committed:          # the image is in place but its sidecar is not: put the old one back
+            if final in backups:
+                os.replace(backups.pop(final), final)
+            else:
+                final.unlink(missing_ok=True)
         raise RenderError(f"cannot write {path}: {exc.strerror or exc}") from None
     finally:
         for tmp, _ in staged:
             tmp.unlink(missing_ok=True)
+        for backup in backups.values():
+            backup.unlink(missing_ok=True)

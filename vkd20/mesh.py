@@ -8,7 +8,7 @@ Opposite faces carry numbers that sum to 21, as on a real die.
 from __future__ import annotations
 
 import math
-import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -121,46 +121,38 @@ def d20() -> Mesh:
 
 def subdivide(mesh: Mesh) -> Mesh:
     """Split every triangle into 4 (edge midpoints), UVs interpolated: the same flat die, 4x the patches."""
-    p = mesh.positions.reshape(-1, 3, 3)
-    uv = mesh.uvs.reshape(-1, 3, 2)
-    n = mesh.normals.reshape(-1, 3, 3)
-    pos, uvs, nrm, names = [], [], [], []
-    for f in range(len(p)):
-        a, b, c = p[f]
-        ua, ub, uc = uv[f]
+    out = []
+    for attr, dims in ((mesh.positions, 3), (mesh.uvs, 2)):
+        t = attr.reshape(-1, 3, dims)
+        a, b, c = t[:, 0], t[:, 1], t[:, 2]
         ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
-        uab, ubc, uca = (ua + ub) / 2, (ub + uc) / 2, (uc + ua) / 2
-        for tri, tuv in (((a, ab, ca), (ua, uab, uca)), ((ab, b, bc), (uab, ub, ubc)),
-                         ((ca, bc, c), (uca, ubc, uc)), ((ab, bc, ca), (uab, ubc, uca))):
-            pos.append(tri)
-            uvs.append(tuv)
-            nrm.append(n[f])
-            names.append(mesh.face_names[f])
-    return Mesh(np.array(pos).reshape(-1, 3), np.array(nrm).reshape(-1, 3), np.array(uvs).reshape(-1, 2), names)
+        out.append(np.stack([a, ab, ca, ab, b, bc, ca, bc, c, ab, bc, ca], axis=1).reshape(-1, dims))
+    normals = np.repeat(mesh.normals[0::3], 12, axis=0)
+    names = [name for name in mesh.face_names for _ in range(4)]
+    return Mesh(out[0], normals, out[1], names)
 
 
 # ---- OBJ ------------------------------------------------------------------------------------------
 def write_obj(mesh: Mesh, path: Path) -> None:
-    """v, vt, vn and one group per face (`g n1` ... `g n20`). OBJ's vt has v up, like ours."""
-    lines = ["# vkd20 d20 mesh: circumradius 1, faces CCW from outside"]
-    lines += [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in mesh.positions]
-    lines += [f"vt {u:.9f} {w:.9f}" for u, w in mesh.uvs]
-    lines += [f"vn {x:.9f} {y:.9f} {z:.9f}" for x, y, z in mesh.normals]
-    for f, name in enumerate(mesh.face_names):
-        i = 3 * f + 1
-        lines += [f"g {name}", f"f {i}/{i}/{i} {i + 1}/{i + 1}/{i + 1} {i + 2}/{i + 2}/{i + 2}"]
-    atomic_write_text(path, "\n".join(lines) + "\n")
+    """v, vt, vn and one group per face name run (`g n1` ... `g n20`). OBJ's vt has v up, like ours."""
+    n = len(mesh.positions)
+    parts = ["# vkd20 d20 mesh: circumradius 1, faces CCW from outside\n",
+             ("v %.9f %.9f %.9f\n" * n) % tuple(mesh.positions.ravel()),
+             ("vt %.9f %.9f\n" * n) % tuple(mesh.uvs.ravel()),
+             ("vn %.9f %.9f %.9f\n" * n) % tuple(mesh.normals.ravel())]
+    names = mesh.face_names
+    starts = [f for f in range(len(names)) if f == 0 or names[f] != names[f - 1]] + [len(names)]
+    for lo, hi in zip(starts, starts[1:], strict=False):
+        i = 3 * np.arange(lo, hi) + 1
+        idx = np.stack([i, i, i + 1, i + 1, i + 2, i + 2], axis=1).ravel()
+        parts.append(f"g {names[lo]}\n" + ("f %d/%d %d/%d %d/%d\n" * (hi - lo)) % tuple(idx.tolist()))
+    atomic_write_text(path, "".join(parts))
 
 
 # Coordinates beyond these cannot be rendered meaningfully in float32 (positions through the projection,
 # texture coordinates to a thousandth of a texel cycle); larger values are refused, not rendered as noise.
 MAX_COORDINATE = 1e6
 MAX_TEXCOORD = 1e4
-
-_V = re.compile(rb"^v[ \t]+([^\n\r#]*)", re.MULTILINE)
-_VT = re.compile(rb"^vt[ \t]+([^\n\r#]*)", re.MULTILINE)
-_FG = re.compile(rb"^([fg])(?:[ \t]+([^\n\r#]*))?", re.MULTILINE)
-
 
 def read_obj(path: Path) -> Mesh:
     """Triangles (polygons fan-split) with vt required; normals are recomputed per face (flat).
@@ -194,45 +186,89 @@ def read_obj(path: Path) -> Mesh:
     return Mesh(p.reshape(-1, 3), np.repeat(normals, 3, axis=0), uv.reshape(-1, 2), names)
 
 
-def _numbers(lines: list[bytes], dtype, per_line: int) -> np.ndarray | None:
-    """All lines' numbers as an (N, per_line) array, or None if a line has another count or a bad token."""
-    if not lines:
+class _Lines:
+    """The lines of an OBJ file sorted by their keyword, found with numpy over the bytes (no Python loop)."""
+
+    def __init__(self, raw: bytes):
+        buf = np.frombuffer(raw + b"\n  ", np.uint8)          # padding: every line has two bytes to look at
+        ends = np.flatnonzero(buf[:len(raw) + 1] == 10)
+        starts = np.concatenate([[0], ends[:-1] + 1])
+        self.buf, self.starts, self.lengths = buf[:len(raw) + 1], starts, ends - starts + 1
+        c0, c1 = buf[starts], buf[starts + 1]
+        blank = (c1 == 32) | (c1 == 9)
+        self.kind = np.zeros(len(starts), np.uint8)          # 0 other, 1 v, 2 vt, 3 f, 4 g
+        self.kind[(c0 == ord("v")) & blank] = 1
+        self.kind[(c0 == ord("v")) & (c1 == ord("t")) & ((buf[starts + 2] == 32) | (buf[starts + 2] == 9))] = 2
+        self.kind[(c0 == ord("f")) & blank] = 3
+        self.kind[(c0 == ord("g")) & (blank | (c1 == 10) | (c1 == 13))] = 4
+
+    def text(self, kind: int) -> bytes:
+        """All lines of one kind, concatenated, keyword included."""
+        mask = np.repeat(self.kind == kind, self.lengths)
+        return self.buf[mask].tobytes()
+
+    def count(self, kind: int) -> int:
+        return int(np.count_nonzero(self.kind == kind))
+
+
+def _table(text: bytes, key: bytes, lines: int, per_line: int, dtype) -> np.ndarray | None:
+    """Lines 'KEY n1 .. nk' as an (lines, k) array, or None if any line has another count or a bad token.
+
+    numpy's C parser reads the numbers once the keyword is blanked out (a number never contains it).
+    """
+    if lines == 0:
         return np.zeros((0, per_line), dtype)
-    tokens = b" ".join(lines).split()
-    if len(tokens) != per_line * len(lines):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")   # numpy warns, then stops, at a bad token: make that a failure
+        try:
+            values = np.fromstring(text.replace(key, b" " * len(key)), dtype=dtype, sep=" ")
+        except (ValueError, DeprecationWarning):
+            return None
+    if values.size != per_line * lines:
         return None
-    try:
-        return np.array(tokens).astype(dtype).reshape(-1, per_line)
-    except ValueError:
-        return None
+    return values.reshape(lines, per_line)
 
 
 def _read_obj_fast(raw: bytes):
-    vs = _numbers(_V.findall(raw), np.float64, 3)
-    vt_lines = _VT.findall(raw)
-    vts = _numbers(vt_lines, np.float64, 2)
+    if b"\\" in raw:                  # line continuations: the line reader handles them
+        return None
+    lines = _Lines(raw)
+    vs = _table(lines.text(1), b"v", lines.count(1), 3, np.float64)
+    n_vt = lines.count(2)
+    vt_text = lines.text(2)
+    vts = _table(vt_text, b"vt", n_vt, 2, np.float64)
     if vts is None:                      # u v w: keep u v
-        three = _numbers(vt_lines, np.float64, 3)
+        three = _table(vt_text, b"vt", n_vt, 3, np.float64)
         vts = None if three is None else three[:, :2]
-    records = _FG.findall(raw)
-    faces = [rest for kind, rest in records if kind == b"f"]
-    if vs is None or vts is None or not faces or not faces[0].split():
+    n_f = lines.count(3)
+    if vs is None or vts is None or n_f == 0:
         return None
-    first = faces[0].split()[0]
+    f_text = lines.text(3)
+    first = f_text.split(maxsplit=2)[1]
     per_corner = first.count(b"/") + 1
-    if per_corner not in (2, 3) or b"//" in first:
+    if per_corner not in (2, 3) or b"//" in f_text:
         return None
-    idx = _numbers([f.replace(b"/", b" ") for f in faces], np.int64, 3 * per_corner)
+    idx = _table(f_text.replace(b"/", b" "), b"f", n_f, 3 * per_corner, np.int64)
     if (idx is None or idx.min() < 1 or idx[:, 0::per_corner].max() > len(vs)
             or idx[:, 1::per_corner].max() > len(vts)):
         return None                      # polygons, relative indices, missing vt, out of range: line by line
-    names, group = [], "g0"
-    for kind, rest in records:
-        if kind == b"g":
-            group = rest.split()[0].decode("latin-1") if rest.split() else group
-        else:
-            names.append(group)
+    names = _group_names(lines)
     return vs[idx[:, 0::per_corner] - 1], vts[idx[:, 1::per_corner] - 1], names
+
+
+def _group_names(lines: _Lines) -> list[str]:
+    """The group ('g NAME') each face line falls under, in face order ('g0' before any group)."""
+    faces_or_groups = np.flatnonzero((lines.kind == 3) | (lines.kind == 4))
+    is_group = lines.kind[faces_or_groups] == 4
+    names, current, run = [], "g0", 0
+    for line, group in zip(faces_or_groups[is_group], np.flatnonzero(is_group), strict=True):
+        names += [current] * (group - run)
+        start, length = lines.starts[line], lines.lengths[line]
+        words = lines.buf[start:start + length].tobytes().split()
+        current = words[1].decode("latin-1") if len(words) > 1 else current
+        run = group + 1
+    names += [current] * (len(faces_or_groups) - run)
+    return names
 
 
 def _read_obj_lines(path: Path, text: str):

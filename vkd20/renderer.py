@@ -32,7 +32,7 @@ from vkd20.gpu.vk import vk
 from vkd20.mesh import Mesh, d20, read_obj
 from vkd20.plan import Plan, make_plan
 from vkd20.result import RenderResult
-from vkd20.scene import Scene, with_overrides
+from vkd20.scene import Scene, validated, with_overrides
 from vkd20.spirv import ShaderLibrary
 from vkd20.tessellator import triangle_count, vertex_count
 
@@ -164,6 +164,7 @@ class Renderer:
         self._check_open()
         if precision not in PRECISIONS:
             raise UserError(f"precision must be one of {PRECISIONS}")
+        scene = validated(scene)        # a Scene built directly in Python skips the file checks otherwise
         try:
             result = self._render(scene, precision, wireframe)
             if depth:

@@ -341,6 +341,13 @@ def check(scene: Scene, origin: str = "scene") -> None:
         raise UserError(f"{origin}: background = 'environment' needs the envmap effect")
 
 
+def validated(scene: Scene) -> Scene:
+    """The same scene, checked like a scene file (a Scene built in Python skips those checks)."""
+    if not isinstance(scene, Scene):
+        raise UserError(f"expected a vkd20 Scene, got {type(scene).__name__}")
+    return scene_from_dict(scene.as_dict(), origin="scene", base_dir=Path(scene.base_dir))
+
+
 def preset_names() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 

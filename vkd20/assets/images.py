@@ -26,6 +26,7 @@ def _open(path: Path) -> Image.Image:
         img = Image.open(path)
         w, h = img.size
         if max(w, h) > MAX_IMAGE_SIDE or w * h > MAX_IMAGE_PIXELS:
+            img.close()
             raise UserError(f"image {path} is {w}x{h}: textures may be at most {MAX_IMAGE_SIDE} on a side and "
                             f"{MAX_IMAGE_PIXELS // 2**20} Mpixels")
         img.load()

@@ -257,6 +257,11 @@ class Context:
         with self.recording() as cb:
             record(cb)
 
+    @property
+    def abandoned(self) -> bool:
+        """True after a GPU hang (or close): objects on this device must not be destroyed."""
+        return self.hung or self.device is None
+
     def wait_idle(self) -> None:
         if self.device is not None and not self.hung:
             vk.vkDeviceWaitIdle(self.device)

@@ -42,6 +42,8 @@ class Buffer:
         return data
 
     def close(self) -> None:
+        if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
+            return
         if self.buffer is not None:
             vk.vkDestroyBuffer(self.ctx.device, self.buffer, None)
             vk.vkFreeMemory(self.ctx.device, self.memory, None)
@@ -105,6 +107,8 @@ class Image:
         vk.vkCmdPipelineBarrier(cb, src_stage, dst_stage, 0, 0, None, 0, None, 1, [b])
 
     def close(self) -> None:
+        if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
+            return
         if self.image is not None:
             vk.vkDestroyImageView(self.ctx.device, self.view, None)
             vk.vkDestroyImage(self.ctx.device, self.image, None)
@@ -230,6 +234,8 @@ class Sampler:
         self.sampler = vk.vkCreateSampler(ctx.device, info, None)
 
     def close(self) -> None:
+        if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
+            return
         if self.sampler is not None:
             vk.vkDestroySampler(self.ctx.device, self.sampler, None)
             self.sampler = None

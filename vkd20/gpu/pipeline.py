@@ -48,6 +48,8 @@ class DescriptorLayout:
             pBindings=layout_bindings), None)
 
     def close(self) -> None:
+        if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
+            return
         vk.vkDestroyDescriptorSetLayout(self.ctx.device, self.layout, None)
 
 
@@ -85,6 +87,8 @@ class DescriptorSet:
         vk.vkUpdateDescriptorSets(self.ctx.device, len(writes), writes, 0, None)
 
     def close(self) -> None:
+        if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
+            return
         vk.vkDestroyDescriptorPool(self.ctx.device, self.pool, None)
 
 
@@ -184,6 +188,8 @@ class GraphicsPipeline:
         return [s for s, _ in self.spec.shaders]
 
     def close(self) -> None:
+        if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
+            return
         vk.vkDestroyPipeline(self.ctx.device, self.pipeline, None)
         vk.vkDestroyPipelineLayout(self.ctx.device, self.layout, None)
         for m in self.modules:

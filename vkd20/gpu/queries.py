@@ -65,5 +65,7 @@ class FrameQueries:
         return gpu_ms, {name: int(st[i]) for i, (_, name) in enumerate(self.stats)}
 
     def close(self) -> None:
+        if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
+            return
         vk.vkDestroyQueryPool(self.ctx.device, self.timestamps, None)
         vk.vkDestroyQueryPool(self.ctx.device, self.statistics, None)

@@ -115,6 +115,8 @@ class RenderTarget:
         return np.frombuffer(raw, dtype=self.dtype).reshape(self.height, self.width, 4).copy()
 
     def close(self) -> None:
+        if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
+            return
         self.readback.close()
         vk.vkDestroyFramebuffer(self.ctx.device, self.framebuffer, None)
         vk.vkDestroyRenderPass(self.ctx.device, self.render_pass, None)
