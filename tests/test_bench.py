@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from tests.test_cli import assert_one_line_error, run_cli
-from vkd20.bench import COLUMNS, Config, accuracy_study, flip_error, pareto_front, psnr
+from vkd20.bench import COLUMNS, LAB, Config, accuracy_study, flip_error, pareto_front, psnr
 from vkd20.scene import load_scene
 
 
 @pytest.fixture(scope="module")
 def rows(renderer):
-    cfgs = [Config("default", "default")] + [Config("inner", f"{v}", (("displacement.inner", v),))
-                                             for v in (8, 24, 64)]
+    cfgs = ([Config("default", "default"), Config("sub", "16", (("displacement.subdivide", 16),))]
+            + [Config("inner", f"{v}", (*LAB, ("displacement.inner", v))) for v in (8, 24, 64)])
     return accuracy_study(renderer, load_scene("full"), cfgs, (96, 96), repeats=1, warmup=0)
 
 
@@ -30,7 +30,7 @@ def test_error_falls_as_the_tessellation_level_rises(rows):
 
 def test_identical_configurations_give_identical_error(rows):
     default = rows[0]
-    same = next(r for r in rows if r["knob"] == "inner" and r["setting"] == "64")   # the default's own level
+    same = next(r for r in rows if r["knob"] == "sub" and r["setting"] == "16")     # the default's own value
     assert default["flip_mean"] == same["flip_mean"] and default["psnr_db"] == same["psnr_db"]
     assert default["depth_err_mean"] == same["depth_err_mean"]
 

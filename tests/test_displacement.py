@@ -16,6 +16,9 @@ from vkd20.tessellator import triangle_count, vertex_count
 
 DISP = read_gray16(DATA_DIR / "numberline_df_inv.png").astype(np.float64)[..., None] / 65535
 
+# The lab's method, which these tests pin down (the scene defaults go beyond it: tests/test_convergence.py).
+LAB = {"levels": "fixed", "subdivide": 1, "normals": "vertex", "patches_per_draw": 1}
+
 LEVELS = [(1, 1), (1, 4), (3, 1), (4, 7), (7, 4), (2.5, 1.5), (64, 1), (64, 64), (16, 64), (33.3, 2.7)]
 
 
@@ -23,7 +26,7 @@ LEVELS = [(1, 1), (1, 4), (3, 1), (4, 7), (7, 4), (2.5, 1.5), (64, 1), (64, 64),
 def test_primitive_counts_match_the_tessellator(render, spacing):
     for inner, outer in LEVELS:
         res = render({"effects": ["displacement"], "size": [24, 24], "samples": 1,
-                      "displacement": {"inner": inner, "outer": outer, "spacing": spacing}})
+                      "displacement": {**LAB, "inner": inner, "outer": outer, "spacing": spacing}})
         st = res.sidecar["pipeline_statistics"]
         assert st["tessellation_control_shader_patches"] == 20
         want = 20 * triangle_count(inner, outer, spacing)
@@ -46,7 +49,7 @@ def test_no_cracks(render, outer, spacing):
     for pose in CRACK_POSES:
         res = render({"effects": ["displacement"], "view": "albedo", "samples": 1, "size": [180, 180],
                       "background": [0, 0, 0], "material": {"base_color": [1, 1, 1]},
-                      "displacement": {"inner": 64, "outer": outer, "spacing": spacing},
+                      "displacement": {**LAB, "inner": 64, "outer": outer, "spacing": spacing},
                       "camera": {"eye": list(orbit_eye(*pose))}})
         inside = polygon_mask(convex_hull(project(icosahedron_vertices(), res.sidecar)), 180, 180, erode=1.0)
         holes = inside & ((res.image[..., 3] < 1.0) | (res.image[..., :3].min(axis=-1) < 0.999))
@@ -59,7 +62,7 @@ def test_displaced_depth_head_on(render):
     common = {"view": "depth", "samples": 1, "size": [300, 300], **face_on(mesh, face, dist=2.0)}
     flat = render({**common, "effects": []})
     disp = render({**common, "effects": ["displacement"],
-                   "displacement": {"sampling": "bilinear", "inner": 64, "outer": 1}})
+                   "displacement": {**LAB, "sampling": "bilinear", "inner": 64, "outer": 1}})
     cam = flat.sidecar["scene"]["camera"]
     span = cam["far"] - cam["near"]
     delta = (disp.image[..., 0] - flat.image[..., 0]) * span          # extra eye-space depth
@@ -90,7 +93,7 @@ def test_displaced_depth_head_on(render):
 def test_front_faces_survive_back_face_culling(render):
     """The TES emits the patch's own (CCW) winding: the surfaces we see face the camera."""
     res = render({"effects": ["displacement"], "view": "normal", "samples": 1, "size": [160, 160],
-                  "displacement": {"scale": 0.0}})
+                  "displacement": {**LAB, "scale": 0.0}})
     o, d = pixel_rays(res.sidecar)
     n = res.image[..., :3] * 2 - 1
     covered = res.image[..., 3] > 0.5
@@ -99,7 +102,7 @@ def test_front_faces_survive_back_face_culling(render):
     # And the same silhouette and depth as the untessellated die: the near side, not the far side.
     flat = render({"effects": [], "view": "depth", "samples": 1, "size": [160, 160]})
     tess = render({"effects": ["displacement"], "view": "depth", "samples": 1, "size": [160, 160],
-                   "displacement": {"scale": 0.0}})
+                   "displacement": {**LAB, "scale": 0.0}})
     both = (flat.image[..., 3] > 0.5) & (tess.image[..., 3] > 0.5)
     assert np.abs(flat.image[both, 0] - tess.image[both, 0]).max() < 1e-5
 
@@ -125,7 +128,7 @@ def test_gaussian_sampling_is_smoother_than_one_lookup(render, coarse_map):
               "textures": {"displacement": str(coarse_map)}, **face_on(mesh, 19, dist=2.0)}
     energy = {}
     for sampling in ("nearest", "bilinear", "gaussian"):
-        res = render({**common, "displacement": {"sampling": sampling, "kernel_radius": 2, "sigma": 1.0}})
+        res = render({**common, "displacement": {**LAB, "sampling": sampling, "kernel_radius": 2, "sigma": 1.0}})
         n = res.image[..., :3] * 2 - 1
         engraved = (res.image[..., 3] > 0.5) & (1 - np.abs(n @ mesh.normals[3 * 19]) > 0.01)
         assert engraved.sum() > 5000
@@ -134,8 +137,8 @@ def test_gaussian_sampling_is_smoother_than_one_lookup(render, coarse_map):
 
 
 def test_draw_grouping_changes_time_not_pixels(render):
-    a = render("lab3-4-displacement", size=[96, 96], **{"displacement.patches_per_draw": 1})
-    b = render("lab3-4-displacement", size=[96, 96], **{"displacement.patches_per_draw": 20})
+    a = render("lab3-4-as-written", size=[96, 96], **{"displacement.patches_per_draw": 1})
+    b = render("lab3-4-as-written", size=[96, 96], **{"displacement.patches_per_draw": 20})
     assert a.sidecar["draws"] == 20 and b.sidecar["draws"] == 1
     assert np.array_equal(a.image, b.image)
     assert a.sidecar["pipeline_statistics"] == b.sidecar["pipeline_statistics"]
@@ -144,11 +147,11 @@ def test_draw_grouping_changes_time_not_pixels(render):
 @pytest.mark.parametrize("key,value,clamped", [("inner", 0, 1), ("inner", -3, 1), ("outer", 65, 64),
                                                ("outer", 1e6, 64)])
 def test_out_of_range_levels_are_clamped_with_a_warning(render, tmp_path, capsys, key, value, clamped):
-    res = render("lab3-4-displacement", size=[24, 24], **{f"displacement.{key}": value})
+    res = render("lab3-4-as-written", size=[24, 24], **{f"displacement.{key}": value})
     assert res.sidecar["tessellation"][key] == clamped
     assert any(f"displacement.{key}" in w and "clamped" in w for w in res.sidecar["warnings"])
     out = tmp_path / "o.png"
-    code, _, err = run_cli(capsys, "render", "--scene", "lab3-4-displacement", "--size", "24x24", "-o", str(out),
+    code, _, err = run_cli(capsys, "render", "--scene", "lab3-4-as-written", "--size", "24x24", "-o", str(out),
                            "--set", f"displacement.{key}={value}")
     assert code == 0 and out.exists()
     assert err.startswith("warning:") and "clamped" in err and len(err.strip().splitlines()) == 1
@@ -178,13 +181,16 @@ def test_displacement_map_is_16_bit_and_zero_at_every_face_border():
 
 
 def test_sidecar_reports_tessellation(render):
-    res = render("lab3-4-displacement", size=[32, 32])
+    res = render("lab3-4-as-written", size=[32, 32])
     s = res.sidecar
     assert s["stages"] == ["vertex", "tessellation_control", "tessellation_evaluation", "fragment"]
     assert "tessellationShader" in s["device"]["features"]
     disp = [t for t in s["textures"] if t["name"] == "displacement"][0]
     assert disp["format"] == "R16_UNORM"
-    assert s["tessellation"] == {"inner": 64.0, "outer": 1.0, "spacing": "equal", "patches_per_draw": 1}
+    assert s["tessellation"] == {"levels": "fixed", "inner": 64.0, "outer": 1.0, "spacing": "equal", "subdivide": 1,
+                                 "normals": "vertex", "patches": 20, "predicted_triangles": 20 * 5955,
+                                 "predicted_tes_vertices": 20 * 2980, "patches_per_draw": 1}
+    assert s["pipeline_statistics"]["clipping_invocations"] == 20 * 5955
 
 
 def test_big_tessellated_draws_are_split_below_lavapipes_limit(render, tmp_path):
@@ -194,7 +200,7 @@ def test_big_tessellated_draws_are_split_below_lavapipes_limit(render, tmp_path)
     obj = tmp_path / "split.obj"
     write_obj(subdivide(d20()), obj)
     res = render({"effects": ["displacement"], "mesh": str(obj), "size": [64, 64], "samples": 1,
-                  "displacement": {"inner": 64, "outer": 64, "patches_per_draw": 80}})
+                  "displacement": {**LAB, "inner": 64, "outer": 64, "patches_per_draw": 80}})
     st = res.sidecar["pipeline_statistics"]
     assert st["clipping_invocations"] == 80 * 6144
     assert st["clipping_primitives"] == st["clipping_invocations"]     # nothing garbled away

@@ -18,9 +18,12 @@ EXPECT = {
     "lab3-4-displacement": (["vertex", "tessellation_control", "tessellation_evaluation", "fragment"],
                             ["Frame", "albedo_map", "environment", "displacement_map"],
                             ["albedo", "environment", "displacement"]),
+    "lab3-4-as-written": (["vertex", "tessellation_control", "tessellation_evaluation", "fragment"],
+                          ["Frame", "albedo_map", "environment", "displacement_map"],
+                          ["albedo", "environment", "displacement"]),
     "full": (["vertex", "tessellation_control", "tessellation_evaluation", "fragment"],
-             ["Frame", "albedo_map", "environment", "normal_map", "displacement_map"],
-             ["albedo", "environment", "normal", "displacement"]),
+             ["Frame", "albedo_map", "environment", "displacement_map"],
+             ["albedo", "environment", "displacement"]),
 }
 
 
@@ -125,7 +128,7 @@ def test_frames_reuse_pipelines_textures_and_devices():
     assert c["frames"] == 6
     assert c["devices_created"] == 1
     assert c["pipelines_created"] == 2            # the die and the environment background
-    assert c["textures_uploaded"] == 4            # albedo, environment, normal, displacement
+    assert c["textures_uploaded"] == 3            # albedo, environment, displacement
 
 
 def test_each_feature_set_gets_its_own_device():

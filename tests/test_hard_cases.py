@@ -112,7 +112,8 @@ CASES = [
     Case("output-is-an-input", ["--scene", "lab3-1-texture", "--set", "textures.albedo='a.png'", "-o", "a.png"], 2,
          "is one of the scene's input files",
          setup=lambda d: (d / "a.png").write_bytes((ROOT / "data" / "numberline_hires.png").read_bytes())),
-    Case("tessellation-budget", ["--set", "mesh='split.obj'", *SMALL, "-o", "o.png"], 2,
+    Case("tessellation-budget", ["--scene", "lab3-4-as-written", "--set", "mesh='split.obj'", *SMALL,
+                                 "-o", "o.png"], 2,
          "above the budget of 4,000,000: lower displacement.inner",
          setup=lambda d: _obj(d / "split.obj", mesh=subdivide(subdivide(subdivide(d20()))))),
     # --- failures while rendering or writing: one line, exit 1, nothing left ---------------------

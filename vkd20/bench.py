@@ -156,20 +156,27 @@ class Config:
     scale: float = 1.0      # render at scale x size, resample to size (the resolution knob)
 
 
-HIGHEST = (("displacement.inner", 64), ("displacement.outer", 64), ("displacement.sampling", "gaussian"),
-           ("displacement.kernel_radius", 3), ("displacement.sigma", 1.5), ("sampler.filter", "linear"),
-           ("sampler.mipmap", "linear"), ("sampler.anisotropy", 16), ("samples", 4))
+# The reference: the converged surface (docs/tessellation.md shows it is: its FLIP to a finer setting is
+# 0.0003, a hundredth of the lab's method's error), rendered at twice the size and averaged down.
+HIGHEST = (("displacement.levels", "adaptive"), ("displacement.subdivide", 16),
+           ("displacement.pixels_per_segment", 1.0), ("displacement.normals", "pixel"),
+           ("displacement.patches_per_draw", 64), ("sampler.filter", "linear"), ("sampler.mipmap", "linear"),
+           ("sampler.anisotropy", 16), ("samples", 4))
+# The lab's method, for the knobs that only exist there (inner, outer, spacing).
+LAB = (("displacement.levels", "fixed"), ("displacement.subdivide", 1), ("displacement.normals", "vertex"),
+       ("displacement.patches_per_draw", 1))
 
 
 def configs(knobs: tuple[str, ...], levels: tuple[float, ...], quick: bool) -> list[Config]:
     out: list[Config] = [Config("default", "default")]
     if "inner" in knobs:
-        out += [Config("inner", f"{v:g}", (("displacement.inner", v),)) for v in levels]
+        out += [Config("inner", f"{v:g}", (*LAB, ("displacement.inner", v))) for v in levels]
     if "outer" in knobs:
-        out += [Config("outer", f"{v:g}", (("displacement.outer", v),)) for v in levels]
+        out += [Config("outer", f"{v:g}", (*LAB, ("displacement.outer", v))) for v in levels]
     if "spacing" in knobs:
         for level in ((7.5,) if quick else (7.5, 24.5)):
-            out += [Config("spacing", f"{sp} @ {level:g}", (("displacement.spacing", sp), ("displacement.inner", level),
+            out += [Config("spacing", f"{sp} @ {level:g}", (*LAB, ("displacement.spacing", sp),
+                                                            ("displacement.inner", level),
                                                             ("displacement.outer", level)))
                     for sp in ("equal", "fractional_even", "fractional_odd")]
     if "sampling" in knobs:
@@ -192,7 +199,8 @@ def configs(knobs: tuple[str, ...], levels: tuple[float, ...], quick: bool) -> l
         out += [Config("resolution", f"{s:g}x", (), s) for s in ((0.5,) if quick else (0.5, 0.75))]
     if "grid-tess" in knobs:
         grid = (8, 64) if quick else (8, 24, 64)
-        out += [Config("grid-tess", f"inner {i} outer {o}", (("displacement.inner", i), ("displacement.outer", o)))
+        out += [Config("grid-tess", f"inner {i} outer {o}", (*LAB, ("displacement.inner", i),
+                                                                          ("displacement.outer", o)))
                 for i in grid for o in grid]
     if "grid-aa" in knobs:
         out += [Config("grid-aa", f"{n}x, {f}", (("samples", n),) + ch)
@@ -415,7 +423,7 @@ def _draws_for_mesh(renderer, patches: int, mesh: str, size, repeats: int, warmu
 
     group, images = [], []
     for ppd in _progress([patches, 16, 4, 1], f"draws ({patches} patches)"):
-        scene = with_overrides(load_scene("lab3-4-displacement"), size=list(size), mesh=mesh, **{
+        scene = with_overrides(load_scene("lab3-4-as-written"), size=list(size), mesh=mesh, **{
             "displacement.patches_per_draw": ppd, "displacement.inner": 64, "displacement.outer": 64})
         timing, res = measure(renderer, scene, repeats, warmup)
         st = res.sidecar["pipeline_statistics"]

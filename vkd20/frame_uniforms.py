@@ -8,11 +8,11 @@ from vkd20.colour import srgb_decode
 from vkd20.scene import SAMPLINGS, VIEWS, Scene
 
 MAT4S = 5
-VEC4S = 9
+VEC4S = 10
 SIZE = MAT4S * 64 + VEC4S * 16 + 16     # mat4 x5, vec4 x9, ivec4
 
 
-def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float]) -> bytes:
+def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float], max_level: float = 64.0) -> bytes:
     model, view, proj = mats["model"], mats["view"], mats["projection"]
     normal = np.eye(4)
     normal[:3, :3] = np.linalg.inv(model[:3, :3]).T
@@ -30,6 +30,7 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         (scene.camera.near, scene.camera.far, 0.0, 0.0),
         (tess_levels[0], tess_levels[1], d.scale, d.normal_step),
         (float(d.kernel_radius), d.sigma, float(SAMPLINGS.index(d.sampling)), 0.0),
+        (float(scene.size[0]), float(scene.size[1]), d.pixels_per_segment, max_level),
     ]
     data = np.concatenate([*floats, np.asarray(vec4s, dtype=np.float64).reshape(-1)]).astype(np.float32)
     modes = np.array([VIEWS.index(scene.view), 1 if m.bumps == "in" else 0, 0, 0], dtype=np.int32)

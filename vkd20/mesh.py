@@ -45,11 +45,14 @@ class Mesh:
             self._tangents = np.repeat(per_face, 3, axis=0)
         return self._tangents
 
-    def vertex_data(self, with_tangents: bool) -> np.ndarray:
-        """Interleaved float32: position, normal, uv (+ tangent when normal mapping)."""
+    def vertex_data(self, with_tangents: bool, patch_info: np.ndarray | None = None) -> np.ndarray:
+        """Interleaved float32: position, normal, uv (+ tangent when normal mapping, + per-patch info for
+        adaptive tessellation), in the order of vkd20.plan.EXTRA_ATTRIBUTES."""
         cols = [self.positions, self.normals, self.uvs]
         if with_tangents:
             cols.append(self.tangents())
+        if patch_info is not None:
+            cols.append(patch_info)
         return np.ascontiguousarray(np.concatenate(cols, axis=1), dtype=np.float32)
 
 
@@ -130,6 +133,58 @@ def subdivide(mesh: Mesh) -> Mesh:
     normals = np.repeat(mesh.normals[0::3], 12, axis=0)
     names = [name for name in mesh.face_names for _ in range(4)]
     return Mesh(out[0], normals, out[1], names)
+
+
+def refine(mesh: Mesh, k: int) -> Mesh:
+    """Each triangle into k x k sub-triangles with affine positions and UVs (patches finer than the device's
+    tessellation limit). The normal stays the parent's, so displacement follows the original surface.
+
+    A point on a parent edge is interpolated between the edge's end points in a canonical order (the
+    lexicographically smaller first), so the two faces sharing the edge compute bit-identical points and
+    no crack can open between them; interior points only ever belong to one face.
+    """
+    if k == 1:
+        return mesh
+    tri_p = mesh.positions.reshape(-1, 3, 3)
+    tri_uv = mesh.uvs.reshape(-1, 3, 2)
+    # Grid points (i, j) with i + j <= k: barycentric (1 - (i+j)/k, i/k, j/k) over corners (A, B, C).
+    ii, jj = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+    keep = ii + jj <= k
+    ii, jj = ii[keep], jj[keep]
+    index = -np.ones((k + 1, k + 1), int)
+    index[ii, jj] = np.arange(len(ii))
+    wb, wc = ii / k, jj / k
+    wa = 1.0 - wb - wc
+    wa, wb, wc = wa[None, :, None], wb[None, :, None], wc[None, :, None]
+    pts = wa * tri_p[:, None, 0] + wb * tri_p[:, None, 1] + wc * tri_p[:, None, 2]
+    uvs = wa * tri_uv[:, None, 0] + wb * tri_uv[:, None, 1] + wc * tri_uv[:, None, 2]
+    # Parent-edge points, canonically: edge A-B (j = 0), B-C (i + j = k), C-A (i = 0).
+    for on_edge, (e0, e1), t in (
+            (jj == 0, (0, 1), ii / k), (ii + jj == k, (1, 2), jj / k), (ii == 0, (2, 0), 1 - jj / k)):
+        pa, pb = tri_p[:, e0], tri_p[:, e1]
+        swap = _lex_less(pb, pa)
+        lo, hi = np.where(swap[:, None], pb, pa), np.where(swap[:, None], pa, pb)
+        tt = np.where(swap[:, None], 1 - t[on_edge][None, :], t[on_edge][None, :])     # weight of `hi`
+        pts[:, on_edge] = lo[:, None] * (1 - tt[..., None]) + hi[:, None] * tt[..., None]
+    # Sub-triangles: "up" (i, j), (i+1, j), (i, j+1) and "down" (i+1, j), (i+1, j+1), (i, j+1); CCW like the parent.
+    tris = []
+    for i in range(k):
+        for j in range(k - i):
+            tris.append((index[i, j], index[i + 1, j], index[i, j + 1]))
+            if i + j < k - 1:
+                tris.append((index[i + 1, j], index[i + 1, j + 1], index[i, j + 1]))
+    tris = np.array(tris)
+    positions = pts[:, tris].reshape(-1, 3)
+    texcoords = uvs[:, tris].reshape(-1, 2)
+    normals = np.repeat(mesh.normals[0::3], 3 * len(tris), axis=0)
+    names = [name for name in mesh.face_names for _ in range(len(tris))]
+    return Mesh(positions, normals, texcoords, names)
+
+
+def _lex_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a < b lexicographically, row by row (x, then y, then z)."""
+    x, y = (a[:, 0] < b[:, 0]), (a[:, 0] == b[:, 0])
+    return x | (y & ((a[:, 1] < b[:, 1]) | ((a[:, 1] == b[:, 1]) & (a[:, 2] < b[:, 2]))))
 
 
 # ---- OBJ ------------------------------------------------------------------------------------------

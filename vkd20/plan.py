@@ -1,4 +1,9 @@
-"""Scene -> plan: the one place where the effect set decides stages, variants, bindings and features."""
+"""Scene -> plan: the effect set decides stages, variants, bindings, vertex layout and features.
+
+Every fact comes from the effects' declarations (vkd20/effects/): which defines each stage compiles
+with, which bindings and features, what the vertex stream carries. The displacement effect brings the
+two tessellation stages (it is the one that declares tessellationShader).
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,10 @@ from vkd20.gpu.vk import vk
 from vkd20.scene import SPACINGS, Scene
 
 BASE_FEATURES = frozenset({"pipelineStatisticsQuery"})   # every frame reports pipeline statistics
+SOURCES = {"vertex": "d20.vert", "tessellation_control": "d20.tesc", "tessellation_evaluation": "d20.tese",
+           "fragment": "d20.frag"}
+# Optional vertex attributes after position (0), normal (1), uv (2): location, components, name.
+EXTRA_ATTRIBUTES = ((3, 4, "tangents"), (4, 4, "patch_info"))
 
 
 @dataclass(frozen=True)
@@ -25,6 +34,7 @@ class Plan:
     # steer branches and loops by compiling a new shader at every descriptor bind, and never frees the
     # old one (measured: +0.34 MB and +9 ms per displacement frame; lvp_execute.c update_inline_shader_state).
     specialization: tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...] = ()
+    vertex_needs: frozenset[str] = frozenset()
 
     @property
     def stages(self) -> list[str]:
@@ -32,8 +42,11 @@ class Plan:
 
     @property
     def needs_tangents(self) -> bool:
-        """Tangent frames are computed and uploaded for normal mapping only."""
-        return "normalmap" in self.effects
+        return "tangents" in self.vertex_needs
+
+    @property
+    def needs_patch_info(self) -> bool:
+        return "patch_info" in self.vertex_needs
 
     @property
     def active(self) -> list[Effect]:
@@ -41,35 +54,33 @@ class Plan:
         return [reg[e] for e in self.effects]
 
 
-def _defines(*names: str, **values: str) -> tuple[tuple[str, str], ...]:
-    return tuple(sorted([(n, "1") for n in names] + list(values.items())))
-
-
 def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Plan:
     reg = registry()
     on = [reg[e] for e in scene.effects]
-    names = {e.define for e in on}
-    tess = "DISPLACEMENT" in names
-    nm = "NORMALMAP" in names
-    vert = _defines(*sorted(names & {"DISPLACEMENT", "NORMALMAP"}))
-    frag = _defines(*sorted(names & {"TEXTURE", "ENVMAP", "NORMALMAP"}))
-    shaders = [("vertex", "d20.vert", vert)]
-    if tess:
-        shaders.append(("tessellation_control", "d20.tesc", _defines(*(["NORMALMAP"] if nm else []))))
-        shaders.append(("tessellation_evaluation", "d20.tese",
-                        _defines(*(["NORMALMAP"] if nm else []), SPACING=SPACINGS[scene.displacement.spacing])))
-    shaders.append(("fragment", "d20.frag", frag))
-    ubo_stages = tuple(s for s, _, _ in shaders)
-    bindings = (BindingSpec(0, "Frame", "uniform", ubo_stages), *(e.binding for e in on))
     features = set(BASE_FEATURES) | set(extra_features)
     for e in on:
         features |= e.features(scene)
+    tess = "tessellationShader" in features
+    stages = ["vertex", *(["tessellation_control", "tessellation_evaluation"] if tess else []), "fragment"]
+    defines: dict[str, set[str]] = {s: set() for s in stages}
+    for e in on:
+        for stage, names in e.stage_defines(scene).items():
+            if stage in defines:
+                defines[stage] |= set(names)
+    values = {"tessellation_evaluation": {"SPACING": SPACINGS[scene.displacement.spacing]}} if tess else {}
+    shaders = tuple((s, SOURCES[s], tuple(sorted([(n, "1") for n in defines[s]] + list(values.get(s, {}).items()))))
+                    for s in stages)
+    bindings = (BindingSpec(0, "Frame", "uniform", tuple(stages)), *(e.binding for e in on))
+    needs = frozenset().union(*(e.vertex_needs(scene) for e in on)) if on else frozenset()
     f32 = 4
     attrs = [(0, vk.VK_FORMAT_R32G32B32_SFLOAT, 0), (1, vk.VK_FORMAT_R32G32B32_SFLOAT, 3 * f32),
              (2, vk.VK_FORMAT_R32G32_SFLOAT, 6 * f32)]
-    if nm:
-        attrs.append((3, vk.VK_FORMAT_R32G32B32A32_SFLOAT, 8 * f32))
-    layout = VertexLayout(stride=(12 if nm else 8) * f32, attributes=tuple(attrs))
+    offset = 8
+    for location, size, name in EXTRA_ATTRIBUTES:
+        if name in needs:
+            attrs.append((location, vk.VK_FORMAT_R32G32B32A32_SFLOAT, offset * f32))
+            offset += size
+    layout = VertexLayout(stride=offset * f32, attributes=tuple(attrs))
     special = tuple(item for e in on for item in e.specialization(scene))
-    return Plan(tuple(scene.effects), tuple(shaders), bindings, frozenset(features), layout, tess,
-                scene.background == "environment", special)
+    return Plan(tuple(scene.effects), shaders, bindings, frozenset(features), layout, tess,
+                scene.background == "environment", special, needs)

@@ -18,6 +18,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vkd20 import frame_uniforms
+from vkd20.adaptive import counts as adaptive_counts
+from vkd20.adaptive import levels as adaptive_levels
+from vkd20.adaptive import patch_info
 from vkd20.cache import Cache
 from vkd20.camera import matrices
 from vkd20.colour import srgb_decode
@@ -29,7 +32,7 @@ from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline
 from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import vk
-from vkd20.mesh import Mesh, d20, read_obj
+from vkd20.mesh import Mesh, d20, read_obj, refine
 from vkd20.plan import Plan, make_plan
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated, with_overrides
@@ -43,6 +46,7 @@ LAVAPIPE_TES_VERTICES = 65535
 # and its host copy) and a frame's tessellated triangles (4 M take about 10 s on lavapipe at 2 cores).
 FRAME_BUDGET = 2 << 30
 MAX_TESS_TRIANGLES = 4_000_000
+MAX_PATCHES = 65_536              # patches after displacement.subdivide (vertex data about 6 MiB)
 COLOR_VIEWS = ("shaded", "albedo")   # everything else is data: written raw, never sRGB-encoded
 PRECISIONS = ("float", "8bit")
 
@@ -197,8 +201,17 @@ class Renderer:
                             f"{need / 2**30:.1f} GiB of frame memory, above the {FRAME_BUDGET / 2**30:g} GiB budget: "
                             "use a smaller size or 1 sample")
         mesh_key, mesh = self._mesh(scene)
-        if plan.tessellated:
-            self._check_tessellation_work(scene, mesh, levels)
+        if plan.tessellated and scene.displacement.subdivide > 1:
+            k = scene.displacement.subdivide
+            if mesh.face_count * k * k > MAX_PATCHES:
+                raise UserError(f"displacement.subdivide = {k} makes {mesh.face_count * k * k:,} patches of "
+                                f"{mesh.face_count:,} triangles, above the budget of {MAX_PATCHES:,}: lower it")
+            mesh_key = (*mesh_key, "refined", k)
+            base = mesh
+            mesh = self._meshes.get(mesh_key, lambda: refine(base, k))
+        mats = matrices(scene.camera, width, height)
+        pinfo = self._patch_info(scene, mesh_key, mesh) if plan.needs_patch_info else None
+        tess_work = self._tessellation_work(scene, mesh, levels, pinfo, mats, ctx) if plan.tessellated else None
         fmt = (vk.VK_FORMAT_R32G32B32A32_SFLOAT if precision == "float" else
                vk.VK_FORMAT_R8G8B8A8_SRGB if scene.view in COLOR_VIEWS else vk.VK_FORMAT_R8G8B8A8_UNORM)
         target = self._target(dev, width, height, scene.samples, fmt)
@@ -208,12 +221,11 @@ class Renderer:
         die = self._pipeline(dev, plan, target, wireframe=False)
         wire = self._pipeline(dev, plan, target, wireframe=True) if wireframe else None
         background = self._background_pipeline(dev, plan, target) if plan.background else None
-        vbuf, vcount = self._mesh_buffer(dev, mesh_key, mesh, plan.needs_tangents)
-        mats = matrices(scene.camera, width, height)
-        dev.ubo.write(frame_uniforms.pack(scene, mats, levels))
+        vbuf, vcount = self._mesh_buffer(dev, mesh_key, mesh, plan.needs_tangents, pinfo)
+        dev.ubo.write(frame_uniforms.pack(scene, mats, levels, float(ctx.limits.maxTessellationGenerationLevel)))
         setup_ms = (time.perf_counter() - t0) * 1e3
 
-        draws = self._draw_ranges(plan, scene, vcount, levels, ctx, warnings)
+        draws = self._draw_ranges(plan, scene, vcount, tess_work, ctx, warnings)
         clear = self._clear_color(scene)
         t1 = time.perf_counter()
         q = dev.queries
@@ -268,8 +280,12 @@ class Renderer:
             "warnings": warnings,
         }
         if plan.tessellated:
-            sidecar["tessellation"] = {"inner": levels[0], "outer": levels[1],
-                                       "spacing": scene.displacement.spacing,
+            d = scene.displacement
+            sidecar["tessellation"] = {"levels": d.levels, "inner": levels[0], "outer": levels[1],
+                                       "spacing": d.spacing, "subdivide": d.subdivide, "normals": d.normals,
+                                       "patches": mesh.face_count,
+                                       "predicted_triangles": int(tess_work[0].sum()),
+                                       "predicted_tes_vertices": int(tess_work[1].sum()),
                                        "patches_per_draw": draws[0][1] // 3}     # after the lavapipe cap
         if self.validation and self.validation_messages:
             sidecar["validation"] = [m.text for m in self.validation_messages]
@@ -323,17 +339,36 @@ class Renderer:
             out.append(c)
         return out[0], out[1]
 
+    def _patch_info(self, scene: Scene, mesh_key: tuple, mesh: Mesh):
+        """Per-patch flags for adaptive levels, from the map as uploaded (cached with the mesh)."""
+        from vkd20.effects.displacement import height_texels, paths, texture_variant
+
+        key = ("patch_info", mesh_key, _file_key(paths(scene)), texture_variant(scene))
+        return self._meshes.get(key, lambda: patch_info(mesh.positions, mesh.uvs, height_texels(scene)))
+
     @staticmethod
-    def _check_tessellation_work(scene: Scene, mesh: Mesh, levels: tuple[float, float]) -> None:
-        """Predict the frame's tessellated triangles from the tessellator's counts; refuse above the budget."""
+    def _tessellation_work(scene: Scene, mesh: Mesh, levels: tuple[float, float], info, mats: dict,
+                           ctx: Context) -> tuple[np.ndarray, np.ndarray]:
+        """Triangles and TES vertices per patch, predicted from the tessellator's counts (adaptive levels
+        mirrored from d20.tesc); refuses a frame above the budget before anything is drawn."""
         d = scene.displacement
-        per_patch = triangle_count(levels[0], levels[1], d.spacing)
-        total = mesh.face_count * per_patch
+        if info is None:
+            tris = np.full(mesh.face_count, triangle_count(levels[0], levels[1], d.spacing), np.int64)
+            verts = np.full(mesh.face_count, vertex_count(levels[0], levels[1], d.spacing), np.int64)
+            how = f"at inner {levels[0]:g} / outer {levels[1]:g}"
+        else:
+            inner, outer = adaptive_levels(mesh.positions, mesh.normals, info, mats, scene.size,
+                                           d.pixels_per_segment, float(ctx.limits.maxTessellationGenerationLevel),
+                                           scene.camera.eye, d.scale, scene.camera.near)
+            tris, verts = adaptive_counts(inner, outer, d.spacing)
+            how = f"adaptive at {d.pixels_per_segment:g} pixels per segment"
+        total = int(tris.sum())
         if total > MAX_TESS_TRIANGLES:
-            raise UserError(f"displacement would generate {total:,} triangles ({mesh.face_count:,} patches x "
-                            f"{per_patch:,} at inner {levels[0]:g} / outer {levels[1]:g}), above the budget of "
-                            f"{MAX_TESS_TRIANGLES:,}: lower displacement.inner and displacement.outer, use a "
-                            "coarser mesh, or leave displacement out of effects")
+            raise UserError(f"displacement would generate {total:,} triangles ({mesh.face_count:,} patches, {how}), "
+                            f"above the budget of {MAX_TESS_TRIANGLES:,}: lower displacement.inner and "
+                            "displacement.outer (or raise displacement.pixels_per_segment), use a coarser mesh "
+                            "or displacement.subdivide, or leave displacement out of effects")
+        return tris, verts
 
     @staticmethod
     def _clear_color(scene: Scene) -> tuple[float, float, float, float]:
@@ -342,21 +377,30 @@ class Renderer:
         lin = srgb_decode(np.asarray(scene.background))   # scene colours are sRGB, like the images
         return (float(lin[0]), float(lin[1]), float(lin[2]), 0.0)
 
-    def _draw_ranges(self, plan: Plan, scene: Scene, vcount: int, levels: tuple[float, float], ctx: Context,
+    def _draw_ranges(self, plan: Plan, scene: Scene, vcount: int, work, ctx: Context,
                      warnings: list[str]) -> list[tuple[int, int]]:
+        """(first vertex, vertex count) per draw: patches_per_draw patches each, and on lavapipe never more
+        than LAVAPIPE_TES_VERTICES evaluated vertices in one draw (predicted per patch)."""
         if not plan.tessellated:
             return [(0, vcount)]
         per_draw = min(scene.displacement.patches_per_draw, vcount // 3)
-        if self.lavapipe_draw_cap and "llvmpipe" in ctx.device_name.lower():
-            per_patch = vertex_count(levels[0], levels[1], scene.displacement.spacing)
-            cap = max(1, LAVAPIPE_TES_VERTICES // per_patch)
-            if per_draw > cap:
-                warnings.append(f"displacement.patches_per_draw = {per_draw} would evaluate more than "
-                                f"{LAVAPIPE_TES_VERTICES} vertices in one draw, which lavapipe renders wrongly; "
-                                f"drawing {cap} patches per draw")
-            per_draw = min(per_draw, cap)
-        n = per_draw * 3
-        return [(first, min(n, vcount - first)) for first in range(0, vcount, n)]
+        cap = self.lavapipe_draw_cap and "llvmpipe" in ctx.device_name.lower()
+        verts = work[1]
+        draws, first, split = [], 0, False
+        while first < len(verts):
+            last = min(first + per_draw, len(verts))
+            if cap:
+                total = np.cumsum(verts[first:last])
+                fits = max(1, int(np.searchsorted(total, LAVAPIPE_TES_VERTICES, side="right")))
+                split |= fits < last - first
+                last = first + fits
+            draws.append((3 * first, 3 * (last - first)))
+            first = last
+        if split:
+            warnings.append(f"displacement.patches_per_draw = {per_draw} would evaluate more than "
+                            f"{LAVAPIPE_TES_VERTICES} vertices in one draw, which lavapipe renders wrongly; "
+                            f"split into {len(draws)} draws")
+        return draws
 
     @staticmethod
     def _target(dev: _Device, w: int, h: int, samples: int, fmt: int) -> RenderTarget:
@@ -365,7 +409,7 @@ class Renderer:
     def _texture(self, dev: _Device, effect: Effect, scene: Scene) -> tuple[tuple, _Uploaded]:
         paths = effect.source_paths(scene)
         files = _file_key(paths)
-        key = ("texture", effect.name, files, scene.sampler.mipmap != "none")
+        key = ("texture", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
         # The same files, changed on disk since: the old upload can never be asked for again.
         names = [f[0] for f in files]
         dev.textures.discard(lambda k: k[1] == effect.name and [f[0] for f in k[2]] == names and k[2] != files)
@@ -459,9 +503,9 @@ class Renderer:
         return key, self._meshes.get(key, lambda: read_obj(path))
 
     @staticmethod
-    def _mesh_buffer(dev: _Device, key: tuple, mesh: Mesh, tangents: bool) -> tuple[Buffer, int]:
+    def _mesh_buffer(dev: _Device, key: tuple, mesh: Mesh, tangents: bool, info) -> tuple[Buffer, int]:
         def upload() -> tuple[Buffer, int]:
-            data = mesh.vertex_data(tangents)
+            data = mesh.vertex_data(tangents, info)
             buf = Buffer(dev.ctx, data.nbytes, vk.VK_BUFFER_USAGE_VERTEX_BUFFER_BIT)
             try:
                 buf.write(data)
@@ -470,7 +514,8 @@ class Renderer:
                 raise
             return buf, len(data)
 
-        return dev.meshes.get((key, tangents), upload)
+        # The patch info depends on the map too: its identity is part of the key (it is cached by content).
+        return dev.meshes.get((key, tangents, None if info is None else id(info)), upload)
 
 
 def frame_bytes(width: int, height: int, samples: int, precision: str) -> int:

@@ -86,19 +86,27 @@ class Textures:
 @dataclass(frozen=True)
 class Displacement:
     scale: float = -0.1                  # negative: engraved
-    inner: float = 64.0
+    inner: float = 64.0                  # levels = "fixed" only
     outer: float = 1.0
     spacing: str = "equal"
     sampling: str = "gaussian"
     kernel_radius: int = 2               # (2r+1)^2 taps
     sigma: float = 1.0                   # texels
-    normal_step: float = 0.01            # fraction of each patch edge
-    patches_per_draw: int = 1            # lavapipe slows superlinearly on big tessellated draws
+    normal_step: float = 0.01            # fraction of each patch edge (normals = "vertex")
+    patches_per_draw: int = 64           # at most; draws are also split below lavapipe's 2^16 TES vertices
+    # Beyond the lab, chosen from the accuracy study (docs/tessellation.md): against the converged surface
+    # the full scene's FLIP falls from 0.050 to 0.007 at less GPU time than the lab's fixed 64/1.
+    subdivide: int = 16                  # each triangle into k x k patches before tessellation (CPU)
+    levels: str = "adaptive"             # or "fixed" (inner/outer): per-edge levels from screen size and map
+    pixels_per_segment: float = 4.0      # the adaptive target: pixels per edge segment, at face-on size
+    normals: str = "pixel"               # from the map per pixel, or "vertex" (the lab's TES differences)
 
 
 @dataclass(frozen=True)
 class Scene:
-    effects: tuple[str, ...] = EFFECTS
+    # The full preset: the normal map is left out because the displacement's per-pixel normals carry the
+    # same relief (measured: with it on top, FLIP against the true surface 0.032; without, 0.007).
+    effects: tuple[str, ...] = ("texture", "envmap", "displacement")
     size: tuple[int, int] = (800, 800)
     samples: int = 4
     view: str = "shaded"
@@ -161,6 +169,7 @@ MAX_VALUE = 1e6
 MIN_FOV = 0.01            # degrees; below it the projection's 1/tan overflows float32 precision
 MAX_DEPTH_RATIO = 1e7     # far / near: beyond it a 32-bit depth buffer cannot tell the die's faces apart
 MIN_SIGMA = 0.05          # texels; below it the Gaussian's exp(-d^2 / 2 sigma^2) is 0/0 at the centre
+MAX_SUBDIVIDE = 32        # 20 * 32^2 = 20480 patches for the d20; the renderer also caps patches in total
 
 
 def _number(key: str, v: Any) -> float:
@@ -235,7 +244,11 @@ _CHECKS = {
                      "kernel_radius": lambda k, v: _range(k, v, 0, 8, integer=True),
                      "sigma": lambda k, v: _range(k, v, MIN_SIGMA, 64),
                      "normal_step": lambda k, v: _range(k, v, 0, 0.5, lo_open=True),
-                     "patches_per_draw": lambda k, v: _range(k, v, 1, integer=True)},
+                     "patches_per_draw": lambda k, v: _range(k, v, 1, integer=True),
+                     "subdivide": lambda k, v: _range(k, v, 1, MAX_SUBDIVIDE, integer=True),
+                     "levels": lambda k, v: _choice(k, v, ("fixed", "adaptive")),
+                     "pixels_per_segment": lambda k, v: _range(k, v, 0.25, 1024),
+                     "normals": lambda k, v: _choice(k, v, ("vertex", "pixel"))},
 }
 _SECTIONS = {"camera": Camera, "light": Light, "material": Material, "sampler": SamplerOptions,
              "textures": Textures, "displacement": Displacement}

@@ -37,10 +37,11 @@ def variants() -> list[tuple[str, dict[str, str]]]:
     """Every (source, defines) pair the renderer can ask for."""
     out: list[tuple[str, dict[str, str]]] = []
     out += [("d20.vert", d) for d in _subsets(("DISPLACEMENT", "NORMALMAP"))]
-    out += [("d20.tesc", d) for d in _subsets(("NORMALMAP",))]
+    out += [("d20.vert", {**d, "ADAPTIVE": "1", "DISPLACEMENT": "1"}) for d in _subsets(("NORMALMAP",))]
+    out += [("d20.tesc", d) for d in _subsets(("NORMALMAP", "ADAPTIVE"))]
     for spacing in SPACINGS:
-        out += [("d20.tese", {**d, "SPACING": spacing}) for d in _subsets(("NORMALMAP",))]
-    out += [("d20.frag", d) for d in _subsets(("TEXTURE", "ENVMAP", "NORMALMAP"))]
+        out += [("d20.tese", {**d, "SPACING": spacing}) for d in _subsets(("NORMALMAP", "PIXEL_NORMALS"))]
+    out += [("d20.frag", d) for d in _subsets(("TEXTURE", "ENVMAP", "NORMALMAP", "PIXEL_NORMALS"))]
     out += [("wire.frag", d) for d in _subsets(("NORMALMAP",))]
     out += [("background.vert", {}), ("background.frag", {})]
     return out

@@ -4,7 +4,9 @@
 //   TEXTURE   (3.1) albedo from the number atlas            binding 1
 //   ENVMAP    (3.2) mirror reflection from a cube image     binding 2
 //   NORMALMAP (3.3) tangent-space normal map                binding 3
-// (DISPLACEMENT, 3.4, lives in d20.tese and only changes what arrives here.)
+//   PIXEL_NORMALS (3.4, displacement.normals = "pixel") shading normals of the displaced surface from
+//                 the displacement map's gradient                                              binding 4
+// (DISPLACEMENT itself lives in d20.tesc/d20.tese and only changes what arrives here.)
 #extension GL_GOOGLE_include_directive : require
 #include "frame.glsl"
 
@@ -13,6 +15,30 @@ layout(location = 1) in vec3 fNormal;
 layout(location = 2) in vec2 fTexCoord;
 #ifdef NORMALMAP
 layout(location = 3) in vec4 fTangent;
+#endif
+#ifdef PIXEL_NORMALS
+layout(location = 4) in vec3 fJacU;
+layout(location = 5) in vec3 fJacV;
+// RGBA16_UNORM: r height (Gaussian-filtered at load), g and b its gradient per texel, encoded at load
+// (vkd20/effects/displacement.py with_gradient: 0.5 + 4 dh).
+layout(set = 0, binding = 4) uniform sampler2D displacement_map;
+
+// The displaced surface is S(u, v) = P(u, v) + s h(u, v) N, so dS/du = Pu + s h_u N and dS/dv = Pv + s h_v N:
+// its normal, per pixel, from the map's gradient (central differences one texel apart, bilinearly read).
+vec3 displaced_normal(vec3 n, vec2 uv) {
+    vec2 size = vec2(textureSize(displacement_map, 0));
+    vec2 g = (textureLod(displacement_map, uv, 0.0).gb - 0.5) * 0.25;   // dh per texel
+    float hu = g.x * size.x;                                            // dh per unit of u
+    float hv = g.y * size.y;
+    float s = u.tess.z;    // the model is rigid (identity here), so object units are world units
+    vec3 du = fJacU + s * hu * n;
+    vec3 dv = fJacV + s * hv * n;
+    vec3 m = cross(du, dv);
+    float len2 = dot(m, m);
+    if (!(len2 > 0.0)) return n;
+    m *= inversesqrt(len2);
+    return dot(m, n) < 0.0 ? -m : m;     // a mirrored UV map flips the cross product, not the surface
+}
 #endif
 
 #ifdef TEXTURE
@@ -29,6 +55,9 @@ layout(location = 0) out vec4 outColor;
 
 void main() {
     vec3 n = normalize(fNormal);
+#ifdef PIXEL_NORMALS
+    n = displaced_normal(n, fTexCoord);
+#endif
     vec3 tangent = vec3(0.0);
 #ifdef NORMALMAP
     // Re-orthonormalise the interpolated frame (Gram-Schmidt), then rotate the sampled normal out of

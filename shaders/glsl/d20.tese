@@ -1,6 +1,10 @@
 #version 450
-// Tessellation evaluation (lab 3.4): interpolate, displace along the patch normal, rebuild the normal
-// from two neighbouring displaced points, then apply model/view/projection.
+// Tessellation evaluation (lab 3.4): interpolate, displace along the original surface normal, then
+// apply model/view/projection. Shading normals come from one of two places:
+//   default (displacement.normals = "vertex"): the lab's method, rebuilt here from two neighbouring
+//     displaced points and interpolated over the triangle grid;
+//   PIXEL_NORMALS ("pixel"): the fragment stage computes them from the map's gradient through the
+//     base surface's UV -> position Jacobian, which this stage passes on (no triangle grid in shading).
 //
 // Winding: Vulkan's tessellation domain origin is upper-left, GL's lower-left, which mirrors the domain.
 // A GL shader's `ccw` therefore emits clockwise triangles here; `cw` restores the patch's own
@@ -13,14 +17,12 @@ layout(triangles, SPACING, cw) in;
 
 layout(set = 0, binding = 4) uniform sampler2D displacement_map;
 
-// How the map is read is fixed per pipeline by specialization constants (vkd20/effects/displacement.py),
-// not read from the uniform block: with a radius known at compile time the Gaussian loop unrolls and its
-// weights fold to constants, and lavapipe (Mesa 22.3) no longer "inlines" these uniforms by compiling a
-// new TES at every descriptor bind, which cost about 9 ms a frame and leaked about 0.34 MB per frame.
-// GL has no specialization constants: the GL twin would pass them as #defines.
-layout(constant_id = 0) const int SAMPLING = 2;        // 0 nearest texel, 1 bilinear, 2 Gaussian
-layout(constant_id = 1) const int KERNEL_RADIUS = 2;   // Gaussian taps (2r+1)^2
-layout(constant_id = 2) const float SIGMA = 1.0;       // Gaussian sigma in texels
+// How the map is read is fixed per pipeline by a specialization constant (vkd20/effects/displacement.py),
+// not read from the uniform block: lavapipe (Mesa 22.3) "inlines" uniforms that steer branches by
+// compiling a new TES at every descriptor bind, which cost about 9 ms and leaked 0.34 MB per frame.
+// The Gaussian is paid once, at load: the uploaded map is already filtered, so it is one bilinear tap.
+// GL has no specialization constants: a GL port would pass these as #defines.
+layout(constant_id = 0) const int SAMPLING = 1;        // 0 nearest texel, 1 bilinear (of the filtered map)
 
 layout(location = 0) in vec3 tcPosition[];
 layout(location = 1) in vec3 tcNormal[];
@@ -35,66 +37,76 @@ layout(location = 2) out vec2 teTexCoord;
 #ifdef NORMALMAP
 layout(location = 3) out vec4 teTangent;
 #endif
+#ifdef PIXEL_NORMALS
+layout(location = 4) out vec3 teJacU;     // d(world position)/du of the base surface
+layout(location = 5) out vec3 teJacV;     // d(world position)/dv
+#endif
 
-// One value of the displacement map: a single texel (the lab's jagged Figure 4b), one bilinear tap,
-// or a normalised Gaussian over (2r+1)^2 bilinear taps (Figure 4a).
 float displacement(vec2 uv) {
-    if (SAMPLING == 0) {
+    if (SAMPLING == 0) {   // the lab's single texel (Figure 4b)
         ivec2 size = textureSize(displacement_map, 0);
         ivec2 texel = clamp(ivec2(floor(uv * vec2(size))), ivec2(0), size - 1);
         return texelFetch(displacement_map, texel, 0).r;
     }
-    if (SAMPLING == 1) {
-        return textureLod(displacement_map, uv, 0.0).r;
-    }
-    const int radius = KERNEL_RADIUS;
-    const float sigma = SIGMA;
-    vec2 texel = 1.0 / vec2(textureSize(displacement_map, 0));
-    float sum = 0.0;
-    float weights = 0.0;
-    for (int j = -radius; j <= radius; ++j) {
-        for (int i = -radius; i <= radius; ++i) {
-            float w = exp(-float(i * i + j * j) / (2.0 * sigma * sigma));
-            sum += w * textureLod(displacement_map, uv + vec2(i, j) * texel, 0.0).r;
-            weights += w;
-        }
-    }
-    return sum / weights;
+    return textureLod(displacement_map, uv, 0.0).r;
 }
 
-// Position of the tessellated vertex. On a patch edge it is computed from the two edge end points
-// alone, ordered the same way in both patches that share the edge, so both produce bit-identical
-// vertices (no cracks); `precise` stops the compiler from fusing or reordering that arithmetic.
-precise vec3 patch_point(vec3 b) {
-    precise vec3 p;
+// Position and texture coordinate of the tessellated vertex. On a patch edge both are computed from the
+// two edge end points alone, ordered the same way in both patches that share the edge, so both produce
+// bit-identical vertices and displacements (no cracks); `precise` stops the compiler from fusing or
+// reordering that arithmetic.
+void patch_point(vec3 b, out vec3 p, out vec2 uv) {
+    precise vec3 pp;
+    precise vec2 tt;
     if (b.x == 0.0 || b.y == 0.0 || b.z == 0.0) {
-        vec3 pa; vec3 pb; float ta; float tb;
-        if (b.x == 0.0) { pa = tcPosition[1]; pb = tcPosition[2]; ta = b.y; tb = b.z; }
-        else if (b.y == 0.0) { pa = tcPosition[2]; pb = tcPosition[0]; ta = b.z; tb = b.x; }
-        else { pa = tcPosition[0]; pb = tcPosition[1]; ta = b.x; tb = b.y; }
+        int ia; int ib; float wa; float wb;
+        if (b.x == 0.0) { ia = 1; ib = 2; wa = b.y; wb = b.z; }
+        else if (b.y == 0.0) { ia = 2; ib = 0; wa = b.z; wb = b.x; }
+        else { ia = 0; ib = 1; wa = b.x; wb = b.y; }
+        vec3 pa = tcPosition[ia]; vec3 pb = tcPosition[ib];
+        vec2 ua = tcTexCoord[ia]; vec2 ub = tcTexCoord[ib];
         // Canonical order: lexicographically smaller end point first.
         bool swap_ends = pb.x < pa.x || (pb.x == pa.x && (pb.y < pa.y || (pb.y == pa.y && pb.z < pa.z)));
-        if (swap_ends) { vec3 tp = pa; pa = pb; pb = tp; float tt = ta; ta = tb; tb = tt; }
-        p = pa * ta + pb * tb;
+        if (swap_ends) {
+            vec3 tp = pa; pa = pb; pb = tp; vec2 tu = ua; ua = ub; ub = tu; float tw = wa; wa = wb; wb = tw;
+        }
+        pp = pa * wa + pb * wb;
+        tt = ua * wa + ub * wb;
     } else {
-        p = tcPosition[0] * b.x + tcPosition[1] * b.y + tcPosition[2] * b.z;
+        pp = tcPosition[0] * b.x + tcPosition[1] * b.y + tcPosition[2] * b.z;
+        tt = tcTexCoord[0] * b.x + tcTexCoord[1] * b.y + tcTexCoord[2] * b.z;
     }
-    return p;
+    p = pp;
+    uv = tt;
 }
 
 void main() {
-    vec3 b = gl_TessCoord;
     vec3 e1 = tcPosition[1] - tcPosition[0];
     vec3 e2 = tcPosition[2] - tcPosition[0];
     vec2 t1 = tcTexCoord[1] - tcTexCoord[0];
     vec2 t2 = tcTexCoord[2] - tcTexCoord[0];
-    vec3 n = normalize(cross(e1, e2));
+    // The original surface's normal (the parent triangle's, for a refined mesh), the same in every
+    // sub-patch: the displacement direction never depends on how finely the mesh was split.
+    vec3 n = normalize(tcNormal[0]);
 
-    precise vec3 v = patch_point(b);
-    vec2 uv = tcTexCoord[0] * b.x + tcTexCoord[1] * b.y + tcTexCoord[2] * b.z;
+    vec3 v;
+    vec2 uv;
+    patch_point(gl_TessCoord, v, uv);
     float scale = u.tess.z;
     precise vec3 p = v + n * (scale * displacement(uv));
 
+    vec4 world = u.model * vec4(p, 1.0);
+    teWorldPos = world.xyz;
+    teTexCoord = uv;
+#ifdef PIXEL_NORMALS
+    // [e1 e2] = [Pu Pv] [[du1 du2], [dv1 dv2]] solved for Pu, Pv (the lab's (5)-(7) without its erratum).
+    float det = t1.x * t2.y - t1.y * t2.x;
+    vec3 pu = det != 0.0 ? (t2.y * e1 - t1.y * e2) / det : vec3(0.0);
+    vec3 pv = det != 0.0 ? (t1.x * e2 - t2.x * e1) / det : vec3(0.0);
+    teJacU = mat3(u.model) * pu;
+    teJacV = mat3(u.model) * pv;
+    teNormal = mat3(u.normal_matrix) * n;
+#else
     // Lab eq. (13) steps by 0.02*|e1|*e1, which has units of length squared and so changes with the
     // size of the die. A fixed fraction h of the edge vector (and of the UV edge) is scale-invariant.
     float h = u.tess.w;
@@ -102,11 +114,8 @@ void main() {
     vec3 p2 = v + h * e2 + n * (scale * displacement(uv + h * t2));
     vec3 dn = cross(p1 - p, p2 - p);
     vec3 normal = dot(dn, dn) > 0.0 ? normalize(dn) : n;
-
-    vec4 world = u.model * vec4(p, 1.0);
-    teWorldPos = world.xyz;
     teNormal = mat3(u.normal_matrix) * normal;
-    teTexCoord = uv;
+#endif
 #ifdef NORMALMAP
     teTangent = vec4(mat3(u.model) * tcTangent[0].xyz, tcTangent[0].w);
 #endif

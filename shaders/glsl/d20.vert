@@ -11,6 +11,9 @@ layout(location = 2) in vec2 TexCoord;
 #ifdef NORMALMAP
 layout(location = 3) in vec4 Tangent;   // xyz tangent, w handedness of the UV map
 #endif
+#ifdef ADAPTIVE
+layout(location = 4) in vec4 PatchInfo; // per patch: where the displacement map is non-zero (d20.tesc)
+#endif
 
 #ifdef DISPLACEMENT
 layout(location = 0) out vec3 vPosition;
@@ -19,12 +22,18 @@ layout(location = 2) out vec2 vTexCoord;
 #ifdef NORMALMAP
 layout(location = 3) out vec4 vTangent;
 #endif
+#ifdef ADAPTIVE
+layout(location = 4) out vec4 vPatch;
+#endif
 void main() {
     vPosition = Position;
     vNormal = Normal;
     vTexCoord = TexCoord;
 #ifdef NORMALMAP
     vTangent = Tangent;
+#endif
+#ifdef ADAPTIVE
+    vPatch = PatchInfo;
 #endif
 }
 #else

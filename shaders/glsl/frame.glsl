@@ -16,5 +16,6 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 tess;            // x inner level, y outer level, z displacement scale, w normal step (edge fraction)
     vec4 disp_kernel;     // x kernel radius, y sigma, z sampling: for the sidecar only; the TES takes them as
                           // specialization constants (see d20.tese)
+    vec4 viewport;        // x width, y height (pixels), z pixels per segment (adaptive levels), w max level
     ivec4 modes;          // x view (0 shaded 1 albedo 2 normal 3 uv 4 depth 5 tangent), y bumps "in"
 } u;

@@ -1,6 +1,11 @@
 """One module per lab technique. Each declares everything the technique adds to a frame:
 
 - `define`: the shader define that compiles its code in (a SPIR-V variant, not a runtime branch);
+- `defines(scene)`: the defines per stage (default: `define` in the fragment stage); stages the plan does
+  not build (the tessellation stages without displacement) are ignored;
+- `texture_variant(scene)`: what besides the files decides the uploaded texels (part of the cache key);
+- `vertex_needs(scene)`: what it needs in the vertex stream beyond position, normal, uv ("tangents",
+  "patch_info");
 - `binding`: the descriptor it adds (binding number, GLSL name, stages);
 - `features`: device features it needs;
 - `scene_keys`: the scene keys it reads;
@@ -43,6 +48,12 @@ class Effect:
     features: Callable[[Scene], frozenset[str]] = lambda scene: frozenset()
     specialization: Callable[[Scene], tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...]] = (
         lambda scene: ())
+    defines: Callable[[Scene], dict[str, tuple[str, ...]]] | None = None
+    texture_variant: Callable[[Scene], tuple] = lambda scene: ()
+    vertex_needs: Callable[[Scene], frozenset[str]] = lambda scene: frozenset()
+
+    def stage_defines(self, scene: Scene) -> dict[str, tuple[str, ...]]:
+        return self.defines(scene) if self.defines is not None else {"fragment": (self.define,)}
 
 
 def registry() -> dict[str, Effect]:

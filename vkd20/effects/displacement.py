@@ -4,13 +4,21 @@ GL -> Vulkan: glCreateShader(GL_TESS_CONTROL_SHADER / GL_TESS_EVALUATION_SHADER)
 two more VkPipelineShaderStageCreateInfo in the same pipeline; glPatchParameteri(GL_PATCH_VERTICES, 3)
 becomes VkPipelineTessellationStateCreateInfo.patchControlPoints = 3 with PATCH_LIST topology; the
 device feature tessellationShader must be enabled (only for scenes that use this effect). The
-displacement map is binding 4 (R16_UNORM: 8 bits would terrace the engraving), read in the TES only.
+displacement map is binding 4 (R16_UNORM: 8 bits would terrace the engraving), read in the TES and, for
+per-pixel normals, in the fragment stage.
+
+Beyond the lab (docs/tessellation.md): `subdivide` splits each triangle into k x k patches on the CPU
+(vkd20.mesh.refine), since one patch stops at level 64; `levels = "adaptive"` sets each edge's level from
+its size on screen and the map's content (vkd20.adaptive, d20.tesc); `normals = "pixel"` shades with the
+displaced surface's normal per pixel (d20.frag) instead of the lab's per-vertex finite differences; the
+Gaussian of `sampling = "gaussian"` is applied to the map once at load, so the TES takes one bilinear tap.
 Scene keys: textures.displacement, [displacement]. Shaders: d20.tesc, d20.tese, DISPLACEMENT in d20.vert.
 """
 
 from __future__ import annotations
 
-from vkd20.assets.images import read_gray16
+import numpy as np
+
 from vkd20.effects import Effect, TextureSource
 from vkd20.gpu.pipeline import BindingSpec
 from vkd20.gpu.vk import vk
@@ -21,23 +29,92 @@ def paths(scene: Scene):
     return (scene.resolve(scene.textures.displacement),)
 
 
+def gaussian_filtered(height: np.ndarray, radius: int, sigma: float) -> np.ndarray:
+    """The map convolved with the normalised (2r+1)^2 Gaussian, edges clamped, as float64 in [0, 1].
+
+    Bilinear taps at whole-texel offsets, weighted and summed in the TES (the lab's Figure 4a), equal one
+    bilinear tap of this filtered map (both are linear, with the same sub-texel weights): the same surface,
+    paid once per load instead of 75 taps per vertex. Separable, so (2r+1) * 2 passes.
+    """
+    x = height.astype(np.float64) / 65535.0
+    if radius == 0:
+        return x
+    k = np.arange(-radius, radius + 1)
+    w = np.exp(-(k * k) / (2.0 * sigma * sigma))
+    w /= w.sum()
+    for axis in (0, 1):
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (radius, radius)
+        xp = np.pad(x, pad, mode="edge")
+        n = x.shape[axis]
+        x = sum(wi * np.take(xp, np.arange(i, i + n), axis=axis) for i, wi in enumerate(w))
+    return x
+
+
+def height_texels(scene: Scene) -> np.ndarray:
+    """The uploaded map: uint16, row 0 at v = 0, Gaussian-filtered for sampling = "gaussian"."""
+    from vkd20.assets.images import read_gray16
+
+    (path,) = paths(scene)
+    raw = read_gray16(path)[::-1]          # v up, as for the albedo
+    d = scene.displacement
+    if d.sampling != "gaussian":
+        return np.ascontiguousarray(raw)
+    filtered = gaussian_filtered(raw, d.kernel_radius, d.sigma)
+    return np.round(filtered * 65535.0).astype(np.uint16)      # within 0.5 / 65535 of the exact filter
+
+
+# Per-pixel normals read the map's gradient, precomputed at load beside the height (one tap per fragment
+# instead of four): G and B hold 0.5 + GRADIENT_GAIN * dh per texel (central differences), A is unused.
+GRADIENT_GAIN = 4.0
+
+
+def with_gradient(height: np.ndarray) -> np.ndarray:
+    """uint16 heights (H, W) -> RGBA16: height, encoded d/dx and d/dy in texel units, 0xffff."""
+    h = height.astype(np.float64) / 65535.0
+    p = np.pad(h, 1, mode="edge")
+    gx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2
+    gy = (p[2:, 1:-1] - p[:-2, 1:-1]) / 2
+    enc = [np.clip(np.round((0.5 + GRADIENT_GAIN * g) * 65535.0), 0, 65535) for g in (gx, gy)]
+    return np.stack([height, *enc, np.full_like(h, 65535)], axis=-1).astype(np.uint16)
+
+
 def load(scene: Scene) -> TextureSource:
     (path,) = paths(scene)
-    texels = read_gray16(path)[::-1].copy()   # v up, as for the albedo
+    texels = height_texels(scene)
     # No mip chain: the TES reads level 0 with textureLod (there are no derivatives in that stage).
+    if scene.displacement.normals == "pixel":
+        return TextureSource("displacement", (path,), (with_gradient(texels),), vk.VK_FORMAT_R16G16B16A16_UNORM,
+                             mipmaps=False)
     return TextureSource("displacement", (path,), (texels,), vk.VK_FORMAT_R16_UNORM, mipmaps=False)
 
 
-def specialization(scene: Scene):
-    """d20.tese's constant_id 0..2: how the map is read, fixed per pipeline (see the shader for why)."""
+def texture_variant(scene: Scene) -> tuple:
+    """What besides the file decides the uploaded texels (the cache key)."""
     d = scene.displacement
-    sampling = ("nearest", "bilinear", "gaussian").index(d.sampling)
-    return (("tessellation_evaluation", ((0, "i", sampling), (1, "i", d.kernel_radius), (2, "f", d.sigma))),)
+    return (("gaussian", d.kernel_radius, d.sigma) if d.sampling == "gaussian" else ("raw",)) + (d.normals,)
+
+
+def defines(scene: Scene) -> dict[str, tuple[str, ...]]:
+    d = scene.displacement
+    adaptive = ("ADAPTIVE",) if d.levels == "adaptive" else ()
+    pixel = ("PIXEL_NORMALS",) if d.normals == "pixel" else ()
+    return {"vertex": ("DISPLACEMENT", *adaptive), "tessellation_control": adaptive,
+            "tessellation_evaluation": pixel, "fragment": pixel}
+
+
+def specialization(scene: Scene):
+    """d20.tese's constant_id 0: nearest texel (0) or one bilinear tap (1, also of the filtered map);
+    d20.tesc's constant_id 0: engraved (scale <= 0), for discarding patches that face away."""
+    d = scene.displacement
+    return (("tessellation_control", ((0, "i", 1 if d.scale <= 0 else 0),)),
+            ("tessellation_evaluation", ((0, "i", 0 if d.sampling == "nearest" else 1),)))
 
 
 EFFECT = Effect(
     name="displacement", define="DISPLACEMENT",
-    binding=BindingSpec(4, "displacement_map", "sampler2D", ("tessellation_evaluation",)),
+    binding=BindingSpec(4, "displacement_map", "sampler2D", ("tessellation_evaluation", "fragment")),
     scene_keys=("textures.displacement", "displacement"),
     load=load, source_paths=paths, features=lambda scene: frozenset({"tessellationShader"}),
-    specialization=specialization)
+    specialization=specialization, defines=defines, texture_variant=texture_variant,
+    vertex_needs=lambda scene: frozenset({"patch_info"}) if scene.displacement.levels == "adaptive" else frozenset())

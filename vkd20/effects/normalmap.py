@@ -34,4 +34,7 @@ EFFECT = Effect(
     name="normalmap", define="NORMALMAP",
     binding=BindingSpec(3, "normal_map", "sampler2D", ("fragment",)),
     scene_keys=("textures.normal", "material.bumps", "sampler"),
-    load=load, source_paths=paths, features=features)
+    load=load, source_paths=paths, features=features,
+    defines=lambda scene: {stage: ("NORMALMAP",) for stage in
+                           ("vertex", "tessellation_control", "tessellation_evaluation", "fragment")},
+    vertex_needs=lambda scene: frozenset({"tangents"}))

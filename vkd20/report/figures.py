@@ -86,7 +86,7 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         close = closeup()
         cam = {"camera.eye": close["eye"], "camera.target": close["target"], "camera.up": close["up"],
                "camera.fov_y": close["fov_y"]}
-        disp = with_overrides(load_scene("lab3-4-displacement"), **cam)
+        disp = with_overrides(load_scene("lab3-4-as-written"), **cam)
         panels = []
         for label, mp in (("our 16-bit map", None), ("coarse 8-bit map", str(coarse))):
             for sampling in ("nearest", "gaussian"):
@@ -103,7 +103,8 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
             ("normal map at 83 degrees: the face stays flat", shot(bump_scene, **graze)),
             ("displacement at 83 degrees: the engraving cuts the profile", shot(disp_scene, **graze))], 2))
         save("full.png", shot(load_scene("full")))
-        base = with_overrides(load_scene("full"), size=[256, 256], background=[0, 0, 0])
+        base = with_overrides(load_scene("full"), size=[256, 256], background=[0, 0, 0],
+                              effects=["texture", "envmap", "normalmap", "displacement"])   # all six views
         views = []
         for view in ("shaded", "albedo", "normal", "uv", "depth", "tangent"):
             img = r.render(with_overrides(base, view=view)).image

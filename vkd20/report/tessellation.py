@@ -53,7 +53,8 @@ def contact_sheet(output: Path, quick: bool = False, spacing: str = "equal", siz
                 scene = scene_from_dict({
                     "effects": ["texture", "displacement"], "size": [size, size], "samples": 4,
                     "camera": closeup(), "background": [1, 1, 1],
-                    "displacement": {"inner": inner, "outer": outer, "spacing": spacing}})
+                    "displacement": {"inner": inner, "outer": outer, "spacing": spacing, "levels": "fixed",
+                                     "subdivide": 1, "normals": "vertex", "patches_per_draw": 1}})
                 r.render(scene, wireframe=True)          # warm-up: compile on first draw
                 runs = [r.render(scene, wireframe=True) for _ in range(1 if quick else 3)]
                 res = runs[-1]
