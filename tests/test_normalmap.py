@@ -64,8 +64,11 @@ def oracle(res, mesh: Mesh):
     return ok, f, uv, tu, tv, n, want, got
 
 
+# The lab-style 8-bit raised map, whose file the oracles read (the default derives the map from the
+# displacement instead: test_derived_normal_map_* below).
+LAB_MAP = {"textures": {"normal": "numberline_nmap_hires.png"}}
 BASE = {"effects": ["normalmap"], "samples": 1, "size": [240, 240], "background": [0, 0, 0],
-        "sampler": {"mipmap": "none"}}
+        "sampler": {"mipmap": "none"}, **LAB_MAP}
 
 
 def mirrored_d20() -> Mesh:
@@ -192,7 +195,7 @@ def test_grazing_views_stay_finite(render):
         a = np.radians(angle)
         eye = c + 3 * (np.cos(a) * n + np.sin(a) * t)
         for view in ("shaded", "normal", "tangent"):
-            res = render({"effects": ["texture", "normalmap"], "view": view, "size": [96, 96],
+            res = render({"effects": ["texture", "normalmap"], **LAB_MAP, "view": view, "size": [96, 96],
                           "camera": {"eye": list(eye), "target": list(c)}})
             assert np.isfinite(res.image).all()
             covered = res.image[..., 3] > 0
@@ -207,6 +210,34 @@ def test_tangent_view_shows_the_uv_u_direction(render):
 
 
 def test_normal_map_is_uploaded_as_unorm(render):
-    res = render("lab3-3-normalmap", size=[32, 32])
+    res = render("lab3-3-normalmap", size=[32, 32], **{"textures.normal": "numberline_nmap_hires.png"})
     nm = [t for t in res.sidecar["textures"] if t["name"] == "normal"]
     assert nm and nm[0]["format"] == "R8G8B8A8_UNORM" and nm[0]["mip_levels"] > 1
+    derived = render("lab3-3-normalmap", size=[32, 32]).sidecar["textures"]
+    nm = [t for t in derived if t["name"] == "normal"]
+    assert nm[0]["format"] == "R16G16B16A16_UNORM" and nm[0]["files"][0].endswith("numberline_df_inv.png")
+
+
+def test_derived_normal_map_is_the_displacement_relief_at_16_bits():
+    """Its normals are those of S = P + s h N on the d20 (the same relief as lab 3.4), and a smooth
+    groove wall takes far more distinct values than the 256 levels of an 8-bit map."""
+    from vkd20.effects.displacement import height_texels
+    from vkd20.effects.normalmap import _d20_texels_per_unit, derived_normals
+    from vkd20.scene import load_scene
+
+    scene = load_scene("lab3-3-normalmap")
+    height = height_texels(scene)
+    tpu = _d20_texels_per_unit(height.shape)
+    m = derived_normals(height, scene.displacement.scale, tpu).astype(np.float64) / 65535 * 2 - 1
+    # The analytic check in one cell: tangent-space normal of the height field through numpy's gradient.
+    rows, cols = slice(100, 400), slice(100, 400)
+    h = height.astype(np.float64)[rows, cols] / 65535
+    gy, gx = np.gradient(h)
+    want = np.stack([-scene.displacement.scale * gx * tpu[0], -scene.displacement.scale * gy * tpu[1],
+                     np.ones_like(h)], axis=-1)
+    want /= np.linalg.norm(want, axis=-1, keepdims=True)
+    assert np.abs(m[rows, cols, :3] - want)[1:-1, 1:-1].max() < 1e-4
+    wall = np.abs(m[rows, cols, 0]) > 0.05
+    assert wall.sum() > 1000 and len(np.unique(m[rows, cols, 0][wall])) > 2000
+    # Engraved (scale < 0): the normal tilts towards the groove's centre, like the displaced surface.
+    assert scene.displacement.scale < 0

@@ -78,7 +78,7 @@ class SamplerOptions:
 @dataclass(frozen=True)
 class Textures:
     albedo: str = "numberline_hires.png"
-    normal: str = "numberline_nmap_hires.png"
+    normal: str = "from-displacement"     # or an 8-bit image, e.g. the raised numberline_nmap_hires.png
     displacement: str = "numberline_df_inv.png"
     environment: str | tuple[str, ...] = "cube-room"   # a prefix (NAME_posx.png ...), a folder, or 6 files
 

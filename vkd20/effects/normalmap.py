@@ -1,4 +1,6 @@
-"""Lab 3.3, normal mapping: tangent-space normals from numberline_nmap_hires.png.
+"""Lab 3.3, normal mapping: tangent-space normals, by default derived from the displacement's 16-bit
+height field (textures.normal = "from-displacement": the same relief as lab 3.4, no 8-bit terraces in
+the highlight), or read from an 8-bit image such as the lab-style numberline_nmap_hires.png (raised).
 
 GL -> Vulkan: the lab's `glUniform1i(normalSampler, *)` names a texture unit; here the normal map is
 binding 3 of set 0 (the star becomes a binding number fixed in the shader and in this module). The
@@ -18,16 +20,67 @@ from vkd20.gpu.pipeline import BindingSpec
 from vkd20.gpu.vk import vk
 from vkd20.scene import Scene
 
+DERIVED = "from-displacement"   # textures.normal: derive the map from the displacement's height field
+
 
 def paths(scene: Scene):
+    if scene.textures.normal == DERIVED:
+        from vkd20.effects.displacement import paths as height_paths
+
+        return height_paths(scene)
     return (scene.resolve(scene.textures.normal),)
 
 
+def derived_normals(height: np.ndarray, scale: float, texels_per_unit: tuple[float, float]) -> np.ndarray:
+    """Tangent-space normals of the displaced surface S = P + s h N, as RGBA16 (n * 0.5 + 0.5).
+
+    height: uint16 (H, W), row 0 at v = 0; texels_per_unit: texels of the map per world unit along u and
+    v on the mesh. The slope along the tangent is s dh/du / |dP/du| (x = +u, y = +v, z = out), from
+    central differences: the normal map describes the same relief as the displacement, at 16 bits.
+    """
+    h = height.astype(np.float64) / 65535.0
+    p = np.pad(h, 1, mode="edge")
+    gx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2 * texels_per_unit[0]     # dh per world unit along +u
+    gy = (p[2:, 1:-1] - p[:-2, 1:-1]) / 2 * texels_per_unit[1]     # rows run along +v
+    n = np.stack([-scale * gx, -scale * gy, np.ones_like(h)], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    out = np.empty(h.shape + (4,), np.uint16)
+    out[..., :3] = np.round((n * 0.5 + 0.5) * 65535)
+    out[..., 3] = 65535
+    return out
+
+
+def _d20_texels_per_unit(shape: tuple[int, int]) -> tuple[float, float]:
+    """Map texels per world unit along u and v on the d20 (all its faces map alike)."""
+    from vkd20.mesh import d20
+
+    m = d20()
+    p, uv = m.positions[:3], m.uvs[:3]
+    e1, e2, t1, t2 = p[1] - p[0], p[2] - p[0], uv[1] - uv[0], uv[2] - uv[0]
+    det = t1[0] * t2[1] - t1[1] * t2[0]
+    pu, pv = (t2[1] * e1 - t1[1] * e2) / det, (t1[0] * e2 - t2[0] * e1) / det
+    return shape[1] / np.linalg.norm(pu), shape[0] / np.linalg.norm(pv)
+
+
 def load(scene: Scene) -> TextureSource:
-    (path,) = paths(scene)
-    texels = np.ascontiguousarray(read_rgba8(path)[::-1])   # v up, as for the albedo
-    return TextureSource("normal", (path,), (texels,), vk.VK_FORMAT_R8G8B8A8_UNORM,
-                         mipmaps=scene.sampler.mipmap != "none")
+    files = paths(scene)
+    mips = scene.sampler.mipmap != "none"
+    if scene.textures.normal == DERIVED:
+        from vkd20.effects.displacement import height_texels
+
+        height = height_texels(scene)
+        texels = derived_normals(height, scene.displacement.scale, _d20_texels_per_unit(height.shape))
+        return TextureSource("normal", files, (texels,), vk.VK_FORMAT_R16G16B16A16_UNORM, mipmaps=mips)
+    texels = np.ascontiguousarray(read_rgba8(files[0])[::-1])   # v up, as for the albedo
+    return TextureSource("normal", files, (texels,), vk.VK_FORMAT_R8G8B8A8_UNORM, mipmaps=mips)
+
+
+def texture_variant(scene: Scene) -> tuple:
+    if scene.textures.normal != DERIVED:
+        return ()
+    from vkd20.effects.displacement import texture_variant as height_variant
+
+    return ("derived", scene.displacement.scale, *height_variant(scene)[:-1])
 
 
 EFFECT = Effect(
@@ -37,4 +90,4 @@ EFFECT = Effect(
     load=load, source_paths=paths, features=features,
     defines=lambda scene: {stage: ("NORMALMAP",) for stage in
                            ("vertex", "tessellation_control", "tessellation_evaluation", "fragment")},
-    vertex_needs=lambda scene: frozenset({"tangents"}))
+    vertex_needs=lambda scene: frozenset({"tangents"}), texture_variant=texture_variant)
