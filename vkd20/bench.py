@@ -9,6 +9,7 @@ Studies (--study):
 - draws: one tessellated draw versus the shipped per-patch strategy (same image).
 - memory: RSS of a long-lived Renderer over 500 frames of the full scene on a moving camera.
 - mesh: a 1.3 M-triangle OBJ through the CLI, texture-only, and the full scene refused up front.
+- convergence: the displacement defaults and the lab's method against the converged surface.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 
 from vkd20.errors import RenderError, UserError
 
-STUDIES = ("accuracy", "effects", "draws", "memory", "mesh")
+STUDIES = ("accuracy", "effects", "draws", "memory", "mesh", "convergence")
 KNOBS = ("inner", "outer", "spacing", "sampling", "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
 DEFAULT_LEVELS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
 QUICK_LEVELS = (1, 4, 16, 64)
@@ -493,6 +494,20 @@ def run_bench(args: argparse.Namespace) -> int:
                           + markdown_table(rows[:: max(1, len(rows) // 10)] + [last], MEMORY_COLUMNS))
         plot_memory(rows, out / "memory.png", f"RSS of one Renderer, full scene {msize[0]}x{msize[1]}, {device}")
         print(out / "memory.csv")
+    if "convergence" in studies:
+        from vkd20.report.convergence import COLUMNS as CONV_COLUMNS
+        from vkd20.report.convergence import convergence_study
+
+        csize = (256, 256) if args.quick else (800, 800)
+        rows, cameras, facts = convergence_study(csize, 2 if args.quick else 5)
+        write_csv(rows, out / "convergence.csv", CONV_COLUMNS)
+        write_csv(cameras, out / "convergence-cameras.csv", ["distance", "triangles", "patches_drawn", "gpu_ms"])
+        atomic_write_text(out / "convergence.md", f"{csize[0]}x{csize[1]}, 4x MSAA (the close-up 1x), on {device}.\n\n"
+                          + "".join(f"- {k}: {v:.5f}\n" for k, v in facts.items()) + "\n"
+                          + markdown_table(rows, CONV_COLUMNS) + "\nThe default scene's triangles by camera "
+                          "distance (orbit 25, 20):\n\n"
+                          + markdown_table(cameras, ["distance", "triangles", "patches_drawn", "gpu_ms"]))
+        print(out / "convergence.csv")
     if "mesh" in studies:
         from vkd20.report.robustness import MESH_COLUMNS, mesh_study
 

@@ -54,7 +54,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 7     # the save() calls below, for the progress report
+FIGURE_COUNT = 8     # the save() calls below, for the progress report
 
 
 def make_figures(out: Path, size: int = 512) -> list[Path]:
@@ -102,6 +102,16 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         save("lab3-4-vs-normalmap.png", _labelled([
             ("normal map at 83 degrees: the face stays flat", shot(bump_scene, **graze)),
             ("displacement at 83 degrees: the engraving cuts the profile", shot(disp_scene, **graze))], 2))
+        # The same close-up before and after: the lab's method (one patch per face at 64/1, TES normals)
+        # and the converged default (16 x 16 patches, adaptive levels, per-pixel normals).
+        panels = []
+        for label, preset in (("the lab's method (lab3-4-as-written)", "lab3-4-as-written"),
+                              ("beyond the lab (lab3-4-displacement)", "lab3-4-displacement")):
+            for where, cam in (("close-up", {"camera.eye": close["eye"], "camera.target": close["target"],
+                                             "camera.up": close["up"], "camera.fov_y": close["fov_y"]}),
+                               ("83 degrees", graze)):
+                panels.append((f"{label}, {where}", shot(load_scene(preset), **cam)))
+        save("lab3-4-before-after.png", _labelled(panels, 2))
         save("full.png", shot(load_scene("full")))
         base = with_overrides(load_scene("full"), size=[256, 256], background=[0, 0, 0],
                               effects=["texture", "envmap", "normalmap", "displacement"])   # all six views

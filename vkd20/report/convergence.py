@@ -1,0 +1,107 @@
+"""`bench --study convergence`: the displacement defaults against the converged surface, side by side.
+
+The converged reference: 16 x 16 patches per face, adaptive levels at 1 pixel per segment, per-pixel
+normals, rendered at twice the size and averaged down; that it is converged is shown by rendering a finer
+one (32 x 32 patches, 0.7 pixels per segment) and comparing. The truth has no normal map on top: a normal
+map is a second copy of the relief. Timings are GPU timestamps, medians of interleaved rounds.
+"""
+
+from __future__ import annotations
+
+import statistics
+
+import numpy as np
+
+COLUMNS = ["preset", "config", "flip_vs_converged", "gpu_ms_median", "triangles", "depth_err_p95", "normal_err_p95_deg"]
+
+LAB = {"displacement.levels": "fixed", "displacement.subdivide": 1, "displacement.normals": "vertex",
+       "displacement.patches_per_draw": 1, "displacement.inner": 64, "displacement.outer": 1}
+CONVERGED = {"displacement.levels": "adaptive", "displacement.subdivide": 16, "displacement.normals": "pixel",
+             "displacement.pixels_per_segment": 1.0, "displacement.patches_per_draw": 64}
+FINER = {**CONVERGED, "displacement.subdivide": 32, "displacement.pixels_per_segment": 0.7}
+
+
+def _grazing_camera(face: int = 19, angle: float = 80.0, dist: float = 1.2) -> dict:
+    from vkd20.mesh import d20
+
+    m = d20()
+    c = m.positions[3 * face:3 * face + 3]
+    n, centre = m.normals[3 * face], c.mean(axis=0)
+    t = c[1] - c[0]
+    t -= n * np.dot(n, t)
+    t /= np.linalg.norm(t)
+    a = np.radians(angle)
+    return {"camera.eye": list(centre + dist * (np.cos(a) * n + np.sin(a) * t)), "camera.target": list(centre),
+            "camera.up": list(n), "camera.fov_y": 25.0, "camera.near": 0.05}
+
+
+def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], list[dict], dict]:
+    import vkd20.renderer as renderer_module
+    from vkd20.bench import _downsample, _srgb, flip_error
+    from vkd20.renderer import Renderer
+    from vkd20.scene import load_scene, with_overrides
+
+    rows, cameras, facts = [], [], {}
+    budget = renderer_module.MAX_TESS_TRIANGLES
+    renderer_module.MAX_TESS_TRIANGLES = 30_000_000          # the references alone need more
+    try:
+        with Renderer() as r:
+            for preset in ("full", "lab3-4-displacement"):
+                base = with_overrides(load_scene(preset), size=list(size))
+                truth = {"effects": [e for e in base.effects if e != "normalmap"]}
+                big = [2 * size[0], 2 * size[1]]
+                ref = _srgb(_downsample(r.render(with_overrides(base, size=big, **truth, **CONVERGED)).image, 2))
+                finer = _srgb(_downsample(r.render(with_overrides(base, size=big, **truth, **FINER)).image, 2))
+                facts[f"{preset}: converged vs finer FLIP"] = flip_error(ref, finer)
+                cases = {"lab's method (fixed 64/1, TES normals, one patch per face)": with_overrides(base, **LAB),
+                         "default": base}
+                if preset == "full":
+                    # What `make render` drew before this round: the 8-bit raised normal map on the lab's engraving.
+                    cases["before this round (lab's method + raised 8-bit normal map)"] = with_overrides(
+                        base, effects=["texture", "envmap", "normalmap", "displacement"],
+                        **{"textures.normal": "numberline_nmap_hires.png", "material.bumps": "out"}, **LAB)
+                    cases["default + normal map (doubled relief)"] = with_overrides(
+                        base, effects=["texture", "envmap", "normalmap", "displacement"])
+                for s in cases.values():
+                    r.render(s, precision="8bit")
+                times = {k: [] for k in cases}
+                for _ in range(rounds):
+                    for k, s in cases.items():
+                        times[k].append(r.render(s, precision="8bit").sidecar["timings"]["gpu_ms"])
+                for k, s in cases.items():
+                    res = r.render(s)
+                    rows.append({"preset": preset, "config": k, "flip_vs_converged": flip_error(ref, _srgb(res.image)),
+                                 "gpu_ms_median": statistics.median(times[k]),
+                                 "triangles": res.sidecar["pipeline_statistics"]["clipping_invocations"]})
+            # A grazing close-up of the "20" (80 degrees from its face normal): depth and normal errors
+            # against the converged surface rendered at the same size.
+            base = with_overrides(load_scene("lab3-4-displacement"), size=list(size), samples=1,
+                                  **_grazing_camera())
+            ref_depth = r.render(with_overrides(base, view="depth", **CONVERGED)).image
+            ref_normal = r.render(with_overrides(base, view="normal", **CONVERGED)).image
+            for name, extra in (("lab's method", LAB), ("default", {})):
+                s = with_overrides(base, **extra)
+                dep = r.render(with_overrides(s, view="depth")).image
+                nrm = r.render(with_overrides(s, view="normal")).image
+                both = (dep[..., 3] > 0.99) & (ref_depth[..., 3] > 0.99)
+                span = s.camera.far - s.camera.near
+                derr = np.abs(dep[..., 0] - ref_depth[..., 0])[both] * span
+                a, b = nrm[..., :3] * 2 - 1, ref_normal[..., :3] * 2 - 1
+                cos = np.sum(a * b, -1) / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-12)
+                ang = np.degrees(np.arccos(np.clip(cos, -1, 1)))[both]
+                rows.append({"preset": "grazing close-up 80 deg", "config": name,
+                             "depth_err_p95": float(np.percentile(derr, 95)),
+                             "normal_err_p95_deg": float(np.percentile(ang, 95)),
+                             "triangles": r.render(s).sidecar["pipeline_statistics"]["clipping_invocations"]})
+            # Triangles follow the view (the default scene on an orbit of growing distance).
+            for dist in (1.8, 2.5, 4.0, 6.0, 10.0):
+                from vkd20.camera import orbit_eye
+
+                s = with_overrides(load_scene("full"), size=list(size), **{"camera.eye": list(orbit_eye(25, 20, dist))})
+                st = r.render(s).sidecar
+                cameras.append({"distance": dist, "triangles": st["pipeline_statistics"]["clipping_invocations"],
+                                "patches_drawn": st["pipeline_statistics"]["tessellation_control_shader_patches"],
+                                "gpu_ms": st["timings"]["gpu_ms"]})
+    finally:
+        renderer_module.MAX_TESS_TRIANGLES = budget
+    return rows, cameras, facts
