@@ -41,12 +41,17 @@ lint: $(STAMP)
 assets: $(STAMP)
 	$(PY) -m vkd20 assets
 
-bench: $(STAMP) spv-if-stale
-	$(PY) -m vkd20 bench
+bench: $(STAMP) spv-if-stale  ## the studies into ./vkd20-bench (not the committed docs)
+	$(PY) -m vkd20 bench --study all
 
-figures: $(STAMP) spv-if-stale
+figures: $(STAMP) spv-if-stale  ## the figures into ./vkd20-figures (not the committed docs)
 	$(PY) -m vkd20 figures
 	$(PY) -m vkd20 tess-sheet
+
+docs: $(STAMP) spv-if-stale  ## regenerate the committed docs/bench and docs/img deliberately (about 30 min)
+	$(PY) -m vkd20 bench --study all -o docs/bench
+	$(PY) -m vkd20 figures -o docs/img
+	$(PY) -m vkd20 tess-sheet -o docs/img/tess-sheet.png
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache d20.png d20.png.json tests/failures

@@ -206,3 +206,20 @@ def test_big_tessellated_draws_are_split_below_lavapipes_limit(render, tmp_path)
     assert st["clipping_primitives"] == st["clipping_invocations"]     # nothing garbled away
     assert res.sidecar["draws"] == 4                                    # 20 patches (63 380 vertices) each
     assert any("lavapipe" in w for w in res.sidecar["warnings"])
+
+
+@pytest.mark.parametrize("spacing", ["equal", "fractional_even", "fractional_odd"])
+def test_closed_form_counts_equal_the_tessellator(spacing):
+    from vkd20.tessellator import counts
+
+    rng = np.random.default_rng(11)
+    inner = np.concatenate([rng.uniform(0.5, 70, 400), [1, 1, 1, 64, 2, 3]])
+    outer = np.concatenate([rng.uniform(0.5, 70, (400, 3)), [[1, 1, 1], [1, 2, 1], [64, 64, 64], [1, 1, 1],
+                                                             [0, 3, 3], [1, 1, 1]]])
+    tris, verts = counts(inner, outer, spacing)
+    for i in range(len(inner)):
+        if outer[i].min() <= 0:
+            assert tris[i] == 0 and verts[i] == 0
+            continue
+        assert tris[i] == triangle_count(inner[i], tuple(outer[i]), spacing), (inner[i], outer[i])
+        assert verts[i] == vertex_count(inner[i], tuple(outer[i]), spacing), (inner[i], outer[i])

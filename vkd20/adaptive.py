@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from vkd20.tessellator import triangle_count, vertex_count
-
 EDGES = ((1, 2), (2, 0), (0, 1))        # outer level i: the edge opposite vertex i
 
 
@@ -34,7 +32,7 @@ def patch_info(positions: np.ndarray, uvs: np.ndarray, height: np.ndarray) -> np
     grown[:-1] |= nonzero[1:]
     grown[:, 1:] |= grown[:, :-1].copy()
     grown[:, :-1] |= grown[:, 1:].copy()
-    sat = np.zeros((h + 1, w + 1), np.int64)                 # summed-area table of the dilated mask
+    sat = np.zeros((h + 1, w + 1), np.int32)                 # summed-area table of the dilated mask
     sat[1:, 1:] = np.cumsum(np.cumsum(grown, axis=0), axis=1)
 
     def texel(uv):
@@ -85,7 +83,7 @@ def levels(positions: np.ndarray, normals: np.ndarray, info: np.ndarray, mats: d
     n = n / np.linalg.norm(n, axis=1, keepdims=True)
 
     def to_clip(q):
-        return np.einsum("ij,fkj->fki", mvp, np.concatenate([q, np.ones(q.shape[:2] + (1,), f32)], -1))
+        return (q.reshape(-1, 3) @ mvp[:, :3].T + mvp[:, 3]).reshape(q.shape[0], q.shape[1], 4)
 
     both = np.concatenate([to_clip(p), to_clip(p + n[:, None] * f32(scale))], axis=1)
     x, y, z, w = both[..., 0], both[..., 1], both[..., 2], both[..., 3]
@@ -112,14 +110,7 @@ def levels(positions: np.ndarray, normals: np.ndarray, info: np.ndarray, mats: d
 
 
 def counts(inner: np.ndarray, outer: np.ndarray, spacing: str) -> tuple[np.ndarray, np.ndarray]:
-    """Triangles and TES vertices per patch from the tessellator's analytic counts."""
-    memo: dict[tuple, tuple[int, int]] = {}
-    tris = np.empty(len(inner), np.int64)
-    verts = np.empty(len(inner), np.int64)
-    for i, (a, o) in enumerate(zip(inner.tolist(), outer.tolist(), strict=True)):
-        key = (a, *o)
-        if key not in memo:
-            memo[key] = ((0, 0) if min(o) <= 0 else       # an outer level of 0 discards the patch
-                         (triangle_count(a, tuple(o), spacing), vertex_count(a, tuple(o), spacing)))
-        tris[i], verts[i] = memo[key]
-    return tris, verts
+    """Triangles and TES vertices per patch from the tessellator's analytic counts (closed form)."""
+    from vkd20.tessellator import counts as closed_form
+
+    return closed_form(inner, outer, spacing)

@@ -10,6 +10,7 @@ Studies (--study):
 - memory: RSS of a long-lived Renderer over 500 frames of the full scene on a moving camera.
 - mesh: a 1.3 M-triangle OBJ through the CLI, texture-only, and the full scene refused up front.
 - convergence: the displacement defaults and the lab's method against the converged surface.
+- overhead: a render() call's time against its GPU time, on the 8-bit and the float path.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 
 from vkd20.errors import RenderError, UserError
 
-STUDIES = ("accuracy", "effects", "draws", "memory", "mesh", "convergence")
+STUDIES = ("accuracy", "effects", "draws", "memory", "mesh", "convergence", "overhead")
 KNOBS = ("inner", "outer", "spacing", "sampling", "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
 DEFAULT_LEVELS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
 QUICK_LEVELS = (1, 4, 16, 64)
@@ -42,7 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=None, help="timed frames per configuration (after warm-up)")
     p.add_argument("--warmup", type=int, default=2, help="untimed frames first (lavapipe compiles on first draw)")
     p.add_argument("--scene", default="full", help="scene the accuracy study starts from")
-    p.add_argument("-o", "--output", default="docs/bench", help="folder for CSV, markdown and plot")
+    p.add_argument("-o", "--output", default="vkd20-bench",
+                   help="folder for CSV, markdown and plots (never the committed docs/ unless named: `make docs`)")
 
 
 def _parse_levels(text: str | None, quick: bool) -> tuple[float, ...]:
@@ -508,6 +510,15 @@ def run_bench(args: argparse.Namespace) -> int:
                           "distance (orbit 25, 20):\n\n"
                           + markdown_table(cameras, ["distance", "triangles", "patches_drawn", "gpu_ms"]))
         print(out / "convergence.csv")
+    if "overhead" in studies:
+        from vkd20.report.overhead import COLUMNS as OVH_COLUMNS
+        from vkd20.report.overhead import overhead_study
+
+        rows = overhead_study(((256, 256),) if args.quick else ((512, 512), (800, 800)), 3 if args.quick else 9)
+        write_csv(rows, out / "overhead.csv", OVH_COLUMNS)
+        atomic_write_text(out / "overhead.md", f"One Renderer on {device}, medians after warm-up.\n\n"
+                          + markdown_table(rows, OVH_COLUMNS))
+        print(out / "overhead.csv")
     if "mesh" in studies:
         from vkd20.report.robustness import MESH_COLUMNS, mesh_study
 

@@ -8,10 +8,24 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 import tomllib
 from pathlib import Path
 
 from vkd20.errors import GPUHang, RenderError, UserError
+
+
+def _since_process_start_ms() -> float:
+    """Milliseconds from this process's start (exec) to now, from /proc (0 where there is none)."""
+    try:
+        start_ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return max(0.0, (uptime - start_ticks / os.sysconf("SC_CLK_TCK")) * 1e3)
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+_PROCESS_START_MS = _since_process_start_ms()     # measured at import of the CLI: interpreter + imports
 
 
 def _parse_camera(text: str) -> tuple[float, float, float]:
@@ -72,13 +86,18 @@ def cmd_render(args: argparse.Namespace) -> int:
     from vkd20.image_io import output_kind, refuse_inputs_as_output, write_render
     from vkd20.renderer import Renderer
 
+    t_scene = time.perf_counter()
     out = Path(args.output)
     kind = output_kind(out)
     scene = scene_from_args(args)
     inputs = [p for e in scene.effects for p in registry()[e].source_paths(scene)]
     refuse_inputs_as_output(out, inputs + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
+    t_instance = time.perf_counter()
     with Renderer(validation=args.validate, device=args.device) as r:
+        t_render = time.perf_counter()
         result = r.render(scene, precision="8bit" if kind == "png" else "float")
+        t_close = time.perf_counter()
+    t_closed = time.perf_counter()
     problems = r.validation_messages   # read after close: leaks are reported at vkDestroyDevice
     for w in result.sidecar.get("warnings", []):
         print(f"warning: {w}", file=sys.stderr)
@@ -86,8 +105,32 @@ def cmd_render(args: argparse.Namespace) -> int:
         for m in problems:
             print(f"validation {m.severity}: {m.text}", file=sys.stderr)
         return 1
-    write_render(out, result)
+    written: dict = {}
+    write_render(out, result, timings=written)
     print(out)
+    if args.profile:
+        t = result.sidecar["timings"]
+        render_ms = (t_close - t_render) * 1e3
+        one_time = sum(t.get(k, 0.0) for k in ("device_ms", "mesh_ms", "upload_ms", "pipelines_ms"))
+        rows = [("interpreter and imports (process start to main)", _PROCESS_START_MS),
+                ("scene: file, flags, checks", (t_instance - t_scene) * 1e3),
+                ("Vulkan instance (loader, driver, layers)", (t_render - t_instance) * 1e3),
+                ("device", t.get("device_ms", 0.0)),
+                ("mesh (parse, refine, patch info)", t.get("mesh_ms", 0.0)),
+                ("textures: decode, filter, upload, mips", t.get("upload_ms", 0.0)),
+                ("pipelines: creation", t.get("pipelines_ms", 0.0)),
+                ("per-frame set-up (plan, uniforms, prediction)", t["setup_ms"] - one_time),
+                ("first frame on the GPU (includes lavapipe's shader compile)", t["gpu_ms"]),
+                ("submit, wait and readback beyond the GPU time", t["wall_ms"] - t["gpu_ms"]),
+                ("rest of the call (sidecar)", render_ms - t["setup_ms"] - t["wall_ms"]),
+                ("device and instance teardown", (t_closed - t_close) * 1e3),
+                (f"{kind.upper()} encode", written["encode_ms"]),
+                ("write image and sidecar", written["write_ms"])]
+        total = sum(ms for _, ms in rows)
+        print(f"{'phase':64s} {'ms':>8s}", file=sys.stderr)
+        for name, ms in rows:
+            print(f"{name:64s} {ms:8.1f}", file=sys.stderr)
+        print(f"{'total':64s} {total:8.1f}", file=sys.stderr)
     return 0
 
 
@@ -223,6 +266,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="any scene key, top-level or SECTION.KEY, value in TOML syntax; repeatable "
                         "(e.g. --set displacement.inner=16 --set mesh=my.obj)")
     r.add_argument("--validate", action="store_true", help="Vulkan validation on; any message fails (exit 1)")
+    r.add_argument("--profile", action="store_true",
+                   help="print where the process's time went (imports to the file on disk) to stderr")
     r.add_argument("--device", help="substring of the Vulkan device name (default: prefer lavapipe)")
     r.set_defaults(func=cmd_render)
 
@@ -241,12 +286,13 @@ def build_parser() -> argparse.ArgumentParser:
     a.set_defaults(func=cmd_assets)
 
     t = sub.add_parser("tess-sheet", help="contact sheet of inner x outer tessellation levels (needs [bench])")
-    t.add_argument("-o", "--output", default="docs/img/tess-sheet.png", help="PNG to write")
+    t.add_argument("-o", "--output", default="vkd20-figures/tess-sheet.png",
+                   help="PNG to write (`make docs`: docs/img)")
     t.add_argument("--quick", action="store_true", help="two levels instead of four")
     t.set_defaults(func=cmd_tess_sheet, needs_bench=True)
 
     f = sub.add_parser("figures", help="render the documentation figures into a folder")
-    f.add_argument("-o", "--output", default="docs/img", help="folder to write into")
+    f.add_argument("-o", "--output", default="vkd20-figures", help="folder to write into (`make docs`: docs/img)")
     f.set_defaults(func=cmd_figures)
 
     b = sub.add_parser("bench", help="accuracy-versus-time study of every quality knob (needs [bench])")

@@ -39,12 +39,17 @@ def refuse_inputs_as_output(path: Path, inputs) -> None:
             raise UserError(f"output {path} is one of the scene's input files ({p}): choose another name")
 
 
-def write_render(path: Path, result, compress_level: int = 6) -> None:
-    """Image and sidecar, both or neither (see the module docstring)."""
+def write_render(path: Path, result, compress_level: int = 6, timings: dict | None = None) -> None:
+    """Image and sidecar, both or neither (see the module docstring). `timings` receives encode_ms and
+    write_ms when given."""
+    import time
+
     path = Path(path)
     kind = output_kind(path)
+    t0 = time.perf_counter()
     data = (png_bytes(np.ascontiguousarray(result.rgba8[..., :3]), compress_level) if kind == "png"
             else npy_bytes(result.image))
+    t1 = time.perf_counter()
     side = sidecar_path(path)
     staged: list[tuple[Path, Path]] = []
     backups: dict[Path, Path] = {}       # final -> a hard link to the file it replaces
@@ -77,3 +82,6 @@ def write_render(path: Path, result, compress_level: int = 6) -> None:
             tmp.unlink(missing_ok=True)
         for backup in backups.values():
             backup.unlink(missing_ok=True)
+    if timings is not None:
+        timings["encode_ms"] = (t1 - t0) * 1e3
+        timings["write_ms"] = (time.perf_counter() - t1) * 1e3

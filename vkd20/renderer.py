@@ -137,6 +137,7 @@ class Renderer:
         self.validation = validation
         self.lavapipe_draw_cap = lavapipe_draw_cap
         self.counters: Counter = Counter()
+        self._phase: Counter = Counter()
         self.shaders = ShaderLibrary()
         self._instance = Instance(validation=validation, device_name=device)
         self._devices: dict[frozenset[str], _Device] = {}
@@ -183,6 +184,7 @@ class Renderer:
 
     def _render(self, scene: Scene, precision: str, wireframe: bool) -> RenderResult:
         t0 = time.perf_counter()
+        self._phase = Counter()          # one-time work this frame paid for (ms): see _timed
         plan = make_plan(scene, frozenset({"fillModeNonSolid"}) if wireframe else frozenset())
         dev = self._device(plan)
         dev.begin_frame()
@@ -208,7 +210,7 @@ class Renderer:
                                 f"{mesh.face_count:,} triangles, above the budget of {MAX_PATCHES:,}: lower it")
             mesh_key = (*mesh_key, "refined", k)
             base = mesh
-            mesh = self._meshes.get(mesh_key, lambda: refine(base, k))
+            mesh = self._meshes.get(mesh_key, self._timed("mesh", lambda: refine(base, k)))
         mats = matrices(scene.camera, width, height)
         pinfo = self._patch_info(scene, mesh_key, mesh) if plan.needs_patch_info else None
         tess_work = self._tessellation_work(scene, mesh, levels, pinfo, mats, ctx) if plan.tessellated else None
@@ -270,7 +272,10 @@ class Renderer:
             "matrices": {k: v.tolist() for k, v in mats.items()},
             "device": {"name": info.name, "driver": info.driver, "api_version": info.api_version,
                        "features": sorted(ctx.features)},
-            "timings": {"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": setup_ms},
+            # setup_ms includes the one-time work: device, mesh (parse, refine, patch info), upload
+            # (decode, upload, mips) and pipelines (creation; lavapipe compiles at the first draw, in gpu_ms).
+            "timings": {"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": setup_ms,
+                        **{f"{k}_ms": v for k, v in sorted(self._phase.items())}},
             "textures": [textures[b][1].describe() for b in sorted(textures)],
             "stages": plan.stages,
             "bindings": [b.as_dict() for b in plan.bindings],
@@ -321,9 +326,19 @@ class Renderer:
         self.close()
 
     # ---- pieces -----------------------------------------------------------------------------------
+    def _timed(self, phase: str, create):
+        """create, with its time added to this frame's `phase` (the sidecar's timings, `render --profile`)."""
+        def run():
+            t = time.perf_counter()
+            try:
+                return create()
+            finally:
+                self._phase[phase] += (time.perf_counter() - t) * 1e3
+        return run
+
     def _device(self, plan: Plan) -> _Device:
         if plan.features not in self._devices:
-            self._devices[plan.features] = _Device(self._instance, plan.features)
+            self._devices[plan.features] = self._timed("device", lambda: _Device(self._instance, plan.features))()
             self.counters["devices_created"] += 1
         return self._devices[plan.features]
 
@@ -344,7 +359,8 @@ class Renderer:
         from vkd20.effects.displacement import height_texels, paths, texture_variant
 
         key = ("patch_info", mesh_key, _file_key(paths(scene)), texture_variant(scene))
-        return self._meshes.get(key, lambda: patch_info(mesh.positions, mesh.uvs, height_texels(scene)))
+        return self._meshes.get(key, self._timed("mesh", lambda: patch_info(mesh.positions, mesh.uvs,
+                                                                                height_texels(scene))))
 
     @staticmethod
     def _tessellation_work(scene: Scene, mesh: Mesh, levels: tuple[float, float], info, mats: dict,
@@ -426,7 +442,7 @@ class Renderer:
             nbytes = sum(layer.nbytes for layer in layers) * (4 if source.mipmaps else 3) // 3
             return _Uploaded(image, replace(source, layers=()), nbytes)
 
-        return key, dev.textures.get(key, upload)
+        return key, dev.textures.get(key, self._timed("upload", upload))
 
     def _sampler(self, dev: _Device, effect: Effect, scene: Scene) -> Sampler:
         s = scene.sampler
@@ -477,7 +493,7 @@ class Renderer:
             return GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout, target.render_pass,
                                     target.samples)
 
-        return dev.pipelines.get(key, create)
+        return dev.pipelines.get(key, self._timed("pipelines", create))
 
     def _background_pipeline(self, dev: _Device, plan: Plan, target: RenderTarget) -> GraphicsPipeline:
         key = ("background", plan.bindings, target.format, target.samples)
@@ -490,17 +506,17 @@ class Renderer:
             return GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout, target.render_pass,
                                     target.samples)
 
-        return dev.pipelines.get(key, create)
+        return dev.pipelines.get(key, self._timed("pipelines", create))
 
     def _mesh(self, scene: Scene) -> tuple[tuple, Mesh]:
         if scene.mesh == "d20":
-            return ("d20",), self._meshes.get(("d20",), d20)
+            return ("d20",), self._meshes.get(("d20",), self._timed("mesh", d20))
         path = scene.resolve(scene.mesh)
         key = _file_key([path])
         self._meshes.discard(lambda k: k[0][0] == str(path) and k != key)     # the file changed on disk
         for dev in self._devices.values():
             dev.meshes.discard(lambda k: k[0] != key and k[0][0][0] == str(path))
-        return key, self._meshes.get(key, lambda: read_obj(path))
+        return key, self._meshes.get(key, self._timed("mesh", lambda: read_obj(path)))
 
     @staticmethod
     def _mesh_buffer(dev: _Device, key: tuple, mesh: Mesh, tangents: bool, info) -> tuple[Buffer, int]:

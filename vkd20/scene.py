@@ -329,6 +329,7 @@ def scene_from_dict(data: dict[str, Any], origin: str = "scene", base_dir: Path 
             raise UserError(f"{origin}: unknown key {show(key)} (known: {', '.join(known)})")
     scene = Scene(**kwargs, base_dir=str(base_dir or DATA_DIR))
     check(scene, origin)
+    object.__setattr__(scene, "_checked", True)     # not a field: equality and replace() ignore it
     return scene
 
 
@@ -358,6 +359,8 @@ def validated(scene: Scene) -> Scene:
     """The same scene, checked like a scene file (a Scene built in Python skips those checks)."""
     if not isinstance(scene, Scene):
         raise UserError(f"expected a vkd20 Scene, got {type(scene).__name__}")
+    if getattr(scene, "_checked", False):          # made by scene_from_dict: checked already
+        return scene
     return scene_from_dict(scene.as_dict(), origin="scene", base_dir=Path(scene.base_dir))
 
 

@@ -17,6 +17,8 @@ Scene keys: textures.displacement, [displacement]. Shaders: d20.tesc, d20.tese, 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from vkd20.effects import Effect, TextureSource
@@ -47,21 +49,38 @@ def gaussian_filtered(height: np.ndarray, radius: int, sigma: float) -> np.ndarr
         pad[axis] = (radius, radius)
         xp = np.pad(x, pad, mode="edge")
         n = x.shape[axis]
-        x = sum(wi * np.take(xp, np.arange(i, i + n), axis=axis) for i, wi in enumerate(w))
+        windows = [xp[i:i + n] if axis == 0 else xp[:, i:i + n] for i in range(len(w))]   # views, no copies
+        acc = w[0] * windows[0]
+        for wi, win in zip(w[1:], windows[1:], strict=True):
+            acc += wi * win
+        x = acc
     return x
 
 
 def height_texels(scene: Scene) -> np.ndarray:
-    """The uploaded map: uint16, row 0 at v = 0, Gaussian-filtered for sampling = "gaussian"."""
-    from vkd20.assets.images import read_gray16
+    """The uploaded map: uint16, row 0 at v = 0, Gaussian-filtered for sampling = "gaussian". Read-only:
+    the same array serves the upload, the patch info and a derived normal map (decoded and filtered once)."""
+    import os
 
     (path,) = paths(scene)
-    raw = read_gray16(path)[::-1]          # v up, as for the albedo
+    try:
+        st = os.stat(path)
+        stamp = (st.st_mtime_ns, st.st_size)
+    except OSError:
+        stamp = None
     d = scene.displacement
-    if d.sampling != "gaussian":
-        return np.ascontiguousarray(raw)
-    filtered = gaussian_filtered(raw, d.kernel_radius, d.sigma)
-    return np.round(filtered * 65535.0).astype(np.uint16)      # within 0.5 / 65535 of the exact filter
+    return _height_texels(str(path), stamp, d.sampling == "gaussian", d.kernel_radius, d.sigma)
+
+
+@functools.lru_cache(maxsize=2)      # two 10 MB maps at most
+def _height_texels(path: str, stamp, gaussian: bool, radius: int, sigma: float) -> np.ndarray:
+    from vkd20.assets.images import read_gray16
+
+    raw = read_gray16(path)[::-1]          # v up, as for the albedo
+    out = (np.round(gaussian_filtered(raw, radius, sigma) * 65535.0).astype(np.uint16) if gaussian
+           else np.ascontiguousarray(raw))    # within 0.5 / 65535 of the exact filter
+    out.setflags(write=False)
+    return out
 
 
 # Per-pixel normals read the map's gradient, precomputed at load beside the height (one tap per fragment
@@ -71,12 +90,15 @@ GRADIENT_GAIN = 4.0
 
 def with_gradient(height: np.ndarray) -> np.ndarray:
     """uint16 heights (H, W) -> RGBA16: height, encoded d/dx and d/dy in texel units, 0xffff."""
-    h = height.astype(np.float64) / 65535.0
+    h = height.astype(np.float32) * np.float32(1 / 65535)     # float32: exact to far below one 16-bit step
     p = np.pad(h, 1, mode="edge")
-    gx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2
-    gy = (p[2:, 1:-1] - p[:-2, 1:-1]) / 2
-    enc = [np.clip(np.round((0.5 + GRADIENT_GAIN * g) * 65535.0), 0, 65535) for g in (gx, gy)]
-    return np.stack([height, *enc, np.full_like(h, 65535)], axis=-1).astype(np.uint16)
+    out = np.empty(h.shape + (4,), np.uint16)
+    out[..., 0] = height
+    for c, g in ((1, p[1:-1, 2:] - p[1:-1, :-2]), (2, p[2:, 1:-1] - p[:-2, 1:-1])):    # 2 x central difference
+        out[..., c] = np.clip(np.rint((np.float32(0.5) + np.float32(GRADIENT_GAIN / 2) * g) * np.float32(65535)),
+                              0, 65535)
+    out[..., 3] = 65535
+    return out
 
 
 def load(scene: Scene) -> TextureSource:

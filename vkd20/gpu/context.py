@@ -195,6 +195,12 @@ class Context:
 
     # ---- facts ----------------------------------------------------------------------------------
     def info(self) -> DeviceInfo:
+        """The device's name, driver and limits (queried once: they cannot change)."""
+        if getattr(self, "_info", None) is None:
+            self._info = self._query_info()
+        return self._info
+
+    def _query_info(self) -> DeviceInfo:
         p = self.properties
         v = p.apiVersion
         api = f"{vk.VK_VERSION_MAJOR(v)}.{vk.VK_VERSION_MINOR(v)}.{vk.VK_VERSION_PATCH(v)}"
