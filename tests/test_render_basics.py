@@ -151,3 +151,21 @@ def test_png_and_npy_agree(render):
     enc = np.round(srgb_encode(b.image[..., :3]) * 255)
     # At MSAA edges the 8-bit sRGB resolve rounds differently from the float one: a few LSB.
     assert_images_close("png-vs-npy", a.pixels[..., :3], enc, atol=3, max_outliers=0.002)
+
+
+def test_lavapipe_honours_anisotropy_on_or_off_but_not_its_level(render):
+    """Why anisotropy 2, 4, 8 and 16 score identically in the accuracy study: Mesa 22.3's llvmpipe
+    (gallivm lp_bld_sample.c, lp_build_pmin) clamps pmin only where pmin^2 > pmin^2 * maxAniso^2, which
+    never holds, so the level never limits the footprint: any maxAnisotropy > 1 takes the same
+    anisotropic path. Our sampler does pass the level (the sidecar shows the scene's value). A canary:
+    if a driver update starts honouring the level, this fails and the study needs re-running."""
+    from vkd20.report.figures import grazing_camera
+
+    imgs = {}
+    for a in (1, 2, 16):
+        res = render("lab3-1-texture", size=[128, 128], samples=1, precision="8bit",
+                     **{"sampler.anisotropy": a, "sampler.mipmap": "linear", **grazing_camera(19, 83.0)})
+        assert res.sidecar["scene"]["sampler"]["anisotropy"] == a
+        imgs[a] = res.pixels[..., :3]
+    assert np.mean(np.any(imgs[1] != imgs[2], axis=-1)) > 0.01        # on: a different filter
+    assert np.array_equal(imgs[2], imgs[16])                          # the level: ignored by the driver
