@@ -39,7 +39,7 @@ def refuse_inputs_as_output(path: Path, inputs) -> None:
             raise UserError(f"output {path} is one of the scene's input files ({p}): choose another name")
 
 
-def write_render(path: Path, result, compress_level: int = 6, timings: dict | None = None) -> None:
+def write_render(path: Path, result, compress_level: int = 3, timings: dict | None = None) -> None:
     """Image and sidecar, both or neither (see the module docstring). `timings` receives encode_ms and
     write_ms when given."""
     import time

@@ -50,7 +50,7 @@ class RenderResult:
         px = self.rgba8
         return Image.fromarray(np.ascontiguousarray(px if alpha else px[..., :3]))
 
-    def save(self, path, compress_level: int = 6):
+    def save(self, path, compress_level: int = 3):
         """OUT.png (8-bit RGB) or OUT.npy (float32 RGBA) plus OUT.png.json, both or neither."""
         from vkd20.image_io import write_render
 
