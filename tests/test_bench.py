@@ -82,3 +82,21 @@ def test_bench_refuses_nonsense(tmp_path, capsys, argv, expect):
     code, _, err = run_cli(capsys, "bench", *argv, "-o", str(tmp_path / "out"))
     assert_one_line_error(code, err, expect)
     assert not (tmp_path / "out" / "accuracy.csv").exists()
+
+
+def test_the_search_front_is_plain_dominance_and_transitive():
+    from vkd20.report.search import dominates, front
+
+    rng = np.random.default_rng(2)
+    rows = [{"gpu_ms": float(g), "flip": float(f)} for g, f in rng.uniform(1, 100, (60, 2))]
+    rows += [dict(rows[0])]                                   # an exact tie is not domination
+    on = front(rows)
+    assert (0 in on) == (len(rows) - 1 in on)                  # twins share their fate
+    for i, a in enumerate(rows):
+        beaten = any(dominates(b, a) for j, b in enumerate(rows) if j != i)
+        assert (i in on) == (not beaten)
+    for a in rows:                                            # transitivity of the rule itself
+        for b in rows:
+            for c in rows:
+                if dominates(a, b) and dominates(b, c):
+                    assert dominates(a, c)

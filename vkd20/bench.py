@@ -11,6 +11,7 @@ Studies (--study):
 - mesh: a 1.3 M-triangle OBJ through the CLI, texture-only, and the full scene refused up front.
 - convergence: the displacement defaults and the lab's method against the converged surface.
 - overhead: a render() call's time against its GPU time, on the 8-bit and the float path.
+- search: a joint grid over the knobs that matter, run twice; the best configuration per time budget.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import numpy as np
 
 from vkd20.errors import RenderError, UserError
 
-STUDIES = ("accuracy", "effects", "draws", "memory", "mesh", "convergence", "overhead")
+STUDIES = ("accuracy", "effects", "draws", "memory", "mesh", "convergence", "overhead", "search")
 KNOBS = ("inner", "outer", "spacing", "sampling", "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
 DEFAULT_LEVELS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
 QUICK_LEVELS = (1, 4, 16, 64)
@@ -519,6 +520,17 @@ def run_bench(args: argparse.Namespace) -> int:
         atomic_write_text(out / "overhead.md", f"One Renderer on {device}, medians after warm-up.\n\n"
                           + markdown_table(rows, OVH_COLUMNS))
         print(out / "overhead.csv")
+    if "search" in studies:
+        from vkd20.report.search import COLUMNS as SEARCH_COLUMNS
+        from vkd20.report.search import plot as plot_search
+        from vkd20.report.search import search_study
+
+        ssize = (128, 128) if args.quick else (800, 800)
+        rows, md = search_study(ssize, 2 if args.quick else 3, quick=args.quick)
+        write_csv(rows, out / "search.csv", SEARCH_COLUMNS)
+        atomic_write_text(out / "search.md", md)
+        plot_search(rows, out / "search.png", f"joint search, full scene {ssize[0]}x{ssize[1]}, {device}")
+        print(out / "search.csv")
     if "mesh" in studies:
         from vkd20.report.robustness import MESH_COLUMNS, mesh_study
 
