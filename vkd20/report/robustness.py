@@ -90,25 +90,12 @@ def mesh_study(workdir: Path, repeats: int) -> list[dict]:
 
 
 def plot_memory(rows: list[dict], path: Path, title: str) -> None:
-    import io
+    from vkd20.report.plots import figure, save
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from vkd20.output import atomic_write_bytes
-
-    fig, ax = plt.subplots(figsize=(7, 3.2), dpi=100)
+    fig, ax = figure(7, 3.2)
     ax.plot([r["frame"] for r in rows], [r["growth_mb"] for r in rows], marker=".")
     ax.axhline(5.0, color="grey", linestyle="--", linewidth=1, label="5 MB: the promise")
     ax.set_xlabel("frame after the warm-up orbit")
     ax.set_ylabel("RSS growth (MB)")
     ax.set_ylim(min(-0.5, min(r["growth_mb"] for r in rows)), 6)
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    save(fig, ax, path, title)

@@ -130,16 +130,9 @@ def _markdown(rows: list[dict], size) -> str:
 
 def plot(rows: list[dict], path, title: str) -> None:
     """All configurations grey, the front in colour and labelled (only the front: no overprinting)."""
-    import io
+    from vkd20.report.plots import figure, save
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from vkd20.output import atomic_write_bytes
-
-    fig, ax = plt.subplots(figsize=(9, 5.5), dpi=100)
+    fig, ax = figure(9, 5.5)
     ax.scatter([r["gpu_ms"] for r in rows], [r["flip"] for r in rows], s=14, color="0.7", label="configuration")
     on = sorted((r for r in rows if r["pareto_run1"]), key=lambda r: r["gpu_ms"])
     ax.plot([r["gpu_ms"] for r in on], [r["flip"] for r in on], "-o", color="C3", ms=5, label="Pareto front")
@@ -150,10 +143,4 @@ def plot(rows: list[dict], path, title: str) -> None:
     ax.set_yscale("log")
     ax.set_xlabel("GPU ms per frame (8-bit path, median)")
     ax.set_ylabel("FLIP against the converged surface")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    save(fig, ax, path, title)
