@@ -298,3 +298,17 @@ def test_sampler_filter_nearest_is_blocky_where_linear_is_smooth(render):
     ramp = dl > 1e-3                      # where linear changes from pixel to pixel (a glyph's edge)
     assert ramp.sum() > 300
     assert np.mean(dn[ramp] == 0) > 0.6, np.mean(dn[ramp] == 0)      # nearest: flat inside each texel
+
+
+def test_profile_breaks_the_process_down(tmp_path, capsys):
+    out = tmp_path / "p.png"
+    code, stdout, err = run_cli(capsys, "render", "--profile", "--size", "64x64", "-o", str(out))
+    assert code == 0 and stdout.strip() == str(out) and out.exists()
+    rows = dict(line.rsplit(None, 1) for line in err.strip().splitlines()[1:])
+    for phase in ("interpreter and imports (process start to main)", "textures: decode, filter, upload, mips",
+                  "first frame on the GPU (includes lavapipe's shader compile)", "PNG encode",
+                  "write image and sidecar", "total"):
+        assert phase in rows, phase
+    values = {k: float(v) for k, v in rows.items()}
+    assert all(v >= 0 for k, v in values.items() if k != "per-frame set-up (plan, uniforms, prediction)")
+    assert abs(values["total"] - sum(v for k, v in values.items() if k != "total")) < 0.5
