@@ -312,3 +312,71 @@ def test_profile_breaks_the_process_down(tmp_path, capsys):
     values = {k: float(v) for k, v in rows.items()}
     assert all(v >= 0 for k, v in values.items() if k != "per-frame set-up (plan, uniforms, prediction)")
     assert abs(values["total"] - sum(v for k, v in values.items() if k != "total")) < 0.5
+
+
+FAILURE_INJECTION = """
+import vulkan as vk_module
+from vkd20.gpu.context import Context, Instance
+from vkd20.gpu.memory import Buffer, Image, ImageSpec
+from vkd20.gpu.pipeline import BindingSpec, DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
+from vkd20.gpu.target import RenderTarget
+from vkd20.gpu.vk import vk
+from vkd20.plan import make_plan
+from vkd20.scene import load_scene
+from vkd20.spirv import ShaderLibrary
+
+inst = Instance(validation=True)
+ctx = Context(inst)
+plan = make_plan(load_scene("lab3-1-texture"))
+lib = ShaderLibrary()
+shaders = tuple((s, lib.get(src, dict(d))) for s, src, d in plan.shaders)
+layout = DescriptorLayout(ctx, plan.bindings)
+target = RenderTarget(ctx, 8, 8, 4, vk.VK_FORMAT_R8G8B8A8_SRGB)
+spec = PipelineSpec(shaders, plan.vertex_layout)
+builds = {
+    "Buffer": lambda: Buffer(ctx, 256, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT),
+    "Image": lambda: Image(ctx, ImageSpec(8, 8, vk.VK_FORMAT_R8G8B8A8_UNORM, vk.VK_IMAGE_USAGE_SAMPLED_BIT)),
+    "RenderTarget": lambda: RenderTarget(ctx, 8, 8, 4, vk.VK_FORMAT_R8G8B8A8_SRGB),
+    "DescriptorSet": lambda: DescriptorSet(ctx, layout),
+    "GraphicsPipeline": lambda: GraphicsPipeline(ctx, spec, layout.layout, target.render_pass, 4),
+}
+steps = ["vkAllocateMemory", "vkBindBufferMemory", "vkBindImageMemory", "vkCreateImageView", "vkCreateFramebuffer",
+         "vkCreateRenderPass", "vkAllocateDescriptorSets", "vkCreatePipelineLayout", "vkCreateGraphicsPipelines"]
+failed = 0
+for name, build in builds.items():
+    for step in steps:
+        for nth in (1, 2, 3):
+            real = getattr(vk_module, step)
+            calls = [0]
+
+            def fail(*args, real=real, calls=calls, nth=nth, **kw):
+                calls[0] += 1
+                if calls[0] == nth:
+                    raise vk_module.VkErrorOutOfDeviceMemory("injected")
+                return real(*args, **kw)
+
+            setattr(vk_module, step, fail)
+            try:
+                build().close()
+            except vk_module.VkErrorOutOfDeviceMemory:
+                failed += 1
+            finally:
+                setattr(vk_module, step, real)
+target.close()
+layout.close()
+ctx.close()
+inst.close()
+print("failures injected:", failed)
+print("\\n".join(m.severity + ": " + m.text for m in inst.log.problems()))
+"""
+
+
+def test_gpu_constructors_release_what_they_made_when_a_step_fails():
+    """Each gpu/ constructor, with each of its Vulkan steps failing in turn: 0 objects leaked at
+    vkDestroyDevice (validation reports any)."""
+    p = subprocess.run([sys.executable, "-c", FAILURE_INJECTION], capture_output=True, text=True, timeout=120,
+                       cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.strip().splitlines()
+    assert int(lines[0].split(":")[1]) >= 20, p.stdout         # the injections really hit constructors
+    assert lines[1:] == [], p.stdout

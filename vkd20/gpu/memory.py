@@ -19,12 +19,17 @@ class Buffer:
 
     def __init__(self, ctx: Context, size: int, usage: int):
         self.ctx, self.size = ctx, int(size)
-        self.buffer = vk.vkCreateBuffer(ctx.device, vk.VkBufferCreateInfo(
-            size=self.size, usage=usage, sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE), None)
-        req = vk.vkGetBufferMemoryRequirements(ctx.device, self.buffer)
-        self.memory = vk.vkAllocateMemory(ctx.device, vk.VkMemoryAllocateInfo(
-            allocationSize=req.size, memoryTypeIndex=ctx.memory_type(req.memoryTypeBits, HOST)), None)
-        vk.vkBindBufferMemory(ctx.device, self.buffer, self.memory, 0)
+        self.buffer = self.memory = None
+        try:                                 # a failed step releases what the earlier ones made
+            self.buffer = vk.vkCreateBuffer(ctx.device, vk.VkBufferCreateInfo(
+                size=self.size, usage=usage, sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE), None)
+            req = vk.vkGetBufferMemoryRequirements(ctx.device, self.buffer)
+            self.memory = vk.vkAllocateMemory(ctx.device, vk.VkMemoryAllocateInfo(
+                allocationSize=req.size, memoryTypeIndex=ctx.memory_type(req.memoryTypeBits, HOST)), None)
+            vk.vkBindBufferMemory(ctx.device, self.buffer, self.memory, 0)
+        except BaseException:
+            self.close()
+            raise
 
     def write(self, data: bytes | np.ndarray, offset: int = 0) -> None:
         raw = data.tobytes() if isinstance(data, np.ndarray) else bytes(data)
@@ -46,8 +51,10 @@ class Buffer:
             return
         if self.buffer is not None:
             vk.vkDestroyBuffer(self.ctx.device, self.buffer, None)
-            vk.vkFreeMemory(self.ctx.device, self.memory, None)
             self.buffer = None
+        if self.memory is not None:
+            vk.vkFreeMemory(self.ctx.device, self.memory, None)
+            self.memory = None
 
 
 @dataclass(frozen=True)
@@ -80,16 +87,21 @@ class Image:
             mipLevels=spec.mip_levels, arrayLayers=spec.layers, samples=spec.samples,
             tiling=vk.VK_IMAGE_TILING_OPTIMAL, usage=spec.usage, sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE,
             initialLayout=vk.VK_IMAGE_LAYOUT_UNDEFINED)
-        self.image = vk.vkCreateImage(ctx.device, info, None)
-        req = vk.vkGetImageMemoryRequirements(ctx.device, self.image)
-        self.memory = vk.vkAllocateMemory(ctx.device, vk.VkMemoryAllocateInfo(
-            allocationSize=req.size, memoryTypeIndex=ctx.memory_type(req.memoryTypeBits, DEVICE)), None)
-        vk.vkBindImageMemory(ctx.device, self.image, self.memory, 0)
-        rng = self.subresource_range()
-        view_info = vk.VkImageViewCreateInfo(
-            image=self.image, viewType=vk.VK_IMAGE_VIEW_TYPE_CUBE if spec.cube else vk.VK_IMAGE_VIEW_TYPE_2D,
-            format=spec.format, subresourceRange=rng)
-        self.view = vk.vkCreateImageView(ctx.device, view_info, None)
+        self.image = self.memory = self.view = None
+        try:                                 # a failed step releases what the earlier ones made
+            self.image = vk.vkCreateImage(ctx.device, info, None)
+            req = vk.vkGetImageMemoryRequirements(ctx.device, self.image)
+            self.memory = vk.vkAllocateMemory(ctx.device, vk.VkMemoryAllocateInfo(
+                allocationSize=req.size, memoryTypeIndex=ctx.memory_type(req.memoryTypeBits, DEVICE)), None)
+            vk.vkBindImageMemory(ctx.device, self.image, self.memory, 0)
+            rng = self.subresource_range()
+            view_info = vk.VkImageViewCreateInfo(
+                image=self.image, viewType=vk.VK_IMAGE_VIEW_TYPE_CUBE if spec.cube else vk.VK_IMAGE_VIEW_TYPE_2D,
+                format=spec.format, subresourceRange=rng)
+            self.view = vk.vkCreateImageView(ctx.device, view_info, None)
+        except BaseException:
+            self.close()
+            raise
 
     def subresource_range(self, base_mip: int = 0, mips: int | None = None):
         return vk.VkImageSubresourceRange(
@@ -109,11 +121,15 @@ class Image:
     def close(self) -> None:
         if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
             return
-        if self.image is not None:
+        if self.view is not None:            # reverse order of creation; each step may not have happened
             vk.vkDestroyImageView(self.ctx.device, self.view, None)
+            self.view = None
+        if self.image is not None:
             vk.vkDestroyImage(self.ctx.device, self.image, None)
-            vk.vkFreeMemory(self.ctx.device, self.memory, None)
             self.image = None
+        if self.memory is not None:
+            vk.vkFreeMemory(self.ctx.device, self.memory, None)
+            self.memory = None
 
 
 def mip_count(width: int, height: int) -> int:

@@ -64,8 +64,12 @@ class DescriptorSet:
             sizes.append(vk.VkDescriptorPoolSize(type=kind, descriptorCount=count))
         self.pool = vk.vkCreateDescriptorPool(ctx.device, vk.VkDescriptorPoolCreateInfo(
             maxSets=1, pPoolSizes=sizes), None)
-        self.set = vk.vkAllocateDescriptorSets(ctx.device, vk.VkDescriptorSetAllocateInfo(
-            descriptorPool=self.pool, pSetLayouts=[layout.layout]))[0]
+        try:                                 # the set is freed with its pool
+            self.set = vk.vkAllocateDescriptorSets(ctx.device, vk.VkDescriptorSetAllocateInfo(
+                descriptorPool=self.pool, pSetLayouts=[layout.layout]))[0]
+        except BaseException:
+            self.close()
+            raise
 
     def write(self, uniform: tuple[object, int], images: dict[int, tuple[object, object]]) -> None:
         """uniform = (VkBuffer, size); images = {binding: (VkImageView, VkSampler)}."""
@@ -129,6 +133,15 @@ class GraphicsPipeline:
     def __init__(self, ctx: Context, spec: PipelineSpec, set_layout, render_pass, samples: int):
         self.ctx, self.spec = ctx, spec
         self.modules = []
+        self.layout = self.pipeline = None
+        try:                                 # a failed step releases what the earlier ones made
+            self._build(set_layout, render_pass, samples)
+        except BaseException:
+            self.close()
+            raise
+
+    def _build(self, set_layout, render_pass: object, samples: int) -> None:
+        ctx, spec = self.ctx, self.spec
         stages = []
         keep: list = []
         special = dict(spec.specialization)
@@ -190,7 +203,12 @@ class GraphicsPipeline:
     def close(self) -> None:
         if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
             return
-        vk.vkDestroyPipeline(self.ctx.device, self.pipeline, None)
-        vk.vkDestroyPipelineLayout(self.ctx.device, self.layout, None)
-        for m in self.modules:
+        if self.pipeline is not None:
+            vk.vkDestroyPipeline(self.ctx.device, self.pipeline, None)
+            self.pipeline = None
+        if self.layout is not None:
+            vk.vkDestroyPipelineLayout(self.ctx.device, self.layout, None)
+            self.layout = None
+        for m in reversed(self.modules):
             vk.vkDestroyShaderModule(self.ctx.device, m, None)
+        self.modules = []

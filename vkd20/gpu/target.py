@@ -22,21 +22,25 @@ class RenderTarget:
         self.ctx, self.width, self.height, self.samples, self.format = ctx, width, height, samples, color_format
         self.dtype, self.texel_bytes = _TEXEL[color_format]
         color_usage = vk.VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT
-        self.resolve = None
-        if samples > 1:
-            self.color = Image(ctx, ImageSpec(width, height, color_format, color_usage, samples=samples))
-            self.resolve = Image(ctx, ImageSpec(width, height, color_format,
-                                                color_usage | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT))
-        else:
-            self.color = Image(ctx, ImageSpec(width, height, color_format,
-                                              color_usage | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT))
-        self.depth = Image(ctx, ImageSpec(width, height, DEPTH_FORMAT,
-                                          vk.VK_IMAGE_USAGE_DEPTH_STENCIL_ATTACHMENT_BIT, samples=samples))
-        self.render_pass = self._make_render_pass()
-        views = [self.color.view, self.depth.view] + ([self.resolve.view] if self.resolve else [])
-        self.framebuffer = vk.vkCreateFramebuffer(ctx.device, vk.VkFramebufferCreateInfo(
-            renderPass=self.render_pass, pAttachments=views, width=width, height=height, layers=1), None)
-        self.readback = Buffer(ctx, width * height * self.texel_bytes, vk.VK_BUFFER_USAGE_TRANSFER_DST_BIT)
+        self.color = self.resolve = self.depth = self.render_pass = self.framebuffer = self.readback = None
+        try:                                 # a failed step releases what the earlier ones made
+            if samples > 1:
+                self.color = Image(ctx, ImageSpec(width, height, color_format, color_usage, samples=samples))
+                self.resolve = Image(ctx, ImageSpec(width, height, color_format,
+                                                    color_usage | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT))
+            else:
+                self.color = Image(ctx, ImageSpec(width, height, color_format,
+                                                  color_usage | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT))
+            self.depth = Image(ctx, ImageSpec(width, height, DEPTH_FORMAT,
+                                              vk.VK_IMAGE_USAGE_DEPTH_STENCIL_ATTACHMENT_BIT, samples=samples))
+            self.render_pass = self._make_render_pass()
+            views = [self.color.view, self.depth.view] + ([self.resolve.view] if self.resolve else [])
+            self.framebuffer = vk.vkCreateFramebuffer(ctx.device, vk.VkFramebufferCreateInfo(
+                renderPass=self.render_pass, pAttachments=views, width=width, height=height, layers=1), None)
+            self.readback = Buffer(ctx, width * height * self.texel_bytes, vk.VK_BUFFER_USAGE_TRANSFER_DST_BIT)
+        except BaseException:
+            self.close()
+            raise
 
     def _make_render_pass(self):
         ms = self.samples > 1
@@ -117,9 +121,14 @@ class RenderTarget:
     def close(self) -> None:
         if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
             return
-        self.readback.close()
-        vk.vkDestroyFramebuffer(self.ctx.device, self.framebuffer, None)
-        vk.vkDestroyRenderPass(self.ctx.device, self.render_pass, None)
-        for img in (self.resolve, self.depth, self.color):
+        if self.readback is not None:
+            self.readback.close()
+        if self.framebuffer is not None:
+            vk.vkDestroyFramebuffer(self.ctx.device, self.framebuffer, None)
+            self.framebuffer = None
+        if self.render_pass is not None:
+            vk.vkDestroyRenderPass(self.ctx.device, self.render_pass, None)
+            self.render_pass = None
+        for img in (self.depth, self.resolve, self.color):
             if img is not None:
                 img.close()
