@@ -287,6 +287,14 @@ class Context:
             self.device = None
 
 
+def destroy(ctx: Context, destroy_fn, handle):
+    """Destroy a handle that may never have been made (a constructor failed before it); returns None,
+    to be stored back: `self.view = destroy(ctx, vk.vkDestroyImageView, self.view)`."""
+    if handle is not None:
+        destroy_fn(ctx.device, handle, None)
+    return None
+
+
 def _text(value) -> str:
     """The binding returns fixed char arrays sometimes as str, sometimes as cdata."""
     return value if isinstance(value, str) else ffi.string(value).decode()

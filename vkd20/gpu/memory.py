@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vkd20.errors import RenderError
-from vkd20.gpu.context import Context
+from vkd20.gpu.context import Context, destroy
 from vkd20.gpu.vk import vk
 
 HOST = vk.VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | vk.VK_MEMORY_PROPERTY_HOST_COHERENT_BIT
@@ -49,12 +49,8 @@ class Buffer:
     def close(self) -> None:
         if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
             return
-        if self.buffer is not None:
-            vk.vkDestroyBuffer(self.ctx.device, self.buffer, None)
-            self.buffer = None
-        if self.memory is not None:
-            vk.vkFreeMemory(self.ctx.device, self.memory, None)
-            self.memory = None
+        self.buffer = destroy(self.ctx, vk.vkDestroyBuffer, self.buffer)
+        self.memory = destroy(self.ctx, vk.vkFreeMemory, self.memory)
 
 
 @dataclass(frozen=True)
@@ -121,15 +117,10 @@ class Image:
     def close(self) -> None:
         if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
             return
-        if self.view is not None:            # reverse order of creation; each step may not have happened
-            vk.vkDestroyImageView(self.ctx.device, self.view, None)
-            self.view = None
-        if self.image is not None:
-            vk.vkDestroyImage(self.ctx.device, self.image, None)
-            self.image = None
-        if self.memory is not None:
-            vk.vkFreeMemory(self.ctx.device, self.memory, None)
-            self.memory = None
+        # Reverse order of creation; a failed constructor may not have made every one.
+        self.view = destroy(self.ctx, vk.vkDestroyImageView, self.view)
+        self.image = destroy(self.ctx, vk.vkDestroyImage, self.image)
+        self.memory = destroy(self.ctx, vk.vkFreeMemory, self.memory)
 
 
 def mip_count(width: int, height: int) -> int:

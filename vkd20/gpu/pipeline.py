@@ -5,7 +5,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from vkd20.gpu.context import Context
+from vkd20.gpu.context import Context, destroy
 from vkd20.gpu.vk import ffi, vk
 from vkd20.spirv import ShaderCode
 
@@ -203,12 +203,8 @@ class GraphicsPipeline:
     def close(self) -> None:
         if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
             return
-        if self.pipeline is not None:
-            vk.vkDestroyPipeline(self.ctx.device, self.pipeline, None)
-            self.pipeline = None
-        if self.layout is not None:
-            vk.vkDestroyPipelineLayout(self.ctx.device, self.layout, None)
-            self.layout = None
+        self.pipeline = destroy(self.ctx, vk.vkDestroyPipeline, self.pipeline)
+        self.layout = destroy(self.ctx, vk.vkDestroyPipelineLayout, self.layout)
         for m in reversed(self.modules):
             vk.vkDestroyShaderModule(self.ctx.device, m, None)
         self.modules = []

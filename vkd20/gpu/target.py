@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vkd20.errors import UserError
-from vkd20.gpu.context import Context
+from vkd20.gpu.context import Context, destroy
 from vkd20.gpu.memory import Buffer, Image, ImageSpec
 from vkd20.gpu.vk import vk
 
@@ -123,12 +123,8 @@ class RenderTarget:
             return
         if self.readback is not None:
             self.readback.close()
-        if self.framebuffer is not None:
-            vk.vkDestroyFramebuffer(self.ctx.device, self.framebuffer, None)
-            self.framebuffer = None
-        if self.render_pass is not None:
-            vk.vkDestroyRenderPass(self.ctx.device, self.render_pass, None)
-            self.render_pass = None
+        self.framebuffer = destroy(self.ctx, vk.vkDestroyFramebuffer, self.framebuffer)
+        self.render_pass = destroy(self.ctx, vk.vkDestroyRenderPass, self.render_pass)
         for img in (self.depth, self.resolve, self.color):
             if img is not None:
                 img.close()
