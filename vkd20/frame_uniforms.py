@@ -1,4 +1,9 @@
-"""The std140 `Frame` uniform block of shaders/glsl/frame.glsl, packed from a scene and its matrices."""
+"""The std140 `Frame` uniform block of shaders/glsl/frame.glsl, packed from a scene and its matrices.
+
+FIELDS is the block's one declaration on the Python side: names, types and order. The offsets follow
+from std140 (every member here is a mat4 or a 16-byte vector), and a test compares them with glslang's
+reflection of the compiled shaders, member by member, so the GLSL block and this packing cannot drift.
+"""
 
 from __future__ import annotations
 
@@ -7,33 +12,46 @@ import numpy as np
 from vkd20.colour import srgb_decode
 from vkd20.scene import SAMPLINGS, VIEWS, Scene
 
-MAT4S = 5
-VEC4S = 10
-SIZE = MAT4S * 64 + VEC4S * 16 + 16     # mat4 x5, vec4 x9, ivec4
+FIELDS = (("model", "mat4"), ("view", "mat4"), ("proj", "mat4"), ("normal_matrix", "mat4"),
+          ("inv_view_proj", "mat4"), ("eye", "vec4"), ("light_pos", "vec4"), ("light_color", "vec4"),
+          ("ambient", "vec4"), ("base_color", "vec4"), ("material", "vec4"), ("depth_range", "vec4"),
+          ("tess", "vec4"), ("disp_kernel", "vec4"), ("viewport", "vec4"), ("modes", "ivec4"))
+_SIZES = {"mat4": 64, "vec4": 16, "ivec4": 16}
+OFFSETS = dict(zip((n for n, _ in FIELDS), np.cumsum([0] + [_SIZES[t] for _, t in FIELDS[:-1]]).tolist(),
+                   strict=True))
+SIZE = sum(_SIZES[t] for _, t in FIELDS)
 
 
-def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float], max_level: float = 64.0) -> bytes:
+def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float],
+         max_level: float = 64.0) -> bytes:
     model, view, proj = mats["model"], mats["view"], mats["projection"]
     normal = np.eye(4)
     normal[:3, :3] = np.linalg.inv(model[:3, :3]).T
-    inv_vp = np.linalg.inv(proj @ view)
     m, light, d = scene.material, scene.light, scene.displacement
-    floats = [x.T.reshape(-1) for x in (model, view, proj, normal, inv_vp)]   # std140 mat4: column-major
-    vec4s = [
-        (*scene.camera.eye, 1.0),
-        (*light.position, 1.0),
-        (*(np.asarray(light.color) * light.intensity), 0.0),
-        (*light.ambient, 0.0),
+    values = {
+        "model": model, "view": view, "proj": proj, "normal_matrix": normal,
+        "inv_view_proj": np.linalg.inv(proj @ view),
+        "eye": (*scene.camera.eye, 1.0),
+        "light_pos": (*light.position, 1.0),
+        "light_color": (*(np.asarray(light.color) * light.intensity), 0.0),
+        "ambient": (*light.ambient, 0.0),
         # Colours given in the scene are sRGB, like the images: lighting happens in linear space.
-        (*srgb_decode(m.base_color), 1.0),
-        (m.specular, m.shininess, m.reflectivity, 1.0 if m.specular_mode == "lab" else 0.0),
-        (scene.camera.near, scene.camera.far, 0.0, 0.0),
-        (tess_levels[0], tess_levels[1], d.scale, d.normal_step),
-        (float(d.kernel_radius), d.sigma, float(SAMPLINGS.index(d.sampling)), 0.0),
-        (float(scene.size[0]), float(scene.size[1]), d.pixels_per_segment, max_level),
-    ]
-    data = np.concatenate([*floats, np.asarray(vec4s, dtype=np.float64).reshape(-1)]).astype(np.float32)
-    modes = np.array([VIEWS.index(scene.view), 1 if m.bumps == "in" else 0, 0, 0], dtype=np.int32)
-    raw = data.tobytes() + modes.tobytes()
-    assert len(raw) == SIZE
-    return raw
+        "base_color": (*srgb_decode(m.base_color), 1.0),
+        "material": (m.specular, m.shininess, m.reflectivity, 1.0 if m.specular_mode == "lab" else 0.0),
+        "depth_range": (scene.camera.near, scene.camera.far, 0.0, 0.0),
+        "tess": (tess_levels[0], tess_levels[1], d.scale, d.normal_step),
+        "disp_kernel": (float(d.kernel_radius), d.sigma, float(SAMPLINGS.index(d.sampling)), 0.0),
+        "viewport": (float(scene.size[0]), float(scene.size[1]), d.pixels_per_segment, max_level),
+        "modes": (VIEWS.index(scene.view), 1 if m.bumps == "in" else 0, 0, 0),
+    }
+    raw = bytearray(SIZE)
+    for name, kind in FIELDS:
+        v = np.asarray(values[name], dtype=np.float64)
+        if kind == "mat4":
+            data = v.T.astype(np.float32).tobytes()          # std140 mat4: column-major
+        elif kind == "ivec4":
+            data = v.astype(np.int32).tobytes()
+        else:
+            data = v.astype(np.float32).tobytes()
+        raw[OFFSETS[name]:OFFSETS[name] + len(data)] = data
+    return bytes(raw)

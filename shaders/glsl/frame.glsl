@@ -1,5 +1,6 @@
 // The one uniform block every stage reads (std140, set 0, binding 0).
-// Mirrors vkd20/frame_uniforms.py: change both together.
+// vkd20/frame_uniforms.py FIELDS packs it; tests/test_shader_interface.py checks every offset against
+// glslang's reflection of the compiled variants.
 layout(std140, set = 0, binding = 0) uniform Frame {
     mat4 model;
     mat4 view;

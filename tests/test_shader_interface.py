@@ -1,0 +1,65 @@
+"""Issue 10: the shader interface is declared once on the Python side and checked against the compiled
+GLSL: glslang's reflection of every SPIR-V variant gives each sampler's binding and stage, and each Frame
+member's std140 offset."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+
+import pytest
+
+from vkd20 import frame_uniforms
+from vkd20.effects import registry
+from vkd20.gpu.pipeline import STAGE_BITS
+from vkd20.spirv import GLSL_DIR, variants
+
+_LINE = re.compile(r"^(?P<name>[\w.]+): offset (?P<offset>-?\d+), type \w+, size \d+, index -?\d+, "
+                   r"binding (?P<binding>-?\d+), stages (?P<stages>\d+)")
+
+
+@pytest.fixture(scope="module")
+def reflection(tmp_path_factory):
+    out = tmp_path_factory.mktemp("spv") / "x.spv"
+    found = []
+    for source, defines in variants():
+        cmd = ["glslangValidator", "-V", "-q", "--target-env", "vulkan1.1",
+               *[f"-D{k}={v}" for k, v in sorted(defines.items())], "-o", str(out), str(GLSL_DIR / source)]
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        assert res.returncode == 0, res.stdout + res.stderr
+        section = None
+        for line in res.stdout.splitlines():
+            if line.endswith("reflection:"):
+                section = line[:-1]
+                continue
+            m = _LINE.match(line)
+            if m and section in ("Uniform reflection", "Uniform block reflection"):
+                found.append((source, defines, section, m["name"], int(m["offset"]), int(m["binding"]),
+                              int(m["stages"]), line))
+    return found
+
+
+def test_every_frame_member_sits_where_the_packing_puts_it(reflection):
+    members = [r for r in reflection if r[2] == "Uniform reflection" and r[3].startswith("Frame.")]
+    assert len({r[3] for r in members}) >= 12
+    for source, defines, _, name, offset, _, _, _ in members:
+        assert frame_uniforms.OFFSETS[name.split(".", 1)[1]] == offset, (source, defines, name)
+    blocks = [r for r in reflection if r[2] == "Uniform block reflection" and r[3] == "Frame"]
+    assert blocks and all(r[5] == 0 for r in blocks)
+    sizes = {int(re.search(r"size (\d+)", r[7]).group(1)) for r in blocks}
+    assert sizes == {frame_uniforms.SIZE}
+
+
+def test_every_sampler_is_declared_by_its_effect(reflection):
+    declared = {e.binding.name: e.binding for e in registry().values()}
+    seen = set()
+    for source, defines, section, name, offset, binding, stages, _ in reflection:
+        if section != "Uniform reflection" or offset != -1:
+            continue                                        # block members, not samplers
+        assert name in declared, (source, name)
+        spec = declared[name]
+        assert binding == spec.binding, (source, defines, name, binding)
+        allowed = sum(STAGE_BITS[s] for s in spec.stages)
+        assert stages & ~allowed == 0, (source, name, stages, spec.stages)
+        seen.add(name)
+    assert seen == set(declared)                            # no declaration without a shader using it
