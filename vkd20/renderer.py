@@ -20,14 +20,13 @@ import numpy as np
 from vkd20 import frame_uniforms
 from vkd20.adaptive import counts as adaptive_counts
 from vkd20.adaptive import levels as adaptive_levels
-from vkd20.adaptive import patch_info
 from vkd20.cache import Cache
 from vkd20.camera import matrices
 from vkd20.colour import srgb_decode
 from vkd20.effects import Effect, TextureSource
 from vkd20.errors import RenderError, UserError
 from vkd20.gpu.context import Context, Instance
-from vkd20.gpu.memory import Buffer, Image, Sampler, SamplerSettings, format_name, upload_texture
+from vkd20.gpu.memory import Buffer, Image, Sampler, format_name, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
 from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
@@ -212,7 +211,7 @@ class Renderer:
             base = mesh
             mesh = self._meshes.get(mesh_key, self._timed("mesh", lambda: refine(base, k)))
         mats = matrices(scene.camera, width, height)
-        pinfo = self._patch_info(scene, mesh_key, mesh) if plan.needs_patch_info else None
+        pinfo = self._patch_info(plan, scene, mesh_key, mesh) if plan.needs_patch_info else None
         tess_work = self._tessellation_work(scene, mesh, levels, pinfo, mats, ctx) if plan.tessellated else None
         fmt = (vk.VK_FORMAT_R32G32B32A32_SFLOAT if precision == "float" else
                vk.VK_FORMAT_R8G8B8A8_SRGB if scene.view in COLOR_VIEWS else vk.VK_FORMAT_R8G8B8A8_UNORM)
@@ -354,13 +353,12 @@ class Renderer:
             out.append(c)
         return out[0], out[1]
 
-    def _patch_info(self, scene: Scene, mesh_key: tuple, mesh: Mesh):
-        """Per-patch flags for adaptive levels, from the map as uploaded (cached with the mesh)."""
-        from vkd20.effects.displacement import height_texels, paths, texture_variant
-
-        key = ("patch_info", mesh_key, _file_key(paths(scene)), texture_variant(scene))
-        return self._meshes.get(key, self._timed("mesh", lambda: patch_info(mesh.positions, mesh.uvs,
-                                                                                height_texels(scene))))
+    def _patch_info(self, plan: Plan, scene: Scene, mesh_key: tuple, mesh: Mesh):
+        """The per-patch vertex stream of the effect that asks for one (cached with the mesh and its files)."""
+        (effect,) = [e for e in plan.active if "patch_info" in e.vertex_needs(scene)]
+        key = ("patch_info", effect.name, mesh_key, _file_key(effect.source_paths(scene)),
+               effect.texture_variant(scene))
+        return self._meshes.get(key, self._timed("mesh", lambda: effect.patch_info(scene, mesh)))
 
     @staticmethod
     def _tessellation_work(scene: Scene, mesh: Mesh, levels: tuple[float, float], info, mats: dict,
@@ -445,13 +443,7 @@ class Renderer:
         return key, dev.textures.get(key, self._timed("upload", upload))
 
     def _sampler(self, dev: _Device, effect: Effect, scene: Scene) -> Sampler:
-        s = scene.sampler
-        if effect.name == "envmap":
-            settings, cube = SamplerSettings("linear", "linear", "clamp", 1.0), True
-        elif effect.name == "displacement":
-            settings, cube = SamplerSettings("linear", "none", "clamp", 1.0), False
-        else:
-            settings, cube = SamplerSettings(s.filter, s.mipmap, s.wrap, s.anisotropy), False
+        settings, cube = effect.sampler_settings(scene)
         key = ("sampler", settings, cube)
         return key, dev.samplers.get(key, lambda: Sampler(dev.ctx, settings, cube=cube))
 

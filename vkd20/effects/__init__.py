@@ -10,7 +10,8 @@
 - `features`: device features it needs;
 - `scene_keys`: the scene keys it reads;
 - `load(scene)`: the image(s) it reads, decodes and uploads; only called when the effect is on;
-- `specialization(scene)`: specialization constants per stage, for values that steer loops and branches.
+- `specialization(scene)`: specialization constants per stage, for values that steer loops and branches;
+- `sampler(scene)`: how its texture is sampled, (SamplerSettings, cube) -- default: the scene's [sampler].
 """
 
 from __future__ import annotations
@@ -51,6 +52,17 @@ class Effect:
     defines: Callable[[Scene], dict[str, tuple[str, ...]]] | None = None
     texture_variant: Callable[[Scene], tuple] = lambda scene: ()
     vertex_needs: Callable[[Scene], frozenset[str]] = lambda scene: frozenset()
+    sampler: Callable[[Scene], tuple] | None = None
+    patch_info: Callable | None = None      # (scene, mesh) -> per-vertex (3F, 4) floats, for "patch_info"
+
+    def sampler_settings(self, scene: Scene) -> tuple:
+        """(SamplerSettings, cube) for this effect's texture."""
+        if self.sampler is not None:
+            return self.sampler(scene)
+        from vkd20.gpu.memory import SamplerSettings
+
+        s = scene.sampler
+        return SamplerSettings(s.filter, s.mipmap, s.wrap, s.anisotropy), False
 
     def stage_defines(self, scene: Scene) -> dict[str, tuple[str, ...]]:
         return self.defines(scene) if self.defines is not None else {"fragment": (self.define,)}

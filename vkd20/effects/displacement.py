@@ -133,10 +133,25 @@ def specialization(scene: Scene):
             ("tessellation_evaluation", ((0, "i", 0 if d.sampling == "nearest" else 1),)))
 
 
+def sampler(scene: Scene):
+    """Bilinear, clamped, level 0 only (the TES has no derivatives); nearest is done with texelFetch."""
+    from vkd20.gpu.memory import SamplerSettings
+
+    return SamplerSettings("linear", "none", "clamp", 1.0), False
+
+
+def patch_info(scene: Scene, mesh) -> np.ndarray:
+    """Per-patch flags for adaptive levels (vkd20/adaptive.py), from the map as uploaded."""
+    from vkd20.adaptive import patch_info as flags
+
+    return flags(mesh.positions, mesh.uvs, height_texels(scene))
+
+
 EFFECT = Effect(
     name="displacement", define="DISPLACEMENT",
     binding=BindingSpec(4, "displacement_map", "sampler2D", ("tessellation_evaluation", "fragment")),
     scene_keys=("textures.displacement", "displacement"),
     load=load, source_paths=paths, features=lambda scene: frozenset({"tessellationShader"}),
-    specialization=specialization, defines=defines, texture_variant=texture_variant,
+    specialization=specialization, defines=defines, texture_variant=texture_variant, sampler=sampler,
+    patch_info=patch_info,
     vertex_needs=lambda scene: frozenset({"patch_info"}) if scene.displacement.levels == "adaptive" else frozenset())

@@ -30,8 +30,15 @@ def load(scene: Scene) -> TextureSource:
                          mipmaps=True)
 
 
+def sampler(scene: Scene):
+    """Trilinear, clamped, a cube: the reflection is smooth whatever the scene's [sampler] says."""
+    from vkd20.gpu.memory import SamplerSettings
+
+    return SamplerSettings("linear", "linear", "clamp", 1.0), True
+
+
 EFFECT = Effect(
     name="envmap", define="ENVMAP",
     binding=BindingSpec(2, "environment", "samplerCube", ("fragment",)),
     scene_keys=("textures.environment", "material.reflectivity", "background"),
-    load=load, source_paths=paths)
+    load=load, source_paths=paths, sampler=sampler)
