@@ -35,6 +35,8 @@ from vkd20.mesh import Mesh, d20, read_obj, refine
 from vkd20.plan import Plan, make_plan
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated, with_overrides
+from vkd20.sidecar import FrameFacts
+from vkd20.sidecar import build as build_sidecar
 from vkd20.spirv import ShaderLibrary
 from vkd20.tessellator import triangle_count, vertex_count
 
@@ -260,39 +262,23 @@ class Renderer:
         is_float = fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
         if is_float and not np.isfinite(pixels).all():    # 8-bit pixels are finite by construction
             raise RenderError("the render produced non-finite values (NaN or Inf)")
-        info = ctx.info()
-        sidecar = {
-            "scene": scene.as_dict(),
-            "effects": list(plan.effects),
-            "view": scene.view,
-            "size": [width, height],
-            "samples": scene.samples,
-            "target_format": format_name(fmt),
-            "matrices": {k: v.tolist() for k, v in mats.items()},
-            "device": {"name": info.name, "driver": info.driver, "api_version": info.api_version,
-                       "features": sorted(ctx.features)},
-            # setup_ms includes the one-time work: device, mesh (parse, refine, patch info), upload
-            # (decode, upload, mips) and pipelines (creation; lavapipe compiles at the first draw, in gpu_ms).
-            "timings": {"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": setup_ms,
-                        **{f"{k}_ms": v for k, v in sorted(self._phase.items())}},
-            "textures": [textures[b][1].describe() for b in sorted(textures)],
-            "stages": plan.stages,
-            "bindings": [b.as_dict() for b in plan.bindings],
-            "shaders": [code.name for _, code in die.spec.shaders],
-            "pipeline_statistics": stats,
-            "draws": len(draws) * (2 if wireframe else 1),
-            "warnings": warnings,
-        }
+        tessellation = None
         if plan.tessellated:
             d = scene.displacement
-            sidecar["tessellation"] = {"levels": d.levels, "inner": levels[0], "outer": levels[1],
-                                       "spacing": d.spacing, "subdivide": d.subdivide, "normals": d.normals,
-                                       "patches": mesh.face_count,
-                                       "predicted_triangles": int(tess_work[0].sum()),
-                                       "predicted_tes_vertices": int(tess_work[1].sum()),
-                                       "patches_per_draw": draws[0][1] // 3}     # after the lavapipe cap
-        if self.validation and self.validation_messages:
-            sidecar["validation"] = [m.text for m in self.validation_messages]
+            tessellation = {"levels": d.levels, "inner": levels[0], "outer": levels[1], "spacing": d.spacing,
+                            "subdivide": d.subdivide, "normals": d.normals, "patches": mesh.face_count,
+                            "predicted_triangles": int(tess_work[0].sum()),
+                            "predicted_tes_vertices": int(tess_work[1].sum()),
+                            "patches_per_draw": draws[0][1] // 3}     # after the lavapipe cap
+        sidecar = build_sidecar(FrameFacts(
+            scene=scene, plan=plan, target_format=format_name(fmt), matrices=mats, device=ctx.info(),
+            features=ctx.features,
+            timings={"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": setup_ms,
+                     **{f"{k}_ms": v for k, v in sorted(self._phase.items())}},
+            textures=[textures[b][1].describe() for b in sorted(textures)],
+            shaders=[code.name for _, code in die.spec.shaders], statistics=stats,
+            draws=len(draws) * (2 if wireframe else 1), warnings=warnings, tessellation=tessellation,
+            validation=[m.text for m in self.validation_messages] if self.validation else None))
         srgb = scene.view in COLOR_VIEWS
         if is_float:
             return RenderResult(image=pixels, sidecar=sidecar, srgb=srgb)
