@@ -70,3 +70,19 @@ def test_a_new_output_size_per_frame_keeps_a_bounded_number_of_targets(renderer)
         assert res.image.shape == (16, 20 + i, 4)
     for dev in renderer._devices.values():
         assert len(dev.targets) <= renderer_module.MAX_TARGETS
+
+
+def test_a_refined_obj_is_parsed_refined_and_uploaded_once(renderer, tmp_path):
+    """Frames after the first reuse the OBJ's parse, its refinement, patch info and vertex buffer."""
+    from vkd20.mesh import d20, write_obj
+
+    obj = tmp_path / "die.obj"
+    write_obj(d20(), obj)
+    scene = load_scene("lab3-4-displacement").replace(size=(24, 24), samples=1, mesh=str(obj),
+                                                      displacement_subdivide=2)
+    first = renderer.render(scene).sidecar["timings"]
+    again = [renderer.render(scene).sidecar["timings"] for _ in range(2)]
+    assert first.get("mesh_ms", 0) > 0
+    assert all("mesh_ms" not in t and "upload_ms" not in t for t in again), again
+    os.utime(obj, ns=(os.stat(obj).st_atime_ns, os.stat(obj).st_mtime_ns + 10**9))     # rewritten
+    assert renderer.render(scene).sidecar["timings"].get("mesh_ms", 0) > 0

@@ -120,6 +120,15 @@ class _Device:
         self.ctx.close()
 
 
+def _names_other_version(key, stamp: tuple) -> bool:
+    """Whether a cache key holds a file stamp (path, mtime, size) of stamp's path but not stamp itself."""
+    if isinstance(key, tuple):
+        if len(key) == 3 and key[0] == stamp[0] and isinstance(key[1], int | None):
+            return key != stamp
+        return any(_names_other_version(k, stamp) for k in key)
+    return False
+
+
 def _file_key(paths) -> tuple:
     out = []
     for p in paths:
@@ -213,7 +222,7 @@ class Renderer:
             base = mesh
             mesh = self._meshes.get(mesh_key, self._timed("mesh", lambda: refine(base, k)))
         mats = matrices(scene.camera, width, height)
-        pinfo = self._patch_info(plan, scene, mesh_key, mesh) if plan.needs_patch_info else None
+        pinfo_key, pinfo = self._patch_info(plan, scene, mesh_key, mesh) if plan.needs_patch_info else (None, None)
         tess_work = self._tessellation_work(scene, mesh, levels, pinfo, mats, ctx) if plan.tessellated else None
         fmt = (vk.VK_FORMAT_R32G32B32A32_SFLOAT if precision == "float" else
                vk.VK_FORMAT_R8G8B8A8_SRGB if scene.view in COLOR_VIEWS else vk.VK_FORMAT_R8G8B8A8_UNORM)
@@ -224,7 +233,8 @@ class Renderer:
         die = self._pipeline(dev, plan, target, wireframe=False)
         wire = self._pipeline(dev, plan, target, wireframe=True) if wireframe else None
         background = self._background_pipeline(dev, plan, target) if plan.background else None
-        vbuf, vcount = self._mesh_buffer(dev, mesh_key, mesh, plan.needs_tangents, pinfo)
+        vbuf, vcount = self._mesh_buffer(dev, (mesh_key, plan.needs_tangents, pinfo_key), mesh, plan.needs_tangents,
+                                         pinfo)
         dev.ubo.write(frame_uniforms.pack(scene, mats, levels, float(ctx.limits.maxTessellationGenerationLevel)))
         setup_ms = (time.perf_counter() - t0) * 1e3
 
@@ -344,7 +354,7 @@ class Renderer:
         (effect,) = [e for e in plan.active if "patch_info" in e.vertex_needs(scene)]
         key = ("patch_info", effect.name, mesh_key, _file_key(effect.source_paths(scene)),
                effect.texture_variant(scene))
-        return self._meshes.get(key, self._timed("mesh", lambda: effect.patch_info(scene, mesh)))
+        return key, self._meshes.get(key, self._timed("mesh", lambda: effect.patch_info(scene, mesh)))
 
     @staticmethod
     def _tessellation_work(scene: Scene, mesh: Mesh, levels: tuple[float, float], info, mats: dict,
@@ -410,9 +420,9 @@ class Renderer:
         paths = effect.source_paths(scene)
         files = _file_key(paths)
         key = ("texture", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
-        # The same files, changed on disk since: the old upload can never be asked for again.
-        names = [f[0] for f in files]
-        dev.textures.discard(lambda k: k[1] == effect.name and [f[0] for f in k[2]] == names and k[2] != files)
+        # A file changed on disk since: the uploads made from its old version can never be asked for again.
+        for stamp in files:
+            dev.textures.discard(lambda k, stamp=stamp: _names_other_version(k, stamp))
 
         def upload() -> _Uploaded:
             source = effect.load(scene)      # only now is any file of this effect opened
@@ -491,9 +501,12 @@ class Renderer:
             return ("d20",), self._meshes.get(("d20",), self._timed("mesh", d20))
         path = scene.resolve(scene.mesh)
         key = _file_key([path])
-        self._meshes.discard(lambda k: k[0][0] == str(path) and k != key)     # the file changed on disk
+        # The file changed on disk: whatever was made from its old version (parsed, refined, patch info,
+        # vertex buffers) can never be asked for again.
+        stale = lambda k: _names_other_version(k, key[0])  # noqa: E731
+        self._meshes.discard(stale)
         for dev in self._devices.values():
-            dev.meshes.discard(lambda k: k[0] != key and k[0][0][0] == str(path))
+            dev.meshes.discard(stale)
         return key, self._meshes.get(key, self._timed("mesh", lambda: read_obj(path)))
 
     @staticmethod
@@ -508,8 +521,7 @@ class Renderer:
                 raise
             return buf, len(data)
 
-        # The patch info depends on the map too: its identity is part of the key (it is cached by content).
-        return dev.meshes.get((key, tangents, None if info is None else id(info)), upload)
+        return dev.meshes.get(key, upload)      # key: the mesh, tangents, and the patch info's own key
 
 
 def frame_bytes(width: int, height: int, samples: int, precision: str) -> int:
