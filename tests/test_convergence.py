@@ -12,6 +12,7 @@ from tests.test_cli import assert_scene_fails
 from vkd20.camera import orbit_eye
 from vkd20.effects.displacement import gaussian_filtered, height_texels
 from vkd20.mesh import d20, icosahedron_vertices, refine, subdivide, write_obj
+from vkd20.report.convergence import close_up_camera
 from vkd20.scene import load_scene
 
 ADAPTIVE = {"levels": "adaptive", "normals": "pixel", "patches_per_draw": 64}
@@ -111,18 +112,6 @@ def test_adaptive_levels_follow_the_camera(render):
 FACE = 19
 
 
-def _camera(angle_deg: float, dist: float) -> dict:
-    m = d20()
-    c = m.positions[3 * FACE:3 * FACE + 3]
-    n, centre = m.normals[3 * FACE], c.mean(axis=0)
-    t = c[1] - c[0]
-    t -= n * np.dot(n, t)
-    t /= np.linalg.norm(t)
-    a = np.radians(angle_deg)
-    return {"eye": list(centre + dist * (np.cos(a) * n + np.sin(a) * t)), "target": list(centre),
-            "up": list(n if angle_deg > 45 else c[2] - centre), "fov_y": 25.0, "near": 0.05}
-
-
 def _errors(render, scene_dict: dict) -> tuple[float, float, int]:
     """(95th-percentile depth error, 95th-percentile normal error in degrees, pixels) on face 19."""
     mesh = d20()
@@ -147,7 +136,7 @@ def _errors(render, scene_dict: dict) -> tuple[float, float, int]:
 
 def test_the_oracle_is_the_depth_view_at_scale_zero(render):
     mesh = d20()
-    scene = {"effects": ["displacement"], "samples": 1, "size": [96, 96], "camera": _camera(70, 1.2),
+    scene = {"effects": ["displacement"], "samples": 1, "size": [96, 96], "camera": close_up_camera(70, 1.2, FACE),
              "displacement": {"scale": 0.0}, "view": "depth"}
     dep = render(scene)
     face = Face(mesh.positions[3 * FACE:3 * FACE + 3], mesh.uvs[3 * FACE:3 * FACE + 3], np.ones((8, 8)), -1e-9)
@@ -166,8 +155,8 @@ def test_beyond_the_lab_converges_on_the_true_surface(render, angle):
     """At 96x96, pixels_per_segment 1 and 16 x 16 patches sample the close-up as densely as
     pixels_per_segment 8 does at 800x800: per-pixel normals within 5 degrees and depth within 1.5e-3
     (95th percentiles), where the lab's method (fixed 64/1, vertex normals) is several times off."""
-    common = {"effects": ["displacement"], "samples": 1, "size": [96, 96], "camera": _camera(angle, 1.4 if angle == 0
-                                                                                              else 1.2)}
+    common = {"effects": ["displacement"], "samples": 1, "size": [96, 96],
+              "camera": close_up_camera(angle, 1.4 if angle == 0 else 1.2, FACE)}
     lab_depth, lab_normal, n_lab = _errors(render, {**common, "displacement": {
         "levels": "fixed", "subdivide": 1, "normals": "vertex", "inner": 64, "outer": 1, "patches_per_draw": 1}})
     new_depth, new_normal, n_new = _errors(render, {**common, "displacement": {

@@ -25,7 +25,7 @@ def _since_process_start_ms() -> float:
         return 0.0
 
 
-_PROCESS_START_MS = _since_process_start_ms()     # measured at import of the CLI: interpreter + imports
+_IMPORTED_AT = time.perf_counter()     # interpreter + imports end here; /proc is read only for --profile
 
 
 def _parse_camera(text: str) -> tuple[float, float, float]:
@@ -112,7 +112,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         t = result.sidecar["timings"]
         render_ms = (t_close - t_render) * 1e3
         one_time = sum(t.get(k, 0.0) for k in ("device_ms", "mesh_ms", "upload_ms", "pipelines_ms"))
-        rows = [("interpreter and imports (process start to main)", _PROCESS_START_MS),
+        startup_ms = _since_process_start_ms() - (time.perf_counter() - _IMPORTED_AT) * 1e3
+        rows = [("interpreter and imports (process start to main)", max(0.0, startup_ms)),
                 ("scene: file, flags, checks", (t_instance - t_scene) * 1e3),
                 ("Vulkan instance (loader, driver, layers)", (t_render - t_instance) * 1e3),
                 ("device", t.get("device_ms", 0.0)),

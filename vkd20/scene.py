@@ -299,7 +299,7 @@ def _samples(key: str, v: Any) -> int:
 
 _TOP = {
     "effects": parse_effects, "size": parse_size,
-    "samples": lambda k, v: _samples(k, v),
+    "samples": _samples,
     "view": lambda k, v: _choice(k, v, VIEWS), "background": parse_background, "mesh": _string,
 }
 

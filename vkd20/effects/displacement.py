@@ -88,14 +88,22 @@ def _height_texels(path: str, stamp, gaussian: bool, radius: int, sigma: float) 
 GRADIENT_GAIN = 4.0
 
 
+def height_gradient(height: np.ndarray, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """dh/dx and dh/dy per texel of a uint16 map (h in [0, 1]): central differences, edges clamped.
+    Rows run along +v (the map as uploaded). Shared by the pixel normals and the derived normal map."""
+    h = height.astype(dtype) * dtype(1 / 65535)
+    p = np.pad(h, 1, mode="edge")
+    half = dtype(0.5)
+    return (p[1:-1, 2:] - p[1:-1, :-2]) * half, (p[2:, 1:-1] - p[:-2, 1:-1]) * half
+
+
 def with_gradient(height: np.ndarray) -> np.ndarray:
     """uint16 heights (H, W) -> RGBA16: height, encoded d/dx and d/dy in texel units, 0xffff."""
-    h = height.astype(np.float32) * np.float32(1 / 65535)     # float32: exact to far below one 16-bit step
-    p = np.pad(h, 1, mode="edge")
-    out = np.empty(h.shape + (4,), np.uint16)
+    out = np.empty(height.shape + (4,), np.uint16)
     out[..., 0] = height
-    for c, g in ((1, p[1:-1, 2:] - p[1:-1, :-2]), (2, p[2:, 1:-1] - p[:-2, 1:-1])):    # 2 x central difference
-        out[..., c] = np.clip(np.rint((np.float32(0.5) + np.float32(GRADIENT_GAIN / 2) * g) * np.float32(65535)),
+    # float32: exact to far below one 16-bit step of the encoding
+    for c, g in zip((1, 2), height_gradient(height, np.float32), strict=True):
+        out[..., c] = np.clip(np.rint((np.float32(0.5) + np.float32(GRADIENT_GAIN) * g) * np.float32(65535)),
                               0, 65535)
     out[..., 3] = 65535
     return out

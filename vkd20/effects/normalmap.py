@@ -38,13 +38,13 @@ def derived_normals(height: np.ndarray, scale: float, texels_per_unit: tuple[flo
     v on the mesh. The slope along the tangent is s dh/du / |dP/du| (x = +u, y = +v, z = out), from
     central differences: the normal map describes the same relief as the displacement, at 16 bits.
     """
-    h = height.astype(np.float64) / 65535.0
-    p = np.pad(h, 1, mode="edge")
-    gx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2 * texels_per_unit[0]     # dh per world unit along +u
-    gy = (p[2:, 1:-1] - p[:-2, 1:-1]) / 2 * texels_per_unit[1]     # rows run along +v
-    n = np.stack([-scale * gx, -scale * gy, np.ones_like(h)], axis=-1)
+    from vkd20.effects.displacement import height_gradient
+
+    gx, gy = height_gradient(height)
+    gx, gy = gx * texels_per_unit[0], gy * texels_per_unit[1]       # dh per world unit along +u, +v
+    n = np.stack([-scale * gx, -scale * gy, np.ones_like(gx)], axis=-1)
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    out = np.empty(h.shape + (4,), np.uint16)
+    out = np.empty(height.shape + (4,), np.uint16)
     out[..., :3] = np.round((n * 0.5 + 0.5) * 65535)
     out[..., 3] = 65535
     return out

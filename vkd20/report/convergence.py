@@ -21,7 +21,9 @@ CONVERGED = {"displacement.levels": "adaptive", "displacement.subdivide": 16, "d
 FINER = {**CONVERGED, "displacement.subdivide": 32, "displacement.pixels_per_segment": 0.7}
 
 
-def _grazing_camera(face: int = 19, angle: float = 80.0, dist: float = 1.2) -> dict:
+def close_up_camera(angle: float, dist: float, face: int = 19) -> dict:
+    """A [camera] table looking at one face's centre from `angle` degrees off its normal (towards its
+    first edge), `dist` away, with a narrow field of view: the close-ups of the convergence tests."""
     from vkd20.mesh import d20
 
     m = d20()
@@ -31,8 +33,8 @@ def _grazing_camera(face: int = 19, angle: float = 80.0, dist: float = 1.2) -> d
     t -= n * np.dot(n, t)
     t /= np.linalg.norm(t)
     a = np.radians(angle)
-    return {"camera.eye": list(centre + dist * (np.cos(a) * n + np.sin(a) * t)), "camera.target": list(centre),
-            "camera.up": list(n), "camera.fov_y": 25.0, "camera.near": 0.05}
+    return {"eye": list(centre + dist * (np.cos(a) * n + np.sin(a) * t)), "target": list(centre),
+            "up": list(n if angle > 45 else c[2] - centre), "fov_y": 25.0, "near": 0.05}
 
 
 def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], list[dict], dict]:
@@ -76,7 +78,7 @@ def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], lis
             # A grazing close-up of the "20" (80 degrees from its face normal): depth and normal errors
             # against the converged surface rendered at the same size.
             base = with_overrides(load_scene("lab3-4-displacement"), size=list(size), samples=1,
-                                  **_grazing_camera())
+                                  **{f"camera.{k}": v for k, v in close_up_camera(80.0, 1.2).items()})
             ref_depth = r.render(with_overrides(base, view="depth", **CONVERGED)).image
             ref_normal = r.render(with_overrides(base, view="normal", **CONVERGED)).image
             for name, extra in (("lab's method", LAB), ("default", {})):
