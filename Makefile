@@ -21,17 +21,17 @@ $(STAMP): pyproject.toml | deps
 
 venv: $(STAMP)
 
-spv: deps  ## compile every GLSL variant with glslangValidator -V, spirv-val each, write the manifest
-	python3 -m vkd20.spirv
+spv: $(STAMP)  ## compile every GLSL variant (derived from vkd20/effects/) with glslangValidator -V, spirv-val each, write the manifest
+	$(PY) -m vkd20.spirv
 
-spv-if-stale: deps
-	python3 -m vkd20.spirv --if-stale
+spv-if-stale: $(STAMP)
+	$(PY) -m vkd20.spirv --if-stale
 
 render: $(STAMP) spv-if-stale  ## the default scene -> d20.png
 	$(PY) -m vkd20 render
 
 test: $(STAMP)  ## the committed SPIR-V must be current (no silent rebuild): `make spv` if this fails
-	python3 -m vkd20.spirv --check
+	$(PY) -m vkd20.spirv --check
 	$(PY) -m ruff check vkd20 tests
 	$(PY) -m pytest -q
 

@@ -8,14 +8,15 @@ import numpy as np
 import pytest
 
 from tests.test_cli import assert_one_line_error, run_cli
-from vkd20.bench import COLUMNS, LAB, Config, accuracy_study, flip_error, pareto_front, psnr
+from vkd20.bench import COLUMNS, LAB, RELIEF, Config, accuracy_study, flip_error, pareto_front, psnr
 from vkd20.scene import load_scene
 
 
 @pytest.fixture(scope="module")
 def rows(renderer):
     cfgs = ([Config("default", "default"), Config("sub", "16", (("displacement.subdivide", 16),))]
-            + [Config("inner", f"{v}", (*LAB, ("displacement.inner", v))) for v in (8, 24, 64)])
+            + [Config("inner", f"{v}", (*LAB, ("displacement.inner", v))) for v in (8, 24, 64)]
+            + [Config("relief", name, ch) for name, ch in RELIEF if name in ("flat (no relief)", "parallax 8-32")])
     return accuracy_study(renderer, load_scene("full"), cfgs, (96, 96), repeats=1, warmup=0)
 
 
@@ -26,6 +27,27 @@ def test_error_falls_as_the_tessellation_level_rises(rows):
     assert by["8"]["triangles"] < by["24"]["triangles"] < by["64"]["triangles"]
     for r in rows:
         assert np.isfinite(r["flip_mean"]) and r["gpu_ms_median"] > 0 and r["wall_ms_median"] > 0
+        assert r["gpu_ms_float_median"] > 0          # the float path, timed beside the 8-bit one
+
+
+def test_relief_techniques_are_measured_against_the_same_truth(rows):
+    by = {r["setting"]: r for r in rows if r["knob"] == "relief"}
+    assert by["parallax 8-32"]["flip_mean"] < by["flat (no relief)"]["flip_mean"]
+    assert by["parallax 8-32"]["triangles"] == by["flat (no relief)"]["triangles"] == 20
+    assert by["parallax 8-32"]["depth_err_mean"] == ""            # depth is only compared for displacement
+
+
+def test_relief_study_writes_one_row_per_camera_and_technique(tmp_path, capsys):
+    code, out, err = run_cli(capsys, "bench", "--study", "relief", "--quick", "--size", "48x48", "--repeats", "1",
+                             "--warmup", "0", "-o", str(tmp_path))
+    assert code == 0, err
+    with open(tmp_path / "relief.csv") as f:
+        got = list(csv.DictReader(f))
+    assert len(got) == 4 * len(RELIEF)
+    assert all(np.isfinite(float(r["flip"])) and float(r["gpu_ms"]) > 0 for r in got)
+    grazing = {r["technique"]: float(r["flip"]) for r in got if r["camera"] == "close-up 80 deg"}
+    assert grazing["displacement (default)"] < grazing["flat (no relief)"]
+    assert "Cheapest within" in (tmp_path / "relief.md").read_text()
 
 
 def test_identical_configurations_give_identical_error(rows):
@@ -43,14 +65,12 @@ def test_reference_against_itself_is_zero():
     assert flip_error(img, np.clip(img + 0.2, 0, 1).astype(np.float32)) > 0
 
 
-def test_pareto_front_is_noise_aware():
-    def row(t, e, spread=0.1):
-        return {"gpu_ms_median": t, "gpu_ms_p25": t - spread, "gpu_ms_p75": t + spread, "flip_mean": e}
-    rows = [row(1, 0.5), row(2, 0.2), row(3, 0.3), row(4, 0.1), row(2, 0.2),
-            row(4.05, 0.1002),         # a tie with row 3 in both time (overlapping IQR) and error (< 1%)
-            row(10, 0.05)]             # slow but the most accurate
-    assert pareto_front(rows) == {0, 1, 3, 4, 5, 6}
-    assert 2 not in pareto_front(rows)  # slower and worse than row 1
+def test_the_accuracy_front_is_plain_dominance():
+    def row(t, e):
+        return {"gpu_ms_median": t, "flip_mean": e}
+    rows = [row(1, 0.5), row(2, 0.2), row(3, 0.3), row(4, 0.1), row(2, 0.2), row(4.05, 0.1002), row(10, 0.05)]
+    # 2 is slower and worse than 1; 5 is slower and worse than 3; the twins 1 and 4 both stay
+    assert pareto_front(rows) == {0, 1, 3, 4, 6}
 
 
 def test_cli_writes_the_documented_files(tmp_path, capsys):

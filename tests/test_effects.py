@@ -21,6 +21,8 @@ EXPECT = {
     "lab3-4-as-written": (["vertex", "tessellation_control", "tessellation_evaluation", "fragment"],
                           ["Frame", "albedo_map", "environment", "displacement_map"],
                           ["albedo", "environment", "displacement"]),
+    "parallax": (["vertex", "fragment"], ["Frame", "albedo_map", "environment", "height_map"],
+                 ["albedo", "environment", "height"]),
     "full": (["vertex", "tessellation_control", "tessellation_evaluation", "fragment"],
              ["Frame", "albedo_map", "environment", "displacement_map"],
              ["albedo", "environment", "displacement"]),
@@ -53,7 +55,8 @@ def test_sidecar_lists_exactly_what_the_effects_need(render, preset):
     # a disabled effect's sampler.
     frag = next(n for n in s["shaders"] if n.startswith("d20.frag"))
     code = (SPV_DIR / frag).read_bytes()
-    for effect, name in (("texture", b"albedo_map"), ("envmap", b"environment"), ("normalmap", b"normal_map")):
+    for effect, name in (("texture", b"albedo_map"), ("envmap", b"environment"), ("normalmap", b"normal_map"),
+                         ("parallax", b"height_map")):
         assert (name in code) == (effect in s["effects"]), (frag, name)
 
 
@@ -206,3 +209,53 @@ def test_obj_groups_name_the_faces(tmp_path):
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\ng top\nf 1/1 2/2 3/3\n"
                     "g\nf 1/1 2/2 3/3\n")
     assert read_obj(path).face_names == ["g0", "top", "top"]
+
+
+def test_no_effect_is_named_outside_its_module():
+    """scene, plan, spirv and the renderer are derived from the registry: no effect's name appears in
+    their code (as a string or an identifier; comments may name them)."""
+    import ast
+    import io
+    import tokenize
+    from pathlib import Path
+
+    import vkd20
+    from vkd20.effects import registry
+
+    names = set(registry())
+    assert {"texture", "envmap", "normalmap", "parallax", "displacement"} <= names
+    root = Path(vkd20.__file__).parent
+    for module in ("scene.py", "plan.py", "spirv.py", "renderer.py"):
+        found = []
+        for tok in tokenize.generate_tokens(io.StringIO((root / module).read_text()).readline):
+            if tok.type == tokenize.NAME and tok.string in names:
+                found.append((tok.start[0], tok.string))
+            elif tok.type == tokenize.STRING and not tok.string.startswith(('"""', "f")):
+                value = ast.literal_eval(tok.string)
+                if isinstance(value, str) and any(value == n or value.startswith(f"{n}.") for n in names):
+                    found.append((tok.start[0], tok.string))
+        assert not found, f"{module} names effects: {found}"
+
+
+def test_every_declared_key_is_a_scene_key_with_its_check(tmp_path, capsys):
+    from vkd20.effects import registry
+    from vkd20.scene import Scene
+
+    s = Scene()
+    for effect in registry().values():
+        for key in effect.scene_keys:
+            table, _, name = key.partition(".")
+            assert hasattr(getattr(s, table), name), key
+        for key, (default, _) in effect.keys.items():
+            table, _, name = key.partition(".")
+            assert getattr(getattr(s, table), name) == default
+    # a declared check is the one that runs
+    assert_scene_fails(tmp_path, capsys, "[material]\nreflectivity = 2", "material.reflectivity: must be <= 1")
+
+
+def test_info_keys_lists_every_declared_key(capsys):
+    code, out, err = run_cli(capsys, "info", "--keys")
+    assert code == 0, err
+    for line in ("parallax.max_steps = 32", "textures.height = 'numberline_df_inv.png'",
+                 "material.reflectivity = 0.25", "displacement.subdivide = 16"):
+        assert line in out

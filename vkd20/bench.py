@@ -2,9 +2,12 @@
 
 Studies (--study):
 - accuracy (default): every quality knob swept one at a time from the default scene, plus small grids
-  where knobs interact; each configuration timed (GPU timestamps and wall clock, medians after warm-up)
-  and compared with a reference at the highest settings, 2x2 supersampled with 4x MSAA: FLIP (main
-  metric), PSNR, and for displacement the mean depth error. Writes CSV, a markdown table and a plot.
+  where knobs interact; each configuration timed on the 8-bit path of `render -o x.png` (GPU timestamps
+  and the whole render() call, medians after warm-up; the float path's GPU time beside them) and compared
+  with the converged reference (HIGHEST, 2x2 supersampled): FLIP (main metric), PSNR, and for
+  displacement the mean depth error. Writes CSV, a markdown table and a plot.
+- relief: no relief, the normal map, parallax occlusion mapping and displacement against the converged
+  surface at the default camera and at grazing close-ups (the lab's "when is displacement better?").
 - effects: GPU and wall time of each preset and of each effect added to texture-only.
 - draws: one tessellated draw versus the shipped per-patch strategy (same image).
 - memory: RSS of a long-lived Renderer over 500 frames of the full scene on a moving camera.
@@ -29,8 +32,9 @@ import numpy as np
 
 from vkd20.errors import RenderError, UserError
 
-STUDIES = ("accuracy", "effects", "draws", "memory", "mesh", "convergence", "overhead", "search")
-KNOBS = ("inner", "outer", "spacing", "sampling", "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
+STUDIES = ("accuracy", "relief", "effects", "draws", "memory", "mesh", "convergence", "overhead", "search")
+KNOBS = ("relief", "levels", "subdivide", "pps", "normals", "normal_step", "inner", "outer", "spacing", "sampling",
+         "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
 DEFAULT_LEVELS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
 QUICK_LEVELS = (1, 4, 16, 64)
 
@@ -87,18 +91,22 @@ def _parse_list(text: str | None, known: tuple[str, ...], what: str) -> tuple[st
 @dataclass
 class Timing:
     gpu_ms: list[float] = field(default_factory=list)
-    wall_ms: list[float] = field(default_factory=list)
+    wall_ms: list[float] = field(default_factory=list)        # the whole render() call
+    gpu_ms_float: list[float] = field(default_factory=list)   # the same frame on the float path
 
     def row(self) -> dict[str, float]:
         g = sorted(self.gpu_ms)
         q = statistics.quantiles(g, n=4) if len(g) > 1 else [g[0], g[0], g[0]]
-        return {"gpu_ms_median": statistics.median(g), "gpu_ms_p25": q[0], "gpu_ms_p75": q[2],
-                "wall_ms_median": statistics.median(self.wall_ms)}
+        out = {"gpu_ms_median": statistics.median(g), "gpu_ms_p25": q[0], "gpu_ms_p75": q[2],
+               "wall_ms_median": statistics.median(self.wall_ms)}
+        if self.gpu_ms_float:
+            out["gpu_ms_float_median"] = statistics.median(self.gpu_ms_float)
+        return out
 
-    def timed(self, renderer, scene):
-        """Render one frame and record its wall and GPU time."""
+    def timed(self, renderer, scene, precision: str = "float"):
+        """Render one frame and record its whole-call and GPU time."""
         w0 = time.perf_counter()
-        result = renderer.render(scene)
+        result = renderer.render(scene, precision=precision)
         self.wall_ms.append((time.perf_counter() - w0) * 1e3)
         self.gpu_ms.append(result.sidecar["timings"]["gpu_ms"])
         return result
@@ -171,8 +179,37 @@ LAB = (("displacement.levels", "fixed"), ("displacement.subdivide", 1), ("displa
        ("displacement.patches_per_draw", 1))
 
 
+# The relief techniques against the same truth (the lab's question: when is displacement better than
+# normal mapping?). Each keeps the scene's texture and environment.
+RELIEF = (("flat (no relief)", (("effects", ["texture", "envmap"]),)),
+          ("normal map", (("effects", ["texture", "envmap", "normalmap"]),)),
+          ("parallax 8-32", (("effects", ["texture", "envmap", "parallax"]),)),
+          ("parallax 16-64", (("effects", ["texture", "envmap", "parallax"]), ("parallax.min_steps", 16),
+                              ("parallax.max_steps", 64), ("parallax.refine", 6))),
+          ("displacement, lab 64/1", (*(("displacement.levels", "fixed"), ("displacement.subdivide", 1),
+                                        ("displacement.normals", "vertex"), ("displacement.patches_per_draw", 1)),)),
+          ("displacement (default)", ()))
+
+
 def configs(knobs: tuple[str, ...], levels: tuple[float, ...], quick: bool) -> list[Config]:
     out: list[Config] = [Config("default", "default")]
+    if "relief" in knobs:
+        out += [Config("relief", name, ch) for name, ch in RELIEF]
+    if "levels" in knobs:
+        out += [Config("levels", "fixed 64/1", (("displacement.levels", "fixed"),)),
+                Config("levels", "adaptive", (("displacement.levels", "adaptive"),))]
+    if "subdivide" in knobs:
+        out += [Config("subdivide", f"{k}", (("displacement.subdivide", k),))
+                for k in ((4, 16) if quick else (2, 4, 8, 16, 24))]
+    if "pps" in knobs:
+        out += [Config("pps", f"{p:g}", (("displacement.pixels_per_segment", float(p)),))
+                for p in ((2, 8) if quick else (1, 2, 4, 8, 16))]
+    if "normals" in knobs:
+        out += [Config("normals", n, (("displacement.normals", n),)) for n in ("vertex", "pixel")]
+    if "normal_step" in knobs:
+        out += [Config("normal_step", f"vertex {st:g}", (("displacement.normals", "vertex"),
+                                                         ("displacement.normal_step", st)))
+                for st in ((0.01,) if quick else (0.002, 0.005, 0.01, 0.02, 0.05))]
     if "inner" in knobs:
         out += [Config("inner", f"{v:g}", (*LAB, ("displacement.inner", v))) for v in levels]
     if "outer" in knobs:
@@ -215,25 +252,17 @@ def configs(knobs: tuple[str, ...], levels: tuple[float, ...], quick: bool) -> l
     return out
 
 
-COLUMNS = ["knob", "setting", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75", "wall_ms_median", "flip_mean",
-           "psnr_db", "depth_err_mean", "triangles", "pareto", "is_default"]
-
-
-ERROR_TIE = 0.01   # FLIP values within 1% of each other are ties
-
-
-def _dominates(b: dict, a: dict) -> bool:
-    """b beats a, allowing for noise: faster means b's interquartile GPU range lies wholly below a's."""
-    faster = b["gpu_ms_p75"] < a["gpu_ms_p25"]
-    slower = a["gpu_ms_p75"] < b["gpu_ms_p25"]
-    better = b["flip_mean"] < a["flip_mean"] * (1 - ERROR_TIE)
-    worse = b["flip_mean"] > a["flip_mean"] * (1 + ERROR_TIE)
-    return (faster and not worse) or (not slower and better)
+COLUMNS = ["knob", "setting", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75", "wall_ms_median", "gpu_ms_float_median",
+           "flip_mean", "psnr_db", "depth_err_mean", "triangles", "pareto", "is_default"]
 
 
 def pareto_front(rows: list[dict]) -> set[int]:
-    """Indices of rows that no other row beats on GPU time and FLIP error (noise-aware, see _dominates)."""
-    return {i for i, a in enumerate(rows) if not any(_dominates(b, a) for j, b in enumerate(rows) if j != i)}
+    """Indices of rows that no other row dominates on median GPU time and FLIP (plain dominance: no slower,
+    no worse, strictly better in one -- a transitive rule; noise is handled by interleaved rounds, and
+    `bench --study search` runs its grid twice and reports which points changed membership)."""
+    from vkd20.report.search import front
+
+    return front(rows, "gpu_ms_median", "flip_mean")
 
 
 def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], repeats: int, warmup: int) -> list[dict]:
@@ -260,10 +289,17 @@ def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], re
     timings = {sc: Timing() for sc in unique}
     last = {}
     cfg_of = {sc: cfgs[scenes.index(sc)] for sc in unique}
+    # Timed on the path users run (`render -o x.png`: the 8-bit sRGB target), with the float path's GPU
+    # time of the same frame as a second column.
     for rnd in _progress(range(warmup + repeats), "accuracy rounds"):
         for sc in unique:
             try:
-                last[sc] = timings[sc].timed(renderer, sc) if rnd >= warmup else renderer.render(sc)
+                if rnd >= warmup:
+                    last[sc] = timings[sc].timed(renderer, sc, "8bit")
+                    timings[sc].gpu_ms_float.append(renderer.render(sc).sidecar["timings"]["gpu_ms"])
+                else:
+                    renderer.render(sc, precision="8bit")
+                    renderer.render(sc)
             except RenderError as exc:
                 cfg = cfg_of[sc]
                 raise RenderError(f"{cfg.knob} = {cfg.setting}: {exc}") from exc
@@ -271,13 +307,15 @@ def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], re
     for cfg, scene in zip(cfgs, scenes, strict=True):
         timing, result = timings[scene], last[scene]
         sw, sh = scene.size
-        img = result.image if (sw, sh) == (w, h) else _resize(result.image, w, h)
-        test = _srgb(img)
+        if (sw, sh) == (w, h):
+            test = result.rgba8[..., :3].astype(np.float32) / 255.0      # the pixels the PNG gets
+        else:
+            test = _srgb(_resize(result.image, w, h))
         row = {"knob": cfg.knob, "setting": cfg.setting, **timing.row(), "flip_mean": flip_error(ref, test),
                "psnr_db": psnr(ref, test), "depth_err_mean": "",
                "triangles": result.sidecar["pipeline_statistics"]["clipping_invocations"],
                "is_default": cfg.knob == "default"}
-        if tess and ref_depth is not None:
+        if tess and ref_depth is not None and scene.has("displacement"):
             dimg = renderer.render(with_overrides(scene, view="depth", samples=1)).image
             if (sw, sh) != (w, h):
                 dimg = _resize(dimg, w, h)
@@ -317,45 +355,28 @@ def markdown_table(rows: list[dict], columns: list[str]) -> str:
 
 
 def plot(rows: list[dict], path: Path, title: str) -> None:
-    import matplotlib
+    """Every configuration as a small marker coloured by knob; the front joined and labelled (only the
+    front, placed so that no two labels overlap)."""
+    from vkd20.report.plots import figure, label_points, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from vkd20.output import atomic_write_bytes
-
-    fig, ax = plt.subplots(figsize=(9, 6), dpi=110)
-    knobs = list(dict.fromkeys(r["knob"] for r in rows))
-    for knob in knobs:
+    fig, ax = figure(9, 6)
+    for k, knob in enumerate(dict.fromkeys(r["knob"] for r in rows)):
         pts = [r for r in rows if r["knob"] == knob]
-        ax.plot([r["gpu_ms_median"] for r in pts], [r["flip_mean"] for r in pts],
-                "o-" if knob not in ("default", "grid-tess", "grid-aa") else "s", label=knob, alpha=0.8,
-                ms=7 if knob == "default" else 5)
-    front = sorted([r for r in rows if r["pareto"]], key=lambda r: r["gpu_ms_median"])
-    ax.plot([r["gpu_ms_median"] for r in front], [r["flip_mean"] for r in front], "k--", lw=1.2,
-            label="Pareto front")
-    ax.scatter([r["gpu_ms_median"] for r in front], [r["flip_mean"] for r in front], s=90, facecolors="none",
-               edgecolors="k")
-    seen: set[tuple[float, float]] = set()
-    for r in front:            # one label per distinct point: identical settings share their numbers
-        key = (r["gpu_ms_median"], r["flip_mean"])
-        if key in seen:
-            continue
-        seen.add(key)
-        label = "default" if r["is_default"] else f"{r['knob']}: {r['setting']}"
-        ax.annotate(label, key, fontsize=7, xytext=(4, 4), textcoords="offset points")
+        ax.scatter([r["gpu_ms_median"] for r in pts], [r["flip_mean"] for r in pts], s=40 if knob == "default" else 14,
+                   marker="*" if knob == "default" else "o", color=f"C{k % 10}", label=knob, alpha=0.85, zorder=3)
+    front = sorted({(r["gpu_ms_median"], r["flip_mean"]): r for r in rows if r["pareto"]}.values(),
+                   key=lambda r: r["gpu_ms_median"])
+    ax.plot([r["gpu_ms_median"] for r in front], [r["flip_mean"] for r in front], "k--", lw=1.0, label="Pareto front",
+            zorder=2)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("GPU time per frame, ms (median after warm-up, lavapipe)")
-    ax.set_ylabel("mean FLIP error vs reference (lower is better)")
-    ax.set_title(title)
+    ax.set_xlabel("GPU ms per frame (8-bit path of render -o x.png, median after warm-up, lavapipe)")
+    ax.set_ylabel("mean FLIP against the converged surface (lower is better)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, ncol=2)
-    buf = io.BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    label_points(ax, [(r["gpu_ms_median"], r["flip_mean"]) for r in front],
+                 ["default" if r["is_default"] else f"{r['knob']}: {r['setting']}" for r in front])
+    ax.legend(fontsize=7, ncol=3, loc="upper right")
+    save(fig, ax, path, title)
 
 
 # ---- effect costs and draw grouping ---------------------------------------------------------------
@@ -469,6 +490,16 @@ def run_bench(args: argparse.Namespace) -> int:
             atomic_write_text(out / "accuracy.md", header + markdown_table(rows, COLUMNS))
             plot(rows, out / "accuracy.png", f"vkd20 accuracy vs time ({args.scene}, {size[0]}x{size[1]})")
             print(out / "accuracy.csv")
+        if "relief" in studies:
+            from vkd20.report.relief import COLUMNS as RELIEF_COLUMNS
+            from vkd20.report.relief import markdown as relief_markdown
+            from vkd20.report.relief import relief_study
+
+            rsize = size if args.quick else (800, 800)
+            rows = relief_study(rsize, 2 if args.quick else 5, args.warmup)
+            write_csv(rows, out / "relief.csv", RELIEF_COLUMNS)
+            atomic_write_text(out / "relief.md", relief_markdown(rows, device, rsize))
+            print(out / "relief.csv")
         if "effects" in studies:
             rows = effects_study(r, (512, 512) if not args.quick else size, repeats, args.warmup)
             write_csv(rows, out / "effects.csv", EFFECT_COLUMNS)

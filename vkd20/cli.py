@@ -6,6 +6,7 @@ Exit codes: 0 success, 1 render failure or validation message, 2 bad input. Erro
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -146,8 +147,28 @@ def cmd_export_mesh(args: argparse.Namespace) -> int:
     return 0
 
 
+def print_keys() -> None:
+    """Every effect and the scene keys it declares, with defaults (what a scene file may set)."""
+    from vkd20.effects import registry
+
+    for e in registry().values():
+        stages = sorted({s for m in e.modes for s, d in m.defines if d})
+        print(f"{e.name} (binding {e.binding.binding} {e.binding.name}; stages {', '.join(stages)}"
+              f"{'; in the full preset' if e.default_on else ''})")
+        for key, (default, _) in e.keys.items():
+            print(f"  {key} = {default!r}")
+        if e.section:
+            cls, _ = e.section
+            for f in dataclasses.fields(cls):
+                print(f"  {e.name}.{f.name} = {f.default!r}")
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from vkd20.gpu.context import Context, Instance
+
+    if args.keys:
+        print_keys()
+        return 0
 
     instance = Instance(validation=False, device_name=args.device)
     try:
@@ -278,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser("info", help="the device and the limits the lab asks about")
     i.add_argument("--device", help="substring of the Vulkan device name (default: prefer lavapipe)")
+    i.add_argument("--keys", action="store_true", help="list each effect's scene keys and defaults (no device)")
     i.set_defaults(func=cmd_info)
 
     a = sub.add_parser("assets", help="regenerate the procedural textures deterministically (--check: verify them)")

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from vkd20.colour import srgb_decode
-from vkd20.scene import SAMPLINGS, VIEWS, Scene
+from vkd20.effects.displacement import SAMPLINGS
+from vkd20.scene import VIEWS, Scene
 
 FIELDS = (("model", "mat4"), ("view", "mat4"), ("proj", "mat4"), ("normal_matrix", "mat4"),
           ("inv_view_proj", "mat4"), ("eye", "vec4"), ("light_pos", "vec4"), ("light_color", "vec4"),

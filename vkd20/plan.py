@@ -1,18 +1,19 @@
 """Scene -> plan: the effect set decides stages, variants, bindings, vertex layout and features.
 
 Every fact comes from the effects' declarations (vkd20/effects/): which defines each stage compiles
-with, which bindings and features, what the vertex stream carries. The displacement effect brings the
-two tessellation stages (it is the one that declares tessellationShader).
+with (vkd20.effects.combine, shared with `make spv`), which bindings and features, what the vertex stream
+carries. An effect whose mode tessellates brings the two tessellation stages.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vkd20.effects import Effect, registry
-from vkd20.gpu.pipeline import BindingSpec, VertexLayout
+from vkd20.effects import Effect, combine, registry
+from vkd20.gpu.pipeline import VertexLayout
+from vkd20.gpu.spec import BindingSpec
 from vkd20.gpu.vk import vk
-from vkd20.scene import SPACINGS, Scene
+from vkd20.scene import Scene
 
 BASE_FEATURES = frozenset({"pipelineStatisticsQuery"})   # every frame reports pipeline statistics
 SOURCES = {"vertex": "d20.vert", "tessellation_control": "d20.tesc", "tessellation_evaluation": "d20.tese",
@@ -29,7 +30,7 @@ class Plan:
     features: frozenset[str]
     vertex_layout: VertexLayout
     tessellated: bool
-    background: bool
+    background: bool          # a named background (an effect's, e.g. the environment) is drawn behind
     # Specialization constants per stage. Why not uniforms: Mesa 22.3's lavapipe "inlines" uniforms that
     # steer branches and loops by compiling a new shader at every descriptor bind, and never frees the
     # old one (measured: +0.34 MB and +9 ms per displacement frame; lvp_execute.c update_inline_shader_state).
@@ -60,18 +61,12 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
     features = set(BASE_FEATURES) | set(extra_features)
     for e in on:
         features |= e.features(scene)
-    tess = "tessellationShader" in features
-    stages = ["vertex", *(["tessellation_control", "tessellation_evaluation"] if tess else []), "fragment"]
-    defines: dict[str, set[str]] = {s: set() for s in stages}
-    for e in on:
-        for stage, names in e.stage_defines(scene).items():
-            if stage in defines:
-                defines[stage] |= set(names)
-    values = {"tessellation_evaluation": {"SPACING": SPACINGS[scene.displacement.spacing]}} if tess else {}
-    shaders = tuple((s, SOURCES[s], tuple(sorted([(n, "1") for n in defines[s]] + list(values.get(s, {}).items()))))
-                    for s in stages)
+    modes = [e.mode(scene) for e in on]
+    stages, defines = combine(modes)
+    tess = "tessellation_control" in stages
+    shaders = tuple((s, SOURCES[s], defines[s]) for s in stages)
     bindings = (BindingSpec(0, "Frame", "uniform", tuple(stages)), *(e.binding for e in on))
-    needs = frozenset().union(*(e.vertex_needs(scene) for e in on)) if on else frozenset()
+    needs = frozenset().union(*(m.needs for m in modes))
     f32 = 4
     attrs = [(0, vk.VK_FORMAT_R32G32B32_SFLOAT, 0), (1, vk.VK_FORMAT_R32G32B32_SFLOAT, 3 * f32),
              (2, vk.VK_FORMAT_R32G32_SFLOAT, 6 * f32)]
@@ -83,4 +78,4 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
     layout = VertexLayout(stride=offset * f32, attributes=tuple(attrs))
     special = tuple(item for e in on for item in e.specialization(scene))
     return Plan(tuple(scene.effects), shaders, bindings, frozenset(features), layout, tess,
-                scene.background == "environment", special, needs)
+                isinstance(scene.background, str), special, needs)

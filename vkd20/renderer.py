@@ -18,12 +18,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vkd20 import frame_uniforms
-from vkd20.adaptive import counts as adaptive_counts
-from vkd20.adaptive import levels as adaptive_levels
 from vkd20.cache import Cache
 from vkd20.camera import matrices
 from vkd20.colour import srgb_decode
-from vkd20.effects import Effect, TextureSource
+from vkd20.effects import STREAM, Effect, TextureSource
 from vkd20.errors import RenderError, UserError
 from vkd20.gpu.context import Context, Instance
 from vkd20.gpu.memory import Buffer, Image, Sampler, format_name, upload_texture
@@ -38,8 +36,8 @@ from vkd20.scene import Scene, validated, with_overrides
 from vkd20.sidecar import FrameFacts
 from vkd20.sidecar import build as build_sidecar
 from vkd20.spirv import ShaderLibrary
-from vkd20.tessellator import triangle_count, vertex_count
 
+STREAM_DEFINES = frozenset(name for name, _ in STREAM.values())
 # Mesa 22.3's lavapipe corrupts a tessellated draw whose evaluation stage emits more than 2^16 vertices
 # (measured: 20 patches at level 64 = 63380 vertices draw right, 21 patches = 66549 draw garbage).
 LAVAPIPE_TES_VERTICES = 65535
@@ -47,7 +45,7 @@ LAVAPIPE_TES_VERTICES = 65535
 # and its host copy) and a frame's tessellated triangles (4 M take about 10 s on lavapipe at 2 cores).
 FRAME_BUDGET = 2 << 30
 MAX_TESS_TRIANGLES = 4_000_000
-MAX_PATCHES = 65_536              # patches after displacement.subdivide (vertex data about 6 MiB)
+MAX_PATCHES = 65_536              # patches after subdivision (displacement.subdivide; vertex data about 6 MiB)
 COLOR_VIEWS = ("shaded", "albedo")   # everything else is data: written raw, never sRGB-encoded
 PRECISIONS = ("float", "8bit")
 
@@ -80,25 +78,38 @@ class _Device:
 
     def __init__(self, instance: Instance, features: frozenset[str]):
         self.ctx = Context(instance, features)
-        # A descriptor set names images and samplers: it goes when either of them goes.
-        self.sets: Cache[DescriptorSet] = Cache("descriptor sets", max_items=MAX_SETS)
-        self.layouts: Cache[DescriptorLayout] = Cache("set layouts", max_items=None)
-        self.pipelines: Cache[GraphicsPipeline] = Cache("pipelines", max_items=MAX_PIPELINES)
-        self.textures: Cache[_Uploaded] = Cache(
+        self._owned: list = []          # everything below, in order of creation; close() pops it
+        own = self._own
+        # Cached objects depend only on caches created before theirs: a descriptor set names a layout,
+        # images and samplers (and goes when either goes), a pipeline names a layout.
+        self.layouts: Cache[DescriptorLayout] = own(Cache("set layouts", max_items=None))
+        self.pipelines: Cache[GraphicsPipeline] = own(Cache("pipelines", max_items=MAX_PIPELINES))
+        self.textures: Cache[_Uploaded] = own(Cache(
             "textures", max_cost=TEXTURE_BUDGET, cost=lambda up: up.nbytes,
-            close=lambda up: up.image.close(), on_evict=self._drop_sets_naming)
-        self.samplers: Cache[Sampler] = Cache("samplers", max_items=MAX_SAMPLERS, on_evict=self._drop_sets_naming)
-        self.meshes: Cache[tuple[Buffer, int]] = Cache("meshes", max_cost=MESH_BUDGET,
-                                                       cost=lambda m: m[0].size, close=lambda m: m[0].close())
-        self.targets: Cache[RenderTarget] = Cache("targets", max_items=MAX_TARGETS)
-        self.caches = (self.layouts, self.pipelines, self.textures, self.samplers, self.sets, self.meshes,
-                       self.targets)
+            close=lambda up: up.image.close(), on_evict=self._drop_sets_naming))
+        self.samplers: Cache[Sampler] = own(Cache("samplers", max_items=MAX_SAMPLERS,
+                                                  on_evict=self._drop_sets_naming))
+        self.sets: Cache[DescriptorSet] = own(Cache("descriptor sets", max_items=MAX_SETS))
+        self.meshes: Cache[tuple[Buffer, int]] = own(Cache("meshes", max_cost=MESH_BUDGET,
+                                                           cost=lambda m: m[0].size, close=lambda m: m[0].close()))
+        self.targets: Cache[RenderTarget] = own(Cache("targets", max_items=MAX_TARGETS))
+        self.caches = tuple(self._owned)
         try:
-            self.ubo = Buffer(self.ctx, frame_uniforms.SIZE, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT)
-            self.queries = FrameQueries(self.ctx)
+            self.ubo = own(Buffer(self.ctx, frame_uniforms.SIZE, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT))
+            self.queries = own(FrameQueries(self.ctx))
         except BaseException:
-            self.ctx.close()
+            self._release()
             raise
+
+    def _own(self, obj):
+        self._owned.append(obj)
+        return obj
+
+    def _release(self) -> None:
+        """Everything this device made, in reverse order of creation, then the device itself."""
+        while self._owned:
+            self._owned.pop().close()
+        self.ctx.close()
 
     def _drop_sets_naming(self, key) -> None:
         self.sets.discard(lambda set_key: key in set_key[1])
@@ -112,12 +123,7 @@ class _Device:
             self.ctx.close()
             return
         self.ctx.wait_idle()
-        for cache in (self.targets, self.meshes, self.sets, self.samplers, self.textures, self.pipelines,
-                      self.layouts):
-            cache.close()
-        self.queries.close()
-        self.ubo.close()
-        self.ctx.close()
+        self._release()
 
 
 def _names_other_version(key, stamp: tuple) -> bool:
@@ -201,7 +207,10 @@ class Renderer:
         self._meshes.begin_frame()
         ctx = dev.ctx
         warnings: list[str] = []
-        levels = self._tess_levels(scene, ctx, warnings) if plan.tessellated else (1.0, 1.0)
+        owner = next((e for e in plan.active if e.tessellation), None) if plan.tessellated else None
+        tess = owner.tessellation if owner else None
+        top_level = float(ctx.limits.maxTessellationGenerationLevel)
+        levels = tess.levels(scene, top_level, warnings) if tess else (1.0, 1.0)
         width, height = scene.size
         lim = ctx.limits
         if width > lim.maxFramebufferWidth or height > lim.maxFramebufferHeight:
@@ -213,17 +222,17 @@ class Renderer:
                             f"{need / 2**30:.1f} GiB of frame memory, above the {FRAME_BUDGET / 2**30:g} GiB budget: "
                             "use a smaller size or 1 sample")
         mesh_key, mesh = self._mesh(scene)
-        if plan.tessellated and scene.displacement.subdivide > 1:
-            k = scene.displacement.subdivide
+        if tess and tess.subdivide(scene) > 1:
+            k = tess.subdivide(scene)
             if mesh.face_count * k * k > MAX_PATCHES:
-                raise UserError(f"displacement.subdivide = {k} makes {mesh.face_count * k * k:,} patches of "
+                raise UserError(f"{owner.name}.subdivide = {k} makes {mesh.face_count * k * k:,} patches of "
                                 f"{mesh.face_count:,} triangles, above the budget of {MAX_PATCHES:,}: lower it")
             mesh_key = (*mesh_key, "refined", k)
             base = mesh
             mesh = self._meshes.get(mesh_key, self._timed("mesh", lambda: refine(base, k)))
         mats = matrices(scene.camera, width, height)
         pinfo_key, pinfo = self._patch_info(plan, scene, mesh_key, mesh) if plan.needs_patch_info else (None, None)
-        tess_work = self._tessellation_work(scene, mesh, levels, pinfo, mats, ctx) if plan.tessellated else None
+        tess_work = tess.work(scene, mesh, levels, pinfo, mats, top_level, MAX_TESS_TRIANGLES) if tess else None
         fmt = (vk.VK_FORMAT_R32G32B32A32_SFLOAT if precision == "float" else
                vk.VK_FORMAT_R8G8B8A8_SRGB if scene.view in COLOR_VIEWS else vk.VK_FORMAT_R8G8B8A8_UNORM)
         target = self._target(dev, width, height, scene.samples, fmt)
@@ -238,7 +247,8 @@ class Renderer:
         dev.ubo.write(frame_uniforms.pack(scene, mats, levels, float(ctx.limits.maxTessellationGenerationLevel)))
         setup_ms = (time.perf_counter() - t0) * 1e3
 
-        draws = self._draw_ranges(plan, scene, vcount, tess_work, ctx, warnings)
+        draws = self._draw_ranges(tess.patches_per_draw(scene) if tess else 0, f"{owner.name}." if owner else "",
+                                  vcount, tess_work, ctx, warnings)
         clear = self._clear_color(scene)
         t1 = time.perf_counter()
         q = dev.queries
@@ -272,14 +282,8 @@ class Renderer:
         is_float = fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
         if is_float and not np.isfinite(pixels).all():    # 8-bit pixels are finite by construction
             raise RenderError("the render produced non-finite values (NaN or Inf)")
-        tessellation = None
-        if plan.tessellated:
-            d = scene.displacement
-            tessellation = {"levels": d.levels, "inner": levels[0], "outer": levels[1], "spacing": d.spacing,
-                            "subdivide": d.subdivide, "normals": d.normals, "patches": mesh.face_count,
-                            "predicted_triangles": int(tess_work[0].sum()),
-                            "predicted_tes_vertices": int(tess_work[1].sum()),
-                            "patches_per_draw": draws[0][1] // 3}     # after the lavapipe cap
+        tessellation = (tess.describe(scene, levels, mesh.face_count, int(tess_work[0].sum()),
+                                      int(tess_work[1].sum()), draws[0][1] // 3) if tess else None)
         sidecar = build_sidecar(FrameFacts(
             scene=scene, plan=plan, target_format=format_name(fmt), matrices=mats, device=ctx.info(),
             features=ctx.features,
@@ -337,63 +341,27 @@ class Renderer:
             self.counters["devices_created"] += 1
         return self._devices[plan.features]
 
-    @staticmethod
-    def _tess_levels(scene: Scene, ctx: Context, warnings: list[str]) -> tuple[float, float]:
-        top = float(ctx.limits.maxTessellationGenerationLevel)
-        out = []
-        for key in ("inner", "outer"):
-            v = getattr(scene.displacement, key)
-            c = min(max(v, 1.0), top)
-            if c != v:
-                warnings.append(f"displacement.{key} = {v:g} is outside [1, {top:g}]; clamped to {c:g}")
-            out.append(c)
-        return out[0], out[1]
-
     def _patch_info(self, plan: Plan, scene: Scene, mesh_key: tuple, mesh: Mesh):
         """The per-patch vertex stream of the effect that asks for one (cached with the mesh and its files)."""
-        (effect,) = [e for e in plan.active if "patch_info" in e.vertex_needs(scene)]
+        (effect,) = [e for e in plan.active if "patch_info" in e.mode(scene).needs]
         key = ("patch_info", effect.name, mesh_key, _file_key(effect.source_paths(scene)),
                effect.texture_variant(scene))
         return key, self._meshes.get(key, self._timed("mesh", lambda: effect.patch_info(scene, mesh)))
 
     @staticmethod
-    def _tessellation_work(scene: Scene, mesh: Mesh, levels: tuple[float, float], info, mats: dict,
-                           ctx: Context) -> tuple[np.ndarray, np.ndarray]:
-        """Triangles and TES vertices per patch, predicted from the tessellator's counts (adaptive levels
-        mirrored from d20.tesc); refuses a frame above the budget before anything is drawn."""
-        d = scene.displacement
-        if info is None:
-            tris = np.full(mesh.face_count, triangle_count(levels[0], levels[1], d.spacing), np.int64)
-            verts = np.full(mesh.face_count, vertex_count(levels[0], levels[1], d.spacing), np.int64)
-            how = f"at inner {levels[0]:g} / outer {levels[1]:g}"
-        else:
-            inner, outer = adaptive_levels(mesh.positions, mesh.normals, info, mats, scene.size,
-                                           d.pixels_per_segment, float(ctx.limits.maxTessellationGenerationLevel),
-                                           scene.camera.eye, d.scale, scene.camera.near)
-            tris, verts = adaptive_counts(inner, outer, d.spacing)
-            how = f"adaptive at {d.pixels_per_segment:g} pixels per segment"
-        total = int(tris.sum())
-        if total > MAX_TESS_TRIANGLES:
-            raise UserError(f"displacement would generate {total:,} triangles ({mesh.face_count:,} patches, {how}), "
-                            f"above the budget of {MAX_TESS_TRIANGLES:,}: lower displacement.inner and "
-                            "displacement.outer (or raise displacement.pixels_per_segment), use a coarser mesh "
-                            "or displacement.subdivide, or leave displacement out of effects")
-        return tris, verts
-
-    @staticmethod
     def _clear_color(scene: Scene) -> tuple[float, float, float, float]:
-        if scene.background == "environment":
+        if isinstance(scene.background, str):      # a named background is drawn, not cleared to
             return (0.0, 0.0, 0.0, 0.0)
         lin = srgb_decode(np.asarray(scene.background))   # scene colours are sRGB, like the images
         return (float(lin[0]), float(lin[1]), float(lin[2]), 0.0)
 
-    def _draw_ranges(self, plan: Plan, scene: Scene, vcount: int, work, ctx: Context,
+    def _draw_ranges(self, patches_per_draw: int, prefix: str, vcount: int, work, ctx: Context,
                      warnings: list[str]) -> list[tuple[int, int]]:
         """(first vertex, vertex count) per draw: patches_per_draw patches each, and on lavapipe never more
         than LAVAPIPE_TES_VERTICES evaluated vertices in one draw (predicted per patch)."""
-        if not plan.tessellated:
+        if work is None:
             return [(0, vcount)]
-        per_draw = min(scene.displacement.patches_per_draw, vcount // 3)
+        per_draw = min(patches_per_draw, vcount // 3)
         cap = self.lavapipe_draw_cap and "llvmpipe" in ctx.device_name.lower()
         verts = work[1]
         draws, first, split = [], 0, False
@@ -407,7 +375,7 @@ class Renderer:
             draws.append((3 * first, 3 * (last - first)))
             first = last
         if split:
-            warnings.append(f"displacement.patches_per_draw = {per_draw} would evaluate more than "
+            warnings.append(f"{prefix}patches_per_draw = {per_draw} would evaluate more than "
                             f"{LAVAPIPE_TES_VERTICES} vertices in one draw, which lavapipe renders wrongly; "
                             f"split into {len(draws)} draws")
         return draws
@@ -419,7 +387,7 @@ class Renderer:
     def _texture(self, dev: _Device, effect: Effect, scene: Scene) -> tuple[tuple, _Uploaded]:
         paths = effect.source_paths(scene)
         files = _file_key(paths)
-        key = ("texture", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
+        key = ("image", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
         # A file changed on disk since: the uploads made from its old version can never be asked for again.
         for stamp in files:
             dev.textures.discard(lambda k, stamp=stamp: _names_other_version(k, stamp))
@@ -471,8 +439,8 @@ class Renderer:
         def create() -> GraphicsPipeline:
             shaders = []
             for stage, src, defs in plan.shaders:
-                if wireframe and stage == "fragment":
-                    src, defs = "wire.frag", tuple(d for d in defs if d[0] == "NORMALMAP")
+                if wireframe and stage == "fragment":     # same inputs as d20.frag: the stream defines
+                    src, defs = "wire.frag", tuple(d for d in defs if d[0] in STREAM_DEFINES)
                 shaders.append((stage, self.shaders.get(src, dict(defs))))
             spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated else 0,
                                 wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,

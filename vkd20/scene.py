@@ -1,18 +1,20 @@
 """Scenes: dataclasses, TOML loading and validation. Every error is one line naming the key.
 
 A scene file is TOML; every key is optional and defaults to the dataclass defaults below, which are the
-`full` preset (a test keeps `Scene()` and `load_scene("full")` equal):
+`full` preset (a test keeps `Scene()` and `load_scene("full")` equal). The scene's own keys:
 
-    effects = ["texture", "envmap", "normalmap", "displacement"]
+    effects = [...]            # the effects marked default_on; the known ones are vkd20/effects/*.py
     size = [800, 800]          samples = 4          view = "shaded"
-    background = "environment"   # the default while envmap is on; otherwise [0.1, 0.1, 0.12] (sRGB)
+    background = ...           # an effect's named background (envmap: "environment"), else [0.1, 0.1, 0.12]
     mesh = "d20"               # or a path to an OBJ file with vt
     [camera]   eye, target, up, fov_y, near, far
     [light]    position, color, intensity, ambient
-    [material] base_color, specular, shininess, specular_mode, reflectivity, bumps
+    [material] base_color, specular, shininess (+ keys effects declare)
     [sampler]  filter, mipmap, wrap, anisotropy
-    [textures] albedo, normal, displacement, environment
-    [displacement] scale, inner, outer, spacing, sampling, kernel_radius, sigma, normal_step, patches_per_draw
+    [textures] (only keys effects declare)
+
+Each effect declares its keys in shared tables ([textures], [material]) and may own a table named after it
+(e.g. [displacement]), with defaults and checks: `python -m vkd20 info --keys` lists them all.
 """
 
 from __future__ import annotations
@@ -20,19 +22,16 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, make_dataclass
 from pathlib import Path
 from typing import Any
 
+from vkd20.checks import MAX_DEPTH_RATIO, MIN_FOV, Vec3, _choice, _range, _string, _vec3
+from vkd20.effects import registry
 from vkd20.errors import UserError, show
 from vkd20.resources import DATA_DIR, PRESET_DIR
 
-EFFECTS = ("texture", "envmap", "normalmap", "displacement")   # pipeline order of the techniques
 VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent")
-SPACINGS = {"equal": "equal_spacing", "fractional_even": "fractional_even_spacing",
-            "fractional_odd": "fractional_odd_spacing"}
-SAMPLINGS = ("nearest", "bilinear", "gaussian")
-Vec3 = tuple[float, float, float]
 DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
 
 
@@ -54,14 +53,7 @@ class Light:
     ambient: Vec3 = (0.08, 0.08, 0.09)
 
 
-@dataclass(frozen=True)
-class Material:
-    base_color: Vec3 = (1.0, 1.0, 1.0)
-    specular: float = 0.35
-    shininess: float = 48.0
-    specular_mode: str = "blinn-phong"   # or "lab": exponent 1 + tex.r * 100
-    reflectivity: float = 0.25           # r in r*env + (1-r)*brdf
-    bumps: str = "out"                   # "in" negates the normal map's xy (cavities)
+_MATERIAL = (("base_color", (1.0, 1.0, 1.0)), ("specular", 0.35), ("shininess", 48.0))
 
 
 @dataclass(frozen=True)
@@ -75,54 +67,35 @@ class SamplerOptions:
     anisotropy: float = 1.0
 
 
-@dataclass(frozen=True)
-class Textures:
-    albedo: str = "numberline_hires.png"
-    normal: str = "from-displacement"     # or an 8-bit image, e.g. the raised numberline_nmap_hires.png
-    displacement: str = "numberline_df_inv.png"
-    environment: str | tuple[str, ...] = "cube-room"   # a prefix (NAME_posx.png ...), a folder, or 6 files
+# ---- what the effects declare (vkd20/effects/): their keys in shared tables, their own tables -------
+REGISTRY = registry()
+EFFECTS = tuple(REGISTRY)                                  # pipeline order of the techniques
+BACKGROUNDS = {e.background: e.name for e in REGISTRY.values() if e.background}   # named backgrounds
+_EFFECT_KEYS = [(table, key, default, chk) for e in REGISTRY.values()
+                for (table, _, key), (default, chk) in ((k.partition("."), v) for k, v in e.keys.items())]
 
 
-@dataclass(frozen=True)
-class Displacement:
-    scale: float = -0.1                  # negative: engraved
-    inner: float = 64.0                  # levels = "fixed" only
-    outer: float = 1.0
-    spacing: str = "equal"
-    sampling: str = "gaussian"
-    kernel_radius: int = 2               # (2r+1)^2 taps
-    sigma: float = 1.0                   # texels
-    normal_step: float = 0.01            # fraction of each patch edge (normals = "vertex")
-    patches_per_draw: int = 64           # at most; draws are also split below lavapipe's 2^16 TES vertices
-    # Beyond the lab, chosen from the accuracy study (docs/tessellation.md): against the converged surface
-    # the full scene's FLIP falls from 0.050 to 0.007 at less GPU time than the lab's fixed 64/1.
-    subdivide: int = 16                  # each triangle into k x k patches before tessellation (CPU)
-    levels: str = "adaptive"             # or "fixed" (inner/outer): per-edge levels from screen size and map
-    pixels_per_segment: float = 4.0      # the adaptive target: pixels per edge segment, at face-on size
-    normals: str = "pixel"               # from the map per pixel, or "vertex" (the lab's TES differences)
+def _table(name: str, core: tuple[tuple[str, Any], ...], table: str) -> type:
+    """A frozen dataclass of the core keys plus every key an effect declares in `table`."""
+    items = [*core, *((k, d) for t, k, d, _ in _EFFECT_KEYS if t == table)]
+    return make_dataclass(name, [(k, Any, field(default=d)) for k, d in items], frozen=True,
+                          namespace={"__module__": __name__})
 
 
-@dataclass(frozen=True)
-class Scene:
-    # The full preset: the normal map is left out because the displacement's per-pixel normals carry the
-    # same relief (measured: with it on top, FLIP against the true surface 0.032; without, 0.007).
-    effects: tuple[str, ...] = ("texture", "envmap", "displacement")
-    size: tuple[int, int] = (800, 800)
-    samples: int = 4
-    view: str = "shaded"
-    background: Vec3 | str | None = None     # None: "environment" with envmap on, else DEFAULT_BACKGROUND
-    mesh: str = "d20"
-    camera: Camera = field(default_factory=Camera)
-    light: Light = field(default_factory=Light)
-    material: Material = field(default_factory=Material)
-    sampler: SamplerOptions = field(default_factory=SamplerOptions)
-    textures: Textures = field(default_factory=Textures)
-    displacement: Displacement = field(default_factory=Displacement)
-    base_dir: str = field(default=str(DATA_DIR), compare=False)   # relative texture/mesh paths
+Material = _table("Material", _MATERIAL, "material")
+Textures = _table("Textures", (), "textures")
+EFFECT_SECTIONS = {e.name: e.section for e in REGISTRY.values() if e.section}    # name -> (class, checks)
 
+
+def _default_effects() -> tuple[str, ...]:
+    return tuple(e.name for e in REGISTRY.values() if e.default_on)
+
+
+class _SceneMethods:
     def __post_init__(self) -> None:
         if self.background is None:
-            object.__setattr__(self, "background", "environment" if "envmap" in self.effects else DEFAULT_BACKGROUND)
+            named = next((b for b, e in BACKGROUNDS.items() if e in self.effects), None)
+            object.__setattr__(self, "background", named or DEFAULT_BACKGROUND)
 
     def has(self, effect: str) -> bool:
         return effect in self.effects
@@ -154,6 +127,27 @@ class Scene:
         return _listify(d)
 
 
+# The full preset is the default: the effects marked default_on (the normal map is left out because the
+# displacement's per-pixel normals carry the same relief: measured, with it on top FLIP against the true
+# surface 0.032, without 0.007).
+Scene = make_dataclass("Scene", [
+    ("effects", tuple[str, ...], field(default=_default_effects())),
+    ("size", tuple[int, int], field(default=(800, 800))),
+    ("samples", int, field(default=4)),
+    ("view", str, field(default="shaded")),
+    ("background", Any, field(default=None)),     # None: an effect's named background, else DEFAULT_BACKGROUND
+    ("mesh", str, field(default="d20")),
+    ("camera", Camera, field(default_factory=Camera)),
+    ("light", Light, field(default_factory=Light)),
+    ("material", Material, field(default_factory=Material)),
+    ("sampler", SamplerOptions, field(default_factory=SamplerOptions)),
+    ("textures", Textures, field(default_factory=Textures)),
+    *((name, cls, field(default_factory=cls)) for name, (cls, _) in EFFECT_SECTIONS.items()),
+    ("base_dir", str, field(default=str(DATA_DIR), compare=False)),   # relative texture/mesh paths
+], bases=(_SceneMethods,), frozen=True, namespace={"__module__": __name__})
+Scene.__doc__ = "A validated scene: see the module docstring for its tables and vkd20/effects/ for the rest."
+
+
 def _listify(obj):
     if isinstance(obj, dict):
         return {k: _listify(v) for k, v in obj.items()}
@@ -163,62 +157,6 @@ def _listify(obj):
 
 
 # ---- validation ----------------------------------------------------------------------------------
-# Every number a scene gives lies within +-MAX_VALUE: beyond it float32 arithmetic in the shaders (squared
-# distances, products of intensities) overflows, and a camera there cannot be inverted in float64 either.
-MAX_VALUE = 1e6
-MIN_FOV = 0.01            # degrees; below it the projection's 1/tan overflows float32 precision
-MAX_DEPTH_RATIO = 1e7     # far / near: beyond it a 32-bit depth buffer cannot tell the die's faces apart
-MIN_SIGMA = 0.05          # texels; below it the Gaussian's exp(-d^2 / 2 sigma^2) is 0/0 at the centre
-MAX_SUBDIVIDE = 32        # 20 * 32^2 = 20480 patches for the d20; the renderer also caps patches in total
-
-
-def _number(key: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise UserError(f"{key}: expected a number, got {show(v)}")
-    if not math.isfinite(v):
-        raise UserError(f"{key}: must be finite, got {show(v)}")
-    if abs(v) > MAX_VALUE:
-        raise UserError(f"{key}: must lie within +-{MAX_VALUE:g}, got {v:g}")
-    return float(v)
-
-
-def _range(key: str, v: Any, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-           integer: bool = False) -> float | int:
-    x = _number(key, v)
-    if integer and x != int(x):
-        raise UserError(f"{key}: expected an integer, got {show(v)}")
-    if lo is not None and (x < lo or (lo_open and x == lo)):
-        raise UserError(f"{key}: must be {'>' if lo_open else '>='} {lo:g}, got {show(v)}")
-    if hi is not None and x > hi:
-        raise UserError(f"{key}: must be <= {hi:g}, got {show(v)}")
-    return int(x) if integer else x
-
-
-def _vec3(key: str, v: Any, lo: float | None = None, hi: float | None = None) -> Vec3:
-    if not isinstance(v, list | tuple) or len(v) != 3:
-        raise UserError(f"{key}: expected a list of 3 numbers, got {show(v)}")
-    return tuple(_range(f"{key}[{i}]", x, lo, hi) for i, x in enumerate(v))  # type: ignore[return-value]
-
-
-def _choice(key: str, v: Any, choices) -> str:
-    if v not in choices:
-        raise UserError(f"{key}: must be one of {', '.join(choices)}; got {show(v)}")
-    return v
-
-
-def _six_paths(key: str, v: Any) -> tuple[str, ...]:
-    if not isinstance(v, list | tuple) or len(v) != 6:
-        raise UserError(f"{key}: expected a prefix, a folder, or a list of 6 face images (+X -X +Y -Y +Z -Z), "
-                        f"got {show(v)}")
-    return tuple(_string(f"{key}[{i}]", x) for i, x in enumerate(v))
-
-
-def _string(key: str, v: Any) -> str:
-    if not isinstance(v, str) or not v:
-        raise UserError(f"{key}: expected a non-empty string, got {show(v)}")
-    return v
-
-
 _CHECKS = {
     "camera": {"eye": _vec3, "target": _vec3, "up": _vec3,
                "fov_y": lambda k, v: _range(k, v, MIN_FOV, 179),
@@ -227,31 +165,18 @@ _CHECKS = {
     "light": {"position": _vec3, "color": lambda k, v: _vec3(k, v, 0), "intensity": lambda k, v: _range(k, v, 0),
               "ambient": lambda k, v: _vec3(k, v, 0)},
     "material": {"base_color": lambda k, v: _vec3(k, v, 0, 1), "specular": lambda k, v: _range(k, v, 0),
-                 "shininess": lambda k, v: _range(k, v, 0),
-                 "specular_mode": lambda k, v: _choice(k, v, ("blinn-phong", "lab")),
-                 "reflectivity": lambda k, v: _range(k, v, 0, 1),
-                 "bumps": lambda k, v: _choice(k, v, ("out", "in"))},
+                 "shininess": lambda k, v: _range(k, v, 0)},
     "sampler": {"filter": lambda k, v: _choice(k, v, ("nearest", "linear")),
                 "mipmap": lambda k, v: _choice(k, v, ("none", "nearest", "linear")),
                 "wrap": lambda k, v: _choice(k, v, ("repeat", "mirror", "clamp", "border")),
                 "anisotropy": lambda k, v: _range(k, v, 1, 16)},
-    "textures": {"albedo": _string, "normal": _string, "displacement": _string,
-                 "environment": lambda k, v: _string(k, v) if isinstance(v, str) else _six_paths(k, v)},
-    # Tessellation levels are range-checked (and clamped with a warning) against the device later.
-    "displacement": {"scale": _range, "inner": _range, "outer": _range,
-                     "spacing": lambda k, v: _choice(k, v, tuple(SPACINGS)),
-                     "sampling": lambda k, v: _choice(k, v, SAMPLINGS),
-                     "kernel_radius": lambda k, v: _range(k, v, 0, 8, integer=True),
-                     "sigma": lambda k, v: _range(k, v, MIN_SIGMA, 64),
-                     "normal_step": lambda k, v: _range(k, v, 0, 0.5, lo_open=True),
-                     "patches_per_draw": lambda k, v: _range(k, v, 1, integer=True),
-                     "subdivide": lambda k, v: _range(k, v, 1, MAX_SUBDIVIDE, integer=True),
-                     "levels": lambda k, v: _choice(k, v, ("fixed", "adaptive")),
-                     "pixels_per_segment": lambda k, v: _range(k, v, 0.25, 1024),
-                     "normals": lambda k, v: _choice(k, v, ("vertex", "pixel"))},
+    "textures": {},
 }
+for _t, _k, _, _chk in _EFFECT_KEYS:
+    _CHECKS[_t][_k] = _chk
+_CHECKS.update({name: checks for name, (_, checks) in EFFECT_SECTIONS.items()})
 _SECTIONS = {"camera": Camera, "light": Light, "material": Material, "sampler": SamplerOptions,
-             "textures": Textures, "displacement": Displacement}
+             "textures": Textures, **{name: cls for name, (cls, _) in EFFECT_SECTIONS.items()}}
 
 
 def parse_effects(key: str, v: Any) -> tuple[str, ...]:
@@ -281,13 +206,14 @@ def parse_size(key: str, v: Any) -> tuple[int, int]:
 
 
 def parse_background(key: str, v: Any) -> Vec3 | str:
-    if v == "environment":
+    if isinstance(v, str) and v in BACKGROUNDS:
         return v
     if isinstance(v, str):
         try:
             v = [float(x) for x in v.split(",")]
         except ValueError:
-            raise UserError(f"{key}: expected R,G,B in 0..1 or 'environment', got {show(v)}") from None
+            named = "".join(f" or {b!r}" for b in BACKGROUNDS)
+            raise UserError(f"{key}: expected R,G,B in 0..1{named}, got {show(v)}") from None
     return _vec3(key, v, 0, 1)
 
 
@@ -351,8 +277,8 @@ def check(scene: Scene, origin: str = "scene") -> None:
         # Anisotropic filtering is defined over a mip chain; lavapipe (Mesa 22.3) takes minutes per frame
         # on it without one (measured: 95 s for the full scene at 800x800).
         raise UserError(f"{origin}: sampler.anisotropy > 1 needs mipmaps (sampler.mipmap = nearest or linear)")
-    if scene.background == "environment" and not scene.has("envmap"):
-        raise UserError(f"{origin}: background = 'environment' needs the envmap effect")
+    if isinstance(scene.background, str) and not scene.has(BACKGROUNDS[scene.background]):
+        raise UserError(f"{origin}: background = {scene.background!r} needs the {BACKGROUNDS[scene.background]} effect")
 
 
 def validated(scene: Scene) -> Scene:
@@ -399,7 +325,8 @@ def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> 
 
     A key is top-level (`size`), a section (`camera`, given a dict of some of its keys or a dataclass), or
     one section key, dotted (`"camera.eye"`, for `**{...}`) or with an underscore (`camera_eye`).
-    Dropping envmap from the effects also drops the environment background unless one is given.
+    Dropping an effect that provides the background (envmap's "environment") also drops that background
+    unless one is given.
     """
     data = scene.as_dict()
     for key, value in changes.items():
@@ -422,7 +349,8 @@ def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> 
             data[key].update(table)
         else:
             data[key] = value
-    if "effects" in changes and "background" not in changes and data["background"] == "environment":
-        if "envmap" not in parse_effects(f"{origin}: effects", data["effects"]):
+    named = data["background"] if isinstance(data["background"], str) else None
+    if "effects" in changes and "background" not in changes and named in BACKGROUNDS:
+        if BACKGROUNDS[named] not in parse_effects(f"{origin}: effects", data["effects"]):
             data["background"] = list(DEFAULT_BACKGROUND)
     return scene_from_dict(data, origin=origin, base_dir=Path(scene.base_dir))

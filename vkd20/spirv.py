@@ -1,14 +1,13 @@
 """SPIR-V variants: which are built, where they live, and whether they are current.
 
-Standard library only, so that `make spv` runs before any virtual environment exists.
-Each variant is one GLSL source compiled with a set of defines (one per enabled effect); the manifest
+The variants are derived from the effects' declarations (vkd20/effects/), so `make spv` runs in the
+project's virtual environment. Each variant is one GLSL source compiled with a set of defines; the manifest
 records a digest of the source and everything it includes, so a run can tell when `make spv` is due.
 """
 
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import os
 import re
@@ -22,29 +21,22 @@ from vkd20.resources import GLSL_DIR, INSTALLED, SPV_DIR, SPV_FIX
 
 MANIFEST = SPV_DIR / "manifest.json"
 
-SPACINGS = ("equal_spacing", "fractional_even_spacing", "fractional_odd_spacing")
-
-
-def _subsets(names: tuple[str, ...]) -> list[dict[str, str]]:
-    out = []
-    for k in range(len(names) + 1):
-        for combo in itertools.combinations(names, k):
-            out.append({n: "1" for n in combo})
-    return out
-
-
 def variants() -> list[tuple[str, dict[str, str]]]:
-    """Every (source, defines) pair the renderer can ask for."""
-    out: list[tuple[str, dict[str, str]]] = []
-    out += [("d20.vert", d) for d in _subsets(("DISPLACEMENT", "NORMALMAP"))]
-    out += [("d20.vert", {**d, "ADAPTIVE": "1", "DISPLACEMENT": "1"}) for d in _subsets(("NORMALMAP",))]
-    out += [("d20.tesc", d) for d in _subsets(("NORMALMAP", "ADAPTIVE"))]
-    for spacing in SPACINGS:
-        out += [("d20.tese", {**d, "SPACING": spacing}) for d in _subsets(("NORMALMAP", "PIXEL_NORMALS"))]
-    out += [("d20.frag", d) for d in _subsets(("TEXTURE", "ENVMAP", "NORMALMAP", "PIXEL_NORMALS"))]
-    out += [("wire.frag", d) for d in _subsets(("NORMALMAP",))]
-    out += [("background.vert", {}), ("background.frag", {})]
-    return out
+    """Every (source, defines) pair the renderer can ask for: derived from the effects' declared modes
+    (vkd20.effects.all_combinations), plus the wireframe overlay (the fragment stage's vertex-stream
+    defines only: it shares d20.frag's inputs) and the environment background."""
+    from vkd20.effects import STREAM, all_combinations
+    from vkd20.plan import SOURCES
+
+    stream = {name for name, _ in STREAM.values()}
+    seen: dict[tuple[str, tuple[tuple[str, str], ...]], None] = {}
+    for stages, defines in all_combinations():
+        for stage in stages:
+            seen[(SOURCES[stage], defines[stage])] = None
+        seen[("wire.frag", tuple(d for d in defines["fragment"] if d[0] in stream))] = None
+    seen[("background.vert", ())] = None
+    seen[("background.frag", ())] = None
+    return [(src, dict(d)) for src, d in seen]
 
 
 def variant_name(source: str, defines: dict[str, str]) -> str:

@@ -6,6 +6,9 @@
 //   NORMALMAP (3.3) tangent-space normal map                binding 3
 //   PIXEL_NORMALS (3.4, displacement.normals = "pixel") shading normals of the displaced surface from
 //                 the displacement map's gradient                                              binding 4
+//   PARALLAX  (beyond the lab) parallax occlusion mapping: the view ray marched through the height
+//             field; texture and normal lookups at the point it hits                          binding 5
+// TANGENTS (the tangent attribute) follows from what the effects need (vkd20/effects/__init__.py).
 // (DISPLACEMENT itself lives in d20.tesc/d20.tese and only changes what arrives here.)
 #extension GL_GOOGLE_include_directive : require
 #include "frame.glsl"
@@ -13,7 +16,7 @@
 layout(location = 0) in vec3 fWorldPos;
 layout(location = 1) in vec3 fNormal;
 layout(location = 2) in vec2 fTexCoord;
-#ifdef NORMALMAP
+#ifdef TANGENTS
 layout(location = 3) in vec4 fTangent;
 #endif
 #ifdef PIXEL_NORMALS
@@ -41,6 +44,83 @@ vec3 displaced_normal(vec3 n, vec2 uv) {
 }
 #endif
 
+#ifdef PARALLAX
+// The surface is S(u, v) = P(u, v) + s h(u, v) N, as displaced in d20.tese, with h from a 16-bit map
+// (R16_UNORM, Gaussian-filtered at load like the displacement's). The march and the shading normal work
+// in the face's own frame Pu = dP/du, Pv = dP/dv, N, taken from screen derivatives: on a flat face with
+// affine UVs they are exact, so no tangent attribute is needed. Silhouettes and depth stay the flat
+// face's: only what is seen through the face moves.
+layout(set = 0, binding = 5) uniform sampler2D height_map;
+// Specialization constants (they steer the loops: see d20.tese for why not uniforms).
+layout(constant_id = 0) const int POM_MIN_STEPS = 8;     // steps face-on ...
+layout(constant_id = 1) const int POM_MAX_STEPS = 32;    // ... and at grazing angles
+layout(constant_id = 2) const int POM_REFINE = 5;        // bisections of the last step
+layout(constant_id = 3) const float POM_SCALE = -0.1;    // s, world units (negative: engraved)
+
+float pom_height(vec2 uv) { return POM_SCALE * textureLod(height_map, uv, 0.0).r; }
+
+struct Relief { vec2 uv; vec3 normal; };
+
+Relief parallax(vec3 n) {
+    vec3 dpx = dFdx(fWorldPos), dpy = dFdy(fWorldPos);
+    vec2 dux = dFdx(fTexCoord), duy = dFdy(fTexCoord);
+    float det = dux.x * duy.y - dux.y * duy.x;
+    Relief r = Relief(fTexCoord, n);
+    if (abs(det) < 1e-20) return r;
+    vec3 pu = (dpx * duy.y - dpy * dux.y) / det;       // [Pu Pv] [dux duy] = [dpx dpy]
+    vec3 pv = (dpy * dux.x - dpx * duy.x) / det;
+    // The view ray V in the frame: V = a Pu + b Pv + vn N; at offset z along N it has moved (a, b) z / vn in uv.
+    vec3 v = normalize(fWorldPos - u.eye.xyz);
+    float vn = dot(v, n);
+    if (vn > -1e-4) return r;                          // seen edge-on or from behind: nothing to march
+    vec3 vt = v - vn * n;
+    float g11 = dot(pu, pu), g12 = dot(pu, pv), g22 = dot(pv, pv);
+    float gdet = g11 * g22 - g12 * g12;
+    if (!(gdet > 0.0)) return r;
+    vec2 rhs = vec2(dot(vt, pu), dot(vt, pv));
+    vec2 duv_dz = vec2(g22 * rhs.x - g12 * rhs.y, g11 * rhs.y - g12 * rhs.x) / (gdet * vn);
+    // March z from the relief's top plane to its bottom (0 and s), more steps at grazing angles, until
+    // the ray is below the surface; then bisect the last step.
+    float top = max(POM_SCALE, 0.0), bottom = min(POM_SCALE, 0.0);
+    int steps = int(mix(float(POM_MAX_STEPS), float(POM_MIN_STEPS), -vn) + 0.5);
+    float dz = (bottom - top) / float(steps);
+    float z_prev = top, z = top;
+    bool hit = false;
+    for (int i = 0; i <= POM_MAX_STEPS; ++i) {
+        if (i > steps) break;
+        z = top + dz * float(i);
+        if (z <= pom_height(fTexCoord + duv_dz * z)) { hit = true; break; }
+        z_prev = z;
+    }
+    if (hit && z != z_prev) {
+        float above = z_prev, below = z;
+        for (int k = 0; k < POM_REFINE; ++k) {
+            float mid = 0.5 * (above + below);
+            if (mid <= pom_height(fTexCoord + duv_dz * mid)) below = mid; else above = mid;
+        }
+        // the secant of the last bracket: exact where the height is linear across it
+        float fa = above - pom_height(fTexCoord + duv_dz * above);
+        float fb = below - pom_height(fTexCoord + duv_dz * below);
+        z = fa != fb ? above + (below - above) * fa / (fa - fb) : below;
+    } else if (!hit) {
+        z = bottom;
+    }
+    r.uv = fTexCoord + duv_dz * z;
+    // The shading normal of S at the hit: dS/du = Pu + s h_u N, dS/dv = Pv + s h_v N (central differences).
+    vec2 size = vec2(textureSize(height_map, 0));
+    vec2 e = 1.0 / size;
+    float hu = (pom_height(r.uv + vec2(e.x, 0.0)) - pom_height(r.uv - vec2(e.x, 0.0))) * 0.5 * size.x;
+    float hv = (pom_height(r.uv + vec2(0.0, e.y)) - pom_height(r.uv - vec2(0.0, e.y))) * 0.5 * size.y;
+    vec3 m = cross(pu + hu * n, pv + hv * n);
+    float len2 = dot(m, m);
+    if (len2 > 0.0) {
+        m *= inversesqrt(len2);
+        r.normal = dot(m, n) < 0.0 ? -m : m;           // a mirrored UV map flips the cross product
+    }
+    return r;
+}
+#endif
+
 #ifdef TEXTURE
 layout(set = 0, binding = 1) uniform sampler2D albedo_map;     // sRGB format: decoded to linear
 #endif
@@ -55,28 +135,47 @@ layout(location = 0) out vec4 outColor;
 
 void main() {
     vec3 n = normalize(fNormal);
+    vec2 uv = fTexCoord;
 #ifdef PIXEL_NORMALS
     n = displaced_normal(n, fTexCoord);
+#endif
+#ifdef PARALLAX
+    Relief relief = parallax(n);
+    uv = relief.uv;
+    n = relief.normal;
 #endif
     vec3 tangent = vec3(0.0);
 #ifdef NORMALMAP
     // Re-orthonormalise the interpolated frame (Gram-Schmidt), then rotate the sampled normal out of
     // tangent space: TBN in the fragment stage, since the frame is per face and only the fragment stage
     // sees the per-texel normal.
-    vec3 t = normalize(fTangent.xyz - n * dot(n, fTangent.xyz));
-    vec3 bt = cross(n, t) * fTangent.w;
+    vec3 nb = n;
+#ifdef PARALLAX
+    nb = normalize(fNormal);      // the map's normal replaces the relief's, read at the shifted uv
+#endif
+    vec3 t = normalize(fTangent.xyz - nb * dot(nb, fTangent.xyz));
+    vec3 bt = cross(nb, t) * fTangent.w;
+#ifdef PARALLAX
+    vec3 m = textureGrad(normal_map, uv, dFdx(fTexCoord), dFdy(fTexCoord)).xyz * 2.0 - 1.0;
+#else
     vec3 m = texture(normal_map, fTexCoord).xyz * 2.0 - 1.0;
+#endif
     if (u.modes.y != 0) m.xy = -m.xy;                 // bumps = "in": cavities instead of bumps
     float len2 = dot(m, m);
     m = len2 > 1e-8 ? m * inversesqrt(len2) : vec3(0.0, 0.0, 1.0);
-    n = normalize(mat3(t, bt, n) * m);
+    n = normalize(mat3(t, bt, nb) * m);
     tangent = t;
 #endif
 
     vec3 albedo = u.base_color.rgb;
     float shininess = u.material.y;
 #ifdef TEXTURE
+#ifdef PARALLAX
+    // the footprint of the unshifted uv: the shifted one jumps between march steps
+    vec4 tex = textureGrad(albedo_map, uv, dFdx(fTexCoord), dFdy(fTexCoord));
+#else
     vec4 tex = texture(albedo_map, fTexCoord);
+#endif
     albedo *= tex.rgb;
     if (u.material.w > 0.5) shininess = 1.0 + tex.r * 100.0;  // the lab's variant
 #endif
@@ -84,7 +183,7 @@ void main() {
     int view = u.modes.x;
     if (view == 1) { outColor = vec4(albedo, 1.0); return; }
     if (view == 2) { outColor = vec4(n * 0.5 + 0.5, 1.0); return; }
-    if (view == 3) { outColor = vec4(fTexCoord, 0.0, 1.0); return; }
+    if (view == 3) { outColor = vec4(uv, 0.0, 1.0); return; }
     if (view == 4) {
         float z = -(u.view * vec4(fWorldPos, 1.0)).z;
         float d = (z - u.depth_range.x) / (u.depth_range.y - u.depth_range.x);

@@ -20,7 +20,7 @@ layout(vertices = 3) out;
 layout(location = 0) in vec3 vPosition[];
 layout(location = 1) in vec3 vNormal[];
 layout(location = 2) in vec2 vTexCoord[];
-#ifdef NORMALMAP
+#ifdef TANGENTS
 layout(location = 3) in vec4 vTangent[];
 #endif
 #ifdef ADAPTIVE
@@ -30,7 +30,7 @@ layout(location = 4) in vec4 vPatch[];    // x, y, z: the map is non-zero along 
 layout(location = 0) out vec3 tcPosition[];
 layout(location = 1) out vec3 tcNormal[];
 layout(location = 2) out vec2 tcTexCoord[];
-#ifdef NORMALMAP
+#ifdef TANGENTS
 layout(location = 3) out vec4 tcTangent[];
 #endif
 
@@ -71,7 +71,7 @@ void main() {
     tcPosition[gl_InvocationID] = vPosition[gl_InvocationID];
     tcNormal[gl_InvocationID] = vNormal[gl_InvocationID];
     tcTexCoord[gl_InvocationID] = vTexCoord[gl_InvocationID];
-#ifdef NORMALMAP
+#ifdef TANGENTS
     tcTangent[gl_InvocationID] = vTangent[gl_InvocationID];
 #endif
     if (gl_InvocationID == 0) {

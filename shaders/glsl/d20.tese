@@ -27,14 +27,14 @@ layout(constant_id = 0) const int SAMPLING = 1;        // 0 nearest texel, 1 bil
 layout(location = 0) in vec3 tcPosition[];
 layout(location = 1) in vec3 tcNormal[];
 layout(location = 2) in vec2 tcTexCoord[];
-#ifdef NORMALMAP
+#ifdef TANGENTS
 layout(location = 3) in vec4 tcTangent[];
 #endif
 
 layout(location = 0) out vec3 teWorldPos;
 layout(location = 1) out vec3 teNormal;
 layout(location = 2) out vec2 teTexCoord;
-#ifdef NORMALMAP
+#ifdef TANGENTS
 layout(location = 3) out vec4 teTangent;
 #endif
 #ifdef PIXEL_NORMALS
@@ -116,7 +116,7 @@ void main() {
     vec3 normal = dot(dn, dn) > 0.0 ? normalize(dn) : n;
     teNormal = mat3(u.normal_matrix) * normal;
 #endif
-#ifdef NORMALMAP
+#ifdef TANGENTS
     teTangent = vec4(mat3(u.model) * tcTangent[0].xyz, tcTangent[0].w);
 #endif
     gl_Position = u.proj * u.view * world;

@@ -8,10 +8,10 @@
 layout(location = 0) in vec3 Position;
 layout(location = 1) in vec3 Normal;
 layout(location = 2) in vec2 TexCoord;
-#ifdef NORMALMAP
+#ifdef TANGENTS
 layout(location = 3) in vec4 Tangent;   // xyz tangent, w handedness of the UV map
 #endif
-#ifdef ADAPTIVE
+#ifdef PATCH_INFO
 layout(location = 4) in vec4 PatchInfo; // per patch: where the displacement map is non-zero (d20.tesc)
 #endif
 
@@ -19,20 +19,20 @@ layout(location = 4) in vec4 PatchInfo; // per patch: where the displacement map
 layout(location = 0) out vec3 vPosition;
 layout(location = 1) out vec3 vNormal;
 layout(location = 2) out vec2 vTexCoord;
-#ifdef NORMALMAP
+#ifdef TANGENTS
 layout(location = 3) out vec4 vTangent;
 #endif
-#ifdef ADAPTIVE
+#ifdef PATCH_INFO
 layout(location = 4) out vec4 vPatch;
 #endif
 void main() {
     vPosition = Position;
     vNormal = Normal;
     vTexCoord = TexCoord;
-#ifdef NORMALMAP
+#ifdef TANGENTS
     vTangent = Tangent;
 #endif
-#ifdef ADAPTIVE
+#ifdef PATCH_INFO
     vPatch = PatchInfo;
 #endif
 }
@@ -40,7 +40,7 @@ void main() {
 layout(location = 0) out vec3 fWorldPos;
 layout(location = 1) out vec3 fNormal;
 layout(location = 2) out vec2 fTexCoord;
-#ifdef NORMALMAP
+#ifdef TANGENTS
 layout(location = 3) out vec4 fTangent;
 #endif
 void main() {
@@ -48,7 +48,7 @@ void main() {
     fWorldPos = world.xyz;
     fNormal = mat3(u.normal_matrix) * Normal;
     fTexCoord = TexCoord;
-#ifdef NORMALMAP
+#ifdef TANGENTS
     fTangent = vec4(mat3(u.model) * Tangent.xyz, Tangent.w);
 #endif
     gl_Position = u.proj * u.view * world;

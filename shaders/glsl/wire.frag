@@ -3,7 +3,7 @@
 layout(location = 0) in vec3 fWorldPos;
 layout(location = 1) in vec3 fNormal;
 layout(location = 2) in vec2 fTexCoord;
-#ifdef NORMALMAP
+#ifdef TANGENTS
 layout(location = 3) in vec4 fTangent;
 #endif
 layout(location = 0) out vec4 outColor;

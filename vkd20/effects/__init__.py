@@ -1,29 +1,69 @@
-"""One module per lab technique. Each declares everything the technique adds to a frame:
+"""One module per technique. Each declares, in its `EFFECT`, everything the technique adds to a frame, and
+the rest of the renderer is derived from these declarations (no effect is named in scene.py, plan.py,
+spirv.py or renderer.py):
 
-- `define`: the shader define that compiles its code in (a SPIR-V variant, not a runtime branch);
-- `defines(scene)`: the defines per stage (default: `define` in the fragment stage); stages the plan does
-  not build (the tessellation stages without displacement) are ignored;
-- `texture_variant(scene)`: what besides the files decides the uploaded texels (part of the cache key);
-- `vertex_needs(scene)`: what it needs in the vertex stream beyond position, normal, uv ("tangents",
-  "patch_info");
-- `binding`: the descriptor it adds (binding number, GLSL name, stages);
-- `features`: device features it needs;
-- `scene_keys`: the scene keys it reads;
-- `load(scene)`: the image(s) it reads, decodes and uploads; only called when the effect is on;
+- scene keys: `keys` (shared tables, e.g. "textures.albedo" or "material.reflectivity", with default and
+  check) and `section` (a table of its own, named after the effect, e.g. [displacement]);
+  `background` (a background value it provides, e.g. "environment"); `default_on` (in the `full` preset);
+- shaders: `modes` (every combination of per-stage defines it can ask for, which is what `make spv`
+  compiles) and `mode(scene)` (the one a scene asks for); a mode also says what it needs in the vertex
+  stream ("tangents", "patch_info") and whether it brings the tessellation stages;
 - `specialization(scene)`: specialization constants per stage, for values that steer loops and branches;
-- `sampler(scene)`: how its texture is sampled, (SamplerSettings, cube) -- default: the scene's [sampler].
+- `binding`: its descriptor (binding number, GLSL name, stages), checked against the SPIR-V reflection;
+- `load(scene)`: the texels it uploads and their format (sRGB or linear) and mips; `texture_variant`: what
+  besides the files decides them (cache key); `sampler(scene)`: how they are read (default: [sampler]);
+- `features(scene)`: device features it needs; `patch_info(scene, mesh)`: per-vertex data for "patch_info";
+  `tessellation`: how its patches are refined, counted, budgeted and split into draws.
+
+A new technique is one module here (found by `registry()`), its shader code, a preset, tests and a golden.
 """
 
 from __future__ import annotations
 
+import functools
+import importlib
+import itertools
+import os
+import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+from vkd20.gpu.spec import BindingSpec
 
-from vkd20.gpu.pipeline import BindingSpec
-from vkd20.scene import EFFECTS, Scene
+if TYPE_CHECKING:
+    import numpy as np
+
+    from vkd20.scene import Scene
+
+STAGES = ("vertex", "tessellation_control", "tessellation_evaluation", "fragment")
+# What the vertex stream can carry beyond position, normal, uv: the define that declares the attribute
+# and its varyings, and the stages that see it.
+STREAM = {"tangents": ("TANGENTS", STAGES), "patch_info": ("PATCH_INFO", ("vertex",))}
+
+Defines = tuple[tuple[str, str], ...]    # sorted (name, value) pairs
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One way an effect compiles: defines per stage, what it needs in the vertex stream, and whether it
+    brings the two tessellation stages."""
+
+    defines: tuple[tuple[str, Defines], ...] = ()
+    needs: frozenset[str] = frozenset()
+    tessellates: bool = False
+
+    @staticmethod
+    def of(defines: dict[str, tuple[str, ...] | dict[str, str]], needs=(), tessellates: bool = False) -> Mode:
+        norm = []
+        for stage, names in defines.items():
+            pairs = names.items() if isinstance(names, dict) else ((n, "1") for n in names)
+            norm.append((stage, tuple(sorted(pairs))))
+        return Mode(tuple(norm), frozenset(needs), tessellates)
+
+    def stage(self, stage: str) -> Defines:
+        return dict(self.defines).get(stage, ())
 
 
 @dataclass(frozen=True)
@@ -38,22 +78,41 @@ class TextureSource:
     mipmaps: bool = True
 
 
+Check = Callable[[str, Any], Any]
+
+
+@dataclass(frozen=True)
+class Tessellation:
+    """How the renderer draws the patches of an effect whose mode tessellates (names in its own keys)."""
+
+    subdivide: Callable[[Scene], int]                  # k: each triangle into k x k patches first
+    levels: Callable[..., tuple[float, float]]         # (scene, max level, warnings) -> fixed inner, outer
+    work: Callable[..., tuple]                         # (scene, mesh, levels, patch info, matrices, max level,
+                                                       #  triangle budget) -> (triangles, TES vertices) per patch
+    patches_per_draw: Callable[[Scene], int]
+    describe: Callable[..., dict]                      # the sidecar's "tessellation" entry
+
+
 @dataclass(frozen=True)
 class Effect:
     name: str
-    define: str
+    order: int                                   # pipeline order: the fragment code runs in this order
     binding: BindingSpec
-    scene_keys: tuple[str, ...]
+    modes: tuple[Mode, ...]
+    mode: Callable[[Scene], Mode]
     load: Callable[[Scene], TextureSource]
     source_paths: Callable[[Scene], tuple[Path, ...]]
+    keys: dict[str, tuple[Any, Check]] = field(default_factory=dict)     # "table.key": (default, check)
+    section: tuple[type, dict[str, Check]] | None = None                 # its own table: dataclass, checks
+    background: str | None = None
+    default_on: bool = False
     features: Callable[[Scene], frozenset[str]] = lambda scene: frozenset()
     specialization: Callable[[Scene], tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...]] = (
         lambda scene: ())
-    defines: Callable[[Scene], dict[str, tuple[str, ...]]] | None = None
     texture_variant: Callable[[Scene], tuple] = lambda scene: ()
-    vertex_needs: Callable[[Scene], frozenset[str]] = lambda scene: frozenset()
     sampler: Callable[[Scene], tuple] | None = None
     patch_info: Callable | None = None      # (scene, mesh) -> per-vertex (3F, 4) floats, for "patch_info"
+    tessellation: Tessellation | None = None  # with a mode that tessellates
 
     def sampler_settings(self, scene: Scene) -> tuple:
         """(SamplerSettings, cube) for this effect's texture."""
@@ -64,13 +123,59 @@ class Effect:
         s = scene.sampler
         return SamplerSettings(s.filter, s.mipmap, s.wrap, s.anisotropy), False
 
-    def stage_defines(self, scene: Scene) -> dict[str, tuple[str, ...]]:
-        return self.defines(scene) if self.defines is not None else {"fragment": (self.define,)}
+    @property
+    def scene_keys(self) -> tuple[str, ...]:
+        """Every scene key this effect reads: its shared keys and its own table's."""
+        own = tuple(f"{self.name}.{k}" for k in self.section[1]) if self.section else ()
+        return (*self.keys, *own)
 
 
+def file_stamp(path: Path) -> tuple[int, int] | None:
+    """(mtime_ns, size) of a file, None if it cannot be read: part of a decoded-texel cache key, so an
+    edited file is decoded again."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_mtime_ns, st.st_size
+
+
+@functools.cache
 def registry() -> dict[str, Effect]:
-    from vkd20.effects import displacement, envmap, normalmap, texture
+    """Every module of this package that declares an EFFECT, in pipeline order."""
+    effects = []
+    for info in pkgutil.iter_modules(__path__):
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        if hasattr(module, "EFFECT"):
+            effects.append(module.EFFECT)
+    effects.sort(key=lambda e: e.order)
+    return {e.name: e for e in effects}
 
-    effects = {m.EFFECT.name: m.EFFECT for m in (texture, envmap, normalmap, displacement)}
-    assert tuple(effects) == EFFECTS
-    return effects
+
+def combine(modes: list[Mode]) -> tuple[list[str], dict[str, Defines]]:
+    """(stages, defines per stage) of a frame whose effects compile in `modes`; the vertex-stream defines
+    (TANGENTS, PATCH_INFO) follow from what the modes need."""
+    tess = any(m.tessellates for m in modes)
+    stages = [s for s in STAGES if tess or s not in ("tessellation_control", "tessellation_evaluation")]
+    defines: dict[str, set[tuple[str, str]]] = {s: set() for s in stages}
+    for m in modes:
+        for stage, pairs in m.defines:
+            if stage in defines:
+                defines[stage] |= set(pairs)
+        for need in m.needs:
+            name, where = STREAM[need]
+            for stage in where:
+                if stage in defines:
+                    defines[stage].add((name, "1"))
+    return stages, {s: tuple(sorted(d)) for s, d in defines.items()}
+
+
+def all_combinations() -> list[tuple[list[str], dict[str, Defines]]]:
+    """Every (stages, defines) any scene can ask for: each subset of the effects, each in each of its modes."""
+    effects = list(registry().values())
+    out = []
+    for k in range(len(effects) + 1):
+        for subset in itertools.combinations(effects, k):
+            for modes in itertools.product(*(e.modes for e in subset)):
+                out.append(combine(list(modes)))
+    return out

@@ -18,13 +18,53 @@ Scene keys: textures.displacement, [displacement]. Shaders: d20.tesc, d20.tese, 
 from __future__ import annotations
 
 import functools
+import itertools
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkd20.effects import Effect, TextureSource
-from vkd20.gpu.pipeline import BindingSpec
-from vkd20.gpu.vk import vk
-from vkd20.scene import Scene
+from vkd20.checks import MIN_SIGMA, _range, _string, choice, in_range
+from vkd20.effects import Effect, Mode, Tessellation, TextureSource, file_stamp
+from vkd20.gpu.spec import BindingSpec
+
+if TYPE_CHECKING:
+    from vkd20.scene import Scene
+
+SPACINGS = {"equal": "equal_spacing", "fractional_even": "fractional_even_spacing",
+            "fractional_odd": "fractional_odd_spacing"}
+SAMPLINGS = ("nearest", "bilinear", "gaussian")
+MAX_SUBDIVIDE = 32        # 20 * 32^2 = 20480 patches for the d20; the renderer also caps patches in total
+
+
+@dataclass(frozen=True)
+class Displacement:
+    """The [displacement] table."""
+
+    scale: float = -0.1                  # negative: engraved
+    inner: float = 64.0                  # levels = "fixed" only
+    outer: float = 1.0
+    spacing: str = "equal"
+    sampling: str = "gaussian"
+    kernel_radius: int = 2               # (2r+1)^2 taps
+    sigma: float = 1.0                   # texels
+    normal_step: float = 0.01            # fraction of each patch edge (normals = "vertex")
+    patches_per_draw: int = 64           # at most; draws are also split below lavapipe's 2^16 TES vertices
+    # Beyond the lab, chosen from the accuracy study (docs/tessellation.md): against the converged surface
+    # the full scene's FLIP falls from 0.050 to 0.007 at less GPU time than the lab's fixed 64/1.
+    subdivide: int = 16                  # each triangle into k x k patches before tessellation (CPU)
+    levels: str = "adaptive"             # or "fixed" (inner/outer): per-edge levels from screen size and map
+    pixels_per_segment: float = 4.0      # the adaptive target: pixels per edge segment, at face-on size
+    normals: str = "pixel"               # from the map per pixel, or "vertex" (the lab's TES differences)
+
+
+# Tessellation levels are range-checked (and clamped with a warning) against the device later.
+CHECKS = {"scale": _range, "inner": _range, "outer": _range,
+          "spacing": choice(*SPACINGS), "sampling": choice(*SAMPLINGS),
+          "kernel_radius": in_range(0, 8, integer=True), "sigma": in_range(MIN_SIGMA, 64),
+          "normal_step": in_range(0, 0.5, lo_open=True), "patches_per_draw": in_range(1, integer=True),
+          "subdivide": in_range(1, MAX_SUBDIVIDE, integer=True), "levels": choice("fixed", "adaptive"),
+          "pixels_per_segment": in_range(0.25, 1024), "normals": choice("vertex", "pixel")}
 
 
 def paths(scene: Scene):
@@ -60,16 +100,9 @@ def gaussian_filtered(height: np.ndarray, radius: int, sigma: float) -> np.ndarr
 def height_texels(scene: Scene) -> np.ndarray:
     """The uploaded map: uint16, row 0 at v = 0, Gaussian-filtered for sampling = "gaussian". Read-only:
     the same array serves the upload, the patch info and a derived normal map (decoded and filtered once)."""
-    import os
-
     (path,) = paths(scene)
-    try:
-        st = os.stat(path)
-        stamp = (st.st_mtime_ns, st.st_size)
-    except OSError:
-        stamp = None
     d = scene.displacement
-    return _height_texels(str(path), stamp, d.sampling == "gaussian", d.kernel_radius, d.sigma)
+    return _height_texels(str(path), file_stamp(path), d.sampling == "gaussian", d.kernel_radius, d.sigma)
 
 
 @functools.lru_cache(maxsize=2)      # two 10 MB maps at most
@@ -110,6 +143,8 @@ def with_gradient(height: np.ndarray) -> np.ndarray:
 
 
 def load(scene: Scene) -> TextureSource:
+    from vkd20.gpu.vk import vk
+
     (path,) = paths(scene)
     texels = height_texels(scene)
     # No mip chain: the TES reads level 0 with textureLod (there are no derivatives in that stage).
@@ -125,12 +160,21 @@ def texture_variant(scene: Scene) -> tuple:
     return (("gaussian", d.kernel_radius, d.sigma) if d.sampling == "gaussian" else ("raw",)) + (d.normals,)
 
 
-def defines(scene: Scene) -> dict[str, tuple[str, ...]]:
+def _mode(levels: str, normals: str, spacing: str) -> Mode:
+    adaptive = ("ADAPTIVE",) if levels == "adaptive" else ()
+    pixel = {"PIXEL_NORMALS": "1"} if normals == "pixel" else {}
+    return Mode.of({"vertex": ("DISPLACEMENT",), "tessellation_control": adaptive,
+                    "tessellation_evaluation": {**pixel, "SPACING": SPACINGS[spacing]},
+                    "fragment": tuple(pixel)},
+                   needs=("patch_info",) if adaptive else (), tessellates=True)
+
+
+MODES = {key: _mode(*key) for key in itertools.product(("fixed", "adaptive"), ("vertex", "pixel"), SPACINGS)}
+
+
+def mode(scene: Scene) -> Mode:
     d = scene.displacement
-    adaptive = ("ADAPTIVE",) if d.levels == "adaptive" else ()
-    pixel = ("PIXEL_NORMALS",) if d.normals == "pixel" else ()
-    return {"vertex": ("DISPLACEMENT", *adaptive), "tessellation_control": adaptive,
-            "tessellation_evaluation": pixel, "fragment": pixel}
+    return MODES[d.levels, d.normals, d.spacing]
 
 
 def specialization(scene: Scene):
@@ -155,11 +199,67 @@ def patch_info(scene: Scene, mesh) -> np.ndarray:
     return flags(mesh.positions, mesh.uvs, height_texels(scene))
 
 
+# ---- drawing: the renderer asks the effect that tessellates for these (vkd20.effects.Tessellation) ----
+def subdivide(scene: Scene) -> int:
+    return scene.displacement.subdivide
+
+
+def tess_levels(scene: Scene, top: float, warnings: list[str]) -> tuple[float, float]:
+    """The fixed inner/outer levels, clamped to [1, maxTessellationGenerationLevel] with a warning."""
+    out = []
+    for key in ("inner", "outer"):
+        v = getattr(scene.displacement, key)
+        c = min(max(v, 1.0), top)
+        if c != v:
+            warnings.append(f"displacement.{key} = {v:g} is outside [1, {top:g}]; clamped to {c:g}")
+        out.append(c)
+    return out[0], out[1]
+
+
+def work(scene: Scene, mesh, levels: tuple[float, float], info, mats: dict, top: float,
+         budget: int) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles and TES vertices per patch, predicted from the tessellator's counts (adaptive levels
+    mirrored from d20.tesc); refuses a frame above the budget before anything is drawn."""
+    from vkd20.adaptive import counts
+    from vkd20.adaptive import levels as adaptive_levels
+    from vkd20.errors import UserError
+    from vkd20.tessellator import triangle_count, vertex_count
+
+    d = scene.displacement
+    if info is None:
+        tris = np.full(mesh.face_count, triangle_count(levels[0], levels[1], d.spacing), np.int64)
+        verts = np.full(mesh.face_count, vertex_count(levels[0], levels[1], d.spacing), np.int64)
+        how = f"at inner {levels[0]:g} / outer {levels[1]:g}"
+    else:
+        inner, outer = adaptive_levels(mesh.positions, mesh.normals, info, mats, scene.size, d.pixels_per_segment,
+                                       top, scene.camera.eye, d.scale, scene.camera.near)
+        tris, verts = counts(inner, outer, d.spacing)
+        how = f"adaptive at {d.pixels_per_segment:g} pixels per segment"
+    total = int(tris.sum())
+    if total > budget:
+        raise UserError(f"displacement would generate {total:,} triangles ({mesh.face_count:,} patches, {how}), "
+                        f"above the budget of {budget:,}: lower displacement.inner and "
+                        "displacement.outer (or raise displacement.pixels_per_segment), use a coarser mesh "
+                        "or displacement.subdivide, or leave displacement out of effects")
+    return tris, verts
+
+
+def describe(scene: Scene, levels: tuple[float, float], patches: int, tris: int, verts: int,
+             per_draw: int) -> dict:
+    """The sidecar's "tessellation" entry."""
+    d = scene.displacement
+    return {"levels": d.levels, "inner": levels[0], "outer": levels[1], "spacing": d.spacing,
+            "subdivide": d.subdivide, "normals": d.normals, "patches": patches, "predicted_triangles": tris,
+            "predicted_tes_vertices": verts, "patches_per_draw": per_draw}     # after the lavapipe cap
+
+
 EFFECT = Effect(
-    name="displacement", define="DISPLACEMENT",
+    name="displacement", order=50, default_on=True,
     binding=BindingSpec(4, "displacement_map", "sampler2D", ("tessellation_evaluation", "fragment")),
-    scene_keys=("textures.displacement", "displacement"),
+    keys={"textures.displacement": ("numberline_df_inv.png", _string)},
+    section=(Displacement, CHECKS),
+    modes=tuple(MODES.values()), mode=mode,
     load=load, source_paths=paths, features=lambda scene: frozenset({"tessellationShader"}),
-    specialization=specialization, defines=defines, texture_variant=texture_variant, sampler=sampler,
-    patch_info=patch_info,
-    vertex_needs=lambda scene: frozenset({"patch_info"}) if scene.displacement.levels == "adaptive" else frozenset())
+    specialization=specialization, texture_variant=texture_variant, sampler=sampler, patch_info=patch_info,
+    tessellation=Tessellation(subdivide=subdivide, levels=tess_levels, work=work, describe=describe,
+                              patches_per_draw=lambda scene: scene.displacement.patches_per_draw))

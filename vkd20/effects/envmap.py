@@ -9,11 +9,15 @@ Scene keys: textures.environment, material.reflectivity, background. Shader: ENV
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from vkd20.assets.images import cube_exists, cube_face_paths, read_cube_faces
-from vkd20.effects import Effect, TextureSource
-from vkd20.gpu.pipeline import BindingSpec
-from vkd20.gpu.vk import vk
-from vkd20.scene import Scene
+from vkd20.checks import _six_paths, _string, in_range
+from vkd20.effects import Effect, Mode, TextureSource
+from vkd20.gpu.spec import BindingSpec
+
+if TYPE_CHECKING:
+    from vkd20.scene import Scene
 
 
 def paths(scene: Scene):
@@ -24,6 +28,8 @@ def paths(scene: Scene):
 
 
 def load(scene: Scene) -> TextureSource:
+    from vkd20.gpu.vk import vk
+
     files = paths(scene)
     faces = read_cube_faces(list(files))   # not flipped: the cube face table indexes t from the top row
     return TextureSource("environment", files, tuple(faces), vk.VK_FORMAT_R8G8B8A8_SRGB, cube=True,
@@ -37,8 +43,16 @@ def sampler(scene: Scene):
     return SamplerSettings("linear", "linear", "clamp", 1.0), True
 
 
+def _environment(key: str, v):
+    return _string(key, v) if isinstance(v, str) else _six_paths(key, v)
+
+
+MODE = Mode.of({"fragment": ("ENVMAP",)})
+
 EFFECT = Effect(
-    name="envmap", define="ENVMAP",
+    name="envmap", order=20, default_on=True, background="environment",
     binding=BindingSpec(2, "environment", "samplerCube", ("fragment",)),
-    scene_keys=("textures.environment", "material.reflectivity", "background"),
+    keys={"textures.environment": ("cube-room", _environment),      # a prefix, a folder, or 6 files
+          "material.reflectivity": (0.25, in_range(0, 1))},       # r in r*env + (1-r)*brdf
+    modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, sampler=sampler)

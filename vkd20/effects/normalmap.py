@@ -6,19 +6,24 @@ GL -> Vulkan: the lab's `glUniform1i(normalSampler, *)` names a texture unit; he
 binding 3 of set 0 (the star becomes a binding number fixed in the shader and in this module). The
 image is R8G8B8A8_UNORM, never sRGB: it stores vectors, not colours. Tangent frames come from the UV
 deltas per face (vkd20/frames.py, with the erratum of eqs. (5)-(7) fixed) as a 4th vertex attribute.
-Scene keys: textures.normal, material.bumps, sampler.*. Shader: NORMALMAP in d20.vert/.tesc/.tese/.frag.
+Scene keys: textures.normal, material.bumps (declared below), sampler.*. Shader: NORMALMAP in d20.frag; the
+tangent attribute (TANGENTS in every stage) follows from the mode's needs.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from vkd20.assets.images import read_rgba8
-from vkd20.effects import Effect, TextureSource
+from vkd20.checks import _string, choice
+from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.effects.texture import features
-from vkd20.gpu.pipeline import BindingSpec
-from vkd20.gpu.vk import vk
-from vkd20.scene import Scene
+from vkd20.gpu.spec import BindingSpec
+
+if TYPE_CHECKING:
+    from vkd20.scene import Scene
 
 DERIVED = "from-displacement"   # textures.normal: derive the map from the displacement's height field
 
@@ -63,6 +68,8 @@ def _d20_texels_per_unit(shape: tuple[int, int]) -> tuple[float, float]:
 
 
 def load(scene: Scene) -> TextureSource:
+    from vkd20.gpu.vk import vk
+
     files = paths(scene)
     mips = scene.sampler.mipmap != "none"
     if scene.textures.normal == DERIVED:
@@ -83,11 +90,12 @@ def texture_variant(scene: Scene) -> tuple:
     return ("derived", scene.displacement.scale, *height_variant(scene)[:-1])
 
 
+MODE = Mode.of({"fragment": ("NORMALMAP",)}, needs=("tangents",))
+
 EFFECT = Effect(
-    name="normalmap", define="NORMALMAP",
+    name="normalmap", order=30,
     binding=BindingSpec(3, "normal_map", "sampler2D", ("fragment",)),
-    scene_keys=("textures.normal", "material.bumps", "sampler"),
-    load=load, source_paths=paths, features=features,
-    defines=lambda scene: {stage: ("NORMALMAP",) for stage in
-                           ("vertex", "tessellation_control", "tessellation_evaluation", "fragment")},
-    vertex_needs=lambda scene: frozenset({"tangents"}), texture_variant=texture_variant)
+    keys={"textures.normal": (DERIVED, _string),   # or an 8-bit image, e.g. the raised numberline_nmap_hires.png
+          "material.bumps": ("out", choice("out", "in"))},    # "in" negates the map's xy (cavities)
+    modes=(MODE,), mode=lambda scene: MODE,
+    load=load, source_paths=paths, features=features, texture_variant=texture_variant)

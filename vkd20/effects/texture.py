@@ -9,13 +9,17 @@ Scene keys: textures.albedo, sampler.*, material.specular_mode. Shader: TEXTURE 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from vkd20.assets.images import read_rgba8
-from vkd20.effects import Effect, TextureSource
-from vkd20.gpu.pipeline import BindingSpec
-from vkd20.gpu.vk import vk
-from vkd20.scene import Scene
+from vkd20.checks import _string, choice
+from vkd20.effects import Effect, Mode, TextureSource
+from vkd20.gpu.spec import BindingSpec
+
+if TYPE_CHECKING:
+    from vkd20.scene import Scene
 
 
 def paths(scene: Scene):
@@ -23,6 +27,8 @@ def paths(scene: Scene):
 
 
 def load(scene: Scene) -> TextureSource:
+    from vkd20.gpu.vk import vk
+
     (path,) = paths(scene)
     # Rows reversed so that v = 0 is the image's bottom row, as OBJ's and GL's texture coordinates say.
     texels = np.ascontiguousarray(read_rgba8(path)[::-1])
@@ -34,8 +40,12 @@ def features(scene: Scene) -> frozenset[str]:
     return frozenset({"samplerAnisotropy"}) if scene.sampler.anisotropy > 1 else frozenset()
 
 
+MODE = Mode.of({"fragment": ("TEXTURE",)})
+
 EFFECT = Effect(
-    name="texture", define="TEXTURE",
+    name="texture", order=10, default_on=True,
     binding=BindingSpec(1, "albedo_map", "sampler2D", ("fragment",)),
-    scene_keys=("textures.albedo", "sampler", "material.specular_mode"),
+    keys={"textures.albedo": ("numberline_hires.png", _string),
+          "material.specular_mode": ("blinn-phong", choice("blinn-phong", "lab"))},   # lab: 1 + tex.r * 100
+    modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, features=features)

@@ -6,6 +6,7 @@ import struct
 from dataclasses import dataclass
 
 from vkd20.gpu.context import Context, destroy
+from vkd20.gpu.spec import BindingSpec
 from vkd20.gpu.vk import ffi, vk
 from vkd20.spirv import ShaderCode
 
@@ -18,17 +19,6 @@ STAGE_BITS = {
 _DESCRIPTOR_TYPES = {"uniform": vk.VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,
                      "sampler2D": vk.VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
                      "samplerCube": vk.VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER}
-
-
-@dataclass(frozen=True)
-class BindingSpec:
-    binding: int
-    name: str
-    kind: str                 # uniform | sampler2D | samplerCube
-    stages: tuple[str, ...]
-
-    def as_dict(self) -> dict:
-        return {"binding": self.binding, "name": self.name, "type": self.kind, "stages": list(self.stages)}
 
 
 class DescriptorLayout:

@@ -130,17 +130,15 @@ def _markdown(rows: list[dict], size) -> str:
 
 def plot(rows: list[dict], path, title: str) -> None:
     """All configurations grey, the front in colour and labelled (only the front: no overprinting)."""
-    from vkd20.report.plots import figure, save
+    from vkd20.report.plots import figure, label_points, save
 
     fig, ax = figure(9, 5.5)
     ax.scatter([r["gpu_ms"] for r in rows], [r["flip"] for r in rows], s=14, color="0.7", label="configuration")
     on = sorted((r for r in rows if r["pareto_run1"]), key=lambda r: r["gpu_ms"])
     ax.plot([r["gpu_ms"] for r in on], [r["flip"] for r in on], "-o", color="C3", ms=5, label="Pareto front")
-    for k, r in enumerate(on):
-        ax.annotate(r["config"], (r["gpu_ms"], r["flip"]), fontsize=6.5, xytext=(6, 6 + 9 * (k % 3)),
-                    textcoords="offset points")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    label_points(ax, [(r["gpu_ms"], r["flip"]) for r in on], [r["config"] for r in on])
     ax.set_xlabel("GPU ms per frame (8-bit path, median)")
     ax.set_ylabel("FLIP against the converged surface")
     save(fig, ax, path, title)

@@ -1,0 +1,96 @@
+"""Beyond the lab, parallax occlusion mapping: the relief of lab 3.4 seen through a flat face.
+
+The fragment stage marches the view ray through the height field S = P + s h N in the face's own frame
+(Pu, Pv, N from screen derivatives, exact on flat faces), from the relief's top plane to its bottom in
+`min_steps` (face-on) to `max_steps` (grazing) steps, bisects the last step `refine` times and takes the
+secant; texture and normal lookups then use the uv it hit, and without the normal map the shading
+normal is the relief's own (central differences of the height). Silhouettes and depth stay the flat
+face's: only what is seen through a face moves. No tessellation, no extra vertex data.
+
+GL -> Vulkan: nothing new beyond lab 3.3 (one more sampler, binding 5); the loop bounds and the scale are
+specialization constants (VkSpecializationInfo) where GL would use uniforms or #defines.
+Scene keys: textures.height, [parallax]. Shader: PARALLAX in d20.frag.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vkd20.checks import MIN_SIGMA, _range, _string, in_range
+from vkd20.effects import Effect, Mode, TextureSource, file_stamp
+from vkd20.gpu.spec import BindingSpec
+
+if TYPE_CHECKING:
+    from vkd20.scene import Scene
+
+MAX_STEPS = 256
+
+
+@dataclass(frozen=True)
+class Parallax:
+    """The [parallax] table."""
+
+    scale: float = -0.1          # s, world units: the displacement's default (negative: engraved)
+    min_steps: int = 8           # march steps face-on ...
+    max_steps: int = 32          # ... and at grazing angles
+    refine: int = 5              # bisections of the step that crossed the surface
+    sigma: float = 1.0           # texels: the Gaussian applied at load, as the displacement's default
+
+
+CHECKS = {"scale": _range, "min_steps": in_range(1, MAX_STEPS, integer=True),
+          "max_steps": in_range(1, MAX_STEPS, integer=True), "refine": in_range(0, 16, integer=True),
+          "sigma": in_range(MIN_SIGMA, 64)}
+
+
+def paths(scene: Scene):
+    return (scene.resolve(scene.textures.height),)
+
+
+@functools.lru_cache(maxsize=2)
+def _texels(path: str, stamp, sigma: float) -> np.ndarray:
+    from vkd20.assets.images import read_gray16
+    from vkd20.effects.displacement import gaussian_filtered
+
+    raw = read_gray16(path)[::-1]                      # v up, as for the albedo
+    radius = max(1, int(np.ceil(2 * sigma)))
+    out = np.round(gaussian_filtered(raw, radius, sigma) * 65535.0).astype(np.uint16)
+    out.setflags(write=False)
+    return out
+
+
+def load(scene: Scene) -> TextureSource:
+    from vkd20.gpu.vk import vk
+
+    (path,) = paths(scene)
+    texels = _texels(str(path), file_stamp(path), scene.parallax.sigma)
+    # Level 0 only: the march reads with textureLod (its uv jumps between steps, so derivatives mean little).
+    return TextureSource("height", (path,), (texels,), vk.VK_FORMAT_R16_UNORM, mipmaps=False)
+
+
+def sampler(scene: Scene):
+    """Bilinear, clamped, level 0 (the height is data)."""
+    from vkd20.gpu.memory import SamplerSettings
+
+    return SamplerSettings("linear", "none", "clamp", 1.0), False
+
+
+def specialization(scene: Scene):
+    p = scene.parallax
+    lo, hi = min(p.min_steps, p.max_steps), max(p.min_steps, p.max_steps)
+    return (("fragment", ((0, "i", lo), (1, "i", hi), (2, "i", p.refine), (3, "f", p.scale))),)
+
+
+MODE = Mode.of({"fragment": ("PARALLAX",)})
+
+EFFECT = Effect(
+    name="parallax", order=40,
+    binding=BindingSpec(5, "height_map", "sampler2D", ("fragment",)),
+    keys={"textures.height": ("numberline_df_inv.png", _string)},
+    section=(Parallax, CHECKS),
+    modes=(MODE,), mode=lambda scene: MODE,
+    load=load, source_paths=paths, sampler=sampler, specialization=specialization,
+    texture_variant=lambda scene: ("gaussian", scene.parallax.sigma))
