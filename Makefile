@@ -2,7 +2,8 @@
 VENV     := .venv
 PY       := $(VENV)/bin/python
 STAMP    := $(VENV)/.installed
-APT_PKGS := mesa-vulkan-drivers libvulkan1 glslang-tools spirv-tools vulkan-validationlayers
+APT_PKGS := mesa-vulkan-drivers libvulkan1 glslang-tools spirv-tools vulkan-validationlayers \
+            libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
 SUDO     := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: deps venv spv spv-if-stale render test lint assets bench figures tess-sheet docs clean
@@ -16,7 +17,7 @@ deps:  ## the apt packages, installing only the missing ones
 $(STAMP): pyproject.toml | deps
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test,bench]'
+	$(PY) -m pip install -q -e '.[test,bench,gl]'
 	touch $@
 
 venv: $(STAMP)

@@ -41,6 +41,28 @@ def test_formula_is_the_inverse_jacobian_not_the_labs_erratum():
     assert np.allclose(t, want) and w == 1.0
 
 
+def _labs_tangents(p, uv):
+    """Eqs. (5)-(7) as the lab writes them: r = 1 / det, then t = (dv2 e1 - dv1 e2) / r."""
+    e1, e2 = p[1] - p[0], p[2] - p[0]
+    (du1, dv1), (du2, dv2) = uv[1] - uv[0], uv[2] - uv[0]
+    r = 1.0 / (du1 * dv2 - dv1 * du2)
+    return (dv2 * e1 - dv1 * e2) / r, (du1 * e2 - du2 * e1) / r
+
+
+@pytest.mark.parametrize("formula", ["ours", "lab"])
+def test_the_unnormalised_frame_rebuilds_the_edges_and_the_labs_does_not(formula):
+    # [e1 e2] = [t b] [[du1 du2], [dv1 dv2]]: the tangents are the UV Jacobian, lengths included. Only an
+    # unnormalised comparison tells the lab's formula (off by det^2) from the right one.
+    from vkd20.frames import uv_jacobian
+
+    uv = REGULAR_UV * [3.0, 0.25] + [0.2, 0.7]
+    t, b = (uv_jacobian if formula == "ours" else _labs_tangents)(REGULAR_P, uv)
+    (du1, dv1), (du2, dv2) = uv[1] - uv[0], uv[2] - uv[0]
+    rebuilt = [t * du1 + b * dv1, t * du2 + b * dv2]
+    ok = np.allclose(rebuilt, [REGULAR_P[1] - REGULAR_P[0], REGULAR_P[2] - REGULAR_P[0]], atol=1e-12)
+    assert ok == (formula == "ours")
+
+
 def test_mirrored_uvs_have_handedness_minus_one():
     uv = REGULAR_UV * [-1.0, 1.0]
     t, w = tangent_frame(REGULAR_P, uv)

@@ -241,3 +241,24 @@ def test_derived_normal_map_is_the_displacement_relief_at_16_bits():
     assert wall.sum() > 1000 and len(np.unique(m[rows, cols, 0][wall])) > 2000
     # Engraved (scale < 0): the normal tilts towards the groove's centre, like the displaced surface.
     assert scene.displacement.scale < 0
+
+
+@pytest.mark.parametrize("effects", [["texture", "normalmap"], ["texture", "envmap", "normalmap"]])
+def test_vertex_stage_tbn_matches_the_fragment_stage_on_flat_faces(render, effects):
+    """Lab 3.3's alternative: light and view moved to tangent space per vertex. On the d20 every face is
+    flat with one frame, so the tangent-space vectors are linear across it and interpolate exactly:
+    the image is the fragment-stage TBN's within rounding (docs/porting.md measures the cost)."""
+    from vkd20.scene import load_scene, with_overrides
+
+    base = with_overrides(load_scene("lab3-3-normalmap"), size=[128, 128], effects=effects)
+    a = render(base, precision="8bit").pixels.astype(int)
+    b = render(with_overrides(base, **{"material.tbn": "vertex"}), precision="8bit")
+    assert "d20.vert.TANGENTS.TBN_VERTEX.spv" in b.sidecar["shaders"]
+    assert np.abs(a - b.pixels.astype(int)).max() <= 1
+
+
+def test_vertex_stage_tbn_is_refused_with_displacement(tmp_path, capsys):
+    from tests.test_cli import assert_scene_fails
+
+    assert_scene_fails(tmp_path, capsys, 'effects = ["normalmap", "displacement"]\n[material]\ntbn = "vertex"',
+                       "material.tbn = 'vertex' needs the vertex stage")

@@ -169,3 +169,23 @@ def test_lavapipe_honours_anisotropy_on_or_off_but_not_its_level(render):
         imgs[a] = res.pixels[..., :3]
     assert np.mean(np.any(imgs[1] != imgs[2], axis=-1)) > 0.01        # on: a different filter
     assert np.array_equal(imgs[2], imgs[16])                          # the level: ignored by the driver
+
+
+@pytest.mark.parametrize("grey", [40, 128, 230])
+def test_lab_specular_mode_is_blinn_phong_with_the_exponent_from_the_texture(render, tmp_path, grey):
+    """specular_mode = "lab": exponent 1 + tex.r * 100 (tex.r linear, after the sRGB decode). On a uniform
+    texture that is Blinn-Phong with that shininess, pixel for pixel."""
+    from PIL import Image
+
+    from vkd20.colour import srgb_decode
+
+    path = tmp_path / "grey.png"
+    Image.fromarray(np.full((64, 64, 3), grey, np.uint8)).save(path)
+    base = {"effects": ["texture"], "size": [96, 96], "samples": 1, "textures": {"albedo": str(path)},
+            "material": {"specular": 1.0}}
+    lab = render({**base, "material": {**base["material"], "specular_mode": "lab"}}, precision="8bit").pixels
+    shininess = 1.0 + 100.0 * float(srgb_decode(np.array([grey / 255.0]))[0])
+    bp = render({**base, "material": {**base["material"], "shininess": shininess}}, precision="8bit").pixels
+    other = render({**base, "material": {**base["material"], "shininess": 48.0}}, precision="8bit").pixels
+    assert np.abs(lab.astype(int) - bp.astype(int)).max() <= 1
+    assert np.abs(lab.astype(int) - other.astype(int)).max() > 10      # the exponent really changed

@@ -15,11 +15,14 @@ Studies (--study):
 - convergence: the displacement defaults and the lab's method against the converged surface.
 - overhead: a render() call's time against its GPU time, on the 8-bit and the float path.
 - search: a joint grid over the knobs that matter, run twice; the best configuration per time budget.
+- gl: every preset through Vulkan and through the OpenGL twin (vkd20/gl): wall time per frame and per
+  process, Vulkan / GL, the same primitives and pixels.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import math
@@ -32,7 +35,7 @@ import numpy as np
 
 from vkd20.errors import RenderError, UserError
 
-STUDIES = ("accuracy", "relief", "effects", "draws", "memory", "mesh", "convergence", "overhead", "search")
+STUDIES = ("accuracy", "relief", "effects", "draws", "memory", "mesh", "convergence", "overhead", "search", "gl")
 KNOBS = ("relief", "levels", "subdivide", "pps", "normals", "normal_step", "inner", "outer", "spacing", "sampling",
          "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
 DEFAULT_LEVELS = (1, 2, 4, 8, 16, 24, 32, 48, 64)
@@ -112,13 +115,14 @@ class Timing:
         return result
 
 
-def measure(renderer, scene, repeats: int, warmup: int):
-    """Warm up (pipeline compile, uploads), then time `repeats` frames. Returns (Timing, last result)."""
+def measure(renderer, scene, repeats: int, warmup: int, precision: str = "8bit"):
+    """Warm up (pipeline compile, uploads), then time `repeats` frames on the 8-bit path users run.
+    Returns (Timing, last result)."""
     for _ in range(warmup):
-        result = renderer.render(scene)
+        result = renderer.render(scene, precision=precision)
     t = Timing()
     for _ in range(repeats):
-        result = t.timed(renderer, scene)
+        result = t.timed(renderer, scene, precision)
     return t, result
 
 
@@ -195,8 +199,13 @@ def configs(knobs: tuple[str, ...], levels: tuple[float, ...], quick: bool) -> l
     out: list[Config] = [Config("default", "default")]
     if "relief" in knobs:
         out += [Config("relief", name, ch) for name, ch in RELIEF]
-    if "levels" in knobs:
-        out += [Config("levels", "fixed 64/1", (("displacement.levels", "fixed"),)),
+    if "levels" in knobs:     # the same vertex density on a face, fixed or following the view and the map
+        out += [Config("levels", "fixed 64/1, 1 patch", (("displacement.levels", "fixed"),
+                                                         ("displacement.subdivide", 1),
+                                                         ("displacement.patches_per_draw", 1))),
+                Config("levels", "fixed 16/1, 4x4 patches", (("displacement.levels", "fixed"),
+                                                             ("displacement.subdivide", 4),
+                                                             ("displacement.inner", 16.0))),
                 Config("levels", "adaptive", (("displacement.levels", "adaptive"),))]
     if "subdivide" in knobs:
         out += [Config("subdivide", f"{k}", (("displacement.subdivide", k),))
@@ -253,7 +262,7 @@ def configs(knobs: tuple[str, ...], levels: tuple[float, ...], quick: bool) -> l
 
 
 COLUMNS = ["knob", "setting", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75", "wall_ms_median", "gpu_ms_float_median",
-           "flip_mean", "psnr_db", "depth_err_mean", "triangles", "pareto", "is_default"]
+           "flip_mean", "psnr_db", "depth_err_mean", "triangles", "pareto", "pareto_displacement", "is_default"]
 
 
 def pareto_front(rows: list[dict]) -> set[int]:
@@ -265,7 +274,26 @@ def pareto_front(rows: list[dict]) -> set[int]:
     return front(rows, "gpu_ms_median", "flip_mean")
 
 
+@contextlib.contextmanager
+def reference_budget(triangles: int = 30_000_000):
+    """Raise the renderer's triangle budget while a study renders its converged references."""
+    import vkd20.renderer as renderer_module
+
+    budget = renderer_module.MAX_TESS_TRIANGLES
+    renderer_module.MAX_TESS_TRIANGLES = triangles
+    try:
+        yield
+    finally:
+        renderer_module.MAX_TESS_TRIANGLES = budget
+
+
 def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], repeats: int, warmup: int) -> list[dict]:
+    with reference_budget():
+        return _accuracy_study(renderer, base, cfgs, size, repeats, warmup)
+
+
+def _accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], repeats: int,
+                    warmup: int) -> list[dict]:
     from vkd20.scene import with_overrides
 
     w, h = size
@@ -290,11 +318,13 @@ def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], re
     last = {}
     cfg_of = {sc: cfgs[scenes.index(sc)] for sc in unique}
     # Timed on the path users run (`render -o x.png`: the 8-bit sRGB target), with the float path's GPU
-    # time of the same frame as a second column.
+    # time of the same frame as a second column. The timed call is the second in a row: a user's steady
+    # state, not the uploads and target changes that switching between configurations costs here.
     for rnd in _progress(range(warmup + repeats), "accuracy rounds"):
         for sc in unique:
             try:
                 if rnd >= warmup:
+                    renderer.render(sc, precision="8bit")          # settles the caches for this scene
                     last[sc] = timings[sc].timed(renderer, sc, "8bit")
                     timings[sc].gpu_ms_float.append(renderer.render(sc).sidecar["timings"]["gpu_ms"])
                 else:
@@ -324,8 +354,13 @@ def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], re
             row["depth_err_mean"] = float(np.mean(np.abs(dimg[..., 0] - ref_depth[0])[both]) * span)
         rows.append(row)
     front = pareto_front(rows)
+    # The front among the configurations that displace (real geometry: right at every view, where the
+    # per-pixel techniques are only right while the relief stays inside the silhouette).
+    disp = [i for i, sc in enumerate(scenes) if sc.has("displacement")]
+    disp_front = {disp[j] for j in pareto_front([rows[i] for i in disp])}
     for i, r in enumerate(rows):
         r["pareto"] = i in front
+        r["pareto_displacement"] = i in disp_front if i in disp else ""
     return rows
 
 
@@ -344,7 +379,7 @@ def _fmt(v) -> str:
     if isinstance(v, bool):
         return "yes" if v else ""
     if isinstance(v, float):
-        return f"{v:.4g}"
+        return f"{float(f'{v:.6g}'):.4g}"      # through the CSV's precision: tables from CSVs read the same
     return str(v)
 
 
@@ -384,15 +419,21 @@ EFFECT_COLUMNS = ["scene", "effects", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75
                   "gpu_vs_texture_only", "first_frame_ms", "triangles", "textures_mb"]
 
 
+TEXEL_BYTES = {"R8G8B8A8_SRGB": 4, "R8G8B8A8_UNORM": 4, "R16_UNORM": 2, "R16G16B16A16_UNORM": 8}
+
+
 def effects_study(renderer, size, repeats, warmup) -> list[dict]:
     from vkd20.renderer import Renderer
     from vkd20.scene import load_scene, with_overrides
 
     cases = [(name, load_scene(name)) for name in ("lab3-1-texture", "lab3-2-envmap", "lab3-3-normalmap",
-                                                   "lab3-4-displacement", "full")]
+                                                   "parallax", "lab3-4-displacement", "full")]
     tex = load_scene("lab3-1-texture")
     cases += [("texture + envmap", with_overrides(tex, effects=["texture", "envmap"])),
               ("texture + normalmap", with_overrides(tex, effects=["texture", "normalmap"])),
+              ("lab3-3-normalmap, TBN in the vertex stage",
+               with_overrides(load_scene("lab3-3-normalmap"), **{"material.tbn": "vertex"})),
+              ("texture + parallax", with_overrides(tex, effects=["texture", "parallax"])),
               ("texture + displacement", with_overrides(tex, effects=["texture", "displacement"])),
               ("none (base colour)", with_overrides(tex, effects=[]))]
     rows = []
@@ -405,7 +446,7 @@ def effects_study(renderer, size, repeats, warmup) -> list[dict]:
         first = (time.perf_counter() - t0) * 1e3
         timing, res = measure(renderer, scene, repeats, warmup)
         mb = sum(max(1, t["width"] >> lvl) * max(1, t["height"] >> lvl) * t["layers"]
-                 * (2 if t["format"] == "R16_UNORM" else 4)
+                 * TEXEL_BYTES[t["format"]]
                  for t in res.sidecar["textures"] for lvl in range(t["mip_levels"])) / 2**20
         rows.append({"scene": name, "effects": "+".join(res.sidecar["effects"]) or "none", **timing.row(),
                      "first_frame_ms": first, "triangles": res.sidecar["pipeline_statistics"]["clipping_invocations"],
@@ -562,6 +603,18 @@ def run_bench(args: argparse.Namespace) -> int:
         atomic_write_text(out / "search.md", md)
         plot_search(rows, out / "search.png", f"joint search, full scene {ssize[0]}x{ssize[1]}, {device}")
         print(out / "search.csv")
+    if "gl" in studies:
+        from vkd20.report.gl import COLUMNS as GL_COLUMNS
+        from vkd20.report.gl import LIMIT_COLUMNS, gl_study, limits
+
+        gsize = size if args.quick else (800, 800)
+        rows = gl_study(gsize, 2 if args.quick else 7, args.warmup, 1 if args.quick else 3)
+        write_csv(rows, out / "gl.csv", GL_COLUMNS)
+        atomic_write_text(out / "gl.md", f"Vulkan (lavapipe) and OpenGL (llvmpipe) on {device}, {gsize[0]}x{gsize[1]}, "
+                          "8-bit path; call = one render() of a long-lived renderer, process = the whole CLI "
+                          "command. Generated by `bench --study gl`.\n\n" + markdown_table(rows, GL_COLUMNS))
+        write_csv(limits(), out / "limits.csv", LIMIT_COLUMNS)
+        print(out / "gl.csv")
     if "mesh" in studies:
         from vkd20.report.robustness import MESH_COLUMNS, mesh_study
 

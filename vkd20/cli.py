@@ -93,6 +93,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     scene = scene_from_args(args)
     inputs = [p for e in scene.effects for p in registry()[e].source_paths(scene)]
     refuse_inputs_as_output(out, inputs + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
+    if args.api == "gl":
+        return _render_gl(args, scene, out, kind)
     t_instance = time.perf_counter()
     with Renderer(validation=args.validate, device=args.device) as r:
         t_render = time.perf_counter()
@@ -133,6 +135,23 @@ def cmd_render(args: argparse.Namespace) -> int:
         for name, ms in rows:
             print(f"{name:64s} {ms:8.1f}", file=sys.stderr)
         print(f"{'total':64s} {total:8.1f}", file=sys.stderr)
+    return 0
+
+
+def _render_gl(args: argparse.Namespace, scene, out: Path, kind: str) -> int:
+    """The same scene through the OpenGL twin (vkd20/gl): the porting study's other side."""
+    from vkd20.gl.renderer import GLRenderer
+    from vkd20.image_io import write_render
+
+    for flag, on in (("--validate", args.validate), ("--profile", args.profile), ("--device", args.device)):
+        if on:
+            raise UserError(f"{flag} is for --api vulkan; the GL twin has no validation layer or device choice")
+    with GLRenderer() as r:
+        result = r.render(scene, precision="8bit" if kind == "png" else "float")
+    for w in result.sidecar.get("warnings", []):
+        print(f"warning: {w}", file=sys.stderr)
+    write_render(out, result)
+    print(out)
     return 0
 
 
@@ -281,7 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--samples", choices=["1", "4"], help=f"MSAA samples {SCENE}")
     r.add_argument("--camera", metavar="AZ,EL,DIST",
                    help=f"orbit the origin: azimuth and elevation in degrees, distance; +Y up {SCENE}")
-    r.add_argument("--effects", help=f"comma list of texture,envmap,normalmap,displacement, or none {SCENE}")
+    r.add_argument("--effects", help=f"comma list of effects (texture,envmap,normalmap,parallax,displacement: "
+                                     f"`vkd20 info --keys`), or none {SCENE}")
     r.add_argument("--view", help=f"shaded|albedo|normal|uv|depth|tangent {SCENE}")
     r.add_argument("--background", metavar="R,G,B|environment", help=f"sRGB colour in 0..1, or environment {SCENE}")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -291,6 +311,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--profile", action="store_true",
                    help="print where the process's time went (imports to the file on disk) to stderr")
     r.add_argument("--device", help="substring of the Vulkan device name (default: prefer lavapipe)")
+    r.add_argument("--api", choices=["vulkan", "gl"], default="vulkan",
+                   help="vulkan, or gl: the OpenGL twin of the porting study (moderngl, headless EGL; extra [gl])")
     r.set_defaults(func=cmd_render)
 
     e = sub.add_parser("export-mesh", help="write the d20 as OBJ (v, vt, vn, one group per face)")

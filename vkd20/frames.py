@@ -27,6 +27,20 @@ def orthonormal_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return b1, b2
 
 
+def uv_jacobian(p: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(dP/du, dP/dv) of one triangle, unnormalised: the solution of [e1 e2] = [t b] [[du1 du2], [dv1 dv2]],
+    t = (dv2 e1 - dv1 e2) / det and b = (du1 e2 - du2 e1) / det with det = du1 dv2 - dv1 du2. The lab's
+    eqs. (5)-(7) define r = 1 / det and then divide by r, which multiplies by det: the direction survives
+    (off by det^2 > 0), the length does not. Inf/NaN for a degenerate UV triangle (tangent_frame guards)."""
+    p = np.asarray(p, dtype=np.float64)
+    uv = np.asarray(uv, dtype=np.float64)
+    e1, e2 = p[1] - p[0], p[2] - p[0]
+    (du1, dv1), (du2, dv2) = uv[1] - uv[0], uv[2] - uv[0]
+    det = du1 * dv2 - dv1 * du2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (dv2 * e1 - dv1 * e2) / det, (du1 * e2 - du2 * e1) / det
+
+
 def tangent_frame(p: np.ndarray, uv: np.ndarray, n: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Unit tangent (orthogonal to n) and handedness w = +-1 for one triangle.
 
@@ -46,8 +60,7 @@ def tangent_frame(p: np.ndarray, uv: np.ndarray, n: np.ndarray | None = None) ->
     det = du1 * dv2 - dv1 * du2
     f1, f2 = np.hypot(du1, dv1), np.hypot(du2, dv2)
     if f1 > 0 and f2 > 0 and abs(det) > UV_DEGENERATE_SINE * f1 * f2:
-        t = (dv2 * e1 - dv1 * e2) / det
-        b = (du1 * e2 - du2 * e1) / det
+        t, b = uv_jacobian(p, uv)
         t_perp = t - n * np.dot(n, t)
         scale = max(np.linalg.norm(t), np.linalg.norm(b))
         if np.linalg.norm(t_perp) > PARALLEL_TOLERANCE * scale and np.all(np.isfinite(t_perp)):

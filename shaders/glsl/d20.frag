@@ -19,6 +19,10 @@ layout(location = 2) in vec2 fTexCoord;
 #ifdef TANGENTS
 layout(location = 3) in vec4 fTangent;
 #endif
+#ifdef TBN_VERTEX
+layout(location = 6) in vec3 fTanLight;    // tangent space (d20.vert), linear across a flat face
+layout(location = 7) in vec3 fTanView;
+#endif
 #ifdef PIXEL_NORMALS
 layout(location = 4) in vec3 fJacU;
 layout(location = 5) in vec3 fJacV;
@@ -163,7 +167,16 @@ void main() {
     if (u.modes.y != 0) m.xy = -m.xy;                 // bumps = "in": cavities instead of bumps
     float len2 = dot(m, m);
     m = len2 > 1e-8 ? m * inversesqrt(len2) : vec3(0.0, 0.0, 1.0);
+#ifdef TBN_VERTEX
+    vec3 m_tangent = m;       // lit in tangent space below; the world normal only where it is read
+#ifdef ENVMAP
     n = normalize(mat3(t, bt, nb) * m);
+#else
+    if (u.modes.x == 2) n = normalize(mat3(t, bt, nb) * m);
+#endif
+#else
+    n = normalize(mat3(t, bt, nb) * m);
+#endif
     tangent = t;
 #endif
 
@@ -194,9 +207,16 @@ void main() {
 
     vec3 v = normalize(u.eye.xyz - fWorldPos);
     vec3 l = normalize(u.light_pos.xyz - fWorldPos);
-    vec3 h = normalize(l + v);
-    float ndl = max(dot(n, l), 0.0);
-    float spec = ndl > 0.0 ? u.material.x * pow(max(dot(n, h), 0.0), shininess) : 0.0;
+    vec3 lv = v;                  // the normal, light and view vectors the BRDF sees, in one space
+    vec3 ln = n;
+#ifdef TBN_VERTEX
+    l = normalize(fTanLight);
+    lv = normalize(fTanView);
+    ln = m_tangent;
+#endif
+    vec3 h = normalize(l + lv);
+    float ndl = max(dot(ln, l), 0.0);
+    float spec = ndl > 0.0 ? u.material.x * pow(max(dot(ln, h), 0.0), shininess) : 0.0;
     vec3 color = u.ambient.rgb * albedo + u.light_color.rgb * (albedo * ndl + spec);
 
 #ifdef ENVMAP

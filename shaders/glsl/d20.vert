@@ -43,6 +43,12 @@ layout(location = 2) out vec2 fTexCoord;
 #ifdef TANGENTS
 layout(location = 3) out vec4 fTangent;
 #endif
+#ifdef TBN_VERTEX
+// Lab 3.3's alternative (material.tbn = "vertex"): the light and view vectors moved into tangent space
+// here, once per vertex, instead of the sampled normal out of it per fragment.
+layout(location = 6) out vec3 fTanLight;
+layout(location = 7) out vec3 fTanView;
+#endif
 void main() {
     vec4 world = u.model * vec4(Position, 1.0);
     fWorldPos = world.xyz;
@@ -50,6 +56,13 @@ void main() {
     fTexCoord = TexCoord;
 #ifdef TANGENTS
     fTangent = vec4(mat3(u.model) * Tangent.xyz, Tangent.w);
+#endif
+#ifdef TBN_VERTEX
+    vec3 nw = normalize(fNormal);
+    vec3 tw = normalize(fTangent.xyz - nw * dot(nw, fTangent.xyz));
+    mat3 tbn = mat3(tw, cross(nw, tw) * fTangent.w, nw);      // orthonormal: its inverse is its transpose
+    fTanLight = transpose(tbn) * (u.light_pos.xyz - world.xyz);
+    fTanView = transpose(tbn) * (u.eye.xyz - world.xyz);
 #endif
     gl_Position = u.proj * u.view * world;
 }

@@ -18,8 +18,9 @@ import numpy as np
 
 from vkd20.assets.images import read_rgba8
 from vkd20.checks import _string, choice
-from vkd20.effects import Effect, Mode, TextureSource
+from vkd20.effects import Effect, Mode, TextureSource, registry
 from vkd20.effects.texture import features
+from vkd20.errors import UserError
 from vkd20.gpu.spec import BindingSpec
 
 if TYPE_CHECKING:
@@ -91,11 +92,23 @@ def texture_variant(scene: Scene) -> tuple:
 
 
 MODE = Mode.of({"fragment": ("NORMALMAP",)}, needs=("tangents",))
+# material.tbn = "vertex": lab 3.3's alternative, light and view moved to tangent space per vertex.
+VERTEX_TBN = Mode.of({"vertex": ("TBN_VERTEX",), "fragment": ("NORMALMAP", "TBN_VERTEX")}, needs=("tangents",))
+
+
+def mode(scene: Scene) -> Mode:
+    if scene.material.tbn == "fragment":
+        return MODE
+    if any(registry()[e].tessellation for e in scene.effects):
+        raise UserError("material.tbn = 'vertex' needs the vertex stage to be the last before the fragment "
+                        "stage: not with displacement (its TES would have to do it)")
+    return VERTEX_TBN
 
 EFFECT = Effect(
     name="normalmap", order=30,
     binding=BindingSpec(3, "normal_map", "sampler2D", ("fragment",)),
     keys={"textures.normal": (DERIVED, _string),   # or an 8-bit image, e.g. the raised numberline_nmap_hires.png
-          "material.bumps": ("out", choice("out", "in"))},    # "in" negates the map's xy (cavities)
-    modes=(MODE,), mode=lambda scene: MODE,
+          "material.bumps": ("out", choice("out", "in")),     # "in" negates the map's xy (cavities)
+          "material.tbn": ("fragment", choice("fragment", "vertex"))},
+    modes=(MODE, VERTEX_TBN), mode=mode,
     load=load, source_paths=paths, features=features, texture_variant=texture_variant)

@@ -38,15 +38,12 @@ def close_up_camera(angle: float, dist: float, face: int = 19) -> dict:
 
 
 def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], list[dict], dict]:
-    import vkd20.renderer as renderer_module
-    from vkd20.bench import _downsample, _srgb, flip_error
+    from vkd20.bench import _downsample, _srgb, flip_error, reference_budget
     from vkd20.renderer import Renderer
     from vkd20.scene import load_scene, with_overrides
 
     rows, cameras, facts = [], [], {}
-    budget = renderer_module.MAX_TESS_TRIANGLES
-    renderer_module.MAX_TESS_TRIANGLES = 30_000_000          # the references alone need more
-    try:
+    with reference_budget():      # the references alone need more triangles
         with Renderer() as r:
             for preset in ("full", "lab3-4-displacement"):
                 base = with_overrides(load_scene(preset), size=list(size))
@@ -104,6 +101,4 @@ def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], lis
                 cameras.append({"distance": dist, "triangles": st["pipeline_statistics"]["clipping_invocations"],
                                 "patches_drawn": st["pipeline_statistics"]["tessellation_control_shader_patches"],
                                 "gpu_ms": st["timings"]["gpu_ms"]})
-    finally:
-        renderer_module.MAX_TESS_TRIANGLES = budget
     return rows, cameras, facts

@@ -26,7 +26,7 @@ DOCS = Path(__file__).resolve().parents[2] / "docs"
 KEYS = {"accuracy": ("knob", "setting"), "relief": ("camera", "technique"), "search": ("config",),
         "effects": ("scene",), "convergence": ("preset", "config"), "convergence_cameras": ("distance",),
         "overhead": ("scene", "size", "precision"), "draws": ("patches", "patches_per_draw"),
-        "memory": ("frame",), "mesh": ("case",)}
+        "memory": ("frame",), "mesh": ("case",), "gl": ("preset",), "limits": ("question",)}
 _PLACEHOLDER = re.compile(r"\{\{(.+?)\}\}", re.DOTALL)
 _SPEC = re.compile(r"^\s*[<>=^]?[+\- ]?#?0?\d*[,_]?(\.\d+)?[bcdeEfFgGnosxX%]?\s*$")
 
@@ -73,7 +73,7 @@ def namespace(bench: Path) -> dict:
         return [SimpleNamespace(**r) for r in tables[name].rows]
 
     return {**tables, "table": table, "rows": rows, "min": min, "max": max, "len": len, "sum": sum,
-            "sorted": sorted}
+            "sorted": sorted, "str": str, "abs": abs, "round": round}
 
 
 def render(text: str, bench: Path, source: str = "template") -> str:
@@ -87,7 +87,7 @@ def render(text: str, bench: Path, source: str = "template") -> str:
             if _SPEC.match(tail):
                 expr, fmt = head, tail.strip()
         try:
-            value = eval(expr, {"__builtins__": {}}, ns)      # our own templates, nothing from outside
+            value = eval(expr, {"__builtins__": {}, **ns})    # our own templates, nothing from outside
         except Exception as exc:
             raise SystemExit(f"{source}: {{{{{body.strip()}}}}}: {type(exc).__name__}: {exc}") from None
         return format(value, fmt)

@@ -54,7 +54,29 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 8     # the save() calls below, for the progress report
+FIGURE_COUNT = 12    # the save() calls below, for the progress report
+WRAPS = ("repeat", "mirror", "clamp", "border")
+
+
+def wrap_quad(path: Path, lo: float = -1.0, hi: float = 2.0) -> Path:
+    """A unit square facing +Z with UVs from lo to hi: the lab's "texels outside [0, 1]"."""
+    from vkd20.mesh import Mesh, write_obj
+
+    p = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float64)
+    uv = (p[:, :2] + 1) / 2 * (hi - lo) + lo
+    write_obj(Mesh(p, np.tile([0.0, 0.0, 1.0], (6, 1)), uv, ["quad", "quad"]), path)
+    return path
+
+
+def arrow_texture(path: Path, n: int = 64) -> Path:
+    """An asymmetric picture (an arrow up and to the right on a gradient) whose wraps tell apart."""
+    y, x = np.mgrid[0:n, 0:n] / (n - 1)
+    img = np.stack([0.25 + 0.6 * x, 0.3 + 0.5 * (1 - y), np.full_like(x, 0.35)], axis=-1)
+    shaft = (np.abs(x - y) < 0.06) & (x > 0.15) & (x < 0.75)
+    head = (x > 0.55) & (y < 0.45) & (x - 0.55 > y - 0.1) & (x < 0.9) & (y > 0.1)
+    img[shaft | head] = (0.95, 0.95, 0.95)
+    Image.fromarray(np.round(img * 255).astype(np.uint8)[::-1]).save(path)     # row 0 at the top: v = 1
+    return path
 
 
 def make_figures(out: Path, size: int = 512) -> list[Path]:
@@ -122,5 +144,42 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
             px = _u8(img) if view in ("shaded", "albedo") else raw
             views.append((f"--view {view}", px))
         save("views.png", _labelled(views, 3))
+        # The porting study's figures: the same sampler settings through Vulkan and through the GL twin.
+        quad = str(wrap_quad(Path(tmp) / "quad.obj"))
+        arrow = str(arrow_texture(Path(tmp) / "arrow.png"))
+        flat = {"effects": ["texture"], "mesh": quad, "textures.albedo": arrow, "samples": 4, "size": [256, 256],
+                "camera.eye": [0.0, 0.0, 3.2], "camera.target": [0.0, 0.0, 0.0], "camera.fov_y": 40.0,
+                "light.position": [0.0, 0.0, 1e4], "material.specular": 0.0, "sampler.mipmap": "none",
+                "background": [1.0, 1.0, 1.0]}
+        wraps = [(f"Vulkan {w}", _u8(r.render(with_overrides(load_scene("lab3-1-texture"), **flat,
+                                                             **{"sampler.wrap": w})).image)) for w in WRAPS]
+        try:
+            from vkd20.gl.renderer import GLRenderer
+
+            with GLRenderer() as gl:
+                wraps += [(f"OpenGL {w}", _u8(gl.render(with_overrides(load_scene("lab3-1-texture"), **flat,
+                                                                       **{"sampler.wrap": w})).image)) for w in WRAPS]
+        except Exception as exc:                     # the figure still shows the Vulkan row
+            print(f"figures: no GL row in wrap-modes.png ({exc})")
+        save("wrap-modes.png", _labelled(wraps, 4))
+        tex = load_scene("lab3-1-texture")
+        save("specular-modes.png", _labelled([
+            ("Blinn-Phong, shininess 48", shot(tex, size=[384, 384])),
+            ("lab: exponent 1 + tex.r * 100", shot(tex, size=[384, 384], **{"material.specular_mode": "lab"}))], 2))
+        nm = with_overrides(load_scene("lab3-3-normalmap"), size=[384, 384])
+        a = r.render(nm, precision="8bit").rgba8[..., :3]
+        b = r.render(with_overrides(nm, **{"material.tbn": "vertex"}), precision="8bit").rgba8[..., :3]
+        diff = np.clip(np.abs(a.astype(int) - b.astype(int)) * 64, 0, 255).astype(np.uint8)
+        save("tbn-vertex-vs-fragment.png", _labelled([("TBN in the fragment stage", a), ("TBN in the vertex stage", b),
+                                                      ("difference x 64", diff)], 3))
+        from vkd20.report.convergence import close_up_camera
+
+        cams = {f"camera.{k}": v for k, v in close_up_camera(80.0, 1.2).items()}
+        full = load_scene("full")
+        save("relief-80-degrees.png", _labelled([
+            (label, shot(full, size=[384, 384], **cams, **dict(changes)))
+            for label, changes in (("normal map", {"effects": ["texture", "envmap", "normalmap"]}),
+                                   ("parallax occlusion", {"effects": ["texture", "envmap", "parallax"]}),
+                                   ("displacement (default)", {}))], 3))
     progress.close()
     return written

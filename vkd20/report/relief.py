@@ -17,16 +17,13 @@ CAMERAS = (("default", None), ("close-up 0 deg", 0.0), ("close-up 60 deg", 60.0)
 def relief_study(size=(800, 800), rounds: int = 5, warmup: int = 2) -> list[dict]:
     import time
 
-    import vkd20.renderer as renderer_module
-    from vkd20.bench import HIGHEST, RELIEF, _downsample, _progress, _srgb, flip_error
+    from vkd20.bench import HIGHEST, RELIEF, _downsample, _progress, _srgb, flip_error, reference_budget
     from vkd20.renderer import Renderer
     from vkd20.report.convergence import close_up_camera
     from vkd20.scene import load_scene, with_overrides
 
     rows = []
-    budget = renderer_module.MAX_TESS_TRIANGLES
-    renderer_module.MAX_TESS_TRIANGLES = 30_000_000      # the references alone need more
-    try:
+    with reference_budget():      # the references alone need more triangles
         with Renderer() as r:
             for cam_name, angle in _progress(CAMERAS, "relief cameras"):
                 base = with_overrides(load_scene("full"), size=list(size))
@@ -53,8 +50,6 @@ def relief_study(size=(800, 800), rounds: int = 5, warmup: int = 2) -> list[dict
                                  "wall_ms": statistics.median(wall[name]),
                                  "flip": flip_error(ref, res.rgba8[..., :3].astype("float32") / 255.0),
                                  "triangles": res.sidecar["pipeline_statistics"]["clipping_invocations"]})
-    finally:
-        renderer_module.MAX_TESS_TRIANGLES = budget
     return rows
 
 

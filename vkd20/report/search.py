@@ -78,23 +78,18 @@ def _run(renderer, base, cfgs, ref, rounds: int) -> list[dict]:
 
 
 def search_study(size=(800, 800), rounds: int = 3, quick: bool = False) -> tuple[list[dict], str]:
-    import vkd20.renderer as renderer_module
-    from vkd20.bench import HIGHEST, _downsample, _srgb
+    from vkd20.bench import HIGHEST, _downsample, _srgb, reference_budget
     from vkd20.renderer import Renderer
     from vkd20.scene import load_scene, with_overrides
 
     cfgs = grid(quick)
-    budget = renderer_module.MAX_TESS_TRIANGLES
-    renderer_module.MAX_TESS_TRIANGLES = 30_000_000      # the reference alone needs more
-    try:
+    with reference_budget():      # the references alone need more triangles
         with Renderer() as r:
             base = with_overrides(load_scene("full"), size=list(size))
             ref = _srgb(_downsample(r.render(with_overrides(base, size=[2 * size[0], 2 * size[1]],
                                                             **dict(HIGHEST))).image, 2))
             run1 = _run(r, base, cfgs, ref, rounds)
             run2 = _run(r, base, cfgs, ref, rounds)
-    finally:
-        renderer_module.MAX_TESS_TRIANGLES = budget
     f1, f2 = front(run1), front(run2)
     rows = []
     for i, (a, b) in enumerate(zip(run1, run2, strict=True)):

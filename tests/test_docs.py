@@ -1,0 +1,59 @@
+"""The docs cannot drift from what they quote: numbers from the committed CSVs (docs/src templates rendered
+by vkd20.report.docs), tables in docs/bench from their CSVs, and code quoted from the sources."""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import pytest
+
+from vkd20.report.docs import DOCS, _value, generate
+
+ROOT = DOCS.parent
+QUOTE = re.compile(r"<!-- quote: (\S+) -->\n```\w*\n(.*?)\n```", re.DOTALL)
+
+
+@pytest.mark.parametrize("path,text", sorted(generate().items()), ids=lambda v: v.name if isinstance(v, Path) else "")
+def test_generated_docs_match_their_templates_and_csvs(path, text):
+    assert path.read_text() == text, f"{path.name} is out of date: run python -m vkd20.report.docs"
+
+
+def test_every_template_number_names_its_csv_row():
+    for t in (DOCS / "src").glob("*.md"):
+        for m in re.finditer(r"\{\{(.+?)\}\}", t.read_text(), re.DOTALL):
+            assert re.search(r"\b(accuracy|relief|gl|effects|overhead|limits|search|convergence|table|rows)\b",
+                             m.group(1)), m.group(0)
+
+
+@pytest.mark.parametrize("csv_path", sorted((DOCS / "bench").glob("*.csv")), ids=lambda p: p.name)
+def test_bench_tables_are_their_csvs(csv_path):
+    from vkd20.bench import markdown_table
+
+    md = csv_path.with_suffix(".md")
+    if not md.exists():
+        pytest.skip(f"{csv_path.name} has no markdown of its own")       # e.g. limits.csv, quoted by porting.md
+    with open(csv_path, newline="") as f:
+        rows = [{k: _value(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    text = md.read_text()
+    table = markdown_table(rows, list(rows[0])).splitlines()
+    body = [line for line in table[2:]]
+    shown = [line for line in body if line in text]
+    # a table may show every row or a sample of them (memory.md shows every 10th frame)
+    assert len(shown) >= min(len(body), 5), f"{md.name} does not show the rows of {csv_path.name}"
+
+
+@pytest.mark.parametrize("doc", sorted(DOCS.glob("*.md")), ids=lambda p: p.name)
+def test_quoted_code_exists_in_the_file_it_names(doc):
+    for m in QUOTE.finditer(doc.read_text()):
+        source = (ROOT / m.group(1)).read_text().splitlines()
+        stripped = [line.strip() for line in source]
+        at = 0
+        for line in m.group(2).splitlines():
+            if not line.strip() or line.strip() == "...":
+                continue
+            try:
+                at = stripped.index(line.strip(), at) + 1
+            except ValueError:
+                pytest.fail(f"{doc.name} quotes a line that {m.group(1)} no longer has (in order): {line.strip()}")

@@ -1,0 +1,117 @@
+"""Issue 13: the OpenGL twin renders every preset like the Vulkan renderer -- same pixels within FLIP
+0.005 at 1x, the same primitive counts (GL_PRIMITIVES_GENERATED against the pipeline statistics) -- from
+the same GLSL files. Without an EGL device these tests fail, naming the packages, rather than skip."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from tests.test_cli import assert_one_line_error, run_cli
+from tests.test_goldens import PRESETS
+from vkd20.bench import flip_error
+from vkd20.gl.renderer import GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS, GL_MAX_TEXTURE_IMAGE_UNITS, GL_PACKAGES
+from vkd20.gl.shaders import to_gl
+from vkd20.scene import load_scene, with_overrides
+
+
+@pytest.fixture(scope="module")
+def gl():
+    from vkd20.errors import UserError
+    from vkd20.gl.renderer import GLRenderer
+
+    try:
+        r = GLRenderer()
+    except UserError as exc:
+        pytest.fail(f"{exc} (the Makefile's deps installs {GL_PACKAGES})")
+    yield r
+    r.close()
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_gl_and_vulkan_draw_the_same_preset(gl, renderer, preset):
+    scene = with_overrides(load_scene(preset), size=[160, 160], samples=1)
+    a = gl.render(scene, precision="8bit")
+    b = renderer.render(scene, precision="8bit")
+    err = flip_error(b.rgba8[..., :3] / 255.0, a.rgba8[..., :3] / 255.0)
+    assert err <= 0.005, f"{preset}: FLIP {err:.5f} between GL and Vulkan"
+    assert a.sidecar["pipeline_statistics"]["primitives_generated"] == \
+        b.sidecar["pipeline_statistics"]["clipping_invocations"]
+    assert a.sidecar["stages"] == b.sidecar["stages"]
+    assert np.array_equal(a.rgba8[..., 3] > 0, b.rgba8[..., 3] > 0) or \
+        np.mean((a.rgba8[..., 3] > 0) != (b.rgba8[..., 3] > 0)) < 0.002      # coverage: a few edge pixels
+
+
+def test_gl_float_path_and_msaa_agree_too(gl, renderer):
+    scene = with_overrides(load_scene("full"), size=[128, 128])                       # 4x MSAA
+    a, b = gl.render(scene), renderer.render(scene)
+    assert np.isfinite(a.image).all()
+    assert flip_error(b.rgba8[..., :3] / 255.0, a.rgba8[..., :3] / 255.0) <= 0.01
+
+
+def test_the_lab_texture_unit_question_in_gl(gl):
+    # GL_MAX_TEXTURE_IMAGE_UNITS per stage, GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS over all stages
+    assert gl.get_integer(GL_MAX_TEXTURE_IMAGE_UNITS) >= 16
+    assert gl.get_integer(GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS) >= 80
+
+
+def test_the_gl_dialect_rewrites():
+    frag = to_gl("d20.frag", {"PARALLAX": "1", "TEXTURE": "1"}, {0: 4, 1: 12, 2: 3, 3: -0.05})
+    assert "set =" not in frag and "constant_id" not in frag and "#include" not in frag
+    assert "uniform Frame" in frag                                  # frame.glsl inlined
+    assert "const int POM_MAX_STEPS = 12;" in frag and "const float POM_SCALE = -0.05;" in frag
+    assert frag.splitlines()[0] == "#version 450" and "#define PARALLAX 1" in frag
+    tese = to_gl("d20.tese", {"SPACING": "equal_spacing"}, {})
+    assert re.search(r"layout\(triangles, SPACING, ccw\) in;", tese)
+    assert "const int SAMPLING = 1;" in tese                        # the default when not specialized
+    assert "#define gl_VertexIndex gl_VertexID" in to_gl("background.vert", {}, {})
+
+
+def test_render_api_gl_writes_image_and_sidecar(tmp_path, capsys):
+    out = tmp_path / "gl.png"
+    code, stdout, err = run_cli(capsys, "render", "--api", "gl", "--scene", "lab3-2-envmap", "--size", "64x48",
+                                "-o", str(out))
+    assert code == 0, err
+    side = json.loads((tmp_path / "gl.png.json").read_text())
+    assert side["api"] == "gl" and side["size"] == [64, 48] and "llvmpipe" in side["renderer"]
+    assert side["pipeline_statistics"]["primitives_generated"] == 20
+
+
+def test_gl_refuses_vulkan_only_flags(tmp_path, capsys):
+    code, _, err = run_cli(capsys, "render", "--api", "gl", "--validate", "-o", str(tmp_path / "x.png"))
+    assert_one_line_error(code, err, "--validate is for --api vulkan")
+    assert not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.parametrize("wrap", ["repeat", "mirror", "clamp", "border"])
+def test_wrap_modes_outside_the_unit_square_agree_across_the_apis(gl, renderer, tmp_path, wrap):
+    """The lab's "texels outside [0, 1]": a square with UVs from -1 to 2 (3 x 3 tiles), face-on."""
+    from vkd20.report.figures import arrow_texture, wrap_quad
+
+    quad, arrow = str(wrap_quad(tmp_path / "quad.obj")), str(arrow_texture(tmp_path / "arrow.png"))
+    scene = with_overrides(load_scene("lab3-1-texture"), **{
+        "effects": ["texture"], "mesh": quad, "textures.albedo": arrow, "samples": 1, "size": [120, 120],
+        "camera.eye": [0.0, 0.0, 3.2], "camera.target": [0.0, 0.0, 0.0], "camera.fov_y": 40.0,
+        "light.position": [0.0, 0.0, 1e4], "material.specular": 0.0, "sampler.mipmap": "none",   # even light
+        "sampler.wrap": wrap, "background": [1.0, 1.0, 1.0]})
+    rgba = renderer.render(scene, precision="8bit").rgba8
+    v = rgba[..., :3].astype(int)
+    g = gl.render(scene, precision="8bit").rgba8[..., :3].astype(int)
+    assert flip_error(v / 255.0, g / 255.0) <= 0.001
+    # the 3 x 3 tiles of the quad's footprint (its coverage); the middle one has u, v in [0, 1]
+    cols = np.flatnonzero(rgba[..., 3].max(axis=0))
+    lo, third = cols[0], (cols[-1] + 1 - cols[0]) / 3
+    centre = [int(lo + third * (k + 0.5)) for k in range(3)]
+    tile = {(i, j): v[centre[j] - 6:centre[j] + 6, centre[i] - 6:centre[i] + 6] for i in range(3) for j in range(3)}
+    mid = tile[1, 1]
+    if wrap == "repeat":
+        assert np.median(np.abs(tile[0, 0] - mid)) <= 3 and np.median(np.abs(tile[2, 1] - mid)) <= 3
+    elif wrap == "mirror":       # the tile to the right is the middle one flipped left-right
+        assert np.median(np.abs(tile[2, 1] - mid[:, ::-1])) <= 4 and np.abs(tile[2, 1] - mid).mean() > 10
+    elif wrap == "border":       # opaque black outside
+        assert tile[0, 0].max() == 0 and tile[2, 2].max() == 0 and mid.max() > 100
+    else:                        # clamp: the edge texels stretched, a flat colour in the corner tiles
+        assert tile[0, 0].std(axis=(0, 1)).max() < 1.5 and tile[2, 2].std(axis=(0, 1)).max() < 1.5
