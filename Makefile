@@ -49,10 +49,11 @@ figures: $(STAMP) spv-if-stale  ## the figures into ./vkd20-figures (not the com
 	$(PY) -m vkd20 figures
 	$(PY) -m vkd20 tess-sheet
 
-docs: $(STAMP) spv-if-stale  ## regenerate the committed docs/bench and docs/img deliberately (about 30 min)
+docs: $(STAMP) spv-if-stale  ## regenerate the committed docs/bench, docs/img and docs/*.md deliberately (about 1 h)
 	$(PY) -m vkd20 bench --study all -o docs/bench
 	$(PY) -m vkd20 figures -o docs/img
 	$(PY) -m vkd20 tess-sheet -o docs/img/tess-sheet.png
+	$(PY) -m vkd20.report.docs
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache d20.png d20.png.json tests/failures

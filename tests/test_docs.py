@@ -21,19 +21,21 @@ def test_generated_docs_match_their_templates_and_csvs(path, text):
 
 
 def test_every_template_number_names_its_csv_row():
+    from vkd20.report.docs import KEYS
+
+    names = "|".join([*KEYS, "table", "rows"])
     for t in (DOCS / "src").glob("*.md"):
         for m in re.finditer(r"\{\{(.+?)\}\}", t.read_text(), re.DOTALL):
-            assert re.search(r"\b(accuracy|relief|gl|effects|overhead|limits|search|convergence|table|rows)\b",
-                             m.group(1)), m.group(0)
+            assert re.search(rf"\b({names})\b", m.group(1)), m.group(0)
 
 
 @pytest.mark.parametrize("csv_path", sorted((DOCS / "bench").glob("*.csv")), ids=lambda p: p.name)
 def test_bench_tables_are_their_csvs(csv_path):
     from vkd20.bench import markdown_table
 
-    md = csv_path.with_suffix(".md")
-    if not md.exists():
-        pytest.skip(f"{csv_path.name} has no markdown of its own")       # e.g. limits.csv, quoted by porting.md
+    # a CSV without a markdown of its own is shown by another page
+    md = {"convergence-cameras": DOCS / "bench" / "convergence.md", "limits": DOCS / "porting.md"}.get(
+        csv_path.stem, csv_path.with_suffix(".md"))
     with open(csv_path, newline="") as f:
         rows = [{k: _value(v) for k, v in r.items()} for r in csv.DictReader(f)]
     text = md.read_text()

@@ -63,3 +63,18 @@ def test_every_sampler_is_declared_by_its_effect(reflection):
         assert stages & ~allowed == 0, (source, name, stages, spec.stages)
         seen.add(name)
     assert seen == set(declared)                            # no declaration without a shader using it
+
+
+def test_every_effect_fills_members_the_block_declares():
+    from vkd20.effects import registry
+    from vkd20.frame_uniforms import FIELDS
+
+    kinds = dict(FIELDS)
+    owned: dict[str, str] = {}
+    for effect in registry().values():
+        for key in effect.uniforms:
+            name, _, comp = key.partition(".")
+            assert name in kinds and kinds[name] != "mat4", key
+            assert comp in ("", "x", "y", "z", "w"), key
+            assert key not in owned, f"{key} filled by {owned.get(key)} and {effect.name}"
+            owned[key] = effect.name

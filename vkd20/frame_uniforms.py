@@ -3,6 +3,8 @@
 FIELDS is the block's one declaration on the Python side: names, types and order. The offsets follow
 from std140 (every member here is a mat4 or a 16-byte vector), and a test compares them with glslang's
 reflection of the compiled shaders, member by member, so the GLSL block and this packing cannot drift.
+The values are the scene's core (camera, light, material, view); what belongs to one technique is
+declared by its effect (`Effect.uniforms`, e.g. displacement's "tess" or envmap's "material.z").
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from vkd20.colour import srgb_decode
-from vkd20.effects.displacement import SAMPLINGS
+from vkd20.effects import registry
 from vkd20.scene import VIEWS, Scene
 
 FIELDS = (("model", "mat4"), ("view", "mat4"), ("proj", "mat4"), ("normal_matrix", "mat4"),
@@ -28,8 +30,8 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
     model, view, proj = mats["model"], mats["view"], mats["projection"]
     normal = np.eye(4)
     normal[:3, :3] = np.linalg.inv(model[:3, :3]).T
-    m, light, d = scene.material, scene.light, scene.displacement
-    values = {
+    m, light = scene.material, scene.light
+    values: dict = {
         "model": model, "view": view, "proj": proj, "normal_matrix": normal,
         "inv_view_proj": np.linalg.inv(proj @ view),
         "eye": (*scene.camera.eye, 1.0),
@@ -38,13 +40,23 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         "ambient": (*light.ambient, 0.0),
         # Colours given in the scene are sRGB, like the images: lighting happens in linear space.
         "base_color": (*srgb_decode(m.base_color), 1.0),
-        "material": (m.specular, m.shininess, m.reflectivity, 1.0 if m.specular_mode == "lab" else 0.0),
+        "material": (m.specular, m.shininess, 0.0, 0.0),
         "depth_range": (scene.camera.near, scene.camera.far, 0.0, 0.0),
-        "tess": (tess_levels[0], tess_levels[1], d.scale, d.normal_step),
-        "disp_kernel": (float(d.kernel_radius), d.sigma, float(SAMPLINGS.index(d.sampling)), 0.0),
-        "viewport": (float(scene.size[0]), float(scene.size[1]), d.pixels_per_segment, max_level),
-        "modes": (VIEWS.index(scene.view), 1 if m.bumps == "in" else 0, 0, 0),
+        "tess": (0.0, 0.0, 0.0, 0.0),
+        "disp_kernel": (0.0, 0.0, 0.0, 0.0),
+        "viewport": (float(scene.size[0]), float(scene.size[1]), 0.0, max_level),
+        "modes": (VIEWS.index(scene.view), 0, 0, 0),
     }
+    frame = {"tess_levels": tess_levels, "max_level": max_level}
+    for effect in registry().values():       # every effect's members, on or off: one block for all variants
+        for key, value in effect.uniforms.items():
+            name, _, comp = key.partition(".")
+            if comp:
+                v = list(values[name])
+                v["xyzw".index(comp)] = value(scene, frame)
+                values[name] = tuple(v)
+            else:
+                values[name] = value(scene, frame)
     raw = bytearray(SIZE)
     for name, kind in FIELDS:
         v = np.asarray(values[name], dtype=np.float64)

@@ -12,6 +12,8 @@ spirv.py or renderer.py):
 - `binding`: its descriptor (binding number, GLSL name, stages), checked against the SPIR-V reflection;
 - `load(scene)`: the texels it uploads and their format (sRGB or linear) and mips; `texture_variant`: what
   besides the files decides them (cache key); `sampler(scene)`: how they are read (default: [sampler]);
+- `uniforms`: the members of the Frame uniform block it fills (the block is declared once, in
+  shaders/glsl/frame.glsl and vkd20/frame_uniforms.FIELDS, and checked against the SPIR-V reflection);
 - `features(scene)`: device features it needs; `patch_info(scene, mesh)`: per-vertex data for "patch_info";
   `tessellation`: how its patches are refined, counted, budgeted and split into draws.
 
@@ -113,6 +115,9 @@ class Effect:
     sampler: Callable[[Scene], tuple] | None = None
     patch_info: Callable | None = None      # (scene, mesh) -> per-vertex (3F, 4) floats, for "patch_info"
     tessellation: Tessellation | None = None  # with a mode that tessellates
+    # Members (or one component, "material.z") of the Frame uniform block this effect fills:
+    # (scene, frame facts {"tess_levels", "max_level"}) -> value (vkd20/frame_uniforms.py)
+    uniforms: dict[str, Callable[[Scene, dict], Any]] = field(default_factory=dict)
 
     def sampler_settings(self, scene: Scene) -> tuple:
         """(SamplerSettings, cube) for this effect's texture."""

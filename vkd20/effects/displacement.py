@@ -261,5 +261,10 @@ EFFECT = Effect(
     modes=tuple(MODES.values()), mode=mode,
     load=load, source_paths=paths, features=lambda scene: frozenset({"tessellationShader"}),
     specialization=specialization, texture_variant=texture_variant, sampler=sampler, patch_info=patch_info,
+    uniforms={"tess": lambda scene, frame: (*frame["tess_levels"], scene.displacement.scale,
+                                            scene.displacement.normal_step),
+              "disp_kernel": lambda scene, frame: (float(scene.displacement.kernel_radius), scene.displacement.sigma,
+                                                   float(SAMPLINGS.index(scene.displacement.sampling)), 0.0),
+              "viewport.z": lambda scene, frame: scene.displacement.pixels_per_segment},
     tessellation=Tessellation(subdivide=subdivide, levels=tess_levels, work=work, describe=describe,
                               patches_per_draw=lambda scene: scene.displacement.patches_per_draw))

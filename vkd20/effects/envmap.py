@@ -55,4 +55,5 @@ EFFECT = Effect(
     keys={"textures.environment": ("cube-room", _environment),      # a prefix, a folder, or 6 files
           "material.reflectivity": (0.25, in_range(0, 1))},       # r in r*env + (1-r)*brdf
     modes=(MODE,), mode=lambda scene: MODE,
-    load=load, source_paths=paths, sampler=sampler)
+    load=load, source_paths=paths, sampler=sampler,
+    uniforms={"material.z": lambda scene, frame: scene.material.reflectivity})

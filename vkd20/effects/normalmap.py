@@ -111,4 +111,5 @@ EFFECT = Effect(
           "material.bumps": ("out", choice("out", "in")),     # "in" negates the map's xy (cavities)
           "material.tbn": ("fragment", choice("fragment", "vertex"))},
     modes=(MODE, VERTEX_TBN), mode=mode,
-    load=load, source_paths=paths, features=features, texture_variant=texture_variant)
+    load=load, source_paths=paths, features=features, texture_variant=texture_variant,
+    uniforms={"modes.y": lambda scene, frame: 1 if scene.material.bumps == "in" else 0})

@@ -48,4 +48,5 @@ EFFECT = Effect(
     keys={"textures.albedo": ("numberline_hires.png", _string),
           "material.specular_mode": ("blinn-phong", choice("blinn-phong", "lab"))},   # lab: 1 + tex.r * 100
     modes=(MODE,), mode=lambda scene: MODE,
-    load=load, source_paths=paths, features=features)
+    load=load, source_paths=paths, features=features,
+    uniforms={"material.w": lambda scene, frame: 1.0 if scene.material.specular_mode == "lab" else 0.0})

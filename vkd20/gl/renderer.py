@@ -88,11 +88,17 @@ class GLRenderer:
         self._gl.glFrontFace.argtypes = [ctypes.c_uint]
         # What a long-lived GL program keeps, as the Vulkan renderer does: programs, textures, samplers,
         # vertex buffers, framebuffers (a few each, oldest out), one uniform buffer.
+        from vkd20.cache import Cache
+        from vkd20.renderer import MAX_SAMPLERS, MAX_TARGETS, MESH_BUDGET, TEXTURE_BUDGET
+
         self._programs: dict = {}
-        self._textures: dict = {}
-        self._samplers: dict = {}
-        self._geometries: dict = {}
-        self._framebuffers: dict = {}
+        self._textures: Cache = Cache("gl textures", max_cost=TEXTURE_BUDGET, cost=lambda v: v[2],
+                                      close=lambda v: v[0].release())
+        self._samplers: Cache = Cache("gl samplers", max_items=MAX_SAMPLERS, close=lambda v: v.release())
+        self._geometries: Cache = Cache("gl meshes", max_cost=MESH_BUDGET, cost=lambda v: v[2].size,
+                                        close=self._release_geometry)
+        self._framebuffers: Cache = Cache("gl targets", max_items=MAX_TARGETS,
+                                          close=lambda v: [o.release() for o in v[2]])
         self._vaos: dict = {}
         # Every GL call runs inside `with self.ctx` (current for this renderer: another may have made its own
         # current); glcontext's EGL exit leaves no context current, so these blocks never nest.
@@ -122,6 +128,8 @@ class GLRenderer:
             return self._render(scene, precision)
 
     def _render(self, scene: Scene, precision: str) -> RenderResult:
+        for cache in (self._textures, self._samplers, self._geometries, self._framebuffers):
+            cache.begin_frame()
         t0 = time.perf_counter()
         ctx = self.ctx
         plan = make_plan(scene)
@@ -216,10 +224,7 @@ class GLRenderer:
     def _framebuffer(self, scene: Scene, precision: str):
         """(framebuffer drawn into, single-sample framebuffer resolved into or None), cached by format."""
         key = (tuple(scene.size), scene.samples, precision, scene.view in COLOR_VIEWS)
-        if key not in self._framebuffers:
-            _evict(self._framebuffers, 3, lambda v: [o.release() for o in v[2]])
-            self._framebuffers[key] = self._new_framebuffer(scene, precision)
-        fbo, resolve, _ = self._framebuffers[key]
+        fbo, resolve, _ = self._framebuffers.get(key, lambda: self._new_framebuffer(scene, precision))
         return fbo, resolve
 
     def _new_framebuffer(self, scene: Scene, precision: str):
@@ -247,15 +252,15 @@ class GLRenderer:
         key = (scene.mesh, _file_key([scene.resolve(scene.mesh)]) if scene.mesh != "d20" else (), k,
                plan.needs_tangents,
                (src.name, _file_key(src.source_paths(scene)), src.texture_variant(scene)) if src else None)
-        if key not in self._geometries:
-            _evict(self._geometries, 3, self._release_geometry)
+        def create():
             mesh = d20() if scene.mesh == "d20" else read_obj(scene.resolve(scene.mesh))
             if k > 1:
                 mesh = refine(mesh, k)
             pinfo = src.patch_info(scene, mesh) if src else None
             data = mesh.vertex_data(plan.needs_tangents, pinfo)
-            self._geometries[key] = (mesh, pinfo, self.ctx.buffer(data.tobytes()), len(data))
-        return key, self._geometries[key]
+            return mesh, pinfo, self.ctx.buffer(data.tobytes()), len(data)
+
+        return key, self._geometries.get(key, create)
 
     def _release_geometry(self, geometry) -> None:
         vbo = geometry[2]
@@ -274,12 +279,15 @@ class GLRenderer:
         """The effect's texels uploaded once per (effect, files, variant); mips by glGenerateMipmap."""
         from vkd20.renderer import _file_key
 
-        key = (effect.name, _file_key(effect.source_paths(scene)), scene.sampler.mipmap != "none",
-               effect.texture_variant(scene))
-        if key in self._textures:
-            return self._textures[key]
-        for k in [k for k in self._textures if k[0] == effect.name]:      # one version per effect
-            self._textures.pop(k)[0].release()
+        files = _file_key(effect.source_paths(scene))
+        key = (effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
+        # a file changed on disk: what was made from its old version can never be asked for again
+        self._textures.discard(lambda k: k[0] == effect.name and k[1] != files and
+                               {f[0] for f in k[1]} == {f[0] for f in files})
+        tex, mipmapped, _ = self._textures.get(key, lambda: self._upload(effect, scene))
+        return tex, mipmapped
+
+    def _upload(self, effect, scene: Scene):
         src = effect.load(scene)
         internal, dtype = _gl_format(src.format)
         layers = [_rgba(layer) if internal != GL_R16 else layer for layer in src.layers]
@@ -293,16 +301,15 @@ class GLRenderer:
                                    internal_format=internal)
         if src.mipmaps:
             tex.build_mipmaps()
-        self._textures[key] = tex, src.mipmaps
-        return self._textures[key]
+        nbytes = sum(layer.nbytes for layer in layers) * (4 if src.mipmaps else 3) // 3
+        return tex, src.mipmaps, nbytes
 
     def _sampler(self, s, cube: bool, mipmapped: bool):
         """A GL sampler object with the Vulkan sampler's settings (vkd20.gpu.memory.Sampler), cached."""
-        key = (s, cube, mipmapped)
-        if key in self._samplers:
-            return self._samplers[key]
-        _evict(self._samplers, 8, lambda v: v.release())
-        smp = self._samplers[key] = self.ctx.sampler()
+        return self._samplers.get((s, cube, mipmapped), lambda: self._new_sampler(s, cube, mipmapped))
+
+    def _new_sampler(self, s, cube: bool, mipmapped: bool):
+        smp = self.ctx.sampler()
         gl, glo = self._gl, smp._glo        # moderngl exposes no mirror wrap: set the GL object directly
         mip = s.mipmap if mipmapped else "none"
         gl.glSamplerParameteri(glo, GL_TEXTURE_MIN_FILTER, GL_MIN[(s.filter, mip)])
@@ -347,18 +354,12 @@ class GLRenderer:
         self.ctx.release()
 
     def _release_all(self) -> None:
-        for vao in self._vaos.values():
-            vao.release()
-        for _, _, vbo, _ in self._geometries.values():
-            vbo.release()
-        for objs in self._framebuffers.values():
-            for o in objs[2]:
-                o.release()
-        for obj in [*self._programs.values(), *(t for t, _ in self._textures.values()), *self._samplers.values(),
-                    self._ubo]:
+        for cache in (self._framebuffers, self._geometries, self._samplers, self._textures):
+            cache.close()
+        for obj in [*self._vaos.values(), *self._programs.values(), self._ubo]:
             obj.release()
-        for d in (self._vaos, self._geometries, self._framebuffers, self._programs, self._textures, self._samplers):
-            d.clear()
+        self._vaos.clear()
+        self._programs.clear()
 
     def __enter__(self) -> GLRenderer:
         return self

@@ -8,7 +8,7 @@ and then this, and a test renders every template from the committed CSVs and com
 In an expression each CSV is a table named after its file (`accuracy`, `relief`, `convergence_cameras`);
 `accuracy["inner 16"]` is the row whose key columns read "inner 16" (see KEYS), and `.gpu_ms_median` its
 value, as a number where it is one. `table("relief", where={"camera": "default"})` writes a markdown table,
-`rows("accuracy")` gives every row.
+`rows("accuracy")` gives every row (a `where` value that is a tuple matches any of its values).
 
     python -m vkd20.report.docs            # write docs/*.md from docs/src/*.md
     python -m vkd20.report.docs --check    # exit 1 if any generated doc is out of date
@@ -26,7 +26,8 @@ DOCS = Path(__file__).resolve().parents[2] / "docs"
 KEYS = {"accuracy": ("knob", "setting"), "relief": ("camera", "technique"), "search": ("config",),
         "effects": ("scene",), "convergence": ("preset", "config"), "convergence_cameras": ("distance",),
         "overhead": ("scene", "size", "precision"), "draws": ("patches", "patches_per_draw"),
-        "memory": ("frame",), "mesh": ("case",), "gl": ("preset",), "limits": ("question",)}
+        "memory": ("frame",), "mesh": ("case",), "gl": ("preset",), "limits": ("question",),
+        "profile": ("phase",), "relief_cameras": ("camera",)}
 _PLACEHOLDER = re.compile(r"\{\{(.+?)\}\}", re.DOTALL)
 _SPEC = re.compile(r"^\s*[<>=^]?[+\- ]?#?0?\d*[,_]?(\.\d+)?[bcdeEfFgGnosxX%]?\s*$")
 
@@ -66,7 +67,10 @@ def namespace(bench: Path) -> dict:
 
     def table(name: str, columns: list[str] | None = None, where: dict | None = None) -> str:
         t = tables[name]
-        sel = [r for r in t.rows if all(r.get(k) == v for k, v in (where or {}).items())]
+        def ok(value, want) -> bool:       # a tuple or list: any of its values
+            return value in want if isinstance(want, tuple | list) else value == want
+
+        sel = [r for r in t.rows if all(ok(r.get(k), v) for k, v in (where or {}).items())]
         return markdown_table(sel, columns or t.columns).rstrip("\n")
 
     def rows(name: str) -> list[SimpleNamespace]:

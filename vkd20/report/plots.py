@@ -40,10 +40,12 @@ def label_points(ax, points: list[tuple[float, float]], labels: list[str], fonts
     placed: list[tuple[float, float, float, float]] = []
     w_char, h_text = fontsize * 0.62, fontsize * 1.5
     offsets = [(6, 4), (6, -12), (-8, 10), (6, 16), (6, -24), (-8, -18), (6, 28), (6, -36)]
+    right = ax.transAxes.transform((1.0, 0.0))[0]
     for (x, y), text in zip(points, labels, strict=True):
         px, py = ax.transData.transform((x, y))
         width = w_char * len(text)
-        for dx, dy in offsets:
+        near_edge = px + 8 + width > right            # try the left side first near the right edge
+        for dx, dy in sorted(offsets, key=lambda o: (o[0] > 0) if near_edge else 0):
             x0 = px + dx if dx > 0 else px + dx - width
             box = (x0, py + dy, x0 + width, py + dy + h_text)
             if all(box[2] < b[0] or box[0] > b[2] or box[3] < b[1] or box[1] > b[3] for b in placed):
