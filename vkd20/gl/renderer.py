@@ -107,6 +107,7 @@ class GLRenderer:
             self._max_level = self._get_integer(GL_MAX_TESS_GEN_LEVEL)
             self._ubo = self.ctx.buffer(reserve=frame_uniforms.SIZE)
             self._query = self.ctx.query(primitives=True, time=True)    # one, reused (moderngl cannot free it)
+            self._names = (self.ctx.info["GL_RENDERER"], self.ctx.info["GL_VERSION"])
         self._closed = False
 
     def get_integer(self, pname: int) -> int:
@@ -168,11 +169,8 @@ class GLRenderer:
             fbo.clear(*self._clear(scene), depth=1.0)
             t1 = time.perf_counter()
             if plan.background:
-                bg = self._background()
                 ctx.disable(self._mgl.DEPTH_TEST)
-                bvao = ctx.vertex_array(bg, [])
-                bvao.render(self._mgl.TRIANGLES, vertices=3)
-                bvao.release()
+                self._background().render(self._mgl.TRIANGLES, vertices=3)
             ctx.enable(self._mgl.DEPTH_TEST | self._mgl.CULL_FACE)
             ctx.depth_func = "<="
             ctx.cull_face = "back"
@@ -199,7 +197,7 @@ class GLRenderer:
         if precision == "float" and not np.isfinite(pixels).all():
             raise RenderError("the render produced non-finite values (NaN or Inf)")
         sidecar = {
-            "api": "gl", "renderer": ctx.info["GL_RENDERER"], "version": ctx.info["GL_VERSION"],
+            "api": "gl", "renderer": self._names[0], "version": self._names[1],
             "size": [width, height], "samples": scene.samples, "view": scene.view, "effects": list(scene.effects),
             "stages": plan.stages, "draws": len(draws), "warnings": warnings,
             "pipeline_statistics": {"primitives_generated": int(primitives)},
@@ -339,11 +337,14 @@ class GLRenderer:
         return self._programs[key]
 
     def _background(self):
+        """The full-screen triangle's vertex array (no vertex buffer: gl_VertexID)."""
         key = ("background",)
         if key not in self._programs:
-            self._programs[key] = self.ctx.program(vertex_shader=to_gl("background.vert", {}, {}),
-                                                   fragment_shader=to_gl("background.frag", {}, {}))
-        return self._programs[key]
+            prog = self.ctx.program(vertex_shader=to_gl("background.vert", {}, {}),
+                                    fragment_shader=to_gl("background.frag", {}, {}))
+            self._programs[key] = prog
+            self._background_vao = self.ctx.vertex_array(prog, [])
+        return self._background_vao
 
     def close(self) -> None:
         if self._closed:
@@ -356,7 +357,8 @@ class GLRenderer:
     def _release_all(self) -> None:
         for cache in (self._framebuffers, self._geometries, self._samplers, self._textures):
             cache.close()
-        for obj in [*self._vaos.values(), *self._programs.values(), self._ubo]:
+        bg = [self._background_vao] if getattr(self, "_background_vao", None) is not None else []
+        for obj in [*self._vaos.values(), *bg, *self._programs.values(), self._ubo]:
             obj.release()
         self._vaos.clear()
         self._programs.clear()

@@ -2,7 +2,8 @@
 
 Every configuration is rendered at 800x800 on the 8-bit sRGB path of `render -o x.png` and compared
 with the converged reference (bench.HIGHEST) by FLIP. Timings are GPU timestamps and whole `render()`
-calls, medians over interleaved rounds after a warm-up; the float path's GPU time is a second column.
+calls (the second call in a row: a user's steady state, not the uploads of switching configuration),
+medians over interleaved rounds after a warm-up; the float path's GPU time is a second column.
 
 The Pareto front uses plain dominance on the medians -- b dominates a when b is no slower and no worse
 and strictly better in one of the two -- which is a strict partial order (transitive), so the
@@ -63,6 +64,7 @@ def _run(renderer, base, cfgs, ref, rounds: int) -> list[dict]:
     last = [None] * len(scenes)
     for _ in range(rounds):                              # interleaved: drift hits every configuration alike
         for i, s in enumerate(scenes):
+            renderer.render(s, precision="8bit")         # the timed call is the second in a row: steady state
             t = time.perf_counter()
             res = renderer.render(s, precision="8bit")
             call[i].append((time.perf_counter() - t) * 1e3)
