@@ -59,3 +59,9 @@ def test_quoted_code_exists_in_the_file_it_names(doc):
                 at = stripped.index(line.strip(), at) + 1
             except ValueError:
                 pytest.fail(f"{doc.name} quotes a line that {m.group(1)} no longer has (in order): {line.strip()}")
+
+
+def test_the_docs_check_command_passes_on_the_committed_docs(capsys):
+    from vkd20.report.docs import main
+
+    assert main(["--check"]) == 0

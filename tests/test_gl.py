@@ -115,3 +115,19 @@ def test_wrap_modes_outside_the_unit_square_agree_across_the_apis(gl, renderer, 
         assert tile[0, 0].max() == 0 and tile[2, 2].max() == 0 and mid.max() > 100
     else:                        # clamp: the edge texels stretched, a flat colour in the corner tiles
         assert tile[0, 0].std(axis=(0, 1)).max() < 1.5 and tile[2, 2].std(axis=(0, 1)).max() < 1.5
+
+
+def test_no_egl_is_one_line_naming_the_packages(tmp_path):
+    """Without a usable EGL library the GL twin says which Debian packages to install (exit 2, no file)."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "x.png"
+    env = {**os.environ, "GLCONTEXT_LINUX_LIBEGL": str(tmp_path / "libEGL-missing.so")}
+    p = subprocess.run([sys.executable, "-m", "vkd20", "render", "--api", "gl", "--size", "16x16", "-o", str(out)],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 2, p.stderr
+    lines = [line for line in p.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "libegl1" in lines[0] and "Traceback" not in p.stderr, p.stderr
+    assert not out.exists()
