@@ -76,8 +76,17 @@ def namespace(bench: Path) -> dict:
     def rows(name: str) -> list[SimpleNamespace]:
         return [SimpleNamespace(**r) for r in tables[name].rows]
 
-    return {**tables, "table": table, "rows": rows, "min": min, "max": max, "len": len, "sum": sum,
-            "sorted": sorted, "str": str, "abs": abs, "round": round}
+    def distinct(items, key):
+        """The items whose key was not seen before, in order (configurations that are the same scene)."""
+        seen, out = set(), []
+        for item in items:
+            if key(item) not in seen:
+                seen.add(key(item))
+                out.append(item)
+        return out
+
+    return {**tables, "table": table, "rows": rows, "distinct": distinct, "min": min, "max": max, "len": len,
+            "sum": sum, "sorted": sorted, "str": str, "abs": abs, "round": round}
 
 
 def render(text: str, bench: Path, source: str = "template") -> str:
