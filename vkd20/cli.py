@@ -300,8 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--samples", choices=["1", "4"], help=f"MSAA samples {SCENE}")
     r.add_argument("--camera", metavar="AZ,EL,DIST",
                    help=f"orbit the origin: azimuth and elevation in degrees, distance; +Y up {SCENE}")
-    r.add_argument("--effects", help=f"comma list of effects (texture,envmap,normalmap,parallax,displacement: "
-                                     f"`vkd20 info --keys`), or none {SCENE}")
+    r.add_argument("--effects", help=f"comma list of effects (`vkd20 info --keys` lists them), or none {SCENE}")
     r.add_argument("--view", help=f"shaded|albedo|normal|uv|depth|tangent {SCENE}")
     r.add_argument("--background", metavar="R,G,B|environment", help=f"sRGB colour in 0..1, or environment {SCENE}")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
