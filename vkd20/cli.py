@@ -99,10 +99,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     with Renderer(validation=args.validate, device=args.device) as r:
         t_render = time.perf_counter()
         result = r.render(scene, precision="8bit" if kind == "png" else "float")
+        warnings = result.sidecar.get("warnings", [])   # built on first read: inside the timed call
         t_close = time.perf_counter()
     t_closed = time.perf_counter()
     problems = r.validation_messages   # read after close: leaks are reported at vkDestroyDevice
-    for w in result.sidecar.get("warnings", []):
+    for w in warnings:
         print(f"warning: {w}", file=sys.stderr)
     if problems:
         for m in problems:

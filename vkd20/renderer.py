@@ -284,7 +284,7 @@ class Renderer:
             raise RenderError("the render produced non-finite values (NaN or Inf)")
         tessellation = (tess.describe(scene, levels, mesh.face_count, int(tess_work[0].sum()),
                                       int(tess_work[1].sum()), draws[0][1] // 3) if tess else None)
-        sidecar = build_sidecar(FrameFacts(
+        facts = FrameFacts(
             scene=scene, plan=plan, target_format=format_name(fmt), matrices=mats, device=ctx.info(),
             features=ctx.features,
             timings={"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": setup_ms,
@@ -292,7 +292,8 @@ class Renderer:
             textures=[textures[b][1].describe() for b in sorted(textures)],
             shaders=[code.name for _, code in die.spec.shaders], statistics=stats,
             draws=len(draws) * (2 if wireframe else 1), warnings=warnings, tessellation=tessellation,
-            validation=[m.text for m in self.validation_messages] if self.validation else None))
+            validation=[m.text for m in self.validation_messages] if self.validation else None)
+        sidecar = lambda: build_sidecar(facts)  # noqa: E731  (built when first read: a loop that never reads it pays nothing)
         srgb = scene.view in COLOR_VIEWS
         if is_float:
             return RenderResult(image=pixels, sidecar=sidecar, srgb=srgb)

@@ -7,6 +7,8 @@ only when `.rgba8` is read. Row 0 is the top of the image in both.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from vkd20.colour import decode_rgba8, encode_rgba8
@@ -18,15 +20,21 @@ class RenderResult:
     distance along -z (inf where the die does not cover the pixel) when `render(..., depth=True)`;
     `sidecar` the JSON-ready facts; `save(path)` writes PNG/NPY plus OUT.png.json atomically."""
 
-    def __init__(self, *, sidecar: dict, srgb: bool, image: np.ndarray | None = None,
+    def __init__(self, *, sidecar: dict | Callable[[], dict], srgb: bool, image: np.ndarray | None = None,
                  pixels: np.ndarray | None = None, depth: np.ndarray | None = None):
         if (image is None) == (pixels is None):
             raise ValueError("a RenderResult holds either a float image or 8-bit pixels")
         self._image = image
         self.pixels = pixels           # uint8 as stored in an 8-bit target; None for a float frame
-        self.sidecar = sidecar
+        self._sidecar = sidecar       # or a callable that builds it: paid only when read
         self.srgb = srgb               # colour views are sRGB-encoded at 8 bits; data views never
         self.depth = depth
+
+    @property
+    def sidecar(self) -> dict:
+        if callable(self._sidecar):
+            self._sidecar = self._sidecar()
+        return self._sidecar
 
     @property
     def image(self) -> np.ndarray:

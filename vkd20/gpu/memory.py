@@ -46,6 +46,15 @@ class Buffer:
         vk.vkUnmapMemory(self.ctx.device, self.memory)
         return data
 
+    def read_array(self, dtype, shape: tuple[int, ...]) -> np.ndarray:
+        """The buffer's first bytes as a new array: one copy, straight out of the mapping."""
+        n = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        mapped = vk.vkMapMemory(self.ctx.device, self.memory, 0, n, 0)
+        try:
+            return np.frombuffer(mapped, dtype=dtype, count=int(np.prod(shape))).reshape(shape).copy()
+        finally:
+            vk.vkUnmapMemory(self.ctx.device, self.memory)
+
     def close(self) -> None:
         if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
             return

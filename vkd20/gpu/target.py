@@ -115,8 +115,7 @@ class RenderTarget:
 
     def pixels(self) -> np.ndarray:
         """H x W x 4 array, row 0 at the top (Vulkan framebuffer origin is upper-left)."""
-        raw = self.readback.read()
-        return np.frombuffer(raw, dtype=self.dtype).reshape(self.height, self.width, 4).copy()
+        return self.readback.read_array(self.dtype, (self.height, self.width, 4))
 
     def close(self) -> None:
         if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
