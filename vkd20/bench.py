@@ -613,7 +613,7 @@ def run_bench(args: argparse.Namespace) -> int:
         from vkd20.report.gl import LIMIT_COLUMNS, gl_study, limits
 
         gsize = size if args.quick else (800, 800)
-        rows = gl_study(gsize, 2 if args.quick else 7, args.warmup, 1 if args.quick else 3)
+        rows = gl_study(gsize, repeats, args.warmup, 1 if args.quick else 3)
         write_csv(rows, out / "gl.csv", GL_COLUMNS)
         atomic_write_text(out / "gl.md", f"Vulkan (lavapipe) and OpenGL (llvmpipe) on {device}, {gsize[0]}x{gsize[1]}, "
                           "8-bit path; call = one render() of a long-lived renderer, process = the whole CLI "
