@@ -89,14 +89,9 @@ def test_gl_refuses_vulkan_only_flags(tmp_path, capsys):
 @pytest.mark.parametrize("wrap", ["repeat", "mirror", "clamp", "border"])
 def test_wrap_modes_outside_the_unit_square_agree_across_the_apis(gl, renderer, tmp_path, wrap):
     """The lab's "texels outside [0, 1]": a square with UVs from -1 to 2 (3 x 3 tiles), face-on."""
-    from vkd20.report.figures import arrow_texture, wrap_quad
+    from vkd20.report.figures import wrap_scene
 
-    quad, arrow = str(wrap_quad(tmp_path / "quad.obj")), str(arrow_texture(tmp_path / "arrow.png"))
-    scene = with_overrides(load_scene("lab3-1-texture"), **{
-        "effects": ["texture"], "mesh": quad, "textures.albedo": arrow, "samples": 1, "size": [120, 120],
-        "camera.eye": [0.0, 0.0, 3.2], "camera.target": [0.0, 0.0, 0.0], "camera.fov_y": 40.0,
-        "light.position": [0.0, 0.0, 1e4], "material.specular": 0.0, "sampler.mipmap": "none",   # even light
-        "sampler.wrap": wrap, "background": [1.0, 1.0, 1.0]})
+    scene = with_overrides(load_scene("lab3-1-texture"), **wrap_scene(tmp_path, wrap, size=120, samples=1))
     rgba = renderer.render(scene, precision="8bit").rgba8
     v = rgba[..., :3].astype(int)
     g = gl.render(scene, precision="8bit").rgba8[..., :3].astype(int)

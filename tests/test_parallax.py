@@ -9,7 +9,7 @@ import pytest
 from tests.heightfield import Face
 from tests.oracle import interior, pixel_rays, raycast
 from tests.test_cli import assert_scene_fails
-from vkd20.effects.parallax import _texels
+from vkd20.effects.parallax import height_texels
 from vkd20.mesh import d20
 from vkd20.report.convergence import close_up_camera
 from vkd20.scene import load_scene
@@ -31,7 +31,7 @@ def _uv_error(render, angle: float, **parallax) -> tuple[float, float, int]:
     uvs = render({**scene, "view": "uv"})
     nrm = render({**scene, "view": "normal"})
     s = load_scene().replace(**{k: v for k, v in scene.items()})
-    hmap = _texels(str(s.resolve(s.textures.height)), None, s.parallax.sigma).astype(np.float64) / 65535
+    hmap = height_texels(s).astype(np.float64) / 65535
     mesh = d20()
     face = Face(mesh.positions[3 * FACE:3 * FACE + 3], mesh.uvs[3 * FACE:3 * FACE + 3], hmap, s.parallax.scale)
     o, d = pixel_rays(uvs.sidecar)

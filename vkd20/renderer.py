@@ -500,5 +500,6 @@ def frame_bytes(width: int, height: int, samples: int, precision: str) -> int:
 
 
 def _rgba(layer: np.ndarray) -> np.ndarray:
+    """An RGB layer with an opaque alpha channel (the formats uploaded are 1- or 4-channel)."""
     return layer if layer.shape[2] == 4 else np.concatenate(
-        [layer, np.full(layer.shape[:2] + (1,), 255, layer.dtype)], axis=2)
+        [layer, np.full(layer.shape[:2] + (1,), np.iinfo(layer.dtype).max, layer.dtype)], axis=2)

@@ -14,7 +14,6 @@ Scene keys: textures.height, [parallax]. Shader: PARALLAX in d20.frag.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -50,23 +49,21 @@ def paths(scene: Scene):
     return (scene.resolve(scene.textures.height),)
 
 
-@functools.lru_cache(maxsize=2)
-def _texels(path: str, stamp, sigma: float) -> np.ndarray:
-    from vkd20.assets.images import read_gray16
-    from vkd20.effects.displacement import gaussian_filtered
+def height_texels(scene: Scene) -> np.ndarray:
+    """The uploaded map: uint16, row 0 at v = 0, filtered with the Gaussian of `sigma` (radius 2 sigma) --
+    decoded and filtered once, by the displacement's cache of the same map."""
+    from vkd20.effects.displacement import _height_texels
 
-    raw = read_gray16(path)[::-1]                      # v up, as for the albedo
-    radius = max(1, int(np.ceil(2 * sigma)))
-    out = np.round(gaussian_filtered(raw, radius, sigma) * 65535.0).astype(np.uint16)
-    out.setflags(write=False)
-    return out
+    (path,) = paths(scene)
+    sigma = scene.parallax.sigma
+    return _height_texels(str(path), file_stamp(path), True, max(1, int(np.ceil(2 * sigma))), sigma)
 
 
 def load(scene: Scene) -> TextureSource:
     from vkd20.gpu.vk import vk
 
     (path,) = paths(scene)
-    texels = _texels(str(path), file_stamp(path), scene.parallax.sigma)
+    texels = height_texels(scene)
     # Level 0 only: the march reads with textureLod (its uv jumps between steps, so derivatives mean little).
     return TextureSource("height", (path,), (texels,), vk.VK_FORMAT_R16_UNORM, mipmaps=False)
 

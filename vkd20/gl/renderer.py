@@ -2,8 +2,9 @@
 
 Everything the frame is made of comes from the same code as the Vulkan path: the plan (stages, defines,
 bindings, vertex layout, specialization), the effects' texels and samplers, the mesh and its patches,
-the tessellation levels and draw ranges, the std140 uniform block. What differs is only the API, side by
-side with vkd20/renderer.py (the names of the Vulkan calls in the comments):
+the tessellation levels and patches per draw, the std140 uniform block. (Draws are not split further at
+2^16 evaluated vertices, lavapipe's limit: primitive counts do not depend on the split.) What differs is
+only the API, side by side with vkd20/renderer.py (the names of the Vulkan calls in the comments):
 
 - VkInstance + VkDevice + validation  ->  one EGL context (moderngl.create_standalone_context)
 - VkImage + staging copy + blit mips   ->  glTexImage2D (ctx.texture) + glGenerateMipmap
@@ -36,6 +37,7 @@ from vkd20.errors import RenderError, UserError
 from vkd20.gl.shaders import to_gl
 from vkd20.mesh import d20, read_obj, refine
 from vkd20.plan import make_plan
+from vkd20.renderer import _rgba
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated
 
@@ -99,7 +101,7 @@ class GLRenderer:
                                         close=self._release_geometry)
         self._framebuffers: Cache = Cache("gl targets", max_items=MAX_TARGETS,
                                           close=lambda v: [o.release() for o in v[2]])
-        self._vaos: dict = {}
+        self._vaos: Cache = Cache("gl vertex arrays", max_items=8, close=lambda v: v.release())
         # Every GL call runs inside `with self.ctx` (current for this renderer: another may have made its own
         # current); glcontext's EGL exit leaves no context current, so these blocks never nest.
         with self.ctx:
@@ -129,7 +131,7 @@ class GLRenderer:
             return self._render(scene, precision)
 
     def _render(self, scene: Scene, precision: str) -> RenderResult:
-        for cache in (self._textures, self._samplers, self._geometries, self._framebuffers):
+        for cache in (self._textures, self._samplers, self._geometries, self._framebuffers, self._vaos):
             cache.begin_frame()
         t0 = time.perf_counter()
         ctx = self.ctx
@@ -262,33 +264,29 @@ class GLRenderer:
 
     def _release_geometry(self, geometry) -> None:
         vbo = geometry[2]
-        for k in [k for k, vao in self._vaos.items() if k[1] is vbo]:
-            self._vaos.pop(k).release()
+        self._vaos.discard(lambda k: k[1] is vbo)
         vbo.release()
 
     def _vertex_array(self, prog, gkey, vbo, fmt: str, names: list[str]):
         key = (id(prog), vbo, gkey, fmt)      # programs live as long as the renderer
-        if key not in self._vaos:
-            _evict(self._vaos, 8, lambda v: v.release())
-            self._vaos[key] = self.ctx.vertex_array(prog, [(vbo, fmt, *names)], skip_errors=True)
-        return self._vaos[key]
+        return self._vaos.get(key, lambda: self.ctx.vertex_array(prog, [(vbo, fmt, *names)], skip_errors=True))
 
     def _texture(self, effect, scene: Scene):
         """The effect's texels uploaded once per (effect, files, variant); mips by glGenerateMipmap."""
-        from vkd20.renderer import _file_key
+        from vkd20.renderer import _file_key, _names_other_version
 
         files = _file_key(effect.source_paths(scene))
         key = (effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
         # a file changed on disk: what was made from its old version can never be asked for again
-        self._textures.discard(lambda k: k[0] == effect.name and k[1] != files and
-                               {f[0] for f in k[1]} == {f[0] for f in files})
+        for stamp in files:
+            self._textures.discard(lambda k, stamp=stamp: _names_other_version(k, stamp))
         tex, mipmapped, _ = self._textures.get(key, lambda: self._upload(effect, scene))
         return tex, mipmapped
 
     def _upload(self, effect, scene: Scene):
         src = effect.load(scene)
         internal, dtype = _gl_format(src.format)
-        layers = [_rgba(layer) if internal != GL_R16 else layer for layer in src.layers]
+        layers = [_rgba(layer) if layer.ndim == 3 else layer for layer in src.layers]
         h, w = layers[0].shape[:2]
         comps = 1 if internal == GL_R16 else 4
         if src.cube:
@@ -355,12 +353,11 @@ class GLRenderer:
         self.ctx.release()
 
     def _release_all(self) -> None:
-        for cache in (self._framebuffers, self._geometries, self._samplers, self._textures):
+        for cache in (self._vaos, self._framebuffers, self._geometries, self._samplers, self._textures):
             cache.close()
         bg = [self._background_vao] if getattr(self, "_background_vao", None) is not None else []
-        for obj in [*self._vaos.values(), *bg, *self._programs.values(), self._ubo]:
+        for obj in [*bg, *self._programs.values(), self._ubo]:
             obj.release()
-        self._vaos.clear()
         self._programs.clear()
 
     def __enter__(self) -> GLRenderer:
@@ -368,12 +365,6 @@ class GLRenderer:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def _evict(cache: dict, keep: int, release) -> None:
-    """Drop the oldest entries until fewer than `keep` remain (dicts keep insertion order)."""
-    while len(cache) >= keep:
-        release(cache.pop(next(iter(cache))))
 
 
 def _components(vk_format: int) -> int:
@@ -390,8 +381,3 @@ def _gl_format(vk_format: int) -> tuple[int, str]:
             vk.VK_FORMAT_R16_UNORM: (GL_R16, "nu2"), vk.VK_FORMAT_R16G16B16A16_UNORM: (GL_RGBA16, "nu2")}[vk_format]
 
 
-def _rgba(layer: np.ndarray) -> np.ndarray:
-    if layer.ndim == 2:
-        return layer
-    return layer if layer.shape[2] == 4 else np.concatenate(
-        [layer, np.full(layer.shape[:2] + (1,), np.iinfo(layer.dtype).max, layer.dtype)], axis=2)

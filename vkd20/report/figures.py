@@ -68,6 +68,16 @@ def wrap_quad(path: Path, lo: float = -1.0, hi: float = 2.0) -> Path:
     return path
 
 
+def wrap_scene(folder: Path, wrap: str, size: int = 256, samples: int = 4) -> dict:
+    """Scene overrides (on lab3-1-texture) for the wrap-mode figure and its test: the quad face-on, the
+    arrow texture, even light, no specular, level 0 only."""
+    return {"effects": ["texture"], "mesh": str(wrap_quad(folder / "quad.obj")),
+            "textures.albedo": str(arrow_texture(folder / "arrow.png")), "samples": samples, "size": [size, size],
+            "camera.eye": [0.0, 0.0, 3.2], "camera.target": [0.0, 0.0, 0.0], "camera.fov_y": 40.0,
+            "light.position": [0.0, 0.0, 1e4], "material.specular": 0.0, "sampler.mipmap": "none",
+            "sampler.wrap": wrap, "background": [1.0, 1.0, 1.0]}
+
+
 def arrow_texture(path: Path, n: int = 64) -> Path:
     """An asymmetric picture (an arrow up and to the right on a gradient) whose wraps tell apart."""
     y, x = np.mgrid[0:n, 0:n] / (n - 1)
@@ -145,20 +155,14 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
             views.append((f"--view {view}", px))
         save("views.png", _labelled(views, 3))
         # The porting study's figures: the same sampler settings through Vulkan and through the GL twin.
-        quad = str(wrap_quad(Path(tmp) / "quad.obj"))
-        arrow = str(arrow_texture(Path(tmp) / "arrow.png"))
-        flat = {"effects": ["texture"], "mesh": quad, "textures.albedo": arrow, "samples": 4, "size": [256, 256],
-                "camera.eye": [0.0, 0.0, 3.2], "camera.target": [0.0, 0.0, 0.0], "camera.fov_y": 40.0,
-                "light.position": [0.0, 0.0, 1e4], "material.specular": 0.0, "sampler.mipmap": "none",
-                "background": [1.0, 1.0, 1.0]}
-        wraps = [(f"Vulkan {w}", _u8(r.render(with_overrides(load_scene("lab3-1-texture"), **flat,
-                                                             **{"sampler.wrap": w})).image)) for w in WRAPS]
+        lab = load_scene("lab3-1-texture")
+        wraps = [(f"Vulkan {w}", _u8(r.render(with_overrides(lab, **wrap_scene(Path(tmp), w))).image)) for w in WRAPS]
         try:
             from vkd20.gl.renderer import GLRenderer
 
             with GLRenderer() as gl:
-                wraps += [(f"OpenGL {w}", _u8(gl.render(with_overrides(load_scene("lab3-1-texture"), **flat,
-                                                                       **{"sampler.wrap": w})).image)) for w in WRAPS]
+                wraps += [(f"OpenGL {w}", _u8(gl.render(with_overrides(lab, **wrap_scene(Path(tmp), w))).image))
+                          for w in WRAPS]
         except Exception as exc:                     # the figure still shows the Vulkan row
             print(f"figures: no GL row in wrap-modes.png ({exc})")
         save("wrap-modes.png", _labelled(wraps, 4))
