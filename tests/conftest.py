@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +17,13 @@ from vkd20.scene import load_scene, scene_from_dict, with_overrides
 
 ROOT = Path(__file__).resolve().parent.parent
 FAILURES = ROOT / "tests" / "failures"
+
+# The disk cache of derived data (vkd20/diskcache.py) lives in a folder of the test session's own, shared by
+# the CLI processes the tests start, and removed at the end: tests never read or fill the user's cache.
+_CACHE_DIR = tempfile.mkdtemp(prefix="vkd20-test-cache-")
+os.environ["VKD20_CACHE_DIR"] = _CACHE_DIR
+os.environ.pop("VKD20_CACHE", None)
+atexit.register(shutil.rmtree, _CACHE_DIR, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

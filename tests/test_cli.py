@@ -304,7 +304,9 @@ def test_profile_breaks_the_process_down(tmp_path, capsys):
     out = tmp_path / "p.png"
     code, stdout, err = run_cli(capsys, "render", "--profile", "--size", "64x64", "-o", str(out))
     assert code == 0 and stdout.strip() == str(out) and out.exists()
-    rows = dict(line.rsplit(None, 1) for line in err.strip().splitlines()[1:])
+    lines = err.strip().splitlines()
+    end = next(i for i, line in enumerate(lines) if line.split()[:1] == ["memory"])      # then the memory rows
+    rows = dict(line.rsplit(None, 1) for line in lines[1:end])
     for phase in ("interpreter and imports (process start to main)", "textures: decode, filter, upload, mips",
                   "first frame on the GPU (includes lavapipe's shader compile)", "PNG encode",
                   "write image and sidecar", "total"):

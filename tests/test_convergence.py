@@ -43,10 +43,12 @@ def test_the_gaussian_paid_once_equals_the_taps():
     uv = rng.uniform(0.5 * texel, 1 - 0.5 * texel, (500, 2))
     w = {(i, j): np.exp(-(i * i + j * j) / (2 * sigma * sigma)) for i in range(-2, 3) for j in range(-2, 3)}
     taps = sum(wt * bilinear_height(x, uv + np.array([i, j]) * texel) for (i, j), wt in w.items()) / sum(w.values())
-    once = bilinear_height(gaussian_filtered(raw, radius, sigma), uv)
-    assert np.abs(taps - once).max() < 1e-12
-    stored = np.round(gaussian_filtered(raw, radius, sigma) * 65535) / 65535    # what R16_UNORM keeps
-    assert np.abs(bilinear_height(stored, uv) - taps).max() <= 0.5 / 65535 + 1e-12
+    filtered = gaussian_filtered(raw, radius, sigma)
+    assert filtered.dtype == np.float32                 # no full-size float64 copy of a 5120x1024 map
+    once = bilinear_height(filtered.astype(np.float64), uv)
+    assert np.abs(taps - once).max() < 1e-6             # float32's rounding, 1/15 of one R16 step
+    stored = np.round(filtered.astype(np.float64) * 65535) / 65535    # what R16_UNORM keeps
+    assert np.abs(bilinear_height(stored, uv) - taps).max() <= 0.5 / 65535 + 1e-6
 
 
 CRACK_POSES = [(25, 20, 3.4), (100, -30, 3.0), (210, 55, 2.8), (310, 5, 2.2)]

@@ -34,7 +34,8 @@ def test_bench_tables_are_their_csvs(csv_path):
     from vkd20.bench import markdown_table
 
     # a CSV without a markdown of its own is shown by another page
-    md = {"convergence-cameras": DOCS / "bench" / "convergence.md", "limits": DOCS / "porting.md"}.get(
+    md = {"convergence-cameras": DOCS / "bench" / "convergence.md", "limits": DOCS / "porting.md",
+           "processes": DOCS / "bench" / "profile.md"}.get(
         csv_path.stem, csv_path.with_suffix(".md"))
     with open(csv_path, newline="") as f:
         rows = [{k: _value(v) for k, v in r.items()} for r in csv.DictReader(f)]

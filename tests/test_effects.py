@@ -7,6 +7,7 @@ import pytest
 from PIL import Image
 
 from tests.test_cli import assert_one_line_error, assert_scene_fails, run_cli
+from vkd20 import diskcache
 from vkd20.renderer import Renderer
 from vkd20.scene import DATA_DIR, load_scene, preset_names, with_overrides
 from vkd20.spirv import SPV_DIR
@@ -96,11 +97,14 @@ def test_unused_asset_paths_are_never_opened(render, tmp_path, monkeypatch):
         "textures.normal": str(corrupt), "textures.displacement": str(tmp_path / "missing.png"),
         "textures.environment": str(tmp_path / "no-such-cube"),
         "textures.albedo": str(DATA_DIR / "numberline_hires.png")})
+    monkeypatch.setenv("VKD20_CACHE_DIR", str(tmp_path / "cache"))     # an empty disk cache: the albedo is decoded
+    diskcache.reset_shared()
     fresh = Renderer()          # its own texture cache, so the albedo really is read again
     try:
         res = fresh.render(scene)
     finally:
         fresh.close()
+        diskcache.reset_shared()
     assert np.isfinite(res.image).all()
     assert [p.rsplit("/", 1)[1] for p in opened] == ["numberline_hires.png"]
 

@@ -25,15 +25,8 @@ def patch_info(positions: np.ndarray, uvs: np.ndarray, height: np.ndarray) -> np
     tri_p = positions.reshape(-1, 3, 3)
     tri_uv = uvs.reshape(-1, 3, 2)
     h, w = height.shape
-    nonzero = height > 0
-    # Dilate by one texel: bilinear filtering reaches the neighbours of a non-zero texel.
-    grown = nonzero.copy()
-    grown[1:] |= nonzero[:-1]
-    grown[:-1] |= nonzero[1:]
-    grown[:, 1:] |= grown[:, :-1].copy()
-    grown[:, :-1] |= grown[:, 1:].copy()
-    sat = np.zeros((h + 1, w + 1), np.int32)                 # summed-area table of the dilated mask
-    sat[1:, 1:] = np.cumsum(np.cumsum(grown, axis=0), axis=1)
+    grown = dilated_nonzero(height)
+    sat = summed_area(grown)
 
     def texel(uv):
         return (np.clip(np.floor(uv[..., 0] * w), 0, w - 1).astype(int),
@@ -54,6 +47,32 @@ def patch_info(positions: np.ndarray, uvs: np.ndarray, height: np.ndarray) -> np
     flags = _share_edges(tri_p, flags)
     info = np.concatenate([flags, content[:, None]], axis=1).astype(np.float32)
     return np.repeat(info, 3, axis=0)
+
+
+def dilated_nonzero(height: np.ndarray) -> np.ndarray:
+    """Texels that are non-zero or next to one (8-neighbourhood): bilinear filtering reaches the
+    neighbours of a non-zero texel."""
+    nonzero = height > 0
+    grown = nonzero.copy()
+    grown[1:] |= nonzero[:-1]
+    grown[:-1] |= nonzero[1:]
+    row = grown.copy()
+    grown[:, 1:] |= row[:, :-1]
+    grown[:, :-1] |= row[:, 1:]
+    return grown
+
+
+def summed_area(mask: np.ndarray) -> np.ndarray:
+    """(H+1, W+1) int32 summed-area table: sat[y, x] = mask[:y, :x].sum(). Along rows by cumsum (numpy's
+    cumsum over the contiguous axis is several times faster than over axis 0), then down the rows by adding
+    each row to the next, one vector add per row; rows without a set texel are skipped."""
+    h, w = mask.shape
+    sat = np.zeros((h + 1, w + 1), np.int32)
+    rows = np.flatnonzero(mask.any(axis=1))            # an empty row's running sum is zero
+    sat[rows + 1, 1:] = np.cumsum(mask[rows], axis=1, dtype=np.int32)
+    for y in range(1, h):
+        np.add(sat[y + 1], sat[y], out=sat[y + 1])
+    return sat
 
 
 def _share_edges(tri_p: np.ndarray, flags: np.ndarray) -> np.ndarray:

@@ -15,7 +15,8 @@ Studies (--study):
 - convergence: the displacement defaults and the lab's method against the converged surface.
 - overhead: a render() call's time against its GPU time, on the 8-bit and the float path.
 - search: a joint grid over the knobs that matter, run twice; the best configuration per time budget.
-- profile: the phases of a whole `render --profile` process of the default scene, medians of 3 runs.
+- profile: the phases of a whole `render --profile` process of the default scene, medians of 5 runs, and
+  whole processes (bare die, default, default without the disk cache, both APIs) alternated, 7 rounds.
 - gl: every preset through Vulkan and through the OpenGL twin (vkd20/gl): wall time per frame and per
   process, Vulkan / GL, the same primitives and pixels.
 """
@@ -622,12 +623,16 @@ def run_bench(args: argparse.Namespace) -> int:
         print(out / "gl.csv")
     if "profile" in studies:
         from vkd20.report.profile import COLUMNS as PROFILE_COLUMNS
-        from vkd20.report.profile import profile_study
+        from vkd20.report.profile import PROCESS_COLUMNS, process_study, profile_study
 
-        rows = profile_study(1 if args.quick else 3)
+        rows = profile_study(1 if args.quick else 5)
         write_csv(rows, out / "profile.csv", PROFILE_COLUMNS)
+        procs = process_study(1 if args.quick else 7)
+        write_csv(procs, out / "processes.csv", PROCESS_COLUMNS)
         atomic_write_text(out / "profile.md", f"`python -m vkd20 render --profile` (the default scene, 800x800) on "
-                          f"{device}, Mesa's shader cache warm.\n\n" + markdown_table(rows, PROFILE_COLUMNS))
+                          f"{device}, Mesa's shader cache and vkd20's disk cache warm (the memory rows are MB)."
+                          "\n\n" + markdown_table(rows, PROFILE_COLUMNS) + "\nWhole `render` processes, "
+                          "alternated round by round:\n\n" + markdown_table(procs, PROCESS_COLUMNS))
         print(out / "profile.csv")
     if "mesh" in studies:
         from vkd20.report.robustness import MESH_COLUMNS, mesh_study

@@ -67,7 +67,11 @@ class Cache(Generic[V]):
         self._close(value)
 
     def keys(self) -> list[Hashable]:
+        """Least recently used first."""
         return list(self._items)
+
+    def values(self) -> list[V]:
+        return [v for v, _ in self._items.values()]
 
     def __len__(self) -> int:
         return len(self._items)

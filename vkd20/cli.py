@@ -100,6 +100,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         t_render = time.perf_counter()
         result = r.render(scene, precision="8bit" if kind == "png" else "float")
         warnings = result.sidecar.get("warnings", [])   # built on first read: inside the timed call
+        held = r.memory()
         t_close = time.perf_counter()
     t_closed = time.perf_counter()
     problems = r.validation_messages   # read after close: leaks are reported at vkDestroyDevice
@@ -136,7 +137,19 @@ def cmd_render(args: argparse.Namespace) -> int:
         for name, ms in rows:
             print(f"{name:64s} {ms:8.1f}", file=sys.stderr)
         print(f"{'total':64s} {total:8.1f}", file=sys.stderr)
+        _print_memory(held)
     return 0
+
+
+def _print_memory(held: dict[str, int]) -> None:
+    """--profile's memory section: the process's peak RSS and what the renderer held after the frame."""
+    import resource
+
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024     # KiB on Linux
+    print(f"{'memory':64s} {'MB':>8s}", file=sys.stderr)
+    print(f"{'peak RSS of the process':64s} {peak_mb:8.1f}", file=sys.stderr)
+    for name, nbytes in held.items():
+        print(f"{'held after the frame: ' + name:64s} {nbytes / 2**20:8.1f}", file=sys.stderr)
 
 
 def _render_gl(args: argparse.Namespace, scene, out: Path, kind: str) -> int:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vkd20 import frame_uniforms
+from vkd20 import derived, frame_uniforms
 from vkd20.cache import Cache
 from vkd20.camera import matrices
 from vkd20.colour import srgb_decode
@@ -172,6 +172,21 @@ class Renderer:
     @property
     def validation_messages(self):
         return self._instance.log.problems()
+
+    def memory(self) -> dict[str, int]:
+        """Bytes held now, per kind: uploaded textures (every level), vertex buffers, render targets
+        (colour and depth per sample, resolve, readback), and the CPU meshes (positions, normals, uvs,
+        patch info) kept for the next frame."""
+        textures = sum(dev.textures.total_cost for dev in self._devices.values())
+        vertices = sum(dev.meshes.total_cost for dev in self._devices.values())
+        targets = 0
+        for dev in self._devices.values():
+            for key in dev.targets.keys():
+                w, h, samples, fmt = key
+                targets += frame_bytes(w, h, samples, "float" if fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
+                                       else "8bit")
+        cpu = sum(_cpu_bytes(v) for v in self._meshes.values())
+        return {"textures": textures, "vertex buffers": vertices, "render targets": targets, "CPU meshes": cpu}
 
     def device_info(self):
         self._check_open()
@@ -347,7 +362,7 @@ class Renderer:
         (effect,) = [e for e in plan.active if "patch_info" in e.mode(scene).needs]
         key = ("patch_info", effect.name, mesh_key, _file_key(effect.source_paths(scene)),
                effect.texture_variant(scene))
-        return key, self._meshes.get(key, self._timed("mesh", lambda: effect.patch_info(scene, mesh)))
+        return key, self._meshes.get(key, self._timed("mesh", lambda: derived.patch_info(effect, scene, mesh)))
 
     @staticmethod
     def _clear_color(scene: Scene) -> tuple[float, float, float, float]:
@@ -394,16 +409,15 @@ class Renderer:
             dev.textures.discard(lambda k, stamp=stamp: _names_other_version(k, stamp))
 
         def upload() -> _Uploaded:
-            source = effect.load(scene)      # only now is any file of this effect opened
+            source = derived.texels(effect, scene)      # decoded, filtered and mipped, or from the disk cache
             limit = dev.ctx.limits.maxImageDimension2D
             h, w = source.layers[0].shape[:2]
             if max(w, h) > limit:
                 raise UserError(f"{source.paths[0]}: {w}x{h} exceeds the device limit {limit}")
-            layers = [_rgba(layer) if layer.ndim == 3 else layer for layer in source.layers]
-            image = upload_texture(dev.ctx, layers, source.format, mipmaps=source.mipmaps, cube=source.cube)
+            image = upload_texture(dev.ctx, list(source.layers), source.format, mipmaps=source.mipmaps,
+                                   cube=source.cube, chain=list(source.chain) if source.mipmaps else None)
             self.counters["textures_uploaded"] += 1
-            nbytes = sum(layer.nbytes for layer in layers) * (4 if source.mipmaps else 3) // 3
-            return _Uploaded(image, replace(source, layers=()), nbytes)
+            return _Uploaded(image, replace(source, layers=(), chain=()), derived.nbytes(source))
 
         return key, dev.textures.get(key, self._timed("upload", upload))
 
@@ -493,13 +507,16 @@ class Renderer:
         return dev.meshes.get(key, upload)      # key: the mesh, tangents, and the patch info's own key
 
 
+def _cpu_bytes(value) -> int:
+    if isinstance(value, np.ndarray):
+        return value.nbytes
+    if isinstance(value, Mesh):
+        return sum(a.nbytes for a in (value.positions, value.normals, value.uvs) if a is not None)
+    return 0
+
+
 def frame_bytes(width: int, height: int, samples: int, precision: str) -> int:
     """Bytes a frame needs: colour and depth per sample, the resolve (MSAA), the readback and its copy."""
     bpp = 16 if precision == "float" else 4
     return width * height * (samples * (bpp + 4) + (bpp if samples > 1 else 0) + 2 * bpp)
 
-
-def _rgba(layer: np.ndarray) -> np.ndarray:
-    """An RGB layer with an opaque alpha channel (the formats uploaded are 1- or 4-channel)."""
-    return layer if layer.shape[2] == 4 else np.concatenate(
-        [layer, np.full(layer.shape[:2] + (1,), np.iinfo(layer.dtype).max, layer.dtype)], axis=2)

@@ -78,6 +78,7 @@ class TextureSource:
     format: int
     cube: bool = False
     mipmaps: bool = True
+    chain: tuple[tuple[np.ndarray, ...], ...] = field(default=(), compare=False)   # levels 1.. per layer
 
 
 Check = Callable[[str, Any], Any]

@@ -72,28 +72,54 @@ def paths(scene: Scene):
 
 
 def gaussian_filtered(height: np.ndarray, radius: int, sigma: float) -> np.ndarray:
-    """The map convolved with the normalised (2r+1)^2 Gaussian, edges clamped, as float64 in [0, 1].
+    """The map convolved with the normalised (2r+1)^2 Gaussian, edges clamped, as float32 in [0, 1].
 
     Bilinear taps at whole-texel offsets, weighted and summed in the TES (the lab's Figure 4a), equal one
     bilinear tap of this filtered map (both are linear, with the same sub-texel weights): the same surface,
-    paid once per load instead of 75 taps per vertex. Separable, so (2r+1) * 2 passes.
+    paid once per load instead of 75 taps per vertex. Separable, so (2r+1) * 2 passes, in float32 (within
+    a few 1e-7 of the float64 sum: far below one step of the R16 map it becomes) and in place, so no
+    full-size float64 array is ever made. Rows that are zero within the radius stay zero and are skipped
+    (the engraving covers a few per cent of the atlas).
     """
-    x = height.astype(np.float64) / 65535.0
+    x = height.astype(np.float32) * np.float32(1 / 65535)
     if radius == 0:
         return x
     k = np.arange(-radius, radius + 1)
     w = np.exp(-(k * k) / (2.0 * sigma * sigma))
-    w /= w.sum()
-    for axis in (0, 1):
+    w = (w / w.sum()).astype(np.float32)
+    rows = np.flatnonzero(_grow(x.any(axis=1), radius))       # the rows the vertical pass can change
+    x = _convolve_axis(x, w, radius, axis=0, rows=rows)
+    rows = np.flatnonzero(x.any(axis=1))                     # the horizontal pass keeps zero rows zero
+    x[rows] = _convolve_axis(x[rows], w, radius, axis=1)
+    return x
+
+
+def _grow(mask: np.ndarray, radius: int) -> np.ndarray:
+    """A 1-D mask dilated by radius."""
+    out = mask.copy()
+    for d in range(1, radius + 1):
+        out[d:] |= mask[:-d]
+        out[:-d] |= mask[d:]
+    return out
+
+
+def _convolve_axis(x: np.ndarray, w: np.ndarray, radius: int, *, axis: int, rows=None) -> np.ndarray:
+    """x convolved with the 1-D kernel w along axis (edges clamped); with rows (axis 0 only), just those
+    output rows are computed, in place, and the others are left as they are in x (they stay zero)."""
+    n = x.shape[axis]
+    if rows is None:
         pad = [(0, 0), (0, 0)]
         pad[axis] = (radius, radius)
         xp = np.pad(x, pad, mode="edge")
-        n = x.shape[axis]
-        windows = [xp[i:i + n] if axis == 0 else xp[:, i:i + n] for i in range(len(w))]   # views, no copies
-        acc = w[0] * windows[0]
-        for wi, win in zip(w[1:], windows[1:], strict=True):
-            acc += wi * win
-        x = acc
+        taps = [xp[i:i + n] if axis == 0 else xp[:, i:i + n] for i in range(len(w))]   # views, no copies
+        acc = taps[0] * w[0]
+        for wi, tap in zip(w[1:], taps[1:], strict=True):
+            acc += wi * tap
+        return acc
+    acc = np.zeros((len(rows), x.shape[1]), np.float32)
+    for i, wi in enumerate(w):
+        acc += wi * x[np.clip(rows + i - radius, 0, n - 1)]
+    x[rows] = acc                  # in place: acc was read from x before any row of it changed
     return x
 
 
@@ -110,8 +136,12 @@ def _height_texels(path: str, stamp, gaussian: bool, radius: int, sigma: float) 
     from vkd20.assets.images import read_gray16
 
     raw = read_gray16(path)[::-1]          # v up, as for the albedo
-    out = (np.round(gaussian_filtered(raw, radius, sigma) * 65535.0).astype(np.uint16) if gaussian
-           else np.ascontiguousarray(raw))    # within 0.5 / 65535 of the exact filter
+    if gaussian:       # within 0.5 / 65535 (plus float32's rounding) of the exact filter
+        f = gaussian_filtered(raw, radius, sigma)
+        np.multiply(f, np.float32(65535), out=f)
+        out = np.rint(f, out=f).astype(np.uint16)
+    else:
+        out = np.ascontiguousarray(raw)
     out.setflags(write=False)
     return out
 
@@ -131,14 +161,27 @@ def height_gradient(height: np.ndarray, dtype=np.float64) -> tuple[np.ndarray, n
 
 
 def with_gradient(height: np.ndarray) -> np.ndarray:
-    """uint16 heights (H, W) -> RGBA16: height, encoded d/dx and d/dy in texel units, 0xffff."""
+    """uint16 heights (H, W) -> RGBA16: height, encoded d/dx and d/dy in texel units, 0xffff.
+
+    (0.5 + GRADIENT_GAIN * dh) * 65535 with dh = (h[x+1] - h[x-1]) / (2 * 65535) is 32767.5 + 2 (h[x+1] -
+    h[x-1]) for GAIN 4: exact in int32 arithmetic, halves rounded up, clamped to the 16 bits.
+    """
+    assert GRADIENT_GAIN == 4.0        # the integer form below is that gain's
     out = np.empty(height.shape + (4,), np.uint16)
     out[..., 0] = height
-    # float32: exact to far below one 16-bit step of the encoding
-    for c, g in zip((1, 2), height_gradient(height, np.float32), strict=True):
-        out[..., c] = np.clip(np.rint((np.float32(0.5) + np.float32(GRADIENT_GAIN) * g) * np.float32(65535)),
-                              0, 65535)
     out[..., 3] = 65535
+    h = height.astype(np.int32)
+    d = np.empty(height.shape, np.int32)
+    for c, (lo, hi) in ((1, (np.s_[:, :-2], np.s_[:, 2:])), (2, (np.s_[:-2], np.s_[2:]))):
+        edge = (np.s_[:, 0], np.s_[:, 1], np.s_[:, -1], np.s_[:, -2]) if c == 1 else (0, 1, -1, -2)
+        inner = np.s_[:, 1:-1] if c == 1 else np.s_[1:-1]
+        np.subtract(h[hi], h[lo], out=d[inner])
+        d[edge[0]] = h[edge[1]] - h[edge[0]]          # edges clamped: one-sided, halved like the rest
+        d[edge[2]] = h[edge[2]] - h[edge[3]]
+        d *= 2
+        d += 32768
+        np.clip(d, 0, 65535, out=d)
+        out[..., c] = d
     return out
 
 

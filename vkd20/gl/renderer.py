@@ -7,7 +7,7 @@ the tessellation levels and patches per draw, the std140 uniform block. (Draws a
 only the API, side by side with vkd20/renderer.py (the names of the Vulkan calls in the comments):
 
 - VkInstance + VkDevice + validation  ->  one EGL context (moderngl.create_standalone_context)
-- VkImage + staging copy + blit mips   ->  glTexImage2D (ctx.texture) + glGenerateMipmap
+- VkImage + staging copy of levels   ->  glTexImage2D per level (the same CPU mip chain)
 - VkSampler                            ->  a sampler object (glSamplerParameteri: moderngl has no mirror)
 - descriptor set (set 0, binding N)    ->  texture unit N and uniform-block binding point 0
 - VkPipeline (stages, vertex input,    ->  a program (glCreateShader/glAttachShader/glLinkProgram), a VAO,
@@ -31,13 +31,12 @@ import time
 
 import numpy as np
 
-from vkd20 import frame_uniforms
+from vkd20 import derived, frame_uniforms
 from vkd20.camera import matrices
 from vkd20.errors import RenderError, UserError
 from vkd20.gl.shaders import to_gl
 from vkd20.mesh import d20, read_obj, refine
 from vkd20.plan import make_plan
-from vkd20.renderer import _rgba
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated
 
@@ -51,6 +50,8 @@ GL_CW, GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R = 0x0900, 0x2802,
 GL_TEXTURE_MIN_FILTER, GL_TEXTURE_MAG_FILTER, GL_TEXTURE_MAX_ANISOTROPY = 0x2801, 0x2800, 0x84FE
 GL_TEXTURE_MAX_LOD, GL_TEXTURE_BORDER_COLOR = 0x813B, 0x1004
 GL_NEAREST, GL_LINEAR = 0x2600, 0x2601
+GL_TEXTURE_2D, GL_TEXTURE_CUBE_MAP_POSITIVE_X, GL_UNPACK_ALIGNMENT = 0x0DE1, 0x8515, 0x0CF5
+GL_RED, GL_RGBA, GL_UNSIGNED_BYTE, GL_UNSIGNED_SHORT = 0x1903, 0x1908, 0x1401, 0x1403
 GL_MAX_TESS_GEN_LEVEL, GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS, GL_MAX_TEXTURE_IMAGE_UNITS = 0x8E7E, 0x8B4D, 0x8872
 GL_MAX_TEXTURE_SIZE, GL_MAX_SAMPLES = 0x0D33, 0x8D57
 GL_MIN = {("nearest", "none"): 0x2600, ("linear", "none"): 0x2601, ("nearest", "nearest"): 0x2700,
@@ -88,6 +89,9 @@ class GLRenderer:
         self._gl.glEnable.argtypes = [ctypes.c_uint]
         self._gl.glDisable.argtypes = [ctypes.c_uint]
         self._gl.glFrontFace.argtypes = [ctypes.c_uint]
+        self._gl.glPixelStorei.argtypes = [ctypes.c_uint, ctypes.c_int]
+        self._gl.glTexImage2D.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                          ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p]
         # What a long-lived GL program keeps, as the Vulkan renderer does: programs, textures, samplers,
         # vertex buffers, framebuffers (a few each, oldest out), one uniform buffer.
         from vkd20.cache import Cache
@@ -256,7 +260,7 @@ class GLRenderer:
             mesh = d20() if scene.mesh == "d20" else read_obj(scene.resolve(scene.mesh))
             if k > 1:
                 mesh = refine(mesh, k)
-            pinfo = src.patch_info(scene, mesh) if src else None
+            pinfo = derived.patch_info(src, scene, mesh) if src else None
             data = mesh.vertex_data(plan.needs_tangents, pinfo)
             return mesh, pinfo, self.ctx.buffer(data.tobytes()), len(data)
 
@@ -272,7 +276,7 @@ class GLRenderer:
         return self._vaos.get(key, lambda: self.ctx.vertex_array(prog, [(vbo, fmt, *names)], skip_errors=True))
 
     def _texture(self, effect, scene: Scene):
-        """The effect's texels uploaded once per (effect, files, variant); mips by glGenerateMipmap."""
+        """The effect's texels uploaded once per (effect, files, variant), every level from the CPU."""
         from vkd20.renderer import _file_key, _names_other_version
 
         files = _file_key(effect.source_paths(scene))
@@ -284,21 +288,33 @@ class GLRenderer:
         return tex, mipmapped
 
     def _upload(self, effect, scene: Scene):
-        src = effect.load(scene)
+        """Every level from the CPU (vkd20/derived.py): glTexImage2D per level instead of glGenerateMipmap,
+        as the Vulkan renderer copies every level instead of blitting."""
+        src = derived.texels(effect, scene)
         internal, dtype = _gl_format(src.format)
-        layers = [_rgba(layer) if layer.ndim == 3 else layer for layer in src.layers]
+        layers = src.layers
         h, w = layers[0].shape[:2]
         comps = 1 if internal == GL_R16 else 4
         if src.cube:
-            data = b"".join(np.ascontiguousarray(layer).tobytes() for layer in layers)
-            tex = self.ctx.texture_cube((w, h), comps, data, dtype=dtype, internal_format=internal)
+            tex = self.ctx.texture_cube((w, h), comps, b"".join(layer.tobytes() for layer in layers), dtype=dtype,
+                                        internal_format=internal)
         else:
-            tex = self.ctx.texture((w, h), comps, np.ascontiguousarray(layers[0]).tobytes(), dtype=dtype,
-                                   internal_format=internal)
+            tex = self.ctx.texture((w, h), comps, layers[0], dtype=dtype, internal_format=internal)
         if src.mipmaps:
-            tex.build_mipmaps()
-        nbytes = sum(layer.nbytes for layer in layers) * (4 if src.mipmaps else 3) // 3
-        return tex, src.mipmaps, nbytes
+            tex.use(location=0)
+            for level in range(len(src.chain[0])):
+                for face, chain in enumerate(src.chain):
+                    target = GL_TEXTURE_CUBE_MAP_POSITIVE_X + face if src.cube else GL_TEXTURE_2D
+                    self._tex_image(target, level + 1, internal, chain[level])
+        return tex, src.mipmaps, derived.nbytes(src)
+
+    def _tex_image(self, target: int, level: int, internal: int, texels: np.ndarray) -> None:
+        fmt = GL_RED if texels.ndim == 2 else GL_RGBA
+        kind = GL_UNSIGNED_BYTE if texels.dtype == np.uint8 else GL_UNSIGNED_SHORT
+        h, w = texels.shape[:2]
+        data = np.ascontiguousarray(texels)
+        self._gl.glPixelStorei(GL_UNPACK_ALIGNMENT, 1)
+        self._gl.glTexImage2D(target, level, internal, w, h, 0, fmt, kind, data.ctypes.data_as(ctypes.c_void_p))
 
     def _sampler(self, s, cube: bool, mipmapped: bool):
         """A GL sampler object with the Vulkan sampler's settings (vkd20.gpu.memory.Sampler), cached."""

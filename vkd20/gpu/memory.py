@@ -32,12 +32,27 @@ class Buffer:
             raise
 
     def write(self, data: bytes | np.ndarray, offset: int = 0) -> None:
-        raw = data.tobytes() if isinstance(data, np.ndarray) else bytes(data)
-        if offset + len(raw) > self.size:
-            raise RenderError(f"write of {len(raw)} bytes at {offset} overflows a {self.size}-byte buffer")
-        mapped = vk.vkMapMemory(self.ctx.device, self.memory, offset, len(raw), 0)
-        mapped[:] = raw
-        vk.vkUnmapMemory(self.ctx.device, self.memory)
+        self.write_many([data], offset)
+
+    def write_many(self, parts, offset: int = 0) -> None:
+        """Arrays or bytes one after the other from offset, each copied once, straight into the mapping
+        (cffi's `mapped[:] = bytes` is 8x slower than numpy's copy, and joining first is another copy)."""
+        views = [np.frombuffer(p, np.uint8) if isinstance(p, bytes | bytearray | memoryview)
+                 else np.ascontiguousarray(p).reshape(-1).view(np.uint8) for p in parts]
+        n = sum(v.size for v in views)
+        if offset + n > self.size:
+            raise RenderError(f"write of {n} bytes at {offset} overflows a {self.size}-byte buffer")
+        if n == 0:
+            return
+        mapped = vk.vkMapMemory(self.ctx.device, self.memory, offset, n, 0)
+        try:
+            dst = np.frombuffer(mapped, np.uint8, count=n)
+            at = 0
+            for v in views:
+                dst[at:at + v.size] = v
+                at += v.size
+        finally:
+            vk.vkUnmapMemory(self.ctx.device, self.memory)
 
     def read(self, size: int | None = None) -> bytes:
         n = self.size if size is None else size
@@ -150,39 +165,56 @@ def format_name(fmt: int) -> str:
     return _FORMAT_NAMES.get(fmt, str(fmt))
 
 
-def upload_texture(ctx: Context, layers: list[np.ndarray], fmt: int, *, mipmaps: bool, cube: bool = False) -> Image:
-    """Upload level 0 of every layer through one staging buffer, then build the mip chain by blits.
+def upload_texture(ctx: Context, layers: list[np.ndarray], fmt: int, *, mipmaps: bool, cube: bool = False,
+                   chain: list[list[np.ndarray]] | None = None) -> Image:
+    """Upload every level of every layer through one staging buffer and one copy command.
 
     layers: H x W x C arrays (uint8 or uint16) already in the texel layout of `fmt`, row 0 first in memory.
+    chain: with mipmaps, levels 1.. per layer (vkd20.mipmaps, made on the CPU and kept in the disk cache);
+    None builds them on the GPU by linear blits instead, as glGenerateMipmap does (the porting study's
+    one-to-one form, and the reference tests/test_mipmaps.py checks the CPU chain against).
     """
     h, w = layers[0].shape[:2]
     levels = mip_count(w, h) if mipmaps else 1
+    gpu_mips = mipmaps and chain is None
     blit_bits = (vk.VK_FORMAT_FEATURE_BLIT_SRC_BIT | vk.VK_FORMAT_FEATURE_BLIT_DST_BIT
                  | vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT)
-    if levels > 1 and not ctx.format_supports(fmt, blit_bits):
+    if gpu_mips and levels > 1 and not ctx.format_supports(fmt, blit_bits):
         raise RenderError(f"format {format_name(fmt)} cannot be blitted with linear filtering for mipmaps")
-    spec = ImageSpec(w, h, fmt, vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT | vk.VK_IMAGE_USAGE_TRANSFER_DST_BIT
-                     | vk.VK_IMAGE_USAGE_SAMPLED_BIT, mip_levels=levels, layers=len(layers), cube=cube)
-    raw = b"".join(np.ascontiguousarray(layer).tobytes() for layer in layers)
-    layer_bytes = len(raw) // len(layers)
-    staging = Buffer(ctx, len(raw), vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
+    if mipmaps and chain is not None and any(len(c) != levels - 1 for c in chain):
+        raise RenderError(f"a {w}x{h} mip chain needs {levels - 1} levels below level 0")
+    usage = vk.VK_IMAGE_USAGE_TRANSFER_DST_BIT | vk.VK_IMAGE_USAGE_SAMPLED_BIT | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT
+    spec = ImageSpec(w, h, fmt, usage, mip_levels=levels, layers=len(layers), cube=cube)
+    # Buffer order: level by level, each level's layers one after the other (one region per level).
+    per_level = [list(layers)] + ([[c[i] for c in chain] for i in range(levels - 1)] if chain and mipmaps else [])
+    offsets, at = [], 0
+    for level in per_level:
+        offsets.append(at)
+        at += sum(a.nbytes for a in level)
+    staging = Buffer(ctx, at, vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
     image = Image(ctx, spec)
     try:
-        staging.write(raw)
+        staging.write_many([a for level in per_level for a in level])     # each array copied once
 
         def record(cb):
             image.barrier(cb, vk.VK_IMAGE_LAYOUT_UNDEFINED, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0,
                           vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
                           vk.VK_PIPELINE_STAGE_TRANSFER_BIT)
             regions = [vk.VkBufferImageCopy(
-                bufferOffset=i * layer_bytes, bufferRowLength=0, bufferImageHeight=0,
-                imageSubresource=vk.VkImageSubresourceLayers(aspectMask=spec.aspect, mipLevel=0,
-                                                              baseArrayLayer=i, layerCount=1),
+                bufferOffset=offset, bufferRowLength=0, bufferImageHeight=0,
+                imageSubresource=vk.VkImageSubresourceLayers(aspectMask=spec.aspect, mipLevel=lv,
+                                                              baseArrayLayer=0, layerCount=len(layers)),
                 imageOffset=vk.VkOffset3D(x=0, y=0, z=0),
-                imageExtent=vk.VkExtent3D(width=w, height=h, depth=1)) for i in range(len(layers))]
+                imageExtent=vk.VkExtent3D(width=level[0].shape[1], height=level[0].shape[0], depth=1))
+                for lv, (offset, level) in enumerate(zip(offsets, per_level, strict=True))]
             vk.vkCmdCopyBufferToImage(cb, staging.buffer, image.image, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
                                       len(regions), regions)
-            _record_mips(cb, image)
+            if gpu_mips:
+                _record_mips(cb, image)
+            else:
+                image.barrier(cb, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
+                              vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_ACCESS_SHADER_READ_BIT,
+                              vk.VK_PIPELINE_STAGE_TRANSFER_BIT, vk.VK_PIPELINE_STAGE_ALL_GRAPHICS_BIT)
         ctx.run(record)
     except BaseException:
         image.close()
@@ -190,6 +222,31 @@ def upload_texture(ctx: Context, layers: list[np.ndarray], fmt: int, *, mipmaps:
     finally:
         staging.close()
     return image
+
+
+def read_level(ctx: Context, image: Image, level: int, layer: int, dtype, channels: int) -> np.ndarray:
+    """One mip level of one layer of a sampled image, copied back (tests: the CPU chain against blits)."""
+    s = image.spec
+    w, h = max(1, s.width >> level), max(1, s.height >> level)
+    shape = (h, w, channels)
+    buf = Buffer(ctx, int(np.prod(shape)) * np.dtype(dtype).itemsize, vk.VK_BUFFER_USAGE_TRANSFER_DST_BIT)
+    try:
+        def record(cb):
+            ro, src = vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL
+            image.barrier(cb, ro, src, vk.VK_ACCESS_SHADER_READ_BIT, vk.VK_ACCESS_TRANSFER_READ_BIT,
+                          vk.VK_PIPELINE_STAGE_ALL_GRAPHICS_BIT, vk.VK_PIPELINE_STAGE_TRANSFER_BIT, level, 1)
+            region = vk.VkBufferImageCopy(
+                bufferOffset=0, bufferRowLength=0, bufferImageHeight=0,
+                imageSubresource=vk.VkImageSubresourceLayers(aspectMask=s.aspect, mipLevel=level,
+                                                              baseArrayLayer=layer, layerCount=1),
+                imageOffset=vk.VkOffset3D(x=0, y=0, z=0), imageExtent=vk.VkExtent3D(width=w, height=h, depth=1))
+            vk.vkCmdCopyImageToBuffer(cb, image.image, src, buf.buffer, 1, [region])
+            image.barrier(cb, src, ro, vk.VK_ACCESS_TRANSFER_READ_BIT, vk.VK_ACCESS_SHADER_READ_BIT,
+                          vk.VK_PIPELINE_STAGE_TRANSFER_BIT, vk.VK_PIPELINE_STAGE_ALL_GRAPHICS_BIT, level, 1)
+        ctx.run(record)
+        return buf.read_array(dtype, shape)
+    finally:
+        buf.close()
 
 
 def _record_mips(cb, image: Image) -> None:

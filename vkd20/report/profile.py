@@ -3,10 +3,12 @@
 
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 COLUMNS = ["phase", "ms_median", "ms_min", "runs"]
@@ -20,8 +22,63 @@ def profile_study(runs: int = 3, scene: str = "full") -> list[dict]:
             p = subprocess.run(cmd, check=True, capture_output=True, text=True)
             if not k:
                 continue
+            unit = "ms"
             for line in p.stderr.splitlines()[1:]:          # after the header: "phase ... ms"
-                name, _, ms = line.rpartition(" ")
-                phases.setdefault(name.strip(), []).append(float(ms))
+                name, _, value = line.rpartition(" ")
+                if name.strip() == "memory":                # the memory section: "memory ... MB"
+                    unit = "MB"
+                    continue
+                phases.setdefault(f"{name.strip()} (MB)" if unit == "MB" else name.strip(), []).append(float(value))
     return [{"phase": name, "ms_median": statistics.median(v), "ms_min": min(v), "runs": len(v)}
-            for name, v in phases.items()]
+            for name, v in phases.items()]     # the memory rows' "ms" columns hold MB (named in the phase)
+
+
+# Whole processes, alternated run by run so that a slow moment of the machine hits every kind alike.
+PROCESS_COLUMNS = ["process", "api", "disk_cache", "wall_s_median", "wall_s_min", "peak_rss_mb_median",
+                   "over_bare_die", "runs"]
+PROCESSES = (   # (name, api, render flags, disk cache on)
+    ("bare die (--effects none)", "vulkan", ["--effects", "none"], True),
+    ("default (full)", "vulkan", [], True),
+    ("default (full), VKD20_CACHE=0", "vulkan", [], False),
+    ("bare die (--effects none)", "gl", ["--effects", "none", "--api", "gl"], True),
+    ("default (full)", "gl", ["--api", "gl"], True),
+)
+
+
+def _run_measured(cmd: list[str], env: dict) -> tuple[float, float]:
+    """Wall seconds and peak RSS (MB) of one child process (os.wait4 gives that child's own rusage)."""
+    t = time.perf_counter()
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(p.pid, 0)
+    wall = time.perf_counter() - t
+    p.returncode = os.waitstatus_to_exitcode(status)
+    err = p.stderr.read().decode(errors="replace")
+    p.stderr.close()
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({p.returncode}): {err.strip()[-300:]}")
+    return wall, usage.ru_maxrss / 1024
+
+
+def process_study(runs: int = 5, with_gl: bool = True) -> list[dict]:
+    """Each process once untimed (Mesa's shader cache and vkd20's disk cache filled), then `runs` rounds."""
+    kinds = [k for k in PROCESSES if with_gl or k[1] != "gl"]
+    samples: dict[int, list[tuple[float, float]]] = {i: [] for i in range(len(kinds))}
+    with tempfile.TemporaryDirectory() as d:
+        cache = Path(d) / "cache"
+        for rnd in range(runs + 1):
+            for i, (_, _, flags, cached) in enumerate(kinds):
+                env = dict(os.environ, VKD20_CACHE_DIR=str(cache), VKD20_CACHE="1" if cached else "0")
+                cmd = [sys.executable, "-m", "vkd20", "render", *flags, "-o", str(Path(d) / f"p{i}.png")]
+                wall, rss = _run_measured(cmd, env)
+                if rnd:
+                    samples[i].append((wall, rss))
+    rows = []
+    for i, (name, api, _, cached) in enumerate(kinds):
+        walls, rss = [s[0] for s in samples[i]], [s[1] for s in samples[i]]
+        rows.append({"process": name, "api": api, "disk_cache": "on" if cached else "off",
+                     "wall_s_median": round(statistics.median(walls), 3), "wall_s_min": round(min(walls), 3),
+                     "peak_rss_mb_median": round(statistics.median(rss), 1), "runs": len(walls)})
+    for r in rows:
+        bare = next(b for b in rows if b["api"] == r["api"] and b["process"].startswith("bare"))
+        r["over_bare_die"] = round(r["wall_s_median"] / bare["wall_s_median"], 2)
+    return rows
