@@ -219,3 +219,35 @@ def test_sigterm_during_the_write_leaves_no_temporary(tmp_path, capsys, monkeypa
     assert code == 143 and stderr.strip() == "terminated"
     assert os.listdir(tmp_path) == []
     assert signal.getsignal(signal.SIGTERM) is not None       # main() restored the previous handler
+
+
+def test_a_read_only_output_folder_is_one_line_error(tmp_path, capsys, monkeypatch):
+    """On a read-only file system creating the temporary fails with EROFS, and so does unlinking a name
+    that is not there (Linux checks the mount before the name): both must end in the write's one-line
+    error, with no file left. Simulated, since a test cannot mount a read-only file system."""
+    import errno
+    import os as os_module
+    from pathlib import Path as PathType
+
+    from tests.test_cli import assert_one_line_error, run_cli
+
+    out_dir = tmp_path / "ro"
+    out_dir.mkdir()
+    real_open, real_unlink = open, PathType.unlink
+
+    def ro_open(file, mode="r", *a, **k):
+        if "w" in mode and str(file).startswith(str(out_dir)):
+            raise OSError(errno.EROFS, os_module.strerror(errno.EROFS), str(file))
+        return real_open(file, mode, *a, **k)
+
+    def ro_unlink(self, missing_ok=False):
+        if str(self).startswith(str(out_dir)):
+            raise OSError(errno.EROFS, os_module.strerror(errno.EROFS), str(self))
+        return real_unlink(self, missing_ok=missing_ok)
+
+    monkeypatch.setattr("builtins.open", ro_open)
+    monkeypatch.setattr(PathType, "unlink", ro_unlink)
+    code, _, err = run_cli(capsys, "render", "--effects", "none", "--size", "16x16", "-o", str(out_dir / "x.png"))
+    monkeypatch.undo()
+    assert_one_line_error(code, err, "Read-only file system", want_code=1)
+    assert "internal failure" not in err and list(out_dir.iterdir()) == []

@@ -91,6 +91,7 @@ def test_parallax_builds_no_tessellation_and_one_more_sampler(render):
 
 @pytest.mark.parametrize("toml,expect", [
     ("[parallax]\nmin_steps = 0", "parallax.min_steps: must be >= 1"),
+    ("[parallax]\nmin_steps = 40\nmax_steps = 10", "parallax.min_steps (40) must not exceed parallax.max_steps (10)"),
     ("[parallax]\nmax_steps = 1000", "parallax.max_steps: must be <= 256"),
     ("[parallax]\nrefine = 2.5", "parallax.refine: expected an integer"),
     ("[parallax]\nscale = nan", "parallax.scale: must be finite"),

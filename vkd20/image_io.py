@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from vkd20.errors import RenderError, UserError, show
-from vkd20.output import json_text, npy_bytes, png_bytes, temporary_path, write_file
+from vkd20.output import json_text, npy_bytes, png_bytes, remove_quietly, temporary_path, write_file
 
 
 def output_kind(path: Path) -> str:
@@ -78,10 +78,8 @@ def write_render(path: Path, result, compress_level: int = 3, timings: dict | No
                 final.unlink(missing_ok=True)
         raise RenderError(f"cannot write {path}: {exc.strerror or exc}") from None
     finally:
-        for tmp, _ in staged:
-            tmp.unlink(missing_ok=True)
-        for backup in backups.values():
-            backup.unlink(missing_ok=True)
+        for leftover in [tmp for tmp, _ in staged] + list(backups.values()):
+            remove_quietly(leftover)
     if timings is not None:
         timings["encode_ms"] = (t1 - t0) * 1e3
         timings["write_ms"] = (time.perf_counter() - t1) * 1e3

@@ -23,6 +23,15 @@ def write_file(path: Path, data: bytes) -> None:
         f.write(data)
 
 
+def remove_quietly(path: Path) -> None:
+    """Remove a temporary if it is there. On a read-only file system unlink fails with EROFS even for a
+    name that does not exist, which must not replace the write's own error."""
+    try:
+        Path(path).unlink(missing_ok=True)
+    except OSError:
+        pass
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     path = Path(path)
     tmp = temporary_path(path)
@@ -30,7 +39,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         write_file(tmp, data)
         os.replace(tmp, path)
     finally:
-        tmp.unlink(missing_ok=True)
+        remove_quietly(tmp)
 
 
 def atomic_write_text(path: Path, text: str) -> None:

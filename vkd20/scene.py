@@ -279,6 +279,9 @@ def check(scene: Scene, origin: str = "scene") -> None:
         raise UserError(f"{origin}: sampler.anisotropy > 1 needs mipmaps (sampler.mipmap = nearest or linear)")
     if isinstance(scene.background, str) and not scene.has(BACKGROUNDS[scene.background]):
         raise UserError(f"{origin}: background = {scene.background!r} needs the {BACKGROUNDS[scene.background]} effect")
+    for effect in REGISTRY.values():
+        if effect.check is not None:
+            effect.check(scene, origin)
 
 
 def validated(scene: Scene) -> Scene:

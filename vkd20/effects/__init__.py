@@ -14,6 +14,7 @@ spirv.py or renderer.py):
   besides the files decides them (cache key); `sampler(scene)`: how they are read (default: [sampler]);
 - `uniforms`: the members of the Frame uniform block it fills (the block is declared once, in
   shaders/glsl/frame.glsl and vkd20/frame_uniforms.FIELDS, and checked against the SPIR-V reflection);
+- `check(scene, origin)`: rules across its own keys (one-line UserError);
 - `features(scene)`: device features it needs; `patch_info(scene, mesh)`: per-vertex data for "patch_info";
   `tessellation`: how its patches are refined, counted, budgeted and split into draws.
 
@@ -116,6 +117,7 @@ class Effect:
     sampler: Callable[[Scene], tuple] | None = None
     patch_info: Callable | None = None      # (scene, mesh) -> per-vertex (3F, 4) floats, for "patch_info"
     tessellation: Tessellation | None = None  # with a mode that tessellates
+    check: Callable[[Scene, str], None] | None = None   # rules across its own keys: raise UserError
     # Members (or one component, "material.z") of the Frame uniform block this effect fills:
     # (scene, frame facts {"tess_levels", "max_level"}) -> value (vkd20/frame_uniforms.py)
     uniforms: dict[str, Callable[[Scene, dict], Any]] = field(default_factory=dict)

@@ -21,6 +21,7 @@ import numpy as np
 
 from vkd20.checks import MIN_SIGMA, _range, _string, in_range
 from vkd20.effects import Effect, Mode, TextureSource, file_stamp
+from vkd20.errors import UserError
 from vkd20.gpu.spec import BindingSpec
 
 if TYPE_CHECKING:
@@ -75,10 +76,16 @@ def sampler(scene: Scene):
     return SamplerSettings("linear", "none", "clamp", 1.0), False
 
 
+def check(scene: Scene, origin: str) -> None:
+    p = scene.parallax
+    if p.min_steps > p.max_steps:
+        raise UserError(f"{origin}: parallax.min_steps ({p.min_steps}) must not exceed parallax.max_steps "
+                        f"({p.max_steps}): min_steps is the face-on count, max_steps the grazing one")
+
+
 def specialization(scene: Scene):
     p = scene.parallax
-    lo, hi = min(p.min_steps, p.max_steps), max(p.min_steps, p.max_steps)
-    return (("fragment", ((0, "i", lo), (1, "i", hi), (2, "i", p.refine), (3, "f", p.scale))),)
+    return (("fragment", ((0, "i", p.min_steps), (1, "i", p.max_steps), (2, "i", p.refine), (3, "f", p.scale))),)
 
 
 MODE = Mode.of({"fragment": ("PARALLAX",)})
@@ -87,7 +94,7 @@ EFFECT = Effect(
     name="parallax", order=40,
     binding=BindingSpec(5, "height_map", "sampler2D", ("fragment",)),
     keys={"textures.height": ("numberline_df_inv.png", _string)},
-    section=(Parallax, CHECKS),
+    section=(Parallax, CHECKS), check=check,
     modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, sampler=sampler, specialization=specialization,
     texture_variant=lambda scene: ("gaussian", scene.parallax.sigma))
