@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import resource
 import sys
 import time
 import tomllib
@@ -143,8 +144,6 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 def _print_memory(held: dict[str, int]) -> None:
     """--profile's memory section: the process's peak RSS and what the renderer held after the frame."""
-    import resource
-
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024     # KiB on Linux
     print(f"{'memory':64s} {'MB':>8s}", file=sys.stderr)
     print(f"{'peak RSS of the process':64s} {peak_mb:8.1f}", file=sys.stderr)

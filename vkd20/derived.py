@@ -32,22 +32,30 @@ def rgba(layer: np.ndarray) -> np.ndarray:
     return np.concatenate([layer, np.full(layer.shape[:2] + (1,), np.iinfo(layer.dtype).max, layer.dtype)], axis=2)
 
 
-def cache_key(effect: Effect, scene: Scene) -> tuple:
-    """What decides the texels: the content of every file, the effect's variant and whether mips are made."""
-    files = tuple(diskcache.file_hash(p) for p in effect.source_paths(scene))
-    return ("texels", effect.name, files, effect.texture_variant(scene), scene.sampler.mipmap != "none")
+def _input_hashes(effect: Effect, scene: Scene) -> tuple[str, ...] | None:
+    """The content hash of every file the effect reads; None if one cannot be read (the effect's own
+    loader then says which, and nothing is cached)."""
+    try:
+        return tuple(diskcache.file_hash(p) for p in effect.source_paths(scene))
+    except OSError:
+        return None
+
+
+def _cached(cache: diskcache.DiskCache | None, key, build):
+    """(meta, arrays) through the process's (or the given) disk cache, or straight from build(). key() is
+    asked only when the cache is on (hashing the inputs is the cache's cost); None means: do not cache."""
+    cache = diskcache.shared() if cache is None else cache
+    k = key() if cache.enabled else None
+    return build() if k is None else cache.get_or_build(k, build)
 
 
 def texels(effect: Effect, scene: Scene, cache: diskcache.DiskCache | None = None) -> TextureSource:
-    """The effect's texture with every level, from the disk cache when its inputs were seen before."""
-    cache = diskcache.shared() if cache is None else cache
-    paths = effect.source_paths(scene)
-    if not cache.enabled:
-        return _build(effect, scene)
-    try:
-        key = cache_key(effect, scene)
-    except OSError:            # a missing file: let the effect's own loader say so
-        return _build(effect, scene)
+    """The effect's texture with every level, from the disk cache when its inputs were seen before. The key:
+    the content of every file, the effect's variant and whether mips are made."""
+    def key():
+        inputs = _input_hashes(effect, scene)
+        return None if inputs is None else ("texels", effect.name, inputs, effect.texture_variant(scene),
+                                            scene.sampler.mipmap != "none")
 
     def build():
         src = _build(effect, scene)
@@ -57,11 +65,11 @@ def texels(effect: Effect, scene: Scene, cache: diskcache.DiskCache | None = Non
                 "layers": len(src.layers), "levels": len(src.chain[0]) if src.chain else 0}
         return meta, arrays
 
-    meta, arrays = cache.get_or_build(key, build)
+    meta, arrays = _cached(cache, key, build)
     layers = tuple(arrays[f"l{i}"] for i in range(meta["layers"]))
     chain = tuple(tuple(arrays[f"l{i}m{m}"] for m in range(meta["levels"])) for i in range(meta["layers"]))
-    return TextureSource(meta["name"], paths, layers, meta["format"], cube=meta["cube"], mipmaps=meta["mipmaps"],
-                         chain=chain if meta["mipmaps"] else ())
+    return TextureSource(meta["name"], effect.source_paths(scene), layers, meta["format"], cube=meta["cube"],
+                         mipmaps=meta["mipmaps"], chain=chain if meta["mipmaps"] else ())
 
 
 def _build(effect: Effect, scene: Scene) -> TextureSource:
@@ -77,14 +85,10 @@ def nbytes(src: TextureSource) -> int:
 
 def patch_info(effect: Effect, scene: Scene, mesh, cache: diskcache.DiskCache | None = None) -> np.ndarray:
     """effect.patch_info(scene, mesh), from the disk cache when the same mesh and files were seen before."""
-    cache = diskcache.shared() if cache is None else cache
-    if not cache.enabled:
-        return effect.patch_info(scene, mesh)
-    try:
-        files = tuple(diskcache.file_hash(p) for p in effect.source_paths(scene))
-    except OSError:
-        return effect.patch_info(scene, mesh)
-    key = ("patch_info", effect.name, diskcache.array_hash(mesh.positions, mesh.uvs), files,
-           effect.texture_variant(scene))
-    _, arrays = cache.get_or_build(key, lambda: ({}, {"info": effect.patch_info(scene, mesh)}))
+    def key():
+        inputs = _input_hashes(effect, scene)
+        return None if inputs is None else ("patch_info", effect.name, inputs, effect.texture_variant(scene),
+                                            diskcache.array_hash(mesh.positions, mesh.uvs))
+
+    _, arrays = _cached(cache, key, lambda: ({}, {"info": effect.patch_info(scene, mesh)}))
     return arrays["info"]

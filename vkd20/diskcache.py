@@ -32,6 +32,8 @@ from pathlib import Path
 import numpy as np
 import platformdirs
 
+from vkd20.output import remove_quietly
+
 MAGIC = b"VKD20DC1"
 SUFFIX = ".vkc"
 DEFAULT_MAX_MB = 1024
@@ -129,7 +131,7 @@ class DiskCache:
             entry = None
         if entry is None:
             self.rebuilt += 1
-            _unlink(path)
+            remove_quietly(path)
             return None
         try:
             os.utime(path)           # recently used: the last to be evicted
@@ -151,7 +153,7 @@ class DiskCache:
             return False
         finally:
             if tmp is not None:
-                _unlink(Path(tmp))
+                remove_quietly(tmp)
         self.trim()
         return True
 
@@ -170,7 +172,7 @@ class DiskCache:
                 continue
             if e.name.startswith(".tmp-"):
                 if now - st.st_mtime > STALE_TEMPORARY_S:
-                    _unlink(Path(e.path))
+                    remove_quietly(e.path)
                 continue
             if e.name.endswith(SUFFIX):
                 out.append((st.st_mtime, st.st_size, Path(e.path)))
@@ -183,32 +185,25 @@ class DiskCache:
         for _, size, path in entries:
             if total <= self.max_bytes:
                 break
-            _unlink(path)
+            remove_quietly(path)
             total -= size
 
 
-def _unlink(path: Path) -> None:
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
-
-
 def _write_entry(f, meta: dict, arrays: dict[str, np.ndarray]) -> None:
-    table, offset, crc = [], 0, 0
+    table, data, offset, crc = [], [], 0, 0
     for name, a in arrays.items():
         a = np.ascontiguousarray(a)
         offset = -(-offset // ALIGN) * ALIGN
         table.append([name, a.dtype.str, list(a.shape), offset, a.nbytes])
+        data.append(a.reshape(-1).view(np.uint8))
+        crc = zlib.crc32(data[-1], crc)
         offset += a.nbytes
-    for name in arrays:
-        crc = zlib.crc32(np.ascontiguousarray(arrays[name]).reshape(-1).view(np.uint8), crc)
     header = json.dumps({"meta": meta, "arrays": table, "data_bytes": offset, "crc32": crc}).encode()
     f.write(MAGIC + struct.pack("<Q", len(header)) + header)
     start = f.tell()
-    for (_, _, _, at, _), a in zip(table, arrays.values(), strict=True):
+    for (_, _, _, at, _), raw in zip(table, data, strict=True):
         f.write(b"\0" * (start + at - f.tell()))
-        f.write(np.ascontiguousarray(a).reshape(-1).view(np.uint8))
+        f.write(raw)
 
 
 def _read_entry(f, file_size: int):
@@ -223,7 +218,7 @@ def _read_entry(f, file_size: int):
         return None
     # Mapped, not read: the arrays are the page cache's pages (read-only), so a cached texture costs one
     # copy, into the staging buffer. A writer replaces the file (a new inode), never changes it in place.
-    mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) if file_size else b""
+    mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
     arrays, crc = {}, 0
     for name, dtype, shape, at, nbytes in header["arrays"]:
         dt = np.dtype(dtype)

@@ -7,8 +7,8 @@ they are; each level is made from the previous one as stored, as the GPU's blit 
 
 Why not the GPU's blits: on lavapipe a process's first blit of a new kind compiles a shader (about 90 ms
 for a 2D image and as much again for a cube map, every process), and the albedo's chain costs 45 ms even
-then; here the chain is made once and kept in the disk cache with the decoded texels (vkd20/texels.py).
-tests/test_mipmaps.py checks this chain against lavapipe's blits, level by level.
+then; here the chain is made once and kept in the disk cache with the decoded texels (vkd20/derived.py).
+tests/test_startup.py checks this chain against lavapipe's blits, level by level.
 """
 
 from __future__ import annotations

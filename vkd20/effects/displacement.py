@@ -87,10 +87,9 @@ def gaussian_filtered(height: np.ndarray, radius: int, sigma: float) -> np.ndarr
     k = np.arange(-radius, radius + 1)
     w = np.exp(-(k * k) / (2.0 * sigma * sigma))
     w = (w / w.sum()).astype(np.float32)
-    rows = np.flatnonzero(_grow(x.any(axis=1), radius))       # the rows the vertical pass can change
-    x = _convolve_axis(x, w, radius, axis=0, rows=rows)
+    _vertical_pass(x, w, radius, rows=np.flatnonzero(_grow(x.any(axis=1), radius)))
     rows = np.flatnonzero(x.any(axis=1))                     # the horizontal pass keeps zero rows zero
-    x[rows] = _convolve_axis(x[rows], w, radius, axis=1)
+    x[rows] = _horizontal_pass(x[rows], w, radius)
     return x
 
 
@@ -103,24 +102,24 @@ def _grow(mask: np.ndarray, radius: int) -> np.ndarray:
     return out
 
 
-def _convolve_axis(x: np.ndarray, w: np.ndarray, radius: int, *, axis: int, rows=None) -> np.ndarray:
-    """x convolved with the 1-D kernel w along axis (edges clamped); with rows (axis 0 only), just those
-    output rows are computed, in place, and the others are left as they are in x (they stay zero)."""
-    n = x.shape[axis]
-    if rows is None:
-        pad = [(0, 0), (0, 0)]
-        pad[axis] = (radius, radius)
-        xp = np.pad(x, pad, mode="edge")
-        taps = [xp[i:i + n] if axis == 0 else xp[:, i:i + n] for i in range(len(w))]   # views, no copies
-        acc = taps[0] * w[0]
-        for wi, tap in zip(w[1:], taps[1:], strict=True):
-            acc += wi * tap
-        return acc
+def _vertical_pass(x: np.ndarray, w: np.ndarray, radius: int, *, rows: np.ndarray) -> None:
+    """x convolved with the 1-D kernel w down the columns (edges clamped), in place, for the given output
+    rows only: the others are zero within the radius and stay zero."""
+    n = x.shape[0]
     acc = np.zeros((len(rows), x.shape[1]), np.float32)
     for i, wi in enumerate(w):
         acc += wi * x[np.clip(rows + i - radius, 0, n - 1)]
-    x[rows] = acc                  # in place: acc was read from x before any row of it changed
-    return x
+    x[rows] = acc                  # acc was read from x before any row of it changed
+
+
+def _horizontal_pass(x: np.ndarray, w: np.ndarray, radius: int) -> np.ndarray:
+    """x convolved with the 1-D kernel w along the rows (edges clamped)."""
+    n = x.shape[1]
+    xp = np.pad(x, [(0, 0), (radius, radius)], mode="edge")
+    acc = xp[:, 0:n] * w[0]
+    for i, wi in enumerate(w[1:], 1):
+        acc += wi * xp[:, i:i + n]          # views of the padded rows, no copies
+    return acc
 
 
 def height_texels(scene: Scene) -> np.ndarray:
@@ -170,14 +169,8 @@ def with_gradient(height: np.ndarray) -> np.ndarray:
     out = np.empty(height.shape + (4,), np.uint16)
     out[..., 0] = height
     out[..., 3] = 65535
-    h = height.astype(np.int32)
-    d = np.empty(height.shape, np.int32)
-    for c, (lo, hi) in ((1, (np.s_[:, :-2], np.s_[:, 2:])), (2, (np.s_[:-2], np.s_[2:]))):
-        edge = (np.s_[:, 0], np.s_[:, 1], np.s_[:, -1], np.s_[:, -2]) if c == 1 else (0, 1, -1, -2)
-        inner = np.s_[:, 1:-1] if c == 1 else np.s_[1:-1]
-        np.subtract(h[hi], h[lo], out=d[inner])
-        d[edge[0]] = h[edge[1]] - h[edge[0]]          # edges clamped: one-sided, halved like the rest
-        d[edge[2]] = h[edge[2]] - h[edge[3]]
+    p = np.pad(height, 1, mode="edge").astype(np.int32)        # edges clamped, as in height_gradient
+    for c, d in ((1, p[1:-1, 2:] - p[1:-1, :-2]), (2, p[2:, 1:-1] - p[:-2, 1:-1])):
         d *= 2
         d += 32768
         np.clip(d, 0, 65535, out=d)

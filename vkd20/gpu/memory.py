@@ -172,7 +172,7 @@ def upload_texture(ctx: Context, layers: list[np.ndarray], fmt: int, *, mipmaps:
     layers: H x W x C arrays (uint8 or uint16) already in the texel layout of `fmt`, row 0 first in memory.
     chain: with mipmaps, levels 1.. per layer (vkd20.mipmaps, made on the CPU and kept in the disk cache);
     None builds them on the GPU by linear blits instead, as glGenerateMipmap does (the porting study's
-    one-to-one form, and the reference tests/test_mipmaps.py checks the CPU chain against).
+    one-to-one form, and the reference tests/test_startup.py checks the CPU chain against).
     """
     h, w = layers[0].shape[:2]
     levels = mip_count(w, h) if mipmaps else 1
