@@ -90,7 +90,11 @@ def test_adaptive_counts_match_the_pipeline_statistics(render, subdivide):
                       "displacement": {**ADAPTIVE, "subdivide": subdivide, "pixels_per_segment": 2.5},
                       "camera": {"eye": list(orbit_eye(*pose))}})
         st, tess = res.sidecar["pipeline_statistics"], res.sidecar["tessellation"]
-        assert st["tessellation_control_shader_patches"] == 20 * subdivide ** 2
+        classes = {name: c["patches"] for name, c in tess["classes"].items()}
+        assert sum(classes.values()) == 20 * subdivide ** 2
+        # the hybrid draw (vkd20/drawlists.py): only relief patches reach the TCS, flat ones are plain triangles
+        assert st["tessellation_control_shader_patches"] == classes["relief"], pose
+        assert st["input_assembly_primitives"] == classes["relief"] + classes["flat"], pose
         assert st["clipping_invocations"] == tess["predicted_triangles"], pose
         assert st["tessellation_evaluation_shader_invocations"] == tess["predicted_tes_vertices"], pose
 

@@ -189,7 +189,10 @@ def test_sidecar_reports_tessellation(render):
     assert disp["format"] == "R16_UNORM"
     assert s["tessellation"] == {"levels": "fixed", "inner": 64.0, "outer": 1.0, "spacing": "equal", "subdivide": 1,
                                  "normals": "vertex", "patches": 20, "predicted_triangles": 20 * 5955,
-                                 "predicted_tes_vertices": 20 * 2980, "patches_per_draw": 1}
+                                 "predicted_tes_vertices": 20 * 2980, "patches_per_draw": 1, "draw": "tessellated",
+                                 "classes": {"invisible": {"patches": 0, "triangles": 0},
+                                             "flat": {"patches": 0, "triangles": 0},
+                                             "relief": {"patches": 20, "triangles": 20 * 5955}}}
     assert s["pipeline_statistics"]["clipping_invocations"] == 20 * 5955
 
 

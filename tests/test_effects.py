@@ -134,7 +134,7 @@ def test_frames_reuse_pipelines_textures_and_devices():
         c = dict(r.counters)
     assert c["frames"] == 6
     assert c["devices_created"] == 1
-    assert c["pipelines_created"] == 2            # the die and the environment background
+    assert c["pipelines_created"] == 3            # the die, its flat patches' plain pipeline, the background
     assert c["textures_uploaded"] == 3            # albedo, environment, displacement
 
 

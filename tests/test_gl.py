@@ -41,6 +41,8 @@ def test_gl_and_vulkan_draw_the_same_preset(gl, renderer, preset):
     assert a.sidecar["pipeline_statistics"]["primitives_generated"] == \
         b.sidecar["pipeline_statistics"]["clipping_invocations"]
     assert a.sidecar["stages"] == b.sidecar["stages"]
+    if b.sidecar.get("tessellation") is not None:     # the same frame description: the same patch classes
+        assert a.sidecar["tessellation"]["classes"] == b.sidecar["tessellation"]["classes"]
     assert np.array_equal(a.rgba8[..., 3] > 0, b.rgba8[..., 3] > 0) or \
         np.mean((a.rgba8[..., 3] > 0) != (b.rgba8[..., 3] > 0)) < 0.002      # coverage: a few edge pixels
 

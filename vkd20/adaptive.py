@@ -90,42 +90,74 @@ def _share_edges(tri_p: np.ndarray, flags: np.ndarray) -> np.ndarray:
     return shared[group].reshape(3, -1).T
 
 
+class PatchGeometry:
+    """What levels() needs of a mesh that does not change per frame (float32, as d20.tesc sees it): the
+    patch corners, unit normals, edge lengths and mid-points. Built once per mesh and cached."""
+
+    def __init__(self, positions: np.ndarray, normals: np.ndarray):
+        f32 = np.float32
+        self.p = positions.reshape(-1, 3, 3).astype(f32)
+        n = normals.reshape(-1, 3, 3)[:, 0].astype(f32)
+        self.n = n / np.linalg.norm(n, axis=1, keepdims=True)
+        self.lengths = np.stack([np.linalg.norm(self.p[:, a] - self.p[:, b], axis=1) for a, b in EDGES], axis=1)
+        self.mids = np.stack([(self.p[:, a] + self.p[:, b]) * f32(0.5) for a, b in EDGES], axis=1)
+        corners = self.p.reshape(-1, 3).astype(np.float64)
+        self.centre = (corners.min(axis=0) + corners.max(axis=0)) / 2
+        self.radius = float(np.linalg.norm(corners - self.centre, axis=1).max())
+        self.nbytes = sum(x.nbytes for x in (self.p, self.n, self.lengths, self.mids))
+
+
 def levels(positions: np.ndarray, normals: np.ndarray, info: np.ndarray, mats: dict[str, np.ndarray],
            size: tuple[int, int], pixels_per_segment: float, max_level: float, eye, scale: float,
-           near: float) -> tuple[np.ndarray, np.ndarray]:
+           near: float, geometry: PatchGeometry | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(inner (F,), outer (F, 3)) as d20.tesc computes them, in float32 and in the shader's order; a
-    discarded (invisible) patch has all levels 0."""
+    discarded (invisible) patch has all levels 0. geometry: the mesh's PatchGeometry, if cached."""
     f32 = np.float32
+    g = geometry if geometry is not None else PatchGeometry(positions, normals)
+    p, n = g.p, g.n
     mvp = (mats["projection"].astype(f32) @ mats["view"].astype(f32)) @ mats["model"].astype(f32)
-    p = positions.reshape(-1, 3, 3).astype(f32)
-    n = normals.reshape(-1, 3, 3)[:, 0].astype(f32)
-    n = n / np.linalg.norm(n, axis=1, keepdims=True)
-
-    def to_clip(q):
-        return (q.reshape(-1, 3) @ mvp[:, :3].T + mvp[:, 3]).reshape(q.shape[0], q.shape[1], 4)
-
-    both = np.concatenate([to_clip(p), to_clip(p + n[:, None] * f32(scale))], axis=1)
-    x, y, z, w = both[..., 0], both[..., 1], both[..., 2], both[..., 3]
-    outside = ((x < -w).all(1) | (y < -w).all(1) | (x > w).all(1) | (y > w).all(1) | (z < 0).all(1)
-               | (z > w).all(1))
+    if _sphere_inside(g.centre, g.radius + abs(scale), mvp):      # all of the mesh in view (the default camera)
+        outside = np.zeros(len(p), bool)
+    else:
+        outside = _outside(np.concatenate([p, p + n[:, None] * f32(scale)], axis=1), mvp)
     eye_obj = (np.linalg.inv(mats["model"]) @ np.array([*eye, 1.0]))[:3].astype(f32)
     if scale <= 0:
         outside |= np.einsum("fi,fi->f", n, eye_obj - p[:, 0]) < 0
-    view_model = mats["view"].astype(f32) @ mats["model"].astype(f32)
-    per_unit = f32(0.5) * f32(size[1]) * f32(abs(mats["projection"][1, 1]))
-    seg = []
-    for a, b in EDGES:
-        mid = (p[:, a] + p[:, b]) * f32(0.5)
-        z = -(mid @ view_model[:3, :3].T + view_model[:3, 3])[:, 2]
-        z = np.maximum(z, f32(near))
-        seg.append(np.linalg.norm(p[:, a] - p[:, b], axis=1) * per_unit / z)
-    seg = np.clip(np.stack(seg, axis=1).astype(f32) / f32(pixels_per_segment), f32(1.0), f32(max_level))
     patch = info.reshape(-1, 3, 4)[:, 0]
-    outer = np.where(patch[:, :3] > 0, seg, f32(1.0))
-    inner = np.where(patch[:, 3] > 0, seg.max(axis=1), f32(1.0))
+    flagged = patch.any(axis=1) & ~outside       # only these need their edges' sizes on screen
+    inner = np.ones(len(p), f32)
+    outer = np.ones((len(p), 3), f32)
+    if flagged.any():
+        view_model = mats["view"].astype(f32) @ mats["model"].astype(f32)
+        per_unit = f32(0.5) * f32(size[1]) * f32(abs(mats["projection"][1, 1]))
+        mids = g.mids[flagged].reshape(-1, 3)
+        z = -(mids @ view_model[:3, :3].T + view_model[:3, 3])[:, 2].reshape(-1, 3)
+        seg = g.lengths[flagged] * per_unit / np.maximum(z, f32(near))
+        seg = np.clip(seg.astype(f32) / f32(pixels_per_segment), f32(1.0), f32(max_level))
+        sub = patch[flagged]
+        outer[flagged] = np.where(sub[:, :3] > 0, seg, f32(1.0))
+        inner[flagged] = np.where(sub[:, 3] > 0, seg.max(axis=1), f32(1.0))
     outer[outside] = 0
     inner[outside] = 0
     return inner, outer
+
+
+def _sphere_inside(centre: np.ndarray, radius: float, mvp: np.ndarray) -> bool:
+    """Whether the ball lies inside all six frustum planes (read from the rows of mvp), with a margin:
+    then no patch in it is wholly beyond one plane (the frustum is convex) and the per-patch test is skipped."""
+    m = mvp.astype(np.float64)
+    planes = np.array([m[3] + m[0], m[3] + m[1], m[3] - m[0], m[3] - m[1], m[2], m[3] - m[2]])
+    dist = (planes[:, :3] @ centre + planes[:, 3]) / np.linalg.norm(planes[:, :3], axis=1)
+    return bool((dist > radius * 1.001 + 1e-6).all())
+
+
+def _outside(points: np.ndarray, mvp: np.ndarray) -> np.ndarray:
+    """Per patch: are all its points (F, k, 3) beyond one plane of the view frustum? One bit per plane,
+    ANDed over the points (one reduction instead of six)."""
+    c = (points.reshape(-1, 3) @ mvp[:, :3].T + mvp[:, 3]).reshape(points.shape[0], points.shape[1], 4)
+    x, y, z, w = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
+    code = ((x < -w) | (y < -w) << 1 | (x > w) << 2 | (y > w) << 3 | (z < 0) << 4 | (z > w) << 5).astype(np.uint8)
+    return np.bitwise_and.reduce(code, axis=1) != 0
 
 
 def counts(inner: np.ndarray, outer: np.ndarray, spacing: str) -> tuple[np.ndarray, np.ndarray]:

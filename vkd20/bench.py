@@ -280,14 +280,14 @@ def pareto_front(rows: list[dict]) -> set[int]:
 @contextlib.contextmanager
 def reference_budget(triangles: int = 30_000_000):
     """Raise the renderer's triangle budget while a study renders its converged references."""
-    import vkd20.renderer as renderer_module
+    import vkd20.frame as frame_module
 
-    budget = renderer_module.MAX_TESS_TRIANGLES
-    renderer_module.MAX_TESS_TRIANGLES = triangles
+    budget = frame_module.MAX_TESS_TRIANGLES
+    frame_module.MAX_TESS_TRIANGLES = triangles
     try:
         yield
     finally:
-        renderer_module.MAX_TESS_TRIANGLES = budget
+        frame_module.MAX_TESS_TRIANGLES = budget
 
 
 def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], repeats: int, warmup: int) -> list[dict]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vkd20.effects import Effect, combine, registry
+from vkd20.effects import Effect, combine, flat_modes, registry
 from vkd20.gpu.pipeline import VertexLayout
 from vkd20.gpu.spec import BindingSpec
 from vkd20.gpu.vk import vk
@@ -36,6 +36,9 @@ class Plan:
     # old one (measured: +0.34 MB and +9 ms per displacement frame; lvp_execute.c update_inline_shader_state).
     specialization: tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...] = ()
     vertex_needs: frozenset[str] = frozenset()
+    # The plain pipeline (vertex + fragment) that draws the patches needing no tessellation, over the same
+    # vertex stream and descriptor set; None where every patch is tessellated (vkd20/drawlists.py).
+    flat_shaders: tuple[tuple[str, str, tuple[tuple[str, str], ...]], ...] | None = None
 
     @property
     def stages(self) -> list[str]:
@@ -77,5 +80,10 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
             offset += size
     layout = VertexLayout(stride=offset * f32, attributes=tuple(attrs))
     special = tuple(item for e in on for item in e.specialization(scene))
+    flat = flat_modes(modes)
+    flat_shaders = None
+    if flat is not None:
+        flat_stages, flat_defines = combine(flat)
+        flat_shaders = tuple((s, SOURCES[s], flat_defines[s]) for s in flat_stages)
     return Plan(tuple(scene.effects), shaders, bindings, frozenset(features), layout, tess,
-                isinstance(scene.background, str), special, needs)
+                isinstance(scene.background, str), special, needs, flat_shaders)

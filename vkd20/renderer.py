@@ -10,7 +10,6 @@ with tessellation enabled); pipelines, textures, samplers, meshes and targets ca
 
 from __future__ import annotations
 
-import os
 import time
 from collections import Counter
 from dataclasses import dataclass, replace
@@ -18,18 +17,20 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vkd20 import derived, frame_uniforms
+from vkd20.adaptive import PatchGeometry
 from vkd20.cache import Cache
-from vkd20.camera import matrices
 from vkd20.colour import srgb_decode
+from vkd20.drawlists import DrawLists
 from vkd20.effects import STREAM, Effect, TextureSource
 from vkd20.errors import RenderError, UserError
+from vkd20.frame import Frame, FramePlanner, file_key, names_other_version, timed
 from vkd20.gpu.context import Context, Instance
 from vkd20.gpu.memory import Buffer, Image, Sampler, format_name, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
 from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import vk
-from vkd20.mesh import Mesh, d20, read_obj, refine
+from vkd20.mesh import Mesh
 from vkd20.plan import Plan, make_plan
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated, with_overrides
@@ -41,11 +42,9 @@ STREAM_DEFINES = frozenset(name for name, _ in STREAM.values())
 # Mesa 22.3's lavapipe corrupts a tessellated draw whose evaluation stage emits more than 2^16 vertices
 # (measured: 20 patches at level 64 = 63380 vertices draw right, 21 patches = 66549 draw garbage).
 LAVAPIPE_TES_VERTICES = 65535
-# Stated limits, checked before any work: a frame's memory (colour and depth per sample, resolve, readback
-# and its host copy) and a frame's tessellated triangles (4 M take about 10 s on lavapipe at 2 cores).
+# Stated limit, checked before any work: a frame's memory (colour and depth per sample, resolve, readback
+# and its host copy). The tessellation budgets are the frame description's (vkd20/frame.py).
 FRAME_BUDGET = 2 << 30
-MAX_TESS_TRIANGLES = 4_000_000
-MAX_PATCHES = 65_536              # patches after subdivision (displacement.subdivide; vertex data about 6 MiB)
 COLOR_VIEWS = ("shaded", "albedo")   # everything else is data: written raw, never sRGB-encoded
 PRECISIONS = ("float", "8bit")
 
@@ -70,7 +69,6 @@ MAX_TARGETS = 4                   # render targets (output size x samples x form
 MAX_PIPELINES = 32
 MAX_SAMPLERS = 16
 MAX_SETS = 32
-MAX_CPU_MESHES = 4
 
 
 class _Device:
@@ -97,6 +95,7 @@ class _Device:
         try:
             self.ubo = own(Buffer(self.ctx, frame_uniforms.SIZE, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT))
             self.queries = own(FrameQueries(self.ctx))
+            self.indices = own(_IndexBuffer(self.ctx))
         except BaseException:
             self._release()
             raise
@@ -126,24 +125,30 @@ class _Device:
         self._release()
 
 
-def _names_other_version(key, stamp: tuple) -> bool:
-    """Whether a cache key holds a file stamp (path, mtime, size) of stamp's path but not stamp itself."""
-    if isinstance(key, tuple):
-        if len(key) == 3 and key[0] == stamp[0] and isinstance(key[1], int | None):
-            return key != stamp
-        return any(_names_other_version(k, stamp) for k in key)
-    return False
+class _IndexBuffer:
+    """The frame's index buffer (vkd20/drawlists.py): rewritten every frame (a frame waits for the one
+    before it), grown by doubling, so a long run holds one buffer of the largest frame's size."""
 
+    def __init__(self, ctx: Context):
+        self.ctx = ctx
+        self.buffer: Buffer | None = None
 
-def _file_key(paths) -> tuple:
-    out = []
-    for p in paths:
-        try:
-            st = os.stat(p)
-            out.append((str(p), st.st_mtime_ns, st.st_size))
-        except OSError:
-            out.append((str(p), None, None))
-    return tuple(out)
+    @property
+    def size(self) -> int:
+        return self.buffer.size if self.buffer is not None else 0
+
+    def write(self, indices: np.ndarray) -> Buffer:
+        if self.buffer is None or self.buffer.size < indices.nbytes:
+            self.close()
+            self.buffer = Buffer(self.ctx, max(4096, 1 << (indices.nbytes - 1).bit_length()),
+                                 vk.VK_BUFFER_USAGE_INDEX_BUFFER_BIT)
+        self.buffer.write(indices)
+        return self.buffer
+
+    def close(self) -> None:
+        if self.buffer is not None:
+            self.buffer.close()
+            self.buffer = None
 
 
 class Renderer:
@@ -157,7 +162,7 @@ class Renderer:
         self.shaders = ShaderLibrary()
         self._instance = Instance(validation=validation, device_name=device)
         self._devices: dict[frozenset[str], _Device] = {}
-        self._meshes: Cache[Mesh] = Cache("CPU meshes", max_items=MAX_CPU_MESHES, close=lambda m: None)
+        self._planner = FramePlanner()      # the API-independent frame, with the CPU meshes it keeps
         self._closed = False
 
     def __repr__(self) -> str:
@@ -178,14 +183,14 @@ class Renderer:
         (colour and depth per sample, resolve, readback), and the CPU meshes (positions, normals, uvs,
         patch info) kept for the next frame."""
         textures = sum(dev.textures.total_cost for dev in self._devices.values())
-        vertices = sum(dev.meshes.total_cost for dev in self._devices.values())
+        vertices = sum(dev.meshes.total_cost + dev.indices.size for dev in self._devices.values())
         targets = 0
         for dev in self._devices.values():
             for key in dev.targets.keys():
                 w, h, samples, fmt = key
                 targets += frame_bytes(w, h, samples, "float" if fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
                                        else "8bit")
-        cpu = sum(_cpu_bytes(v) for v in self._meshes.values())
+        cpu = sum(_cpu_bytes(v) for v in self._planner.meshes.values())
         return {"textures": textures, "vertex buffers": vertices, "render targets": targets, "CPU meshes": cpu}
 
     def device_info(self):
@@ -215,76 +220,35 @@ class Renderer:
 
     def _render(self, scene: Scene, precision: str, wireframe: bool) -> RenderResult:
         t0 = time.perf_counter()
-        self._phase = Counter()          # one-time work this frame paid for (ms): see _timed
-        plan = make_plan(scene, frozenset({"fillModeNonSolid"}) if wireframe else frozenset())
-        dev = self._device(plan)
-        dev.begin_frame()
-        self._meshes.begin_frame()
+        frame = self._prepare(scene, wireframe, precision)
+        dev = self._device(frame.plan)
         ctx = dev.ctx
-        warnings: list[str] = []
-        owner = next((e for e in plan.active if e.tessellation), None) if plan.tessellated else None
-        tess = owner.tessellation if owner else None
-        top_level = float(ctx.limits.maxTessellationGenerationLevel)
-        levels = tess.levels(scene, top_level, warnings) if tess else (1.0, 1.0)
-        width, height = scene.size
-        lim = ctx.limits
-        if width > lim.maxFramebufferWidth or height > lim.maxFramebufferHeight:
-            raise UserError(f"size {width}x{height} exceeds the device's framebuffer limit "
-                            f"{lim.maxFramebufferWidth}x{lim.maxFramebufferHeight}")
-        need = frame_bytes(width, height, scene.samples, precision)
-        if need > FRAME_BUDGET:
-            raise UserError(f"size {width}x{height} at {scene.samples}x MSAA ({precision}) needs about "
-                            f"{need / 2**30:.1f} GiB of frame memory, above the {FRAME_BUDGET / 2**30:g} GiB budget: "
-                            "use a smaller size or 1 sample")
-        mesh_key, mesh = self._mesh(scene)
-        if tess and tess.subdivide(scene) > 1:
-            k = tess.subdivide(scene)
-            if mesh.face_count * k * k > MAX_PATCHES:
-                raise UserError(f"{owner.name}.subdivide = {k} makes {mesh.face_count * k * k:,} patches of "
-                                f"{mesh.face_count:,} triangles, above the budget of {MAX_PATCHES:,}: lower it")
-            mesh_key = (*mesh_key, "refined", k)
-            base = mesh
-            mesh = self._meshes.get(mesh_key, self._timed("mesh", lambda: refine(base, k)))
-        mats = matrices(scene.camera, width, height)
-        pinfo_key, pinfo = self._patch_info(plan, scene, mesh_key, mesh) if plan.needs_patch_info else (None, None)
-        tess_work = tess.work(scene, mesh, levels, pinfo, mats, top_level, MAX_TESS_TRIANGLES) if tess else None
-        fmt = (vk.VK_FORMAT_R32G32B32A32_SFLOAT if precision == "float" else
-               vk.VK_FORMAT_R8G8B8A8_SRGB if scene.view in COLOR_VIEWS else vk.VK_FORMAT_R8G8B8A8_UNORM)
-        target = self._target(dev, width, height, scene.samples, fmt)
-        textures = {e.binding.binding: self._texture(dev, e, scene) for e in plan.active}
-        samplers = {e.binding.binding: self._sampler(dev, e, scene) for e in plan.active}
-        dset = self._descriptor_set(dev, plan, textures, samplers)
-        die = self._pipeline(dev, plan, target, wireframe=False)
-        wire = self._pipeline(dev, plan, target, wireframe=True) if wireframe else None
-        background = self._background_pipeline(dev, plan, target) if plan.background else None
-        vbuf, vcount = self._mesh_buffer(dev, (mesh_key, plan.needs_tangents, pinfo_key), mesh, plan.needs_tangents,
-                                         pinfo)
-        dev.ubo.write(frame_uniforms.pack(scene, mats, levels, float(ctx.limits.maxTessellationGenerationLevel)))
+        fmt = _target_format(scene, precision)
+        target = self._target(dev, *scene.size, scene.samples, fmt)
+        textures = {e.binding.binding: self._texture(dev, e, scene) for e in frame.plan.active}
+        samplers = {e.binding.binding: self._sampler(dev, e, scene) for e in frame.plan.active}
+        dset = self._descriptor_set(dev, frame.plan, textures, samplers)
+        passes = self._passes(dev, frame.plan, target, wireframe)
+        vbuf, vcount = self._mesh_buffer(dev, frame)
+        ibuf = dev.indices.write(frame.draws.indices) if frame.draws is not None else None
+        dev.ubo.write(frame_uniforms.pack(scene, frame.matrices, frame.levels,
+                                          float(ctx.limits.maxTessellationGenerationLevel)))
+        background = self._background_pipeline(dev, frame.plan, target) if frame.plan.background else None
         setup_ms = (time.perf_counter() - t0) * 1e3
 
-        draws = self._draw_ranges(tess.patches_per_draw(scene) if tess else 0, f"{owner.name}." if owner else "",
-                                  vcount, tess_work, ctx, warnings)
-        clear = self._clear_color(scene)
         t1 = time.perf_counter()
         q = dev.queries
+        clear = self._clear_color(scene)
 
         def record(cb):
             q.reset(cb)
             q.stamp(cb, 0)
             target.begin(cb, clear)
             if background is not None:
-                vk.vkCmdBindPipeline(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, background.pipeline)
-                vk.vkCmdBindDescriptorSets(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, background.layout, 0, 1,
-                                           [dset.set], 0, None)
+                _bind(cb, background, dset)
                 vk.vkCmdDraw(cb, 3, 1, 0, 0)
             q.begin_statistics(cb)
-            for pipe in [p for p in (die, wire) if p is not None]:
-                vk.vkCmdBindPipeline(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.pipeline)
-                vk.vkCmdBindDescriptorSets(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.layout, 0, 1,
-                                           [dset.set], 0, None)
-                vk.vkCmdBindVertexBuffers(cb, 0, 1, [vbuf.buffer], [0])
-                for first, count in draws:
-                    vk.vkCmdDraw(cb, count, 1, first, 0)
+            _record_die(cb, passes, dset, vbuf, ibuf, vcount, frame.draws)
             q.end_statistics(cb)
             target.end_and_copy(cb)
             q.stamp(cb, 1)
@@ -297,22 +261,57 @@ class Renderer:
         is_float = fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
         if is_float and not np.isfinite(pixels).all():    # 8-bit pixels are finite by construction
             raise RenderError("the render produced non-finite values (NaN or Inf)")
-        tessellation = (tess.describe(scene, levels, mesh.face_count, int(tess_work[0].sum()),
-                                      int(tess_work[1].sum()), draws[0][1] // 3) if tess else None)
+        draws = frame.draws.draw_count if frame.draws is not None else 1
+        phases = self._phase + self._planner.phases
         facts = FrameFacts(
-            scene=scene, plan=plan, target_format=format_name(fmt), matrices=mats, device=ctx.info(),
-            features=ctx.features,
+            scene=scene, plan=frame.plan, target_format=format_name(fmt), matrices=frame.matrices,
+            device=ctx.info(), features=ctx.features,
             timings={"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": setup_ms,
-                     **{f"{k}_ms": v for k, v in sorted(self._phase.items())}},
+                     **{f"{k}_ms": v for k, v in sorted(phases.items())}},
             textures=[textures[b][1].describe() for b in sorted(textures)],
-            shaders=[code.name for _, code in die.spec.shaders], statistics=stats,
-            draws=len(draws) * (2 if wireframe else 1), warnings=warnings, tessellation=tessellation,
+            shaders=[code.name for _, code in passes[0][0].spec.shaders], statistics=stats,
+            draws=draws * len(passes), warnings=frame.warnings, tessellation=frame.tessellation(),
             validation=[m.text for m in self.validation_messages] if self.validation else None)
         sidecar = lambda: build_sidecar(facts)  # noqa: E731  (built when first read: a loop that never reads it pays nothing)
         srgb = scene.view in COLOR_VIEWS
         if is_float:
             return RenderResult(image=pixels, sidecar=sidecar, srgb=srgb)
         return RenderResult(pixels=pixels, sidecar=sidecar, srgb=srgb)
+
+    def _prepare(self, scene: Scene, wireframe: bool, precision: str):
+        """The API-independent frame (vkd20/frame.py), after the checks of the frame's size (the device's
+        limits and the memory budget): both come before any tessellation work is predicted."""
+        self._phase = Counter()          # one-time work this frame paid for (ms): see _timed
+        plan = make_plan(scene, _extra_features(wireframe))
+        dev = self._device(plan)
+        dev.begin_frame()
+        lim = dev.ctx.limits
+        width, height = scene.size
+        if width > lim.maxFramebufferWidth or height > lim.maxFramebufferHeight:
+            raise UserError(f"size {width}x{height} exceeds the device's framebuffer limit "
+                            f"{lim.maxFramebufferWidth}x{lim.maxFramebufferHeight}")
+        need = frame_bytes(width, height, scene.samples, precision)
+        if need > FRAME_BUDGET:
+            raise UserError(f"size {width}x{height} at {scene.samples}x MSAA ({precision}) needs about "
+                            f"{need / 2**30:.1f} GiB of frame memory, above the {FRAME_BUDGET / 2**30:g} GiB budget: "
+                            "use a smaller size or 1 sample")
+        cap = LAVAPIPE_TES_VERTICES if self.lavapipe_draw_cap and "llvmpipe" in dev.ctx.device_name.lower() else None
+
+        def stale(predicate) -> None:
+            for d in self._devices.values():
+                d.meshes.discard(predicate)
+
+        return self._planner.prepare(scene, max_level=float(lim.maxTessellationGenerationLevel), vertex_cap=cap,
+                                     plan=plan, on_stale=stale)
+
+    def _passes(self, dev: _Device, plan: Plan, target: RenderTarget, wireframe: bool) -> list[tuple]:
+        """(tessellated or whole-die pipeline, flat-patch pipeline or None) for the die and, with wireframe,
+        for its overlay."""
+        out = []
+        for wire in (False, True) if wireframe else (False,):
+            flat = self._pipeline(dev, plan, target, wireframe=wire, flat=True) if plan.flat_shaders else None
+            out.append((self._pipeline(dev, plan, target, wireframe=wire), flat))
+        return out
 
     def _depth(self, scene: Scene) -> np.ndarray:
         """Eye-space depth per pixel from the depth view, inf where nothing is covered."""
@@ -342,27 +341,13 @@ class Renderer:
 
     # ---- pieces -----------------------------------------------------------------------------------
     def _timed(self, phase: str, create):
-        """create, with its time added to this frame's `phase` (the sidecar's timings, `render --profile`)."""
-        def run():
-            t = time.perf_counter()
-            try:
-                return create()
-            finally:
-                self._phase[phase] += (time.perf_counter() - t) * 1e3
-        return run
+        return timed(self._phase, phase, create)
 
     def _device(self, plan: Plan) -> _Device:
         if plan.features not in self._devices:
             self._devices[plan.features] = self._timed("device", lambda: _Device(self._instance, plan.features))()
             self.counters["devices_created"] += 1
         return self._devices[plan.features]
-
-    def _patch_info(self, plan: Plan, scene: Scene, mesh_key: tuple, mesh: Mesh):
-        """The per-patch vertex stream of the effect that asks for one (cached with the mesh and its files)."""
-        (effect,) = [e for e in plan.active if "patch_info" in e.mode(scene).needs]
-        key = ("patch_info", effect.name, mesh_key, _file_key(effect.source_paths(scene)),
-               effect.texture_variant(scene))
-        return key, self._meshes.get(key, self._timed("mesh", lambda: derived.patch_info(effect, scene, mesh)))
 
     @staticmethod
     def _clear_color(scene: Scene) -> tuple[float, float, float, float]:
@@ -371,42 +356,17 @@ class Renderer:
         lin = srgb_decode(np.asarray(scene.background))   # scene colours are sRGB, like the images
         return (float(lin[0]), float(lin[1]), float(lin[2]), 0.0)
 
-    def _draw_ranges(self, patches_per_draw: int, prefix: str, vcount: int, work, ctx: Context,
-                     warnings: list[str]) -> list[tuple[int, int]]:
-        """(first vertex, vertex count) per draw: patches_per_draw patches each, and on lavapipe never more
-        than LAVAPIPE_TES_VERTICES evaluated vertices in one draw (predicted per patch)."""
-        if work is None:
-            return [(0, vcount)]
-        per_draw = min(patches_per_draw, vcount // 3)
-        cap = self.lavapipe_draw_cap and "llvmpipe" in ctx.device_name.lower()
-        verts = work[1]
-        draws, first, split = [], 0, False
-        while first < len(verts):
-            last = min(first + per_draw, len(verts))
-            if cap:
-                total = np.cumsum(verts[first:last])
-                fits = max(1, int(np.searchsorted(total, LAVAPIPE_TES_VERTICES, side="right")))
-                split |= fits < last - first
-                last = first + fits
-            draws.append((3 * first, 3 * (last - first)))
-            first = last
-        if split:
-            warnings.append(f"{prefix}patches_per_draw = {per_draw} would evaluate more than "
-                            f"{LAVAPIPE_TES_VERTICES} vertices in one draw, which lavapipe renders wrongly; "
-                            f"split into {len(draws)} draws")
-        return draws
-
     @staticmethod
     def _target(dev: _Device, w: int, h: int, samples: int, fmt: int) -> RenderTarget:
         return dev.targets.get((w, h, samples, fmt), lambda: RenderTarget(dev.ctx, w, h, samples, fmt))
 
     def _texture(self, dev: _Device, effect: Effect, scene: Scene) -> tuple[tuple, _Uploaded]:
         paths = effect.source_paths(scene)
-        files = _file_key(paths)
+        files = file_key(paths)
         key = ("image", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
         # A file changed on disk since: the uploads made from its old version can never be asked for again.
-        for stamp in files:
-            dev.textures.discard(lambda k, stamp=stamp: _names_other_version(k, stamp))
+        for stamp in files if key not in dev.textures else ():     # (a new stamp makes a new key)
+            dev.textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))
 
         def upload() -> _Uploaded:
             source = derived.texels(effect, scene)      # decoded, filtered and mipped, or from the disk cache
@@ -447,17 +407,20 @@ class Renderer:
     def _set_layout(dev: _Device, plan: Plan) -> DescriptorLayout:
         return dev.layouts.get(plan.bindings, lambda: DescriptorLayout(dev.ctx, plan.bindings))
 
-    def _pipeline(self, dev: _Device, plan: Plan, target: RenderTarget, *, wireframe: bool) -> GraphicsPipeline:
-        key = ("die", plan.shaders, plan.specialization, plan.bindings, plan.vertex_layout, target.format,
+    def _pipeline(self, dev: _Device, plan: Plan, target: RenderTarget, *, wireframe: bool,
+                  flat: bool = False) -> GraphicsPipeline:
+        """The die's pipeline, or with flat=True the plain one of its flat patches (plan.flat_shaders)."""
+        stages = plan.flat_shaders if flat else plan.shaders
+        key = ("die", stages, plan.specialization, plan.bindings, plan.vertex_layout, target.format,
                target.samples, wireframe)
 
         def create() -> GraphicsPipeline:
             shaders = []
-            for stage, src, defs in plan.shaders:
+            for stage, src, defs in stages:
                 if wireframe and stage == "fragment":     # same inputs as d20.frag: the stream defines
                     src, defs = "wire.frag", tuple(d for d in defs if d[0] in STREAM_DEFINES)
                 shaders.append((stage, self.shaders.get(src, dict(defs))))
-            spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated else 0,
+            spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated and not flat else 0,
                                 wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
                                 specialization=plan.specialization)
             self.counters["pipelines_created"] += 1
@@ -479,23 +442,10 @@ class Renderer:
 
         return dev.pipelines.get(key, self._timed("pipelines", create))
 
-    def _mesh(self, scene: Scene) -> tuple[tuple, Mesh]:
-        if scene.mesh == "d20":
-            return ("d20",), self._meshes.get(("d20",), self._timed("mesh", d20))
-        path = scene.resolve(scene.mesh)
-        key = _file_key([path])
-        # The file changed on disk: whatever was made from its old version (parsed, refined, patch info,
-        # vertex buffers) can never be asked for again.
-        stale = lambda k: _names_other_version(k, key[0])  # noqa: E731
-        self._meshes.discard(stale)
-        for dev in self._devices.values():
-            dev.meshes.discard(stale)
-        return key, self._meshes.get(key, self._timed("mesh", lambda: read_obj(path)))
-
     @staticmethod
-    def _mesh_buffer(dev: _Device, key: tuple, mesh: Mesh, tangents: bool, info) -> tuple[Buffer, int]:
+    def _mesh_buffer(dev: _Device, frame: Frame) -> tuple[Buffer, int]:
         def upload() -> tuple[Buffer, int]:
-            data = mesh.vertex_data(tangents, info)
+            data = frame.vertex_data()
             buf = Buffer(dev.ctx, data.nbytes, vk.VK_BUFFER_USAGE_VERTEX_BUFFER_BIT)
             try:
                 buf.write(data)
@@ -504,11 +454,46 @@ class Renderer:
                 raise
             return buf, len(data)
 
-        return dev.meshes.get(key, upload)      # key: the mesh, tangents, and the patch info's own key
+        return dev.meshes.get(frame.vertex_key, upload)
+
+
+def _target_format(scene: Scene, precision: str) -> int:
+    if precision == "float":
+        return vk.VK_FORMAT_R32G32B32A32_SFLOAT
+    return vk.VK_FORMAT_R8G8B8A8_SRGB if scene.view in COLOR_VIEWS else vk.VK_FORMAT_R8G8B8A8_UNORM
+
+
+def _extra_features(wireframe: bool) -> frozenset[str]:
+    return frozenset({"fillModeNonSolid"}) if wireframe else frozenset()
+
+
+def _bind(cb, pipe: GraphicsPipeline, dset: DescriptorSet) -> None:
+    vk.vkCmdBindPipeline(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.pipeline)
+    vk.vkCmdBindDescriptorSets(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.layout, 0, 1, [dset.set], 0, None)
+
+
+def _record_die(cb, passes: list[tuple], dset: DescriptorSet, vbuf: Buffer, ibuf: Buffer | None, vcount: int,
+                draws: DrawLists | None) -> None:
+    """The die's draws: the whole stream in one plain draw, or the frame's draw lists (vkd20/drawlists.py):
+    the relief patches through the tessellated pipeline, the flat ones through the plain one."""
+    for die, flat in passes:
+        _bind(cb, die, dset)
+        vk.vkCmdBindVertexBuffers(cb, 0, 1, [vbuf.buffer], [0])
+        if draws is None:
+            vk.vkCmdDraw(cb, vcount, 1, 0, 0)
+            continue
+        vk.vkCmdBindIndexBuffer(cb, ibuf.buffer, 0, vk.VK_INDEX_TYPE_UINT32)
+        for first, count in draws.relief:
+            vk.vkCmdDrawIndexed(cb, count, 1, first, 0, 0)
+        if draws.flat is not None:
+            _bind(cb, flat, dset)
+            vk.vkCmdDrawIndexed(cb, draws.flat[1], 1, draws.flat[0], 0, 0)
 
 
 def _cpu_bytes(value) -> int:
     if isinstance(value, np.ndarray):
+        return value.nbytes
+    if isinstance(value, PatchGeometry):
         return value.nbytes
     if isinstance(value, Mesh):
         return sum(a.nbytes for a in (value.positions, value.normals, value.uvs) if a is not None)

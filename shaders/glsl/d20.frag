@@ -24,8 +24,10 @@ layout(location = 6) in vec3 fTanLight;    // tangent space (d20.vert), linear a
 layout(location = 7) in vec3 fTanView;
 #endif
 #ifdef PIXEL_NORMALS
-layout(location = 4) in vec3 fJacU;
+#ifndef JACOBIAN_DERIVATIVES
+layout(location = 4) in vec3 fJacU;       // d(world position)/du of the base surface, from the TES
 layout(location = 5) in vec3 fJacV;
+#endif
 // RGBA16_UNORM: r height (Gaussian-filtered at load), g and b its gradient per texel, encoded at load
 // (vkd20/effects/displacement.py with_gradient: 0.5 + 4 dh).
 layout(set = 0, binding = 4) uniform sampler2D displacement_map;
@@ -33,6 +35,16 @@ layout(set = 0, binding = 4) uniform sampler2D displacement_map;
 // The displaced surface is S(u, v) = P(u, v) + s h(u, v) N, so dS/du = Pu + s h_u N and dS/dv = Pv + s h_v N:
 // its normal, per pixel, from the map's gradient (central differences one texel apart, bilinearly read).
 vec3 displaced_normal(vec3 n, vec2 uv) {
+#ifdef JACOBIAN_DERIVATIVES
+    // A flat patch, drawn without tessellation (vkd20/drawlists.py): its face is affine in (u, v), so the
+    // screen derivatives give the Jacobian the TES computes from the patch's edges ([Pu Pv] [dux duy] =
+    // [dpx dpy]), up to float rounding.
+    vec3 dpx = dFdx(fWorldPos), dpy = dFdy(fWorldPos);
+    vec2 dux = dFdx(fTexCoord), duy = dFdy(fTexCoord);
+    float det = dux.x * duy.y - dux.y * duy.x;
+    vec3 fJacU = det != 0.0 ? (dpx * duy.y - dpy * dux.y) / det : vec3(0.0);
+    vec3 fJacV = det != 0.0 ? (dpy * dux.x - dpx * duy.x) / det : vec3(0.0);
+#endif
     vec2 size = vec2(textureSize(displacement_map, 0));
     vec2 g = (textureLod(displacement_map, uv, 0.0).gb - 0.5) * 0.25;   // dh per texel
     float hu = g.x * size.x;                                            // dh per unit of u

@@ -51,19 +51,23 @@ Defines = tuple[tuple[str, str], ...]    # sorted (name, value) pairs
 @dataclass(frozen=True)
 class Mode:
     """One way an effect compiles: defines per stage, what it needs in the vertex stream, and whether it
-    brings the two tessellation stages."""
+    brings the two tessellation stages. A mode that tessellates may name a `flat` mode: how the patches
+    that need no tessellation are drawn instead, by a plain vertex + fragment pipeline over the same
+    vertex stream (vkd20/drawlists.py)."""
 
     defines: tuple[tuple[str, Defines], ...] = ()
     needs: frozenset[str] = frozenset()
     tessellates: bool = False
+    flat: Mode | None = None
 
     @staticmethod
-    def of(defines: dict[str, tuple[str, ...] | dict[str, str]], needs=(), tessellates: bool = False) -> Mode:
+    def of(defines: dict[str, tuple[str, ...] | dict[str, str]], needs=(), tessellates: bool = False,
+           flat: Mode | None = None) -> Mode:
         norm = []
         for stage, names in defines.items():
             pairs = names.items() if isinstance(names, dict) else ((n, "1") for n in names)
             norm.append((stage, tuple(sorted(pairs))))
-        return Mode(tuple(norm), frozenset(needs), tessellates)
+        return Mode(tuple(norm), frozenset(needs), tessellates, flat)
 
     def stage(self, stage: str) -> Defines:
         return dict(self.defines).get(stage, ())
@@ -92,7 +96,8 @@ class Tessellation:
     subdivide: Callable[[Scene], int]                  # k: each triangle into k x k patches first
     levels: Callable[..., tuple[float, float]]         # (scene, max level, warnings) -> fixed inner, outer
     work: Callable[..., tuple]                         # (scene, mesh, levels, patch info, matrices, max level,
-                                                       #  triangle budget) -> (triangles, TES vertices) per patch
+                                                       #  triangle budget, geometry) -> (triangles, TES
+                                                       #  vertices) per patch; geometry: PatchGeometry
     patches_per_draw: Callable[[Scene], int]
     describe: Callable[..., dict]                      # the sidecar's "tessellation" entry
 
@@ -178,12 +183,24 @@ def combine(modes: list[Mode]) -> tuple[list[str], dict[str, Defines]]:
     return stages, {s: tuple(sorted(d)) for s, d in defines.items()}
 
 
+def flat_modes(modes: list[Mode]) -> list[Mode] | None:
+    """The modes of the plain pipeline that draws a frame's flat patches (each tessellating mode replaced
+    by its `flat` mode), or None if the frame has no such pipeline."""
+    if not any(m.tessellates and m.flat is not None for m in modes):
+        return None
+    return [m.flat if m.tessellates and m.flat is not None else m for m in modes]
+
+
 def all_combinations() -> list[tuple[list[str], dict[str, Defines]]]:
-    """Every (stages, defines) any scene can ask for: each subset of the effects, each in each of its modes."""
+    """Every (stages, defines) any scene can ask for: each subset of the effects, each in each of its modes,
+    and the plain pipeline of the flat patches where a mode has one."""
     effects = list(registry().values())
     out = []
     for k in range(len(effects) + 1):
         for subset in itertools.combinations(effects, k):
             for modes in itertools.product(*(e.modes for e in subset)):
                 out.append(combine(list(modes)))
+                flat = flat_modes(list(modes))
+                if flat is not None:
+                    out.append(combine(flat))
     return out

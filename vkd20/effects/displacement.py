@@ -56,6 +56,10 @@ class Displacement:
     levels: str = "adaptive"             # or "fixed" (inner/outer): per-edge levels from screen size and map
     pixels_per_segment: float = 4.0      # the adaptive target: pixels per edge segment, at face-on size
     normals: str = "pixel"               # from the map per pixel, or "vertex" (the lab's TES differences)
+    # With adaptive levels: "hybrid" draws only the patches with relief through the tessellation stages,
+    # the flat ones (map zero along every edge and inside) through a plain pipeline, and the invisible ones
+    # not at all (vkd20/drawlists.py); "tessellated" sends every patch through the TCS, as the lab does.
+    draw: str = "hybrid"
 
 
 # Tessellation levels are range-checked (and clamped with a warning) against the device later.
@@ -64,7 +68,8 @@ CHECKS = {"scale": _range, "inner": _range, "outer": _range,
           "kernel_radius": in_range(0, 8, integer=True), "sigma": in_range(MIN_SIGMA, 64),
           "normal_step": in_range(0, 0.5, lo_open=True), "patches_per_draw": in_range(1, integer=True),
           "subdivide": in_range(1, MAX_SUBDIVIDE, integer=True), "levels": choice("fixed", "adaptive"),
-          "pixels_per_segment": in_range(0.25, 1024), "normals": choice("vertex", "pixel")}
+          "pixels_per_segment": in_range(0.25, 1024), "normals": choice("vertex", "pixel"),
+          "draw": choice("hybrid", "tessellated")}
 
 
 def paths(scene: Scene):
@@ -196,21 +201,29 @@ def texture_variant(scene: Scene) -> tuple:
     return (("gaussian", d.kernel_radius, d.sigma) if d.sampling == "gaussian" else ("raw",)) + (d.normals,)
 
 
-def _mode(levels: str, normals: str, spacing: str) -> Mode:
+def _mode(levels: str, normals: str, spacing: str, draw: str) -> Mode:
     adaptive = ("ADAPTIVE",) if levels == "adaptive" else ()
     pixel = {"PIXEL_NORMALS": "1"} if normals == "pixel" else {}
+    # The flat patches' plain pipeline: d20.vert without DISPLACEMENT (the map is zero at every corner, so
+    # the TES would not move them) over the same vertex stream; per-pixel normals take the base surface's
+    # UV Jacobian from screen derivatives, which the TES passes on otherwise (exact on a flat face).
+    flat = (Mode.of({"fragment": {**pixel, "JACOBIAN_DERIVATIVES": "1"} if pixel else ()}, needs=("patch_info",))
+            if adaptive and draw == "hybrid" else None)
     return Mode.of({"vertex": ("DISPLACEMENT",), "tessellation_control": adaptive,
                     "tessellation_evaluation": {**pixel, "SPACING": SPACINGS[spacing]},
                     "fragment": tuple(pixel)},
-                   needs=("patch_info",) if adaptive else (), tessellates=True)
+                   needs=("patch_info",) if adaptive else (), tessellates=True, flat=flat)
 
 
-MODES = {key: _mode(*key) for key in itertools.product(("fixed", "adaptive"), ("vertex", "pixel"), SPACINGS)}
+# Fixed levels have no per-patch flags to classify by: they always draw every patch tessellated.
+MODES = {key: _mode(*key) for key in itertools.product(("fixed", "adaptive"), ("vertex", "pixel"), SPACINGS,
+                                                        ("hybrid", "tessellated"))
+         if key[0] == "adaptive" or key[3] == "tessellated"}
 
 
 def mode(scene: Scene) -> Mode:
     d = scene.displacement
-    return MODES[d.levels, d.normals, d.spacing]
+    return MODES[d.levels, d.normals, d.spacing, d.draw if d.levels == "adaptive" else "tessellated"]
 
 
 def specialization(scene: Scene):
@@ -253,10 +266,10 @@ def tess_levels(scene: Scene, top: float, warnings: list[str]) -> tuple[float, f
 
 
 def work(scene: Scene, mesh, levels: tuple[float, float], info, mats: dict, top: float,
-         budget: int) -> tuple[np.ndarray, np.ndarray]:
+         budget: int, geometry=None) -> tuple[np.ndarray, np.ndarray]:
     """Triangles and TES vertices per patch, predicted from the tessellator's counts (adaptive levels
-    mirrored from d20.tesc); refuses a frame above the budget before anything is drawn."""
-    from vkd20.adaptive import counts
+    mirrored from d20.tesc; geometry: the mesh's cached vkd20.adaptive.PatchGeometry); refuses a frame
+    above the budget before anything is drawn."""
     from vkd20.adaptive import levels as adaptive_levels
     from vkd20.errors import UserError
     from vkd20.tessellator import triangle_count, vertex_count
@@ -268,8 +281,8 @@ def work(scene: Scene, mesh, levels: tuple[float, float], info, mats: dict, top:
         how = f"at inner {levels[0]:g} / outer {levels[1]:g}"
     else:
         inner, outer = adaptive_levels(mesh.positions, mesh.normals, info, mats, scene.size, d.pixels_per_segment,
-                                       top, scene.camera.eye, d.scale, scene.camera.near)
-        tris, verts = counts(inner, outer, d.spacing)
+                                       top, scene.camera.eye, d.scale, scene.camera.near, geometry)
+        tris, verts = _counts(inner, outer, d.spacing)
         how = f"adaptive at {d.pixels_per_segment:g} pixels per segment"
     total = int(tris.sum())
     if total > budget:
@@ -280,13 +293,31 @@ def work(scene: Scene, mesh, levels: tuple[float, float], info, mats: dict, top:
     return tris, verts
 
 
+def _counts(inner: np.ndarray, outer: np.ndarray, spacing: str) -> tuple[np.ndarray, np.ndarray]:
+    """The tessellator's counts per patch, evaluated once for all the patches at levels 1/1 (most visible
+    ones) and not at all for the discarded ones (0)."""
+    from vkd20.adaptive import counts
+
+    tris = np.zeros(len(inner), np.int64)
+    verts = np.zeros(len(inner), np.int64)
+    ones = (inner == 1) & (outer == 1).all(axis=1)
+    rest = (inner > 0) & ~ones
+    if ones.any():
+        t, v = counts(np.ones(1, np.float32), np.ones((1, 3), np.float32), spacing)
+        tris[ones], verts[ones] = t[0], v[0]
+    if rest.any():
+        tris[rest], verts[rest] = counts(inner[rest], outer[rest], spacing)
+    return tris, verts
+
+
 def describe(scene: Scene, levels: tuple[float, float], patches: int, tris: int, verts: int,
              per_draw: int) -> dict:
     """The sidecar's "tessellation" entry."""
     d = scene.displacement
     return {"levels": d.levels, "inner": levels[0], "outer": levels[1], "spacing": d.spacing,
             "subdivide": d.subdivide, "normals": d.normals, "patches": patches, "predicted_triangles": tris,
-            "predicted_tes_vertices": verts, "patches_per_draw": per_draw}     # after the lavapipe cap
+            "predicted_tes_vertices": verts, "patches_per_draw": per_draw,     # after the lavapipe cap
+            "draw": d.draw if d.levels == "adaptive" else "tessellated"}
 
 
 EFFECT = Effect(

@@ -32,11 +32,11 @@ import time
 import numpy as np
 
 from vkd20 import derived, frame_uniforms
-from vkd20.camera import matrices
+from vkd20.cache import Cache
 from vkd20.errors import RenderError, UserError
+from vkd20.frame import Frame, FramePlanner, file_key, names_other_version
 from vkd20.gl.shaders import to_gl
-from vkd20.mesh import d20, read_obj, refine
-from vkd20.plan import make_plan
+from vkd20.renderer import MAX_SAMPLERS, MAX_TARGETS, MESH_BUDGET, TEXTURE_BUDGET
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated
 
@@ -94,14 +94,13 @@ class GLRenderer:
                                           ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p]
         # What a long-lived GL program keeps, as the Vulkan renderer does: programs, textures, samplers,
         # vertex buffers, framebuffers (a few each, oldest out), one uniform buffer.
-        from vkd20.cache import Cache
-        from vkd20.renderer import MAX_SAMPLERS, MAX_TARGETS, MESH_BUDGET, TEXTURE_BUDGET
-
+        self._planner = FramePlanner()      # the same frame description as the Vulkan renderer's
+        self._ibo = None
         self._programs: dict = {}
         self._textures: Cache = Cache("gl textures", max_cost=TEXTURE_BUDGET, cost=lambda v: v[2],
                                       close=lambda v: v[0].release())
         self._samplers: Cache = Cache("gl samplers", max_items=MAX_SAMPLERS, close=lambda v: v.release())
-        self._geometries: Cache = Cache("gl meshes", max_cost=MESH_BUDGET, cost=lambda v: v[2].size,
+        self._geometries: Cache = Cache("gl meshes", max_cost=MESH_BUDGET, cost=lambda v: v.size,
                                         close=self._release_geometry)
         self._framebuffers: Cache = Cache("gl targets", max_items=MAX_TARGETS,
                                           close=lambda v: [o.release() for o in v[2]])
@@ -139,36 +138,18 @@ class GLRenderer:
             cache.begin_frame()
         t0 = time.perf_counter()
         ctx = self.ctx
-        plan = make_plan(scene)
-        warnings: list[str] = []
-        owner = next((e for e in plan.active if e.tessellation), None) if plan.tessellated else None
-        tess = owner.tessellation if owner else None
-        top = float(self._max_level)
-        levels = tess.levels(scene, top, warnings) if tess else (1.0, 1.0)
-        width, height = scene.size
-        mats = matrices(scene.camera, width, height)
-        gkey, (mesh, pinfo, vbo, count) = self._geometry(scene, plan, tess)
-        from vkd20.renderer import MAX_TESS_TRIANGLES
-
-        if tess:                                  # the same budget as Vulkan, refused before any draw
-            tess.work(scene, mesh, levels, pinfo, mats, top, MAX_TESS_TRIANGLES)
-        per_draw = min(tess.patches_per_draw(scene), count // 3) if tess else 0
-        draws = ([(3 * f, 3 * min(per_draw, count // 3 - f)) for f in range(0, count // 3, per_draw)]
-                 if tess else [(0, count)])
-        gl_mats = {**mats, "projection": Z_TO_GL @ mats["projection"]}
-        self._ubo.write(frame_uniforms.pack(scene, gl_mats, levels, top))
+        frame = self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard)
+        plan, (width, height) = frame.plan, scene.size
+        gl_mats = {**frame.matrices, "projection": Z_TO_GL @ frame.matrices["projection"]}
+        self._ubo.write(frame_uniforms.pack(scene, gl_mats, frame.levels, float(self._max_level)))
         fbo, resolve = self._framebuffer(scene, precision)
         try:
-            for e in plan.active:
-                tex, mipmapped = self._texture(e, scene)
-                settings, cube = e.sampler_settings(scene)
-                tex.use(location=e.binding.binding)
-                self._sampler(settings, cube, mipmapped).use(location=e.binding.binding)
-            self._ubo.bind_to_uniform_block(0)
-            prog = self._program(plan)
-            fmt = " ".join(f"{_components(f)}f" for _, f, _ in plan.vertex_layout.attributes)
-            names = [ATTRIBUTE_NAMES[loc] for loc, _, _ in plan.vertex_layout.attributes]
-            vao = self._vertex_array(prog, gkey, vbo, fmt, names)
+            self._bind_textures(plan, scene)
+            vbo = self._geometry(frame)
+            ibo = self._indices(frame.draws.indices) if frame.draws is not None else None
+            vao = self._vertex_array(self._program(plan.shaders, plan), frame, vbo, ibo)
+            flat = (self._vertex_array(self._program(plan.flat_shaders, plan), frame, vbo, ibo)
+                    if plan.flat_shaders else None)
             fbo.use()
             srgb_target = precision == "8bit" and scene.view in COLOR_VIEWS
             (self._gl.glEnable if srgb_target else self._gl.glDisable)(GL_FRAMEBUFFER_SRGB)
@@ -181,23 +162,13 @@ class GLRenderer:
             ctx.depth_func = "<="
             ctx.cull_face = "back"
             self._gl.glFrontFace(GL_CW)
-            query = self._query
-            with query:
-                if plan.tessellated:
-                    ctx.patch_vertices = 3
-                    for first, count in draws:
-                        vao.render(self._mgl.PATCHES, vertices=count, first=first)
-                else:
-                    vao.render(self._mgl.TRIANGLES)
+            with self._query:
+                self._draw_die(vao, flat, frame)
             if resolve is not None:
                 ctx.copy_framebuffer(resolve, fbo)
-            out = resolve or fbo
-            dtype = "f4" if precision == "float" else "f1"
-            raw = out.read(components=4, dtype=dtype)
-            pixels = np.frombuffer(raw, np.float32 if precision == "float" else np.uint8).reshape(height, width, 4)
-            pixels = pixels.copy()
+            pixels = self._read(resolve or fbo, precision, width, height)
             wall_ms = (time.perf_counter() - t1) * 1e3
-            primitives, elapsed = query.primitives, query.elapsed
+            primitives, elapsed = self._query.primitives, self._query.elapsed
         finally:
             ctx.disable(self._mgl.CULL_FACE)
         if precision == "float" and not np.isfinite(pixels).all():
@@ -205,7 +176,8 @@ class GLRenderer:
         sidecar = {
             "api": "gl", "renderer": self._names[0], "version": self._names[1],
             "size": [width, height], "samples": scene.samples, "view": scene.view, "effects": list(scene.effects),
-            "stages": plan.stages, "draws": len(draws), "warnings": warnings,
+            "stages": plan.stages, "draws": frame.draws.draw_count if frame.draws is not None else 1,
+            "warnings": frame.warnings, "tessellation": frame.tessellation(),
             "pipeline_statistics": {"primitives_generated": int(primitives)},
             # llvmpipe's GL_TIME_ELAPSED leaves out vertex and tessellation work: compare the APIs by wall time
             "timings": {"wall_ms": wall_ms, "setup_ms": (t1 - t0) * 1e3, "gl_time_elapsed_ms": elapsed / 1e6},
@@ -214,6 +186,34 @@ class GLRenderer:
         if precision == "float":
             return RenderResult(image=pixels, sidecar=sidecar, srgb=srgb)
         return RenderResult(pixels=pixels, sidecar=sidecar, srgb=srgb)
+
+    def _draw_die(self, vao, flat, frame: Frame) -> None:
+        """The die's draws: the whole stream, or the frame's draw lists (vkd20/drawlists.py) -- relief
+        patches through the tessellating program (GL_PATCHES), flat ones through the plain one."""
+        if frame.draws is None:
+            vao.render(self._mgl.TRIANGLES)
+            return
+        self.ctx.patch_vertices = 3
+        for first, count in frame.draws.relief:          # glDrawElements(GL_PATCHES, count, ..., first)
+            vao.render(self._mgl.PATCHES, vertices=count, first=first)
+        if frame.draws.flat is not None:
+            first, count = frame.draws.flat
+            flat.render(self._mgl.TRIANGLES, vertices=count, first=first)
+
+    def _bind_textures(self, plan, scene: Scene) -> None:
+        """Texture unit and sampler N per binding N (Vulkan's descriptor set)."""
+        for e in plan.active:
+            tex, mipmapped = self._texture(e, scene)
+            settings, cube = e.sampler_settings(scene)
+            tex.use(location=e.binding.binding)
+            self._sampler(settings, cube, mipmapped).use(location=e.binding.binding)
+        self._ubo.bind_to_uniform_block(0)
+
+    @staticmethod
+    def _read(fbo, precision: str, width: int, height: int) -> np.ndarray:
+        raw = fbo.read(components=4, dtype="f4" if precision == "float" else "f1")
+        dtype = np.float32 if precision == "float" else np.uint8
+        return np.frombuffer(raw, dtype).reshape(height, width, 4).copy()
 
     # ---- pieces -------------------------------------------------------------------------------------
     @staticmethod
@@ -247,43 +247,40 @@ class GLRenderer:
         resolve = ctx.framebuffer(color_attachments=[rcolor])
         return fbo, resolve, [fbo, resolve, color, depth, rcolor]
 
-    def _geometry(self, scene: Scene, plan, tess):
-        """(mesh, patch info, vertex buffer, vertex count), cached like the Vulkan renderer's meshes."""
-        from vkd20.renderer import _file_key
+    def _geometry(self, frame: Frame):
+        """The frame's vertex stream in a buffer, cached by the same key as the Vulkan renderer's."""
+        return self._geometries.get(frame.vertex_key, lambda: self.ctx.buffer(frame.vertex_data().tobytes()))
 
-        src = next((e for e in plan.active if "patch_info" in e.mode(scene).needs), None)
-        k = tess.subdivide(scene) if tess else 1
-        key = (scene.mesh, _file_key([scene.resolve(scene.mesh)]) if scene.mesh != "d20" else (), k,
-               plan.needs_tangents,
-               (src.name, _file_key(src.source_paths(scene)), src.texture_variant(scene)) if src else None)
-        def create():
-            mesh = d20() if scene.mesh == "d20" else read_obj(scene.resolve(scene.mesh))
-            if k > 1:
-                mesh = refine(mesh, k)
-            pinfo = derived.patch_info(src, scene, mesh) if src else None
-            data = mesh.vertex_data(plan.needs_tangents, pinfo)
-            return mesh, pinfo, self.ctx.buffer(data.tobytes()), len(data)
+    def _indices(self, indices: np.ndarray):
+        """The frame's index buffer, rewritten every frame and grown by doubling (glBufferData)."""
+        if self._ibo is None or self._ibo.size < indices.nbytes:
+            if self._ibo is not None:
+                self._vaos.discard(lambda k: k[2] is self._ibo)
+                self._ibo.release()
+            self._ibo = None
+            self._ibo = self.ctx.buffer(reserve=max(4096, 1 << (indices.nbytes - 1).bit_length()))
+        self._ibo.write(indices)
+        return self._ibo
 
-        return key, self._geometries.get(key, create)
-
-    def _release_geometry(self, geometry) -> None:
-        vbo = geometry[2]
+    def _release_geometry(self, vbo) -> None:
         self._vaos.discard(lambda k: k[1] is vbo)
         vbo.release()
 
-    def _vertex_array(self, prog, gkey, vbo, fmt: str, names: list[str]):
-        key = (id(prog), vbo, gkey, fmt)      # programs live as long as the renderer
-        return self._vaos.get(key, lambda: self.ctx.vertex_array(prog, [(vbo, fmt, *names)], skip_errors=True))
+    def _vertex_array(self, prog, frame: Frame, vbo, ibo):
+        layout = frame.plan.vertex_layout
+        fmt = " ".join(f"{_components(f)}f" for _, f, _ in layout.attributes)
+        names = [ATTRIBUTE_NAMES[loc] for loc, _, _ in layout.attributes]
+        key = (id(prog), vbo, ibo, fmt)      # programs live as long as the renderer
+        return self._vaos.get(key, lambda: self.ctx.vertex_array(prog, [(vbo, fmt, *names)], index_buffer=ibo,
+                                                                 index_element_size=4, skip_errors=True))
 
     def _texture(self, effect, scene: Scene):
         """The effect's texels uploaded once per (effect, files, variant), every level from the CPU."""
-        from vkd20.renderer import _file_key, _names_other_version
-
-        files = _file_key(effect.source_paths(scene))
+        files = file_key(effect.source_paths(scene))
         key = (effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
         # a file changed on disk: what was made from its old version can never be asked for again
-        for stamp in files:
-            self._textures.discard(lambda k, stamp=stamp: _names_other_version(k, stamp))
+        for stamp in files if key not in self._textures else ():     # (a new stamp makes a new key)
+            self._textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))
         tex, mipmapped, _ = self._textures.get(key, lambda: self._upload(effect, scene))
         return tex, mipmapped
 
@@ -336,11 +333,12 @@ class GLRenderer:
             gl.glSamplerParameterf(glo, GL_TEXTURE_MAX_LOD, 0.0)
         return smp
 
-    def _program(self, plan):
-        key = (plan.shaders, plan.specialization)
+    def _program(self, shaders, plan):
+        """The program of these (stage, source, defines), with the plan's specialization constants."""
+        key = (shaders, plan.specialization)
         if key not in self._programs:
             consts = {stage: {cid: v for cid, _, v in items} for stage, items in plan.specialization}
-            src = {stage: to_gl(name, dict(defs), consts.get(stage, {})) for stage, name, defs in plan.shaders}
+            src = {stage: to_gl(name, dict(defs), consts.get(stage, {})) for stage, name, defs in shaders}
             try:
                 self._programs[key] = self.ctx.program(
                     vertex_shader=src["vertex"], fragment_shader=src["fragment"],
@@ -372,7 +370,8 @@ class GLRenderer:
         for cache in (self._vaos, self._framebuffers, self._geometries, self._samplers, self._textures):
             cache.close()
         bg = [self._background_vao] if getattr(self, "_background_vao", None) is not None else []
-        for obj in [*bg, *self._programs.values(), self._ubo]:
+        ibo = [self._ibo] if self._ibo is not None else []
+        for obj in [*bg, *ibo, *self._programs.values(), self._ubo]:
             obj.release()
         self._programs.clear()
 

@@ -1,0 +1,182 @@
+"""A frame, described without an API: what the Vulkan renderer and its GL twin both draw.
+
+    planner = FramePlanner()
+    frame = planner.prepare(scene, max_level=64.0, vertex_cap=LAVAPIPE_TES_VERTICES)
+
+From a scene: the plan (stages, variants, bindings, vertex layout), the camera's matrices, the fixed
+tessellation levels, the mesh (refined into patches) and its patch info, the predicted tessellation work
+per patch, the patch classes and draw lists (vkd20/drawlists.py), and the warnings. The back ends only
+turn it into API calls (vkd20/renderer.py, vkd20/gl/renderer.py) and cache their own device objects by
+the keys it carries (`mesh_key`, `patch_info_key`). CPU meshes are cached here, a few at a time.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vkd20 import derived, drawlists
+from vkd20.adaptive import PatchGeometry
+from vkd20.cache import Cache
+from vkd20.camera import matrices
+from vkd20.drawlists import DrawLists
+from vkd20.effects import Effect
+from vkd20.errors import UserError
+from vkd20.mesh import Mesh, d20, read_obj, refine
+from vkd20.plan import Plan, make_plan
+from vkd20.scene import Scene
+
+# A frame's tessellated triangles (4 M take about 10 s on lavapipe at 2 cores) and patches after
+# subdivision (displacement.subdivide; vertex data about 6 MiB): refused before any work.
+MAX_TESS_TRIANGLES = 4_000_000
+MAX_PATCHES = 65_536
+MAX_CPU_MESHES = 8          # parsed, refined, patch info and patch geometry: two scenes' worth
+
+
+def file_key(paths) -> tuple:
+    """((path, mtime_ns, size), ...) of files, (path, None, None) for one that cannot be read: part of a
+    cache key, so an edited file makes a new entry."""
+    out = []
+    for p in paths:
+        try:
+            st = os.stat(p)
+            out.append((str(p), st.st_mtime_ns, st.st_size))
+        except OSError:
+            out.append((str(p), None, None))
+    return tuple(out)
+
+
+def names_other_version(key, stamp: tuple) -> bool:
+    """Whether a cache key holds a file stamp (path, mtime, size) of stamp's path but not stamp itself."""
+    if isinstance(key, tuple):
+        if len(key) == 3 and key[0] == stamp[0] and isinstance(key[1], int | None):
+            return key != stamp
+        return any(names_other_version(k, stamp) for k in key)
+    return False
+
+
+def timed(phases: Counter, phase: str, create: Callable) -> Callable:
+    """create, with its time added to phases[phase] (ms): one-time work a frame paid for (the sidecar's
+    timings, `render --profile`)."""
+    def run():
+        t = time.perf_counter()
+        try:
+            return create()
+        finally:
+            phases[phase] += (time.perf_counter() - t) * 1e3
+    return run
+
+
+@dataclass
+class Frame:
+    scene: Scene
+    plan: Plan
+    matrices: dict[str, np.ndarray]
+    levels: tuple[float, float]             # the fixed inner/outer levels (clamped), or (1, 1)
+    mesh_key: tuple
+    mesh: Mesh
+    patch_info_key: tuple | None = None
+    patch_info: np.ndarray | None = None    # (3F, 4) per vertex, where a mode needs it
+    owner: Effect | None = None             # the effect that tessellates
+    work: tuple[np.ndarray, np.ndarray] | None = None   # predicted triangles, TES vertices per patch
+    draws: DrawLists | None = None          # None: one plain draw of the whole stream
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def vertex_key(self) -> tuple:
+        """What decides the vertex stream: the mesh, tangents, and the patch info's own key."""
+        return (self.mesh_key, self.plan.needs_tangents, self.patch_info_key)
+
+    def vertex_data(self) -> np.ndarray:
+        return self.mesh.vertex_data(self.plan.needs_tangents, self.patch_info)
+
+    def tessellation(self) -> dict | None:
+        """The sidecar's "tessellation" entry (None without tessellation)."""
+        if self.owner is None:
+            return None
+        per_draw = self.draws.relief[0][1] // 3 if self.draws.relief else 0
+        out = self.owner.tessellation.describe(self.scene, self.levels, self.mesh.face_count, self.draws.triangles,
+                                               self.draws.tes_vertices, per_draw)
+        return {**out, "classes": self.draws.describe()}
+
+
+class FramePlanner:
+    """Scene -> Frame, with the CPU meshes (parsed, refined, patch info) kept for the next frame."""
+
+    def __init__(self):
+        self.meshes: Cache = Cache("CPU meshes", max_items=MAX_CPU_MESHES, close=lambda m: None)
+        self.phases: Counter = Counter()      # one-time work (ms) the last frame paid for: see timed()
+
+    def timed(self, phase: str, create: Callable):
+        return timed(self.phases, phase, create)
+
+    def prepare(self, scene: Scene, *, max_level: float, vertex_cap: int | None = None,
+                plan: Plan | None = None, on_stale: Callable[[Callable], None] = lambda stale: None) -> Frame:
+        """vertex_cap: at most this many evaluated vertices per tessellated draw (lavapipe's limit); plan:
+        the scene's, if the caller made it already; on_stale(predicate): a mesh file changed, drop whatever
+        the back end made from its old version."""
+        self.phases = Counter()
+        self.meshes.begin_frame()
+        plan = plan if plan is not None else make_plan(scene)
+        owner = next((e for e in plan.active if e.tessellation), None) if plan.tessellated else None
+        warnings: list[str] = []
+        levels = owner.tessellation.levels(scene, max_level, warnings) if owner else (1.0, 1.0)
+        mesh_key, mesh = self._mesh(scene, owner, on_stale)
+        frame = Frame(scene, plan, matrices(scene.camera, *scene.size), levels, mesh_key, mesh, owner=owner,
+                      warnings=warnings)
+        if plan.needs_patch_info:
+            frame.patch_info_key, frame.patch_info = self._patch_info(plan, scene, mesh_key, mesh)
+        if owner is not None:
+            self._draw_lists(frame, max_level, vertex_cap)
+        return frame
+
+    def _mesh(self, scene: Scene, owner: Effect | None, on_stale) -> tuple[tuple, Mesh]:
+        if scene.mesh == "d20":
+            key, mesh = ("d20",), self.meshes.get(("d20",), self.timed("mesh", d20))
+        else:
+            path = scene.resolve(scene.mesh)
+            key = file_key([path])
+            # The file changed on disk: whatever was made from its old version (parsed, refined, patch
+            # info, vertex buffers) can never be asked for again.
+            if key not in self.meshes:           # a new stamp makes a new key
+                stale = lambda k: names_other_version(k, key[0])  # noqa: E731
+                self.meshes.discard(stale)
+                on_stale(stale)
+            mesh = self.meshes.get(key, self.timed("mesh", lambda: read_obj(path)))
+        k = owner.tessellation.subdivide(scene) if owner else 1
+        if k > 1:
+            if mesh.face_count * k * k > MAX_PATCHES:
+                raise UserError(f"{owner.name}.subdivide = {k} makes {mesh.face_count * k * k:,} patches of "
+                                f"{mesh.face_count:,} triangles, above the budget of {MAX_PATCHES:,}: lower it")
+            key, base = (*key, "refined", k), mesh
+            mesh = self.meshes.get(key, self.timed("mesh", lambda: refine(base, k)))
+        return key, mesh
+
+    def _patch_info(self, plan: Plan, scene: Scene, mesh_key: tuple, mesh: Mesh):
+        """The per-patch vertex stream of the effect that asks for one (cached with the mesh and its files)."""
+        (effect,) = [e for e in plan.active if "patch_info" in e.mode(scene).needs]
+        key = ("patch_info", effect.name, mesh_key, file_key(effect.source_paths(scene)),
+               effect.texture_variant(scene))
+        return key, self.meshes.get(key, self.timed("mesh", lambda: derived.patch_info(effect, scene, mesh)))
+
+    def _draw_lists(self, frame: Frame, max_level: float, vertex_cap: int | None) -> None:
+        tess, scene = frame.owner.tessellation, frame.scene
+        geometry = (self.meshes.get(("geometry", frame.mesh_key), self.timed("mesh", lambda: PatchGeometry(
+            frame.mesh.positions, frame.mesh.normals))) if frame.patch_info is not None else None)
+        frame.work = tess.work(scene, frame.mesh, frame.levels, frame.patch_info, frame.matrices, max_level,
+                               MAX_TESS_TRIANGLES, geometry)
+        tris, verts = frame.work
+        hybrid = frame.plan.flat_shaders is not None
+        cls = drawlists.classify(frame.patch_info, tris, hybrid)
+        per_draw = min(tess.patches_per_draw(scene), frame.mesh.face_count)
+        frame.draws = drawlists.build(cls, tris, verts, per_draw, vertex_cap)
+        if frame.draws.split:
+            frame.warnings.append(
+                f"{frame.owner.name}.patches_per_draw = {per_draw} would evaluate more than {vertex_cap} "
+                f"vertices in one draw, which lavapipe renders wrongly; split into {len(frame.draws.relief)} "
+                "draws")
