@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from tests.test_cli import assert_one_line_error, run_cli
-from vkd20.bench import COLUMNS, LAB, RELIEF, Config, accuracy_study, flip_error, pareto_front, psnr
 from vkd20.scene import load_scene
+from vkd20.studies.accuracy import COLUMNS, Config, accuracy_study, pareto_front
+from vkd20.studies.common import LAB, RELIEF, flip_error, psnr
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +106,7 @@ def test_bench_refuses_nonsense(tmp_path, capsys, argv, expect):
 
 
 def test_the_search_front_is_plain_dominance_and_transitive():
-    from vkd20.report.search import dominates, front
+    from vkd20.studies.search import dominates, front
 
     rng = np.random.default_rng(2)
     rows = [{"gpu_ms": float(g), "flip": float(f)} for g, f in rng.uniform(1, 100, (60, 2))]

@@ -12,8 +12,8 @@ from tests.test_cli import assert_scene_fails
 from vkd20.camera import orbit_eye
 from vkd20.effects.displacement import gaussian_filtered, height_texels
 from vkd20.mesh import d20, icosahedron_vertices, refine, subdivide, write_obj
-from vkd20.report.convergence import close_up_camera
 from vkd20.scene import load_scene
+from vkd20.studies.convergence import close_up_camera
 
 ADAPTIVE = {"levels": "adaptive", "normals": "pixel", "patches_per_draw": 64}
 

@@ -31,7 +31,7 @@ def test_every_template_number_names_its_csv_row():
 
 @pytest.mark.parametrize("csv_path", sorted((DOCS / "bench").glob("*.csv")), ids=lambda p: p.name)
 def test_bench_tables_are_their_csvs(csv_path):
-    from vkd20.bench import markdown_table
+    from vkd20.studies.common import markdown_table
 
     # a CSV without a markdown of its own is shown by another page
     md = {"convergence-cameras": DOCS / "bench" / "convergence.md", "limits": DOCS / "porting.md",

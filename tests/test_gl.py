@@ -12,10 +12,10 @@ import pytest
 
 from tests.test_cli import assert_one_line_error, run_cli
 from tests.test_goldens import PRESETS
-from vkd20.bench import flip_error
 from vkd20.gl.renderer import GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS, GL_MAX_TEXTURE_IMAGE_UNITS, GL_PACKAGES
 from vkd20.gl.shaders import to_gl
 from vkd20.scene import load_scene, with_overrides
+from vkd20.studies.common import flip_error
 
 
 @pytest.fixture(scope="module")

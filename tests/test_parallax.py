@@ -11,8 +11,8 @@ from tests.oracle import interior, pixel_rays, raycast
 from tests.test_cli import assert_scene_fails
 from vkd20.effects.parallax import height_texels
 from vkd20.mesh import d20
-from vkd20.report.convergence import close_up_camera
 from vkd20.scene import load_scene
+from vkd20.studies.convergence import close_up_camera
 
 FACE = 19
 PCT = 99            # percentile of the errors: the march may step over a thin feature in a few pixels

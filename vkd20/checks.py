@@ -19,7 +19,7 @@ MAX_DEPTH_RATIO = 1e7     # far / near: beyond it a 32-bit depth buffer cannot t
 MIN_SIGMA = 0.05          # texels; below it the Gaussian's exp(-d^2 / 2 sigma^2) is 0/0 at the centre
 
 
-def _number(key: str, v: Any) -> float:
+def number_check(key: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float):
         raise UserError(f"{key}: expected a number, got {show(v)}")
     if not math.isfinite(v):
@@ -29,9 +29,9 @@ def _number(key: str, v: Any) -> float:
     return float(v)
 
 
-def _range(key: str, v: Any, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+def range_check(key: str, v: Any, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
            integer: bool = False) -> float | int:
-    x = _number(key, v)
+    x = number_check(key, v)
     if integer and x != int(x):
         raise UserError(f"{key}: expected an integer, got {show(v)}")
     if lo is not None and (x < lo or (lo_open and x == lo)):
@@ -41,26 +41,26 @@ def _range(key: str, v: Any, lo: float | None = None, hi: float | None = None, *
     return int(x) if integer else x
 
 
-def _vec3(key: str, v: Any, lo: float | None = None, hi: float | None = None) -> Vec3:
+def vec3_check(key: str, v: Any, lo: float | None = None, hi: float | None = None) -> Vec3:
     if not isinstance(v, list | tuple) or len(v) != 3:
         raise UserError(f"{key}: expected a list of 3 numbers, got {show(v)}")
-    return tuple(_range(f"{key}[{i}]", x, lo, hi) for i, x in enumerate(v))  # type: ignore[return-value]
+    return tuple(range_check(f"{key}[{i}]", x, lo, hi) for i, x in enumerate(v))  # type: ignore[return-value]
 
 
-def _choice(key: str, v: Any, choices) -> str:
+def choice_check(key: str, v: Any, choices) -> str:
     if v not in choices:
         raise UserError(f"{key}: must be one of {', '.join(choices)}; got {show(v)}")
     return v
 
 
-def _six_paths(key: str, v: Any) -> tuple[str, ...]:
+def six_paths_check(key: str, v: Any) -> tuple[str, ...]:
     if not isinstance(v, list | tuple) or len(v) != 6:
         raise UserError(f"{key}: expected a prefix, a folder, or a list of 6 face images (+X -X +Y -Y +Z -Z), "
                         f"got {show(v)}")
-    return tuple(_string(f"{key}[{i}]", x) for i, x in enumerate(v))
+    return tuple(string_check(f"{key}[{i}]", x) for i, x in enumerate(v))
 
 
-def _string(key: str, v: Any) -> str:
+def string_check(key: str, v: Any) -> str:
     if not isinstance(v, str) or not v:
         raise UserError(f"{key}: expected a non-empty string, got {show(v)}")
     return v
@@ -70,9 +70,9 @@ def _string(key: str, v: Any) -> str:
 
 def choice(*choices):
     """A check that accepts one of `choices`."""
-    return lambda k, v: _choice(k, v, choices)
+    return lambda k, v: choice_check(k, v, choices)
 
 
 def in_range(lo: float | None = None, hi: float | None = None, **kw):
-    """A check for a number within [lo, hi] (see _range for lo_open and integer)."""
-    return lambda k, v: _range(k, v, lo, hi, **kw)
+    """A check for a number within [lo, hi] (see range_check for lo_open and integer)."""
+    return lambda k, v: range_check(k, v, lo, hi, **kw)

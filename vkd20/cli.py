@@ -302,7 +302,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="vkd20", description="Headless Vulkan renderer of a mapped 20-sided die.")
     p.add_argument("--version", action="version", version=f"vkd20 {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    _add_render(sub)
+    _add_tools(sub)
+    return p
 
+
+def _add_render(sub) -> None:
     r = sub.add_parser("render", help="render a scene to PNG (8-bit sRGB) or NPY (float32 linear RGBA)",
                        description="Render a scene to OUT.png (8-bit sRGB RGB) or OUT.npy (float32 linear RGBA), "
                                    "each with its JSON sidecar OUT.png.json / OUT.npy.json.")
@@ -327,6 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="vulkan, or gl: the OpenGL twin of the porting study (moderngl, headless EGL; extra [gl])")
     r.set_defaults(func=cmd_render)
 
+
+def _add_tools(sub) -> None:
     e = sub.add_parser("export-mesh", help="write the d20 as OBJ (v, vt, vn, one group per face)")
     e.add_argument("-o", "--output", default="d20.obj", help="OBJ file to write")
     e.set_defaults(func=cmd_export_mesh)
@@ -357,7 +364,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_arguments(b)
     b.set_defaults(func=cmd_bench, needs_bench=True)
-    return p
 
 
 def _require_bench_extra() -> None:

@@ -9,15 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vkd20.effects import Effect, combine, flat_modes, registry
+from vkd20.effects import SOURCES, Effect, combine, flat_modes, registry
 from vkd20.gpu.pipeline import VertexLayout
 from vkd20.gpu.spec import BindingSpec
 from vkd20.gpu.vk import vk
 from vkd20.scene import Scene
 
 BASE_FEATURES = frozenset({"pipelineStatisticsQuery"})   # every frame reports pipeline statistics
-SOURCES = {"vertex": "d20.vert", "tessellation_control": "d20.tesc", "tessellation_evaluation": "d20.tese",
-           "fragment": "d20.frag"}
 # Optional vertex attributes after position (0), normal (1), uv (2): location, components, name.
 EXTRA_ATTRIBUTES = ((3, 4, "tangents"), (4, 4, "patch_info"))
 

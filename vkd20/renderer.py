@@ -74,8 +74,11 @@ MAX_SETS = 32
 class _Device:
     """One logical device and everything cached on it; close() releases in reverse order of creation."""
 
-    def __init__(self, instance: Instance, features: frozenset[str]):
+    def __init__(self, instance: Instance, features: frozenset[str], shaders: ShaderLibrary, counters: Counter,
+                 phases: Counter):
+        """shaders: the SPIR-V; counters, phases: the Renderer's (objects created, one-time ms per frame)."""
         self.ctx = Context(instance, features)
+        self.shaders, self.counters, self.phases = shaders, counters, phases
         self._owned: list = []          # everything below, in order of creation; close() pops it
         own = self._own
         # Cached objects depend only on caches created before theirs: a descriptor set names a layout,
@@ -117,6 +120,106 @@ class _Device:
         for cache in self.caches:
             cache.begin_frame()
 
+    def timed(self, phase: str, create):
+        return timed(self.phases, phase, create)
+
+    # ---- the objects a frame uses, created once and cached ------------------------------------------
+    def target(self, w: int, h: int, samples: int, fmt: int) -> RenderTarget:
+        return self.targets.get((w, h, samples, fmt), lambda: RenderTarget(self.ctx, w, h, samples, fmt))
+
+    def uploaded(self, effect: Effect, scene: Scene) -> tuple[tuple, _Uploaded]:
+        paths = effect.source_paths(scene)
+        files = file_key(paths)
+        key = ("image", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
+        # A file changed on disk since: the uploads made from its old version can never be asked for again.
+        for stamp in files if key not in self.textures else ():     # (a new stamp makes a new key)
+            self.textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))
+
+        def upload() -> _Uploaded:
+            source = derived.texels(effect, scene)      # decoded, filtered and mipped, or from the disk cache
+            limit = self.ctx.limits.maxImageDimension2D
+            h, w = source.layers[0].shape[:2]
+            if max(w, h) > limit:
+                raise UserError(f"{source.paths[0]}: {w}x{h} exceeds the device limit {limit}")
+            image = upload_texture(self.ctx, list(source.layers), source.format, mipmaps=source.mipmaps,
+                                   cube=source.cube, chain=list(source.chain) if source.mipmaps else None)
+            self.counters["textures_uploaded"] += 1
+            return _Uploaded(image, replace(source, layers=(), chain=()), derived.nbytes(source))
+
+        return key, self.textures.get(key, self.timed("upload", upload))
+
+    def sampler(self, effect: Effect, scene: Scene) -> Sampler:
+        settings, cube = effect.sampler_settings(scene)
+        key = ("sampler", settings, cube)
+        return key, self.samplers.get(key, lambda: Sampler(self.ctx, settings, cube=cube))
+
+    def descriptor_set(self, plan: Plan, textures: dict, samplers: dict) -> DescriptorSet:
+        """textures, samplers: binding -> (cache key, object); the set's key names both cache keys."""
+        names = tuple(k for b in sorted(textures) for k in (textures[b][0], samplers[b][0]))
+        key = (plan.bindings, names)
+
+        def write() -> DescriptorSet:
+            ds = DescriptorSet(self.ctx, self.set_layout(plan))
+            try:
+                ds.write((self.ubo.buffer, self.ubo.size),
+                         {b: (textures[b][1].image.view, samplers[b][1].sampler) for b in textures})
+            except BaseException:
+                ds.close()
+                raise
+            return ds
+
+        return self.sets.get(key, write)
+
+    def set_layout(self, plan: Plan) -> DescriptorLayout:
+        return self.layouts.get(plan.bindings, lambda: DescriptorLayout(self.ctx, plan.bindings))
+
+    def pipeline(self, plan: Plan, target: RenderTarget, *, wireframe: bool,
+                  flat: bool = False) -> GraphicsPipeline:
+        """The die's pipeline, or with flat=True the plain one of its flat patches (plan.flat_shaders)."""
+        stages = plan.flat_shaders if flat else plan.shaders
+        key = ("die", stages, plan.specialization, plan.bindings, plan.vertex_layout, target.format,
+               target.samples, wireframe)
+
+        def create() -> GraphicsPipeline:
+            shaders = []
+            for stage, src, defs in stages:
+                if wireframe and stage == "fragment":     # same inputs as d20.frag: the stream defines
+                    src, defs = "wire.frag", tuple(d for d in defs if d[0] in STREAM_DEFINES)
+                shaders.append((stage, self.shaders.get(src, dict(defs))))
+            spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated and not flat else 0,
+                                wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
+                                specialization=plan.specialization)
+            self.counters["pipelines_created"] += 1
+            return GraphicsPipeline(self.ctx, spec, self.set_layout(plan).layout, target.render_pass,
+                                    target.samples)
+
+        return self.pipelines.get(key, self.timed("pipelines", create))
+
+    def background_pipeline(self, plan: Plan, target: RenderTarget) -> GraphicsPipeline:
+        key = ("background", plan.bindings, target.format, target.samples)
+
+        def create() -> GraphicsPipeline:
+            spec = PipelineSpec((("vertex", self.shaders.get("background.vert", {})),
+                                 ("fragment", self.shaders.get("background.frag", {}))), None,
+                                cull_back=False, depth_test=False, depth_write=False)
+            self.counters["pipelines_created"] += 1
+            return GraphicsPipeline(self.ctx, spec, self.set_layout(plan).layout, target.render_pass,
+                                    target.samples)
+
+        return self.pipelines.get(key, self.timed("pipelines", create))
+
+    def vertex_buffer(self, frame: Frame) -> tuple[Buffer, int]:
+        def upload() -> tuple[Buffer, int]:
+            data = frame.vertex_data()
+            buf = Buffer(self.ctx, data.nbytes, vk.VK_BUFFER_USAGE_VERTEX_BUFFER_BIT)
+            try:
+                buf.write(data)
+            except BaseException:
+                buf.close()
+                raise
+            return buf, len(data)
+
+        return self.meshes.get(frame.vertex_key, upload)
     def close(self) -> None:
         if self.ctx.hung:        # abandoned with everything on it (see GPUHang)
             self.ctx.close()
@@ -224,16 +327,16 @@ class Renderer:
         dev = self._device(frame.plan)
         ctx = dev.ctx
         fmt = _target_format(scene, precision)
-        target = self._target(dev, *scene.size, scene.samples, fmt)
-        textures = {e.binding.binding: self._texture(dev, e, scene) for e in frame.plan.active}
-        samplers = {e.binding.binding: self._sampler(dev, e, scene) for e in frame.plan.active}
-        dset = self._descriptor_set(dev, frame.plan, textures, samplers)
+        target = dev.target(*scene.size, scene.samples, fmt)
+        textures = {e.binding.binding: dev.uploaded(e, scene) for e in frame.plan.active}
+        samplers = {e.binding.binding: dev.sampler(e, scene) for e in frame.plan.active}
+        dset = dev.descriptor_set(frame.plan, textures, samplers)
         passes = self._passes(dev, frame.plan, target, wireframe)
-        vbuf, vcount = self._mesh_buffer(dev, frame)
+        vbuf, vcount = dev.vertex_buffer(frame)
         ibuf = dev.indices.write(frame.draws.indices) if frame.draws is not None else None
         dev.ubo.write(frame_uniforms.pack(scene, frame.matrices, frame.levels,
                                           float(ctx.limits.maxTessellationGenerationLevel)))
-        background = self._background_pipeline(dev, frame.plan, target) if frame.plan.background else None
+        background = dev.background_pipeline(frame.plan, target) if frame.plan.background else None
         setup_ms = (time.perf_counter() - t0) * 1e3
 
         t1 = time.perf_counter()
@@ -281,7 +384,7 @@ class Renderer:
     def _prepare(self, scene: Scene, wireframe: bool, precision: str):
         """The API-independent frame (vkd20/frame.py), after the checks of the frame's size (the device's
         limits and the memory budget): both come before any tessellation work is predicted."""
-        self._phase = Counter()          # one-time work this frame paid for (ms): see _timed
+        self._phase.clear()              # one-time work this frame pays for (ms): see _timed
         plan = make_plan(scene, _extra_features(wireframe))
         dev = self._device(plan)
         dev.begin_frame()
@@ -309,8 +412,8 @@ class Renderer:
         for its overlay."""
         out = []
         for wire in (False, True) if wireframe else (False,):
-            flat = self._pipeline(dev, plan, target, wireframe=wire, flat=True) if plan.flat_shaders else None
-            out.append((self._pipeline(dev, plan, target, wireframe=wire), flat))
+            flat = dev.pipeline(plan, target, wireframe=wire, flat=True) if plan.flat_shaders else None
+            out.append((dev.pipeline(plan, target, wireframe=wire), flat))
         return out
 
     def _depth(self, scene: Scene) -> np.ndarray:
@@ -345,7 +448,8 @@ class Renderer:
 
     def _device(self, plan: Plan) -> _Device:
         if plan.features not in self._devices:
-            self._devices[plan.features] = self._timed("device", lambda: _Device(self._instance, plan.features))()
+            make = lambda: _Device(self._instance, plan.features, self.shaders, self.counters, self._phase)  # noqa: E731
+            self._devices[plan.features] = self._timed("device", make)()
             self.counters["devices_created"] += 1
         return self._devices[plan.features]
 
@@ -356,105 +460,6 @@ class Renderer:
         lin = srgb_decode(np.asarray(scene.background))   # scene colours are sRGB, like the images
         return (float(lin[0]), float(lin[1]), float(lin[2]), 0.0)
 
-    @staticmethod
-    def _target(dev: _Device, w: int, h: int, samples: int, fmt: int) -> RenderTarget:
-        return dev.targets.get((w, h, samples, fmt), lambda: RenderTarget(dev.ctx, w, h, samples, fmt))
-
-    def _texture(self, dev: _Device, effect: Effect, scene: Scene) -> tuple[tuple, _Uploaded]:
-        paths = effect.source_paths(scene)
-        files = file_key(paths)
-        key = ("image", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
-        # A file changed on disk since: the uploads made from its old version can never be asked for again.
-        for stamp in files if key not in dev.textures else ():     # (a new stamp makes a new key)
-            dev.textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))
-
-        def upload() -> _Uploaded:
-            source = derived.texels(effect, scene)      # decoded, filtered and mipped, or from the disk cache
-            limit = dev.ctx.limits.maxImageDimension2D
-            h, w = source.layers[0].shape[:2]
-            if max(w, h) > limit:
-                raise UserError(f"{source.paths[0]}: {w}x{h} exceeds the device limit {limit}")
-            image = upload_texture(dev.ctx, list(source.layers), source.format, mipmaps=source.mipmaps,
-                                   cube=source.cube, chain=list(source.chain) if source.mipmaps else None)
-            self.counters["textures_uploaded"] += 1
-            return _Uploaded(image, replace(source, layers=(), chain=()), derived.nbytes(source))
-
-        return key, dev.textures.get(key, self._timed("upload", upload))
-
-    def _sampler(self, dev: _Device, effect: Effect, scene: Scene) -> Sampler:
-        settings, cube = effect.sampler_settings(scene)
-        key = ("sampler", settings, cube)
-        return key, dev.samplers.get(key, lambda: Sampler(dev.ctx, settings, cube=cube))
-
-    def _descriptor_set(self, dev: _Device, plan: Plan, textures: dict, samplers: dict) -> DescriptorSet:
-        """textures, samplers: binding -> (cache key, object); the set's key names both cache keys."""
-        names = tuple(k for b in sorted(textures) for k in (textures[b][0], samplers[b][0]))
-        key = (plan.bindings, names)
-
-        def write() -> DescriptorSet:
-            ds = DescriptorSet(dev.ctx, self._set_layout(dev, plan))
-            try:
-                ds.write((dev.ubo.buffer, dev.ubo.size),
-                         {b: (textures[b][1].image.view, samplers[b][1].sampler) for b in textures})
-            except BaseException:
-                ds.close()
-                raise
-            return ds
-
-        return dev.sets.get(key, write)
-
-    @staticmethod
-    def _set_layout(dev: _Device, plan: Plan) -> DescriptorLayout:
-        return dev.layouts.get(plan.bindings, lambda: DescriptorLayout(dev.ctx, plan.bindings))
-
-    def _pipeline(self, dev: _Device, plan: Plan, target: RenderTarget, *, wireframe: bool,
-                  flat: bool = False) -> GraphicsPipeline:
-        """The die's pipeline, or with flat=True the plain one of its flat patches (plan.flat_shaders)."""
-        stages = plan.flat_shaders if flat else plan.shaders
-        key = ("die", stages, plan.specialization, plan.bindings, plan.vertex_layout, target.format,
-               target.samples, wireframe)
-
-        def create() -> GraphicsPipeline:
-            shaders = []
-            for stage, src, defs in stages:
-                if wireframe and stage == "fragment":     # same inputs as d20.frag: the stream defines
-                    src, defs = "wire.frag", tuple(d for d in defs if d[0] in STREAM_DEFINES)
-                shaders.append((stage, self.shaders.get(src, dict(defs))))
-            spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated and not flat else 0,
-                                wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
-                                specialization=plan.specialization)
-            self.counters["pipelines_created"] += 1
-            return GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout, target.render_pass,
-                                    target.samples)
-
-        return dev.pipelines.get(key, self._timed("pipelines", create))
-
-    def _background_pipeline(self, dev: _Device, plan: Plan, target: RenderTarget) -> GraphicsPipeline:
-        key = ("background", plan.bindings, target.format, target.samples)
-
-        def create() -> GraphicsPipeline:
-            spec = PipelineSpec((("vertex", self.shaders.get("background.vert", {})),
-                                 ("fragment", self.shaders.get("background.frag", {}))), None,
-                                cull_back=False, depth_test=False, depth_write=False)
-            self.counters["pipelines_created"] += 1
-            return GraphicsPipeline(dev.ctx, spec, self._set_layout(dev, plan).layout, target.render_pass,
-                                    target.samples)
-
-        return dev.pipelines.get(key, self._timed("pipelines", create))
-
-    @staticmethod
-    def _mesh_buffer(dev: _Device, frame: Frame) -> tuple[Buffer, int]:
-        def upload() -> tuple[Buffer, int]:
-            data = frame.vertex_data()
-            buf = Buffer(dev.ctx, data.nbytes, vk.VK_BUFFER_USAGE_VERTEX_BUFFER_BIT)
-            try:
-                buf.write(data)
-            except BaseException:
-                buf.close()
-                raise
-            return buf, len(data)
-
-        return dev.meshes.get(frame.vertex_key, upload)
 
 
 def _target_format(scene: Scene, precision: str) -> int:

@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass, make_dat
 from pathlib import Path
 from typing import Any
 
-from vkd20.checks import MAX_DEPTH_RATIO, MIN_FOV, Vec3, _choice, _range, _string, _vec3
+from vkd20.checks import MAX_DEPTH_RATIO, MIN_FOV, Vec3, choice_check, range_check, string_check, vec3_check
 from vkd20.effects import registry
 from vkd20.errors import UserError, show
 from vkd20.resources import DATA_DIR, PRESET_DIR
@@ -158,18 +158,18 @@ def _listify(obj):
 
 # ---- validation ----------------------------------------------------------------------------------
 _CHECKS = {
-    "camera": {"eye": _vec3, "target": _vec3, "up": _vec3,
-               "fov_y": lambda k, v: _range(k, v, MIN_FOV, 179),
-               "near": lambda k, v: _range(k, v, 0, lo_open=True),
-               "far": lambda k, v: _range(k, v, 0, lo_open=True)},
-    "light": {"position": _vec3, "color": lambda k, v: _vec3(k, v, 0), "intensity": lambda k, v: _range(k, v, 0),
-              "ambient": lambda k, v: _vec3(k, v, 0)},
-    "material": {"base_color": lambda k, v: _vec3(k, v, 0, 1), "specular": lambda k, v: _range(k, v, 0),
-                 "shininess": lambda k, v: _range(k, v, 0)},
-    "sampler": {"filter": lambda k, v: _choice(k, v, ("nearest", "linear")),
-                "mipmap": lambda k, v: _choice(k, v, ("none", "nearest", "linear")),
-                "wrap": lambda k, v: _choice(k, v, ("repeat", "mirror", "clamp", "border")),
-                "anisotropy": lambda k, v: _range(k, v, 1, 16)},
+    "camera": {"eye": vec3_check, "target": vec3_check, "up": vec3_check,
+               "fov_y": lambda k, v: range_check(k, v, MIN_FOV, 179),
+               "near": lambda k, v: range_check(k, v, 0, lo_open=True),
+               "far": lambda k, v: range_check(k, v, 0, lo_open=True)},
+    "light": {"position": vec3_check, "color": lambda k, v: vec3_check(k, v, 0),
+              "intensity": lambda k, v: range_check(k, v, 0), "ambient": lambda k, v: vec3_check(k, v, 0)},
+    "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
+                 "shininess": lambda k, v: range_check(k, v, 0)},
+    "sampler": {"filter": lambda k, v: choice_check(k, v, ("nearest", "linear")),
+                "mipmap": lambda k, v: choice_check(k, v, ("none", "nearest", "linear")),
+                "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
+                "anisotropy": lambda k, v: range_check(k, v, 1, 16)},
     "textures": {},
 }
 for _t, _k, _, _chk in _EFFECT_KEYS:
@@ -201,7 +201,7 @@ def parse_size(key: str, v: Any) -> tuple[int, int]:
             raise UserError(f"{key}: expected WxH (e.g. 800x600), got {show(v)}") from None
     if not isinstance(v, list | tuple) or len(v) != 2:
         raise UserError(f"{key}: expected [width, height], got {show(v)}")
-    w, h = (_range(f"{key}[{i}]", x, 1, 16384, integer=True) for i, x in enumerate(v))
+    w, h = (range_check(f"{key}[{i}]", x, 1, 16384, integer=True) for i, x in enumerate(v))
     return w, h
 
 
@@ -214,19 +214,19 @@ def parse_background(key: str, v: Any) -> Vec3 | str:
         except ValueError:
             named = "".join(f" or {b!r}" for b in BACKGROUNDS)
             raise UserError(f"{key}: expected R,G,B in 0..1{named}, got {show(v)}") from None
-    return _vec3(key, v, 0, 1)
+    return vec3_check(key, v, 0, 1)
 
 
 def _samples(key: str, v: Any) -> int:
     if isinstance(v, bool):          # True == 1 in Python; a TOML `samples = true` is a mistake, not 1x
         raise UserError(f"{key}: must be 1 or 4, got {show(v)}")
-    return int(_choice(key, v, (1, 4)))
+    return int(choice_check(key, v, (1, 4)))
 
 
 _TOP = {
     "effects": parse_effects, "size": parse_size,
     "samples": _samples,
-    "view": lambda k, v: _choice(k, v, VIEWS), "background": parse_background, "mesh": _string,
+    "view": lambda k, v: choice_check(k, v, VIEWS), "background": parse_background, "mesh": string_check,
 }
 
 

@@ -25,8 +25,7 @@ def variants() -> list[tuple[str, dict[str, str]]]:
     """Every (source, defines) pair the renderer can ask for: derived from the effects' declared modes
     (vkd20.effects.all_combinations), plus the wireframe overlay (the fragment stage's vertex-stream
     defines only: it shares d20.frag's inputs) and the environment background."""
-    from vkd20.effects import STREAM, all_combinations
-    from vkd20.plan import SOURCES
+    from vkd20.effects import SOURCES, STREAM, all_combinations
 
     stream = {name for name, _ in STREAM.values()}
     seen: dict[tuple[str, tuple[tuple[str, str], ...]], None] = {}

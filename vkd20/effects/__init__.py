@@ -41,6 +41,8 @@ if TYPE_CHECKING:
     from vkd20.scene import Scene
 
 STAGES = ("vertex", "tessellation_control", "tessellation_evaluation", "fragment")
+SOURCES = {"vertex": "d20.vert", "tessellation_control": "d20.tesc", "tessellation_evaluation": "d20.tese",
+           "fragment": "d20.frag"}       # the die's GLSL file per stage (shaders/glsl/)
 # What the vertex stream can carry beyond position, normal, uv: the define that declares the attribute
 # and its varyings, and the stages that see it.
 STREAM = {"tangents": ("TANGENTS", STAGES), "patch_info": ("PATCH_INFO", ("vertex",))}

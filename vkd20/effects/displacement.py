@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkd20.checks import MIN_SIGMA, _range, _string, choice, in_range
+from vkd20.checks import MIN_SIGMA, choice, in_range, range_check, string_check
 from vkd20.effects import Effect, Mode, Tessellation, TextureSource, file_stamp
 from vkd20.gpu.spec import BindingSpec
 
@@ -63,7 +63,7 @@ class Displacement:
 
 
 # Tessellation levels are range-checked (and clamped with a warning) against the device later.
-CHECKS = {"scale": _range, "inner": _range, "outer": _range,
+CHECKS = {"scale": range_check, "inner": range_check, "outer": range_check,
           "spacing": choice(*SPACINGS), "sampling": choice(*SAMPLINGS),
           "kernel_radius": in_range(0, 8, integer=True), "sigma": in_range(MIN_SIGMA, 64),
           "normal_step": in_range(0, 0.5, lo_open=True), "patches_per_draw": in_range(1, integer=True),
@@ -132,11 +132,13 @@ def height_texels(scene: Scene) -> np.ndarray:
     the same array serves the upload, the patch info and a derived normal map (decoded and filtered once)."""
     (path,) = paths(scene)
     d = scene.displacement
-    return _height_texels(str(path), file_stamp(path), d.sampling == "gaussian", d.kernel_radius, d.sigma)
+    return decoded_height(str(path), file_stamp(path), d.sampling == "gaussian", d.kernel_radius, d.sigma)
 
 
 @functools.lru_cache(maxsize=2)      # two 10 MB maps at most
-def _height_texels(path: str, stamp, gaussian: bool, radius: int, sigma: float) -> np.ndarray:
+def decoded_height(path: str, stamp, gaussian: bool, radius: int, sigma: float) -> np.ndarray:
+    """The map at path (stamp: its file_stamp, for the cache), decoded once, optionally Gaussian-filtered;
+    shared with parallax, which reads the same file."""
     from vkd20.assets.images import read_gray16
 
     raw = read_gray16(path)[::-1]          # v up, as for the albedo
@@ -323,7 +325,7 @@ def describe(scene: Scene, levels: tuple[float, float], patches: int, tris: int,
 EFFECT = Effect(
     name="displacement", order=50, default_on=True,
     binding=BindingSpec(4, "displacement_map", "sampler2D", ("tessellation_evaluation", "fragment")),
-    keys={"textures.displacement": ("numberline_df_inv.png", _string)},
+    keys={"textures.displacement": ("numberline_df_inv.png", string_check)},
     section=(Displacement, CHECKS),
     modes=tuple(MODES.values()), mode=mode,
     load=load, source_paths=paths, features=lambda scene: frozenset({"tessellationShader"}),

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from vkd20.assets.images import cube_exists, cube_face_paths, read_cube_faces
-from vkd20.checks import _six_paths, _string, in_range
+from vkd20.checks import in_range, six_paths_check, string_check
 from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.gpu.spec import BindingSpec
 
@@ -44,7 +44,7 @@ def sampler(scene: Scene):
 
 
 def _environment(key: str, v):
-    return _string(key, v) if isinstance(v, str) else _six_paths(key, v)
+    return string_check(key, v) if isinstance(v, str) else six_paths_check(key, v)
 
 
 MODE = Mode.of({"fragment": ("ENVMAP",)})

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vkd20.assets.images import read_rgba8
-from vkd20.checks import _string, choice
+from vkd20.checks import choice, string_check
 from vkd20.effects import Effect, Mode, TextureSource, registry
 from vkd20.effects.texture import features
 from vkd20.errors import UserError
@@ -107,7 +107,7 @@ def mode(scene: Scene) -> Mode:
 EFFECT = Effect(
     name="normalmap", order=30,
     binding=BindingSpec(3, "normal_map", "sampler2D", ("fragment",)),
-    keys={"textures.normal": (DERIVED, _string),   # or an 8-bit image, e.g. the raised numberline_nmap_hires.png
+    keys={"textures.normal": (DERIVED, string_check),   # or an 8-bit image, e.g. the raised numberline_nmap_hires.png
           "material.bumps": ("out", choice("out", "in")),     # "in" negates the map's xy (cavities)
           "material.tbn": ("fragment", choice("fragment", "vertex"))},
     modes=(MODE, VERTEX_TBN), mode=mode,

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkd20.checks import MIN_SIGMA, _range, _string, in_range
+from vkd20.checks import MIN_SIGMA, in_range, range_check, string_check
 from vkd20.effects import Effect, Mode, TextureSource, file_stamp
 from vkd20.errors import UserError
 from vkd20.gpu.spec import BindingSpec
@@ -41,7 +41,7 @@ class Parallax:
     sigma: float = 1.0           # texels: the Gaussian applied at load, as the displacement's default
 
 
-CHECKS = {"scale": _range, "min_steps": in_range(1, MAX_STEPS, integer=True),
+CHECKS = {"scale": range_check, "min_steps": in_range(1, MAX_STEPS, integer=True),
           "max_steps": in_range(1, MAX_STEPS, integer=True), "refine": in_range(0, 16, integer=True),
           "sigma": in_range(MIN_SIGMA, 64)}
 
@@ -53,11 +53,11 @@ def paths(scene: Scene):
 def height_texels(scene: Scene) -> np.ndarray:
     """The uploaded map: uint16, row 0 at v = 0, filtered with the Gaussian of `sigma` (radius 2 sigma) --
     decoded and filtered once, by the displacement's cache of the same map."""
-    from vkd20.effects.displacement import _height_texels
+    from vkd20.effects.displacement import decoded_height
 
     (path,) = paths(scene)
     sigma = scene.parallax.sigma
-    return _height_texels(str(path), file_stamp(path), True, max(1, int(np.ceil(2 * sigma))), sigma)
+    return decoded_height(str(path), file_stamp(path), True, max(1, int(np.ceil(2 * sigma))), sigma)
 
 
 def load(scene: Scene) -> TextureSource:
@@ -93,7 +93,7 @@ MODE = Mode.of({"fragment": ("PARALLAX",)})
 EFFECT = Effect(
     name="parallax", order=40,
     binding=BindingSpec(5, "height_map", "sampler2D", ("fragment",)),
-    keys={"textures.height": ("numberline_df_inv.png", _string)},
+    keys={"textures.height": ("numberline_df_inv.png", string_check)},
     section=(Parallax, CHECKS), check=check,
     modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, sampler=sampler, specialization=specialization,

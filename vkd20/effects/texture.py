@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vkd20.assets.images import read_rgba8
-from vkd20.checks import _string, choice
+from vkd20.checks import choice, string_check
 from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.gpu.spec import BindingSpec
 
@@ -46,7 +46,7 @@ MODE = Mode.of({"fragment": ("TEXTURE",)})
 EFFECT = Effect(
     name="texture", order=10, default_on=True,
     binding=BindingSpec(1, "albedo_map", "sampler2D", ("fragment",)),
-    keys={"textures.albedo": ("numberline_hires.png", _string),
+    keys={"textures.albedo": ("numberline_hires.png", string_check),
           "material.specular_mode": ("blinn-phong", choice("blinn-phong", "lab"))},   # lab: 1 + tex.r * 100
     modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, features=features,

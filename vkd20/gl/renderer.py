@@ -62,10 +62,21 @@ Z_TO_GL = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 2, -1], [0, 0, 0, 1]], dt
 
 
 def _gl_library():
+    """libGL through ctypes, for the calls moderngl does not wrap (argument types declared once)."""
     path = ctypes.util.find_library("GL")
     if path is None:
         raise UserError(f"OpenGL (libGL.so.1) is missing: install the Debian packages {GL_PACKAGES}")
-    return ctypes.CDLL(path)
+    gl = ctypes.CDLL(path)
+    gl.glSamplerParameteri.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.c_int]
+    gl.glSamplerParameterf.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.c_float]
+    gl.glSamplerParameterfv.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_float)]
+    gl.glEnable.argtypes = [ctypes.c_uint]
+    gl.glDisable.argtypes = [ctypes.c_uint]
+    gl.glFrontFace.argtypes = [ctypes.c_uint]
+    gl.glPixelStorei.argtypes = [ctypes.c_uint, ctypes.c_int]
+    gl.glTexImage2D.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p]
+    return gl
 
 
 class GLRenderer:
@@ -83,15 +94,6 @@ class GLRenderer:
             raise UserError(f"no OpenGL 4.5 context through EGL ({exc}): install the Debian packages "
                             f"{GL_PACKAGES}") from None
         self._gl = _gl_library()
-        self._gl.glSamplerParameteri.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.c_int]
-        self._gl.glSamplerParameterf.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.c_float]
-        self._gl.glSamplerParameterfv.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_float)]
-        self._gl.glEnable.argtypes = [ctypes.c_uint]
-        self._gl.glDisable.argtypes = [ctypes.c_uint]
-        self._gl.glFrontFace.argtypes = [ctypes.c_uint]
-        self._gl.glPixelStorei.argtypes = [ctypes.c_uint, ctypes.c_int]
-        self._gl.glTexImage2D.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
-                                          ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p]
         # What a long-lived GL program keeps, as the Vulkan renderer does: programs, textures, samplers,
         # vertex buffers, framebuffers (a few each, oldest out), one uniform buffer.
         self._planner = FramePlanner()      # the same frame description as the Vulkan renderer's
@@ -228,24 +230,8 @@ class GLRenderer:
     def _framebuffer(self, scene: Scene, precision: str):
         """(framebuffer drawn into, single-sample framebuffer resolved into or None), cached by format."""
         key = (tuple(scene.size), scene.samples, precision, scene.view in COLOR_VIEWS)
-        fbo, resolve, _ = self._framebuffers.get(key, lambda: self._new_framebuffer(scene, precision))
+        fbo, resolve, _ = self._framebuffers.get(key, lambda: _new_framebuffer(self.ctx, scene, precision))
         return fbo, resolve
-
-    def _new_framebuffer(self, scene: Scene, precision: str):
-        ctx, size = self.ctx, tuple(scene.size)
-        if precision == "float":
-            internal, dtype = GL_RGBA32F, "f4"
-        else:
-            internal, dtype = (GL_SRGB8_ALPHA8 if scene.view in COLOR_VIEWS else GL_RGBA8), "f1"
-        samples = scene.samples if scene.samples > 1 else 0
-        color = ctx.texture(size, 4, samples=samples, dtype=dtype, internal_format=internal)
-        depth = ctx.depth_texture(size, samples=samples)
-        fbo = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
-        if not samples:
-            return fbo, None, [fbo, color, depth]
-        rcolor = ctx.texture(size, 4, dtype=dtype, internal_format=internal)
-        resolve = ctx.framebuffer(color_attachments=[rcolor])
-        return fbo, resolve, [fbo, resolve, color, depth, rcolor]
 
     def _geometry(self, frame: Frame):
         """The frame's vertex stream in a buffer, cached by the same key as the Vulkan renderer's."""
@@ -281,57 +267,12 @@ class GLRenderer:
         # a file changed on disk: what was made from its old version can never be asked for again
         for stamp in files if key not in self._textures else ():     # (a new stamp makes a new key)
             self._textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))
-        tex, mipmapped, _ = self._textures.get(key, lambda: self._upload(effect, scene))
+        tex, mipmapped, _ = self._textures.get(key, lambda: _upload(self.ctx, self._gl, effect, scene))
         return tex, mipmapped
-
-    def _upload(self, effect, scene: Scene):
-        """Every level from the CPU (vkd20/derived.py): glTexImage2D per level instead of glGenerateMipmap,
-        as the Vulkan renderer copies every level instead of blitting."""
-        src = derived.texels(effect, scene)
-        internal, dtype = _gl_format(src.format)
-        layers = src.layers
-        h, w = layers[0].shape[:2]
-        comps = 1 if internal == GL_R16 else 4
-        if src.cube:
-            tex = self.ctx.texture_cube((w, h), comps, b"".join(layer.tobytes() for layer in layers), dtype=dtype,
-                                        internal_format=internal)
-        else:
-            tex = self.ctx.texture((w, h), comps, layers[0], dtype=dtype, internal_format=internal)
-        if src.mipmaps:
-            tex.use(location=0)
-            for level in range(len(src.chain[0])):
-                for face, chain in enumerate(src.chain):
-                    target = GL_TEXTURE_CUBE_MAP_POSITIVE_X + face if src.cube else GL_TEXTURE_2D
-                    self._tex_image(target, level + 1, internal, chain[level])
-        return tex, src.mipmaps, derived.nbytes(src)
-
-    def _tex_image(self, target: int, level: int, internal: int, texels: np.ndarray) -> None:
-        fmt = GL_RED if texels.ndim == 2 else GL_RGBA
-        kind = GL_UNSIGNED_BYTE if texels.dtype == np.uint8 else GL_UNSIGNED_SHORT
-        h, w = texels.shape[:2]
-        data = np.ascontiguousarray(texels)
-        self._gl.glPixelStorei(GL_UNPACK_ALIGNMENT, 1)
-        self._gl.glTexImage2D(target, level, internal, w, h, 0, fmt, kind, data.ctypes.data_as(ctypes.c_void_p))
 
     def _sampler(self, s, cube: bool, mipmapped: bool):
         """A GL sampler object with the Vulkan sampler's settings (vkd20.gpu.memory.Sampler), cached."""
-        return self._samplers.get((s, cube, mipmapped), lambda: self._new_sampler(s, cube, mipmapped))
-
-    def _new_sampler(self, s, cube: bool, mipmapped: bool):
-        smp = self.ctx.sampler()
-        gl, glo = self._gl, smp._glo        # moderngl exposes no mirror wrap: set the GL object directly
-        mip = s.mipmap if mipmapped else "none"
-        gl.glSamplerParameteri(glo, GL_TEXTURE_MIN_FILTER, GL_MIN[(s.filter, mip)])
-        gl.glSamplerParameteri(glo, GL_TEXTURE_MAG_FILTER, GL_LINEAR if s.filter == "linear" else GL_NEAREST)
-        wrap = GL_WRAP["clamp"] if cube else GL_WRAP[s.wrap]
-        for axis in (GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R):
-            gl.glSamplerParameteri(glo, axis, wrap)
-        black = (ctypes.c_float * 4)(0.0, 0.0, 0.0, 1.0)          # VK_BORDER_COLOR_FLOAT_OPAQUE_BLACK
-        gl.glSamplerParameterfv(glo, GL_TEXTURE_BORDER_COLOR, black)
-        gl.glSamplerParameterf(glo, GL_TEXTURE_MAX_ANISOTROPY, float(s.anisotropy))
-        if mip == "none":
-            gl.glSamplerParameterf(glo, GL_TEXTURE_MAX_LOD, 0.0)
-        return smp
+        return self._samplers.get((s, cube, mipmapped), lambda: _new_sampler(self.ctx, self._gl, s, cube, mipmapped))
 
     def _program(self, shaders, plan):
         """The program of these (stage, source, defines), with the plan's specialization constants."""
@@ -380,6 +321,73 @@ class GLRenderer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _new_framebuffer(ctx, scene: Scene, precision: str):
+    """The multisampled framebuffer drawn into and, with MSAA, the single-sample one resolved into."""
+    size = tuple(scene.size)
+    if precision == "float":
+        internal, dtype = GL_RGBA32F, "f4"
+    else:
+        internal, dtype = (GL_SRGB8_ALPHA8 if scene.view in COLOR_VIEWS else GL_RGBA8), "f1"
+    samples = scene.samples if scene.samples > 1 else 0
+    color = ctx.texture(size, 4, samples=samples, dtype=dtype, internal_format=internal)
+    depth = ctx.depth_texture(size, samples=samples)
+    fbo = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
+    if not samples:
+        return fbo, None, [fbo, color, depth]
+    rcolor = ctx.texture(size, 4, dtype=dtype, internal_format=internal)
+    resolve = ctx.framebuffer(color_attachments=[rcolor])
+    return fbo, resolve, [fbo, resolve, color, depth, rcolor]
+
+
+def _upload(ctx, gl, effect, scene: Scene):
+    """Every level from the CPU (vkd20/derived.py): glTexImage2D per level instead of glGenerateMipmap,
+    as the Vulkan renderer copies every level instead of blitting."""
+    src = derived.texels(effect, scene)
+    internal, dtype = _gl_format(src.format)
+    layers = src.layers
+    h, w = layers[0].shape[:2]
+    comps = 1 if internal == GL_R16 else 4
+    if src.cube:
+        tex = ctx.texture_cube((w, h), comps, b"".join(layer.tobytes() for layer in layers), dtype=dtype,
+                               internal_format=internal)
+    else:
+        tex = ctx.texture((w, h), comps, layers[0], dtype=dtype, internal_format=internal)
+    if src.mipmaps:
+        tex.use(location=0)
+        for level in range(len(src.chain[0])):
+            for face, chain in enumerate(src.chain):
+                target = GL_TEXTURE_CUBE_MAP_POSITIVE_X + face if src.cube else GL_TEXTURE_2D
+                _tex_image(gl, target, level + 1, internal, chain[level])
+    return tex, src.mipmaps, derived.nbytes(src)
+
+
+def _tex_image(gl, target: int, level: int, internal: int, texels: np.ndarray) -> None:
+    fmt = GL_RED if texels.ndim == 2 else GL_RGBA
+    kind = GL_UNSIGNED_BYTE if texels.dtype == np.uint8 else GL_UNSIGNED_SHORT
+    h, w = texels.shape[:2]
+    data = np.ascontiguousarray(texels)
+    gl.glPixelStorei(GL_UNPACK_ALIGNMENT, 1)
+    gl.glTexImage2D(target, level, internal, w, h, 0, fmt, kind, data.ctypes.data_as(ctypes.c_void_p))
+
+
+def _new_sampler(ctx, gl, s, cube: bool, mipmapped: bool):
+    """A GL sampler object with the Vulkan sampler's settings (vkd20.gpu.memory.Sampler)."""
+    smp = ctx.sampler()
+    glo = smp._glo        # moderngl exposes no mirror wrap: set the GL object directly
+    mip = s.mipmap if mipmapped else "none"
+    gl.glSamplerParameteri(glo, GL_TEXTURE_MIN_FILTER, GL_MIN[(s.filter, mip)])
+    gl.glSamplerParameteri(glo, GL_TEXTURE_MAG_FILTER, GL_LINEAR if s.filter == "linear" else GL_NEAREST)
+    wrap = GL_WRAP["clamp"] if cube else GL_WRAP[s.wrap]
+    for axis in (GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R):
+        gl.glSamplerParameteri(glo, axis, wrap)
+    black = (ctypes.c_float * 4)(0.0, 0.0, 0.0, 1.0)          # VK_BORDER_COLOR_FLOAT_OPAQUE_BLACK
+    gl.glSamplerParameterfv(glo, GL_TEXTURE_BORDER_COLOR, black)
+    gl.glSamplerParameterf(glo, GL_TEXTURE_MAX_ANISOTROPY, float(s.anisotropy))
+    if mip == "none":
+        gl.glSamplerParameterf(glo, GL_TEXTURE_MAX_LOD, 0.0)
+    return smp
 
 
 def _components(vk_format: int) -> int:

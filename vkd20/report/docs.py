@@ -61,7 +61,7 @@ class Table:
 
 
 def namespace(bench: Path) -> dict:
-    from vkd20.bench import markdown_table
+    from vkd20.studies.common import markdown_table
 
     tables = {p.stem.replace("-", "_"): Table(p.stem.replace("-", "_"), p) for p in sorted(bench.glob("*.csv"))}
 

@@ -11,6 +11,7 @@ from PIL import Image, ImageDraw
 from vkd20.assets.images import read_gray16
 from vkd20.colour import srgb_encode
 from vkd20.output import atomic_write_bytes, png_bytes
+from vkd20.report.tessellation import closeup
 from vkd20.resources import DATA_DIR
 from vkd20.scene import load_scene, with_overrides
 
@@ -92,7 +93,6 @@ def arrow_texture(path: Path, n: int = 64) -> Path:
 def make_figures(out: Path, size: int = 512) -> list[Path]:
     from vkd20.progress import Progress
     from vkd20.renderer import Renderer
-    from vkd20.report.tessellation import closeup
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -107,83 +107,99 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
     sz = {"size": [size, size]}
     with Renderer() as r, tempfile.TemporaryDirectory() as tmp:
         shot = lambda scene, **kw: _u8(r.render(with_overrides(scene, **{**sz, **kw})).image)  # noqa: E731
-        save("lab3-1-texture.png", shot(load_scene("lab3-1-texture")))
-        env = load_scene("lab3-2-envmap")
-        save("lab3-2-envmap.png", _labelled([
-            ("cube-test, reflectivity 0.6", shot(env, **{"textures.environment": "cube-test",
-                                                       "material.reflectivity": 0.6})),
-            ("cube-room, reflectivity 0.45", shot(env))], 2))
-        save("lab3-3-normalmap.png", shot(load_scene("lab3-3-normalmap")))
-        coarse = coarse_displacement_map(Path(tmp) / "coarse.png")
-        close = closeup()
-        cam = {"camera.eye": close["eye"], "camera.target": close["target"], "camera.up": close["up"],
-               "camera.fov_y": close["fov_y"]}
-        disp = with_overrides(load_scene("lab3-4-as-written"), **cam)
-        panels = []
-        for label, mp in (("our 16-bit map", None), ("coarse 8-bit map", str(coarse))):
-            for sampling in ("nearest", "gaussian"):
-                extra = {"displacement.sampling": sampling}
-                if mp:
-                    extra["textures.displacement"] = mp
-                how = "one lookup (Fig. 4b)" if sampling == "nearest" else "Gaussian 5x5 (Fig. 4a)"
-                panels.append((f"{label}: {how}", shot(disp, **extra)))
-        save("lab3-4-sampling.png", _labelled(panels, 2))
-        graze = grazing_camera(19, 83.0)
-        disp_scene = load_scene("lab3-4-displacement")
-        bump_scene = with_overrides(disp_scene, effects=["texture", "envmap", "normalmap"])
-        save("lab3-4-vs-normalmap.png", _labelled([
-            ("normal map at 83 degrees: the face stays flat", shot(bump_scene, **graze)),
-            ("displacement at 83 degrees: the engraving cuts the profile", shot(disp_scene, **graze))], 2))
-        # The same close-up before and after: the lab's method (one patch per face at 64/1, TES normals)
-        # and the converged default (16 x 16 patches, adaptive levels, per-pixel normals).
-        panels = []
-        for label, preset in (("the lab's method (lab3-4-as-written)", "lab3-4-as-written"),
-                              ("beyond the lab (lab3-4-displacement)", "lab3-4-displacement")):
-            for where, cam in (("close-up", {"camera.eye": close["eye"], "camera.target": close["target"],
-                                             "camera.up": close["up"], "camera.fov_y": close["fov_y"]}),
-                               ("83 degrees", graze)):
-                panels.append((f"{label}, {where}", shot(load_scene(preset), **cam)))
-        save("lab3-4-before-after.png", _labelled(panels, 2))
-        save("full.png", shot(load_scene("full")))
-        base = with_overrides(load_scene("full"), size=[256, 256], background=[0, 0, 0],
-                              effects=["texture", "envmap", "normalmap", "displacement"])   # all six views
-        views = []
-        for view in ("shaded", "albedo", "normal", "uv", "depth", "tangent"):
-            img = r.render(with_overrides(base, view=view)).image
-            raw = np.round(np.clip(img[..., :3], 0, 1) * 255).astype(np.uint8)
-            px = _u8(img) if view in ("shaded", "albedo") else raw
-            views.append((f"--view {view}", px))
-        save("views.png", _labelled(views, 3))
-        # The porting study's figures: the same sampler settings through Vulkan and through the GL twin.
-        lab = load_scene("lab3-1-texture")
-        wraps = [(f"Vulkan {w}", _u8(r.render(with_overrides(lab, **wrap_scene(Path(tmp), w))).image)) for w in WRAPS]
-        try:
-            from vkd20.gl.renderer import GLRenderer
-
-            with GLRenderer() as gl:
-                wraps += [(f"OpenGL {w}", _u8(gl.render(with_overrides(lab, **wrap_scene(Path(tmp), w))).image))
-                          for w in WRAPS]
-        except Exception as exc:                     # the figure still shows the Vulkan row
-            print(f"figures: no GL row in wrap-modes.png ({exc})")
-        save("wrap-modes.png", _labelled(wraps, 4))
-        tex = load_scene("lab3-1-texture")
-        save("specular-modes.png", _labelled([
-            ("Blinn-Phong, shininess 48", shot(tex, size=[384, 384])),
-            ("lab: exponent 1 + tex.r * 100", shot(tex, size=[384, 384], **{"material.specular_mode": "lab"}))], 2))
-        nm = with_overrides(load_scene("lab3-3-normalmap"), size=[384, 384])
-        a = r.render(nm, precision="8bit").rgba8[..., :3]
-        b = r.render(with_overrides(nm, **{"material.tbn": "vertex"}), precision="8bit").rgba8[..., :3]
-        diff = np.clip(np.abs(a.astype(int) - b.astype(int)) * 64, 0, 255).astype(np.uint8)
-        save("tbn-vertex-vs-fragment.png", _labelled([("TBN in the fragment stage", a), ("TBN in the vertex stage", b),
-                                                      ("difference x 64", diff)], 3))
-        from vkd20.report.convergence import close_up_camera
-
-        cams = {f"camera.{k}": v for k, v in close_up_camera(80.0, 1.2).items()}
-        full = load_scene("full")
-        save("relief-80-degrees.png", _labelled([
-            (label, shot(full, size=[384, 384], **cams, **dict(changes)))
-            for label, changes in (("normal map", {"effects": ["texture", "envmap", "normalmap"]}),
-                                   ("parallax occlusion", {"effects": ["texture", "envmap", "parallax"]}),
-                                   ("displacement (default)", {}))], 3))
+        tmpdir = Path(tmp)
+        _lab_figures(shot, save, tmpdir)
+        _views_and_wraps(r, shot, save, tmpdir)
+        _comparisons(r, shot, save)
     progress.close()
     return written
+
+
+def _lab_figures(shot, save, tmp: Path) -> None:
+    """The lab's four tasks, and its displacement map's sampling and relief against the normal map."""
+    save("lab3-1-texture.png", shot(load_scene("lab3-1-texture")))
+    env = load_scene("lab3-2-envmap")
+    save("lab3-2-envmap.png", _labelled([
+        ("cube-test, reflectivity 0.6", shot(env, **{"textures.environment": "cube-test",
+                                                   "material.reflectivity": 0.6})),
+        ("cube-room, reflectivity 0.45", shot(env))], 2))
+    save("lab3-3-normalmap.png", shot(load_scene("lab3-3-normalmap")))
+    coarse = coarse_displacement_map(tmp / "coarse.png")
+    close = closeup()
+    cam = {"camera.eye": close["eye"], "camera.target": close["target"], "camera.up": close["up"],
+           "camera.fov_y": close["fov_y"]}
+    disp = with_overrides(load_scene("lab3-4-as-written"), **cam)
+    panels = []
+    for label, mp in (("our 16-bit map", None), ("coarse 8-bit map", str(coarse))):
+        for sampling in ("nearest", "gaussian"):
+            extra = {"displacement.sampling": sampling}
+            if mp:
+                extra["textures.displacement"] = mp
+            how = "one lookup (Fig. 4b)" if sampling == "nearest" else "Gaussian 5x5 (Fig. 4a)"
+            panels.append((f"{label}: {how}", shot(disp, **extra)))
+    save("lab3-4-sampling.png", _labelled(panels, 2))
+    graze = grazing_camera(19, 83.0)
+    disp_scene = load_scene("lab3-4-displacement")
+    bump_scene = with_overrides(disp_scene, effects=["texture", "envmap", "normalmap"])
+    save("lab3-4-vs-normalmap.png", _labelled([
+        ("normal map at 83 degrees: the face stays flat", shot(bump_scene, **graze)),
+        ("displacement at 83 degrees: the engraving cuts the profile", shot(disp_scene, **graze))], 2))
+    # The same close-up before and after: the lab's method (one patch per face at 64/1, TES normals)
+    # and the converged default (16 x 16 patches, adaptive levels, per-pixel normals).
+    panels = []
+    for label, preset in (("the lab's method (lab3-4-as-written)", "lab3-4-as-written"),
+                          ("beyond the lab (lab3-4-displacement)", "lab3-4-displacement")):
+        for where, cam in (("close-up", {"camera.eye": close["eye"], "camera.target": close["target"],
+                                         "camera.up": close["up"], "camera.fov_y": close["fov_y"]}),
+                           ("83 degrees", graze)):
+            panels.append((f"{label}, {where}", shot(load_scene(preset), **cam)))
+    save("lab3-4-before-after.png", _labelled(panels, 2))
+
+
+def _views_and_wraps(r, shot, save, tmp: Path) -> None:
+    """The default scene, every --view, and the wrap modes through both APIs."""
+    save("full.png", shot(load_scene("full")))
+    base = with_overrides(load_scene("full"), size=[256, 256], background=[0, 0, 0],
+                          effects=["texture", "envmap", "normalmap", "displacement"])   # all six views
+    views = []
+    for view in ("shaded", "albedo", "normal", "uv", "depth", "tangent"):
+        img = r.render(with_overrides(base, view=view)).image
+        raw = np.round(np.clip(img[..., :3], 0, 1) * 255).astype(np.uint8)
+        px = _u8(img) if view in ("shaded", "albedo") else raw
+        views.append((f"--view {view}", px))
+    save("views.png", _labelled(views, 3))
+    # The porting study's figures: the same sampler settings through Vulkan and through the GL twin.
+    lab = load_scene("lab3-1-texture")
+    wraps = [(f"Vulkan {w}", _u8(r.render(with_overrides(lab, **wrap_scene(tmp, w))).image)) for w in WRAPS]
+    try:
+        from vkd20.gl.renderer import GLRenderer
+
+        with GLRenderer() as gl:
+            wraps += [(f"OpenGL {w}", _u8(gl.render(with_overrides(lab, **wrap_scene(tmp, w))).image))
+                      for w in WRAPS]
+    except Exception as exc:                     # the figure still shows the Vulkan row
+        print(f"figures: no GL row in wrap-modes.png ({exc})")
+    save("wrap-modes.png", _labelled(wraps, 4))
+
+
+def _comparisons(r, shot, save) -> None:
+    """The specular modes, TBN in the vertex or fragment stage, and the relief techniques at 80 degrees."""
+    tex = load_scene("lab3-1-texture")
+    save("specular-modes.png", _labelled([
+        ("Blinn-Phong, shininess 48", shot(tex, size=[384, 384])),
+        ("lab: exponent 1 + tex.r * 100", shot(tex, size=[384, 384], **{"material.specular_mode": "lab"}))], 2))
+    nm = with_overrides(load_scene("lab3-3-normalmap"), size=[384, 384])
+    a = r.render(nm, precision="8bit").rgba8[..., :3]
+    b = r.render(with_overrides(nm, **{"material.tbn": "vertex"}), precision="8bit").rgba8[..., :3]
+    diff = np.clip(np.abs(a.astype(int) - b.astype(int)) * 64, 0, 255).astype(np.uint8)
+    save("tbn-vertex-vs-fragment.png", _labelled([("TBN in the fragment stage", a), ("TBN in the vertex stage", b),
+                                                  ("difference x 64", diff)], 3))
+    from vkd20.studies.convergence import close_up_camera
+
+    cams = {f"camera.{k}": v for k, v in close_up_camera(80.0, 1.2).items()}
+    full = load_scene("full")
+    save("relief-80-degrees.png", _labelled([
+        (label, shot(full, size=[384, 384], **cams, **dict(changes)))
+        for label, changes in (("normal map", {"effects": ["texture", "envmap", "normalmap"]}),
+                               ("parallax occlusion", {"effects": ["texture", "envmap", "parallax"]}),
+                               ("displacement (default)", {}))], 3))

@@ -11,14 +11,15 @@ from __future__ import annotations
 import statistics
 import time
 
+from vkd20.renderer import Renderer
+from vkd20.scene import load_scene
+from vkd20.studies.common import StudyRun, markdown_table
+
 COLUMNS = ["scene", "size", "precision", "gpu_ms", "submit_to_pixels_ms", "call_ms", "call_over_gpu",
            "call_over_submit_to_pixels"]
 
 
 def overhead_study(sizes=((512, 512), (800, 800)), repeats: int = 9) -> list[dict]:
-    from vkd20.renderer import Renderer
-    from vkd20.scene import load_scene
-
     rows = []
     with Renderer() as r:
         for preset in ("lab3-1-texture", "full"):
@@ -39,3 +40,9 @@ def overhead_study(sizes=((512, 512), (800, 800)), repeats: int = 9) -> list[dic
                                  "gpu_ms": g, "submit_to_pixels_ms": w, "call_ms": c, "call_over_gpu": c / g,
                                  "call_over_submit_to_pixels": c / w})
     return rows
+
+
+def run(ctx: StudyRun) -> None:
+    rows = overhead_study(((256, 256),) if ctx.quick else ((512, 512), (800, 800)), 3 if ctx.quick else 9)
+    ctx.write("overhead", rows, COLUMNS, f"One Renderer on {ctx.device}, medians after warm-up.\n\n"
+              + markdown_table(rows, COLUMNS))

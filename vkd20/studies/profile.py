@@ -11,6 +11,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from vkd20.studies.common import StudyRun, markdown_table, write_csv
+
 COLUMNS = ["phase", "ms_median", "ms_min", "runs"]
 
 
@@ -82,3 +84,13 @@ def process_study(runs: int = 5, with_gl: bool = True) -> list[dict]:
         bare = next(b for b in rows if b["api"] == r["api"] and b["process"].startswith("bare"))
         r["over_bare_die"] = round(r["wall_s_median"] / bare["wall_s_median"], 2)
     return rows
+
+
+def run(ctx: StudyRun) -> None:
+    rows = profile_study(1 if ctx.quick else 5)
+    procs = process_study(1 if ctx.quick else 7)
+    write_csv(procs, ctx.out / "processes.csv", PROCESS_COLUMNS)
+    ctx.write("profile", rows, COLUMNS, f"`python -m vkd20 render --profile` (the default scene, 800x800) on "
+              f"{ctx.device}, Mesa's shader cache and vkd20's disk cache warm (the memory rows are MB).\n\n"
+              + markdown_table(rows, COLUMNS) + "\nWhole `render` processes, alternated round by round:\n\n"
+              + markdown_table(procs, PROCESS_COLUMNS))
