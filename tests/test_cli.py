@@ -84,6 +84,30 @@ def test_export_mesh_round_trips(tmp_path, capsys):
     assert np.allclose(m.uvs, ref.uvs, atol=1e-8)
     assert np.allclose(m.normals, ref.normals, atol=1e-8)
     assert m.face_names == ref.face_names
+    # every corner names its normal (v/vt/vn), so importers keep the vn lines
+    corners = [c for ln in text.splitlines() if ln.startswith("f ") for c in ln.split()[1:]]
+    assert len(corners) == 60 and all(len(c.split("/")) == 3 for c in corners)
+    assert {int(c.split("/")[2]) for c in corners} == set(range(1, 61))
+
+
+def test_keys_the_frame_cannot_use_are_warnings(tmp_path, capsys):
+    out = tmp_path / "w.png"
+    code, _, err = run_cli(capsys, "render", "--size", "24x24", "--samples", "1", "--set", "displacement.inner=16",
+                           "--set", "material.bumps=in", "-o", str(out))
+    assert code == 0, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("warning:")]
+    assert len(lines) == 2
+    assert "material.bumps" in lines[0] and "normalmap is not among the effects" in lines[0]
+    assert "displacement.inner" in lines[1] and "levels = 'fixed'" in lines[1]
+    side = json.loads((tmp_path / "w.png.json").read_text())
+    assert [f"warning: {w}" for w in side["warnings"]] == lines
+
+
+def test_presets_set_no_key_they_cannot_use():
+    from vkd20.effects import unused_keys
+    from vkd20.scene import load_scene, preset_names
+
+    assert {p: unused_keys(load_scene(p)) for p in preset_names()} == {p: () for p in preset_names()}
 
 
 def test_info_answers_the_labs_questions(capsys):

@@ -35,7 +35,8 @@ def test_bench_tables_are_their_csvs(csv_path):
 
     # a CSV without a markdown of its own is shown by another page
     md = {"convergence-cameras": DOCS / "bench" / "convergence.md", "limits": DOCS / "porting.md",
-           "processes": DOCS / "bench" / "profile.md"}.get(
+           "processes": DOCS / "bench" / "profile.md",
+           "turntable-processes": DOCS / "bench" / "turntable.md"}.get(
         csv_path.stem, csv_path.with_suffix(".md"))
     with open(csv_path, newline="") as f:
         rows = [{k: _value(v) for k, v in r.items()} for r in csv.DictReader(f)]

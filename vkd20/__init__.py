@@ -7,6 +7,8 @@
     frame.rgba8      # uint8 H x W x 4, sRGB, row 0 at the top
     frame.image      # float32 H x W x 4, linear RGB + coverage
     frame.save("d20.png")   # and d20.png.json, atomically
+    with vkd20.Renderer() as r:             # many frames: one device, one set of caches
+        frames = [f.rgba8 for f in r.render_many(vkd20.turntable(scene, 24), precision="8bit")]
 
 Heavy modules (the Vulkan binding, numpy) load on first use, so `python -m vkd20.spirv` needs neither.
 """
@@ -18,7 +20,7 @@ __version__ = "0.2.0"
 _LAZY = {
     "Renderer": "vkd20.renderer", "RenderResult": "vkd20.result",
     "Scene": "vkd20.scene", "load_scene": "vkd20.scene", "with_overrides": "vkd20.scene",
-    "preset_names": "vkd20.scene", "orbit_eye": "vkd20.camera",
+    "preset_names": "vkd20.scene", "orbit_eye": "vkd20.camera", "turntable": "vkd20.animation",
     "UserError": "vkd20.errors", "RenderError": "vkd20.errors",
 }
 __all__ = ["__version__", *_LAZY]

@@ -20,6 +20,8 @@ Studies (--study):
 - gl: every preset through Vulkan and through the OpenGL twin (vkd20/gl): wall time per frame and per
   process, Vulkan / GL, the same primitives and pixels.
 - hybrid: displacement's cost over the frame without it, hybrid and all-tessellated, and where it goes.
+- turntable: frames per second of a 24-frame turntable written while rendering, against the steady-state
+  frame time, and whole `render --turntable` processes against the GPU time.
 
 One module per study in vkd20/studies/ (each with a `run(StudyRun)`), the measuring pieces they share in
 vkd20/studies/common.py; this module only parses the options and dispatches.

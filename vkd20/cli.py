@@ -47,7 +47,8 @@ def _parse_set(items: list[str]) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise UserError(f"--set: expected KEY=VALUE (e.g. displacement.inner=16 or mesh=my.obj), got {item!r}")
+            raise UserError(f"--set: expected KEY=VALUE (e.g. displacement.pixels_per_segment=8 or mesh=my.obj), "
+                            f"got {item!r}")
         try:
             out[key] = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
@@ -84,12 +85,15 @@ def _bad(flag: str, value, expected: str):
 
 
 def cmd_render(args: argparse.Namespace) -> int:
+    from vkd20.console import report
     from vkd20.effects import registry
     from vkd20.image_io import output_kind, refuse_inputs_as_output, write_render
     from vkd20.renderer import Renderer
 
     t_scene = time.perf_counter()
-    out = Path(args.output)
+    if args.turntable is not None or args.path is not None:
+        return _render_animation(args)
+    out = Path(args.output or "d20.png")
     kind = output_kind(out)
     scene = scene_from_args(args)
     inputs = [p for e in scene.effects for p in registry()[e].source_paths(scene)]
@@ -104,12 +108,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         held = r.memory()
         t_close = time.perf_counter()
     t_closed = time.perf_counter()
-    problems = r.validation_messages   # read after close: leaks are reported at vkDestroyDevice
-    for w in warnings:
-        print(f"warning: {w}", file=sys.stderr)
-    if problems:
-        for m in problems:
-            print(f"validation {m.severity}: {m.text}", file=sys.stderr)
+    if report(warnings, r.validation_messages):    # read after close: leaks come at vkDestroyDevice
         return 1
     written: dict = {}
     write_render(out, result, timings=written)
@@ -140,6 +139,20 @@ def cmd_render(args: argparse.Namespace) -> int:
         print(f"{'total':64s} {total:8.1f}", file=sys.stderr)
         _print_memory(held)
     return 0
+
+
+def _render_animation(args: argparse.Namespace) -> int:
+    from vkd20.animate import DEFAULT_OUTPUT, render_animation
+    from vkd20.animation_io import animation_kind
+    from vkd20.effects import registry
+    from vkd20.image_io import refuse_inputs_as_output
+
+    out = Path(args.output or DEFAULT_OUTPUT)
+    animation_kind(out)                          # the output's error before the scene's
+    scene = scene_from_args(args)
+    inputs = [p for e in scene.effects for p in registry()[e].source_paths(scene)]
+    refuse_inputs_as_output(out, inputs + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
+    return render_animation(args, scene)
 
 
 def _print_memory(held: dict[str, int]) -> None:
@@ -312,8 +325,15 @@ def _add_render(sub) -> None:
                        description="Render a scene to OUT.png (8-bit sRGB RGB) or OUT.npy (float32 linear RGBA), "
                                    "each with its JSON sidecar OUT.png.json / OUT.npy.json.")
     r.add_argument("--scene", default="full", help="TOML scene file or preset name")
-    r.add_argument("-o", "--output", default="d20.png",
-                   help="OUT.png or OUT.npy; the sidecar is written beside it as OUT.png.json (or OUT.npy.json)")
+    r.add_argument("-o", "--output", default=None,
+                   help="OUT.png or OUT.npy; the sidecar is written beside it as OUT.png.json (or OUT.npy.json) "
+                        "(default: d20.png)")
+    r.add_argument("--turntable", type=int, metavar="N",
+                   help="N frames orbiting the camera's target through 360 degrees at its distance and elevation; "
+                        "-o then names .webp (default d20.webp), .png (APNG), .gif, .npy or a folder DIR/")
+    r.add_argument("--path", metavar="CAMERAS.toml", help="frames from a list of [[camera]] tables (see "
+                   "vkd20/animation.py; frames_between = K interpolates)")
+    r.add_argument("--fps", type=float, default=24.0, help="frames per second of an animated file")
     r.add_argument("--size", metavar="WxH", help=f"image size in pixels {SCENE}")
     r.add_argument("--samples", choices=["1", "4"], help=f"MSAA samples {SCENE}")
     r.add_argument("--camera", metavar="AZ,EL,DIST",
@@ -323,7 +343,7 @@ def _add_render(sub) -> None:
     r.add_argument("--background", metavar="R,G,B|environment", help=f"sRGB colour in 0..1, or environment {SCENE}")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="any scene key, top-level or SECTION.KEY, value in TOML syntax; repeatable "
-                        "(e.g. --set displacement.inner=16 --set mesh=my.obj)")
+                        "(e.g. --set displacement.pixels_per_segment=8 --set mesh=my.obj)")
     r.add_argument("--validate", action="store_true", help="Vulkan validation on; any message fails (exit 1)")
     r.add_argument("--profile", action="store_true",
                    help="print where the process's time went (imports to the file on disk) to stderr")

@@ -79,13 +79,16 @@ def build(cls: np.ndarray, triangles: np.ndarray, tes_vertices: np.ndarray, patc
 
 
 def _split(verts: np.ndarray, per_draw: int, cap: int | None) -> tuple[list[tuple[int, int]], bool]:
-    """(first patch, patch count) per draw over patches with these evaluated vertex counts."""
+    """(first patch, patch count) per draw over patches with these evaluated vertex counts: at most
+    per_draw patches, and at most cap vertices unless one patch alone is above it (one running sum,
+    searched per draw)."""
     draws, first, split = [], 0, False
+    total = np.cumsum(verts) if cap is not None else None
     while first < len(verts):
         last = min(first + per_draw, len(verts))
-        if cap is not None:
-            total = np.cumsum(verts[first:last])
-            fits = max(1, int(np.searchsorted(total, cap, side="right")))
+        if total is not None:
+            before = total[first - 1] if first else 0
+            fits = max(1, int(np.searchsorted(total[first:last], before + cap, side="right")))
             split |= fits < last - first
             last = first + fits
         draws.append((first, last - first))

@@ -25,7 +25,7 @@ from vkd20.adaptive import PatchGeometry
 from vkd20.cache import Cache
 from vkd20.camera import matrices
 from vkd20.drawlists import DrawLists
-from vkd20.effects import Effect
+from vkd20.effects import Effect, unused_keys
 from vkd20.errors import UserError
 from vkd20.mesh import Mesh, d20, read_obj, refine
 from vkd20.plan import Plan, make_plan
@@ -86,6 +86,12 @@ class Frame:
     work: tuple[np.ndarray, np.ndarray] | None = None   # predicted triangles, TES vertices per patch
     draws: DrawLists | None = None          # None: one plain draw of the whole stream
     warnings: list[str] = field(default_factory=list)
+    files: dict[str, tuple] = field(default_factory=dict)   # effect -> file_key of its source files
+
+    def texture_key(self, effect: Effect) -> tuple:
+        """What decides an effect's uploaded texels: its files (as they are now), mips, the variant."""
+        return ("image", effect.name, self.files[effect.name], self.scene.sampler.mipmap != "none",
+                effect.texture_variant(self.scene))
 
     @property
     def vertex_key(self) -> tuple:
@@ -124,13 +130,13 @@ class FramePlanner:
         self.meshes.begin_frame()
         plan = plan if plan is not None else make_plan(scene)
         owner = next((e for e in plan.active if e.tessellation), None) if plan.tessellated else None
-        warnings: list[str] = []
+        warnings: list[str] = list(unused_keys(scene))
         levels = owner.tessellation.levels(scene, max_level, warnings) if owner else (1.0, 1.0)
         mesh_key, mesh = self._mesh(scene, owner, on_stale)
         frame = Frame(scene, plan, matrices(scene.camera, *scene.size), levels, mesh_key, mesh, owner=owner,
-                      warnings=warnings)
+                      warnings=warnings, files={e.name: file_key(e.source_paths(scene)) for e in plan.active})
         if plan.needs_patch_info:
-            frame.patch_info_key, frame.patch_info = self._patch_info(plan, scene, mesh_key, mesh)
+            frame.patch_info_key, frame.patch_info = self._patch_info(frame)
         if owner is not None:
             self._draw_lists(frame, max_level, vertex_cap)
         return frame
@@ -157,12 +163,12 @@ class FramePlanner:
             mesh = self.meshes.get(key, self.timed("mesh", lambda: refine(base, k)))
         return key, mesh
 
-    def _patch_info(self, plan: Plan, scene: Scene, mesh_key: tuple, mesh: Mesh):
+    def _patch_info(self, frame: Frame):
         """The per-patch vertex stream of the effect that asks for one (cached with the mesh and its files)."""
-        (effect,) = [e for e in plan.active if "patch_info" in e.mode(scene).needs]
-        key = ("patch_info", effect.name, mesh_key, file_key(effect.source_paths(scene)),
-               effect.texture_variant(scene))
-        return key, self.meshes.get(key, self.timed("mesh", lambda: derived.patch_info(effect, scene, mesh)))
+        scene = frame.scene
+        (effect,) = [e for e in frame.plan.active if "patch_info" in e.mode(scene).needs]
+        key = ("patch_info", effect.name, frame.mesh_key, frame.files[effect.name], effect.texture_variant(scene))
+        return key, self.meshes.get(key, self.timed("mesh", lambda: derived.patch_info(effect, scene, frame.mesh)))
 
     def _draw_lists(self, frame: Frame, max_level: float, vertex_cap: int | None) -> None:
         tess, scene = frame.owner.tessellation, frame.scene

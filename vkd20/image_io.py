@@ -50,12 +50,20 @@ def write_render(path: Path, result, compress_level: int = 3, timings: dict | No
     data = (png_bytes(np.ascontiguousarray(result.rgba8[..., :3]), compress_level) if kind == "png"
             else npy_bytes(result.image))
     t1 = time.perf_counter()
-    side = sidecar_path(path)
+    commit_files(path, [(path, data), (sidecar_path(path), json_text(result.sidecar).encode())])
+    if timings is not None:
+        timings["encode_ms"] = (t1 - t0) * 1e3
+        timings["write_ms"] = (time.perf_counter() - t1) * 1e3
+
+
+def commit_files(path: Path, files: list[tuple[Path, bytes]]) -> None:
+    """Every (final name, bytes) written to a temporary beside it, then all renamed into place: all of
+    them or none (a failure puts back the files they replace). Errors name `path`."""
     staged: list[tuple[Path, Path]] = []
     backups: dict[Path, Path] = {}       # final -> a hard link to the file it replaces
     committed: list[Path] = []
     try:
-        for final, payload in ((path, data), (side, json_text(result.sidecar).encode())):
+        for final, payload in files:
             tmp = temporary_path(final)
             staged.append((tmp, final))
             write_file(tmp, payload)
@@ -80,6 +88,3 @@ def write_render(path: Path, result, compress_level: int = 3, timings: dict | No
     finally:
         for leftover in [tmp for tmp, _ in staged] + list(backups.values()):
             remove_quietly(leftover)
-    if timings is not None:
-        timings["encode_ms"] = (t1 - t0) * 1e3
-        timings["write_ms"] = (time.perf_counter() - t1) * 1e3

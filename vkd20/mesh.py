@@ -199,8 +199,8 @@ def write_obj(mesh: Mesh, path: Path) -> None:
     starts = [f for f in range(len(names)) if f == 0 or names[f] != names[f - 1]] + [len(names)]
     for lo, hi in zip(starts, starts[1:], strict=False):
         i = 3 * np.arange(lo, hi) + 1
-        idx = np.stack([i, i, i + 1, i + 1, i + 2, i + 2], axis=1).ravel()
-        parts.append(f"g {names[lo]}\n" + ("f %d/%d %d/%d %d/%d\n" * (hi - lo)) % tuple(idx.tolist()))
+        idx = np.stack([i, i, i, i + 1, i + 1, i + 1, i + 2, i + 2, i + 2], axis=1).ravel()
+        parts.append(f"g {names[lo]}\n" + ("f %d/%d/%d %d/%d/%d %d/%d/%d\n" * (hi - lo)) % tuple(idx.tolist()))
     atomic_write_text(path, "".join(parts))
 
 

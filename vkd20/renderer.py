@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -23,7 +24,7 @@ from vkd20.colour import srgb_decode
 from vkd20.drawlists import DrawLists
 from vkd20.effects import STREAM, Effect, TextureSource
 from vkd20.errors import RenderError, UserError
-from vkd20.frame import Frame, FramePlanner, file_key, names_other_version, timed
+from vkd20.frame import Frame, FramePlanner, names_other_version, timed
 from vkd20.gpu.context import Context, Instance
 from vkd20.gpu.memory import Buffer, Image, Sampler, format_name, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
@@ -127,10 +128,9 @@ class _Device:
     def target(self, w: int, h: int, samples: int, fmt: int) -> RenderTarget:
         return self.targets.get((w, h, samples, fmt), lambda: RenderTarget(self.ctx, w, h, samples, fmt))
 
-    def uploaded(self, effect: Effect, scene: Scene) -> tuple[tuple, _Uploaded]:
-        paths = effect.source_paths(scene)
-        files = file_key(paths)
-        key = ("image", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
+    def uploaded(self, effect: Effect, frame: Frame) -> tuple[tuple, _Uploaded]:
+        scene, files = frame.scene, frame.files[effect.name]
+        key = frame.texture_key(effect)
         # A file changed on disk since: the uploads made from its old version can never be asked for again.
         for stamp in files if key not in self.textures else ():     # (a new stamp makes a new key)
             self.textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))
@@ -321,6 +321,12 @@ class Renderer:
         except (vk.VkError, vk.VkException) as exc:
             raise RenderError(f"a Vulkan call failed: {type(exc).__name__}") from exc
 
+    def render_many(self, scenes, *, precision: str = "float") -> Iterator[RenderResult]:
+        """render() of each scene in turn, on this renderer's one device and caches (a turntable:
+        vkd20.animation.turntable). A generator: each result is made when it is asked for."""
+        for scene in scenes:
+            yield self.render(scene, precision=precision)
+
     def _render(self, scene: Scene, precision: str, wireframe: bool) -> RenderResult:
         t0 = time.perf_counter()
         frame = self._prepare(scene, wireframe, precision)
@@ -328,7 +334,7 @@ class Renderer:
         ctx = dev.ctx
         fmt = _target_format(scene, precision)
         target = dev.target(*scene.size, scene.samples, fmt)
-        textures = {e.binding.binding: dev.uploaded(e, scene) for e in frame.plan.active}
+        textures = {e.binding.binding: dev.uploaded(e, frame) for e in frame.plan.active}
         samplers = {e.binding.binding: dev.sampler(e, scene) for e in frame.plan.active}
         dset = dev.descriptor_set(frame.plan, textures, samplers)
         passes = self._passes(dev, frame.plan, target, wireframe)

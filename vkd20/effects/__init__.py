@@ -14,7 +14,8 @@ spirv.py or renderer.py):
   besides the files decides them (cache key); `sampler(scene)`: how they are read (default: [sampler]);
 - `uniforms`: the members of the Frame uniform block it fills (the block is declared once, in
   shaders/glsl/frame.glsl and vkd20/frame_uniforms.FIELDS, and checked against the SPIR-V reflection);
-- `check(scene, origin)`: rules across its own keys (one-line UserError);
+- `check(scene, origin)`: rules across its own keys (one-line UserError); `unused(scene)`: the keys a scene
+  sets that the effect's current mode ignores (a warning each, on stderr and in the sidecar);
 - `features(scene)`: device features it needs; `patch_info(scene, mesh)`: per-vertex data for "patch_info";
   `tessellation`: how its patches are refined, counted, budgeted and split into draws.
 
@@ -23,6 +24,7 @@ A new technique is one module here (found by `registry()`), its shader code, a p
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib
 import itertools
@@ -125,6 +127,7 @@ class Effect:
     patch_info: Callable | None = None      # (scene, mesh) -> per-vertex (3F, 4) floats, for "patch_info"
     tessellation: Tessellation | None = None  # with a mode that tessellates
     check: Callable[[Scene, str], None] | None = None   # rules across its own keys: raise UserError
+    unused: Callable[[Scene], list[str]] | None = None  # keys set that its current mode ignores (warnings)
     # Members (or one component, "material.z") of the Frame uniform block this effect fills:
     # (scene, frame facts {"tess_levels", "max_level"}) -> value (vkd20/frame_uniforms.py)
     uniforms: dict[str, Callable[[Scene, dict], Any]] = field(default_factory=dict)
@@ -206,3 +209,32 @@ def all_combinations() -> list[tuple[list[str], dict[str, Defines]]]:
                 if flat is not None:
                     out.append(combine(flat))
     return out
+
+
+@functools.lru_cache(maxsize=16)       # per scene (frozen, hashable): a frame loop asks every frame
+def unused_keys(scene: Scene) -> tuple[str, ...]:
+    """One line per key the scene sets (to a value other than its default) that this frame cannot use:
+    a key of an effect that is not on, or one its effect's current mode ignores (`Effect.unused`)."""
+    data = scene.as_dict()
+
+    def value(key: str):
+        table, _, name = key.partition(".")
+        return data.get(table, {}).get(name)
+
+    out = []
+    for e in registry().values():
+        if e.name in scene.effects:
+            out += e.unused(scene) if e.unused is not None else []
+            continue
+        defaults = dict(e.keys)
+        if e.section is not None:
+            defaults |= {f"{e.name}.{f.name}": (f.default, None) for f in dataclasses.fields(e.section[0])}
+        changed = [k for k, (default, _) in defaults.items() if value(k) != _plain(default)]
+        if changed:
+            out.append(f"{', '.join(changed)} set, but {e.name} is not among the effects: "
+                       f"{'it has' if len(changed) == 1 else 'they have'} no effect on this frame")
+    return tuple(out)
+
+
+def _plain(v):
+    return list(v) if isinstance(v, tuple) else v

@@ -72,6 +72,22 @@ CHECKS = {"scale": range_check, "inner": range_check, "outer": range_check,
           "draw": choice("hybrid", "tessellated")}
 
 
+# Keys that only one setting of another key reads: (key, the key it needs, the value it needs).
+ONLY_WITH = (("inner", "levels", "fixed"), ("outer", "levels", "fixed"),
+             ("pixels_per_segment", "levels", "adaptive"), ("draw", "levels", "adaptive"),
+             ("normal_step", "normals", "vertex"), ("kernel_radius", "sampling", "gaussian"),
+             ("sigma", "sampling", "gaussian"))
+
+
+def unused(scene: Scene) -> list[str]:
+    """The [displacement] keys set away from their defaults that the current levels/normals/sampling ignore."""
+    d, default = scene.displacement, Displacement()
+    return [f"displacement.{key} = {getattr(d, key)!r} has no effect: it applies only with "
+            f"displacement.{needs} = {value!r} (this scene has {getattr(d, needs)!r})"
+            for key, needs, value in ONLY_WITH
+            if getattr(d, key) != getattr(default, key) and getattr(d, needs) != value]
+
+
 def paths(scene: Scene):
     return (scene.resolve(scene.textures.displacement),)
 
@@ -295,6 +311,15 @@ def work(scene: Scene, mesh, levels: tuple[float, float], info, mats: dict, top:
     return tris, verts
 
 
+@functools.cache
+def _unit_counts(spacing: str) -> tuple[int, int]:
+    """Triangles and TES vertices of one patch at levels 1/1 (fractional_even spacing makes that 2/2)."""
+    from vkd20.adaptive import counts
+
+    t, v = counts(np.ones(1, np.float32), np.ones((1, 3), np.float32), spacing)
+    return int(t[0]), int(v[0])
+
+
 def _counts(inner: np.ndarray, outer: np.ndarray, spacing: str) -> tuple[np.ndarray, np.ndarray]:
     """The tessellator's counts per patch, evaluated once for all the patches at levels 1/1 (most visible
     ones) and not at all for the discarded ones (0)."""
@@ -305,8 +330,7 @@ def _counts(inner: np.ndarray, outer: np.ndarray, spacing: str) -> tuple[np.ndar
     ones = (inner == 1) & (outer == 1).all(axis=1)
     rest = (inner > 0) & ~ones
     if ones.any():
-        t, v = counts(np.ones(1, np.float32), np.ones((1, 3), np.float32), spacing)
-        tris[ones], verts[ones] = t[0], v[0]
+        tris[ones], verts[ones] = _unit_counts(spacing)
     if rest.any():
         tris[rest], verts[rest] = counts(inner[rest], outer[rest], spacing)
     return tris, verts
@@ -330,6 +354,7 @@ EFFECT = Effect(
     modes=tuple(MODES.values()), mode=mode,
     load=load, source_paths=paths, features=lambda scene: frozenset({"tessellationShader"}),
     specialization=specialization, texture_variant=texture_variant, sampler=sampler, patch_info=patch_info,
+    unused=unused,
     uniforms={"tess": lambda scene, frame: (*frame["tess_levels"], scene.displacement.scale,
                                             scene.displacement.normal_step),
               "disp_kernel": lambda scene, frame: (float(scene.displacement.kernel_radius), scene.displacement.sigma,

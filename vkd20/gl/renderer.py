@@ -34,7 +34,7 @@ import numpy as np
 from vkd20 import derived, frame_uniforms
 from vkd20.cache import Cache
 from vkd20.errors import RenderError, UserError
-from vkd20.frame import Frame, FramePlanner, file_key, names_other_version
+from vkd20.frame import Frame, FramePlanner, names_other_version
 from vkd20.gl.shaders import to_gl
 from vkd20.renderer import MAX_SAMPLERS, MAX_TARGETS, MESH_BUDGET, TEXTURE_BUDGET
 from vkd20.result import RenderResult
@@ -146,7 +146,7 @@ class GLRenderer:
         self._ubo.write(frame_uniforms.pack(scene, gl_mats, frame.levels, float(self._max_level)))
         fbo, resolve = self._framebuffer(scene, precision)
         try:
-            self._bind_textures(plan, scene)
+            self._bind_textures(frame)
             vbo = self._geometry(frame)
             ibo = self._indices(frame.draws.indices) if frame.draws is not None else None
             vao = self._vertex_array(self._program(plan.shaders, plan), frame, vbo, ibo)
@@ -202,11 +202,11 @@ class GLRenderer:
             first, count = frame.draws.flat
             flat.render(self._mgl.TRIANGLES, vertices=count, first=first)
 
-    def _bind_textures(self, plan, scene: Scene) -> None:
+    def _bind_textures(self, frame: Frame) -> None:
         """Texture unit and sampler N per binding N (Vulkan's descriptor set)."""
-        for e in plan.active:
-            tex, mipmapped = self._texture(e, scene)
-            settings, cube = e.sampler_settings(scene)
+        for e in frame.plan.active:
+            tex, mipmapped = self._texture(e, frame)
+            settings, cube = e.sampler_settings(frame.scene)
             tex.use(location=e.binding.binding)
             self._sampler(settings, cube, mipmapped).use(location=e.binding.binding)
         self._ubo.bind_to_uniform_block(0)
@@ -260,10 +260,9 @@ class GLRenderer:
         return self._vaos.get(key, lambda: self.ctx.vertex_array(prog, [(vbo, fmt, *names)], index_buffer=ibo,
                                                                  index_element_size=4, skip_errors=True))
 
-    def _texture(self, effect, scene: Scene):
+    def _texture(self, effect, frame: Frame):
         """The effect's texels uploaded once per (effect, files, variant), every level from the CPU."""
-        files = file_key(effect.source_paths(scene))
-        key = (effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(scene))
+        scene, files, key = frame.scene, frame.files[effect.name], frame.texture_key(effect)
         # a file changed on disk: what was made from its old version can never be asked for again
         for stamp in files if key not in self._textures else ():     # (a new stamp makes a new key)
             self._textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))

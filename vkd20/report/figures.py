@@ -55,7 +55,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 12    # the save() calls below, for the progress report
+FIGURE_COUNT = 13    # the save() calls below and the turntable, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
@@ -111,8 +111,33 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         _lab_figures(shot, save, tmpdir)
         _views_and_wraps(r, shot, save, tmpdir)
         _comparisons(r, shot, save)
+        written.append(relief_turntable(r, out / "relief-turntable.webp"))
+        progress.step("relief-turntable.webp")
     progress.close()
     return written
+
+
+RELIEF_TECHNIQUES = (("no relief", {"effects": ["texture", "envmap"]}),
+                     ("normal map", {"effects": ["texture", "envmap", "normalmap"]}),
+                     ("parallax occlusion", {"effects": ["texture", "envmap", "parallax"]}),
+                     ("displacement", {}))
+
+
+def relief_turntable(r, path: Path, size: int = 160, frames: int = 24) -> Path:
+    """The four relief techniques side by side on one turntable (the same cameras): a normal map never
+    changes the silhouette, parallax flattens at grazing angles, displacement cuts the profile."""
+    from vkd20.animation import turntable
+    from vkd20.animation_io import AnimationWriter
+
+    base = with_overrides(load_scene("full"), size=[size, size])
+    rows = [turntable(with_overrides(base, **changes), frames) for _, changes in RELIEF_TECHNIQUES]
+    with AnimationWriter(path, "webp", frames, 12.0) as w:
+        for i in range(frames):
+            panels = [(label, r.render(row[i], precision="8bit").rgba8[..., :3])
+                      for (label, _), row in zip(RELIEF_TECHNIQUES, rows, strict=True)]
+            w.add_pixels(_labelled(panels, 4))
+        w.finish(None)
+    return path
 
 
 def _lab_figures(shot, save, tmp: Path) -> None:
