@@ -406,3 +406,21 @@ def test_gpu_constructors_release_what_they_made_when_a_step_fails():
     lines = p.stdout.strip().splitlines()
     assert int(lines[0].split(":")[1]) >= 20, p.stdout         # the injections really hit constructors
     assert lines[1:] == [], p.stdout
+
+
+def test_a_missing_input_names_every_place_looked(tmp_path, capsys, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    scene = tmp_path / "scenes" / "s.toml"
+    scene.parent.mkdir()
+    scene.write_text('mesh = "my.obj"\n')
+    code, _, err = run_cli(capsys, "render", "--scene", str(scene), "--size", "16x16", "-o", str(tmp_path / "o.png"))
+    assert_one_line_error(code, err, "looked for it in")
+    for place in (scene.parent / "my.obj", work / "my.obj", ROOT / "data" / "my.obj"):
+        assert str(place) in err
+
+
+def test_a_mistyped_section_gets_a_suggestion(tmp_path, capsys):
+    code, _, err = run_cli(capsys, "render", "--set", "camra.eye=[1, 2, 3]", "-o", str(tmp_path / "o.png"))
+    assert_one_line_error(code, err, "did you mean 'camera'?")

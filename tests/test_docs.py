@@ -67,3 +67,30 @@ def test_the_docs_check_command_passes_on_the_committed_docs(capsys):
     from vkd20.report.docs import main
 
     assert main(["--check"]) == 0
+
+
+_LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+
+
+def _pages() -> list[Path]:
+    return [ROOT / "README.md", *sorted(DOCS.glob("*.md")), *sorted((DOCS / "bench").glob("*.md"))]
+
+
+def test_every_link_resolves():
+    broken = []
+    for page in _pages():
+        for target in _LINK.findall(page.read_text()):
+            if "://" in target:
+                continue
+            if not (page.parent / target).exists():
+                broken.append(f"{page.relative_to(ROOT)} -> {target}")
+    assert not broken, "\n".join(broken)
+
+
+def test_every_figure_and_bench_page_is_linked():
+    linked = set()
+    for page in _pages():
+        linked |= {(page.parent / t).resolve() for t in _LINK.findall(page.read_text()) if "://" not in t}
+    files = [*sorted((DOCS / "img").iterdir()), *sorted((DOCS / "bench").glob("*.md"))]
+    missing = [str(f.relative_to(ROOT)) for f in files if f.resolve() not in linked]
+    assert not missing, "linked from no page: " + ", ".join(missing)

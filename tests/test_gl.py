@@ -128,3 +128,13 @@ def test_no_egl_is_one_line_naming_the_packages(tmp_path):
     lines = [line for line in p.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "libegl1" in lines[0] and "Traceback" not in p.stderr, p.stderr
     assert not out.exists()
+
+
+def test_the_gl_sidecar_holds_the_frame_like_vulkans(gl, renderer):
+    """One schema for the frame's facts (sidecar.frame_part): a GL frame can be reproduced from its sidecar."""
+    scene = with_overrides(load_scene("full"), size=[40, 40], samples=1)
+    a, b = gl.render(scene, precision="8bit").sidecar, renderer.render(scene, precision="8bit").sidecar
+    for key in ("scene", "effects", "view", "size", "samples", "matrices", "stages", "bindings", "warnings",
+                "tessellation"):
+        assert a[key] == b[key], key
+    assert "gl_time_elapsed_ms" in a["timings"] and "wall_ms" in a["timings"]["note"]

@@ -43,9 +43,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--study", default="accuracy", help=f"one or a comma list of {', '.join(STUDIES)}, or all")
     p.add_argument("--quick", action="store_true", help="a small grid, few repeats (a minute on 2 cores)")
     p.add_argument("--knobs", help=f"comma list of {', '.join(KNOBS)} (default: all)")
-    p.add_argument("--levels", help="tessellation levels for the inner/outer sweeps: 1,2,4 or START:STOP:STEP")
+    p.add_argument("--levels", help="tessellation levels for the inner/outer sweeps: 1,2,4 or START:STOP:STEP "
+                   f"(default: {','.join(map(str, DEFAULT_LEVELS))}; --quick {','.join(map(str, QUICK_LEVELS))})")
     p.add_argument("--size", default=None, help="WxH of the compared images (default 256x256; quick 128x128)")
-    p.add_argument("--repeats", type=int, default=None, help="timed frames per configuration (after warm-up)")
+    p.add_argument("--repeats", type=int, default=None,
+                   help="timed frames per configuration, after warm-up (default: 7; --quick 3)")
     p.add_argument("--warmup", type=int, default=2, help="untimed frames first (lavapipe compiles on first draw)")
     p.add_argument("--scene", default="full", help="scene the accuracy study starts from")
     p.add_argument("-o", "--output", default="vkd20-bench",

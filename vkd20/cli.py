@@ -169,9 +169,12 @@ def _render_gl(args: argparse.Namespace, scene, out: Path, kind: str) -> int:
     from vkd20.gl.renderer import GLRenderer
     from vkd20.image_io import write_render
 
-    for flag, on in (("--validate", args.validate), ("--profile", args.profile), ("--device", args.device)):
+    for flag, on in (("--validate", args.validate), ("--device", args.device)):
         if on:
-            raise UserError(f"{flag} is for --api vulkan; the GL twin has no validation layer or device choice")
+            raise UserError(f"{flag} is for --api vulkan: the GL twin has no validation layer or device choice")
+    if args.profile:
+        raise UserError("--profile breaks down the Vulkan path's phases (instance, device, uploads, pipelines): "
+                        "compare the two APIs with `bench --study gl`")
     with GLRenderer() as r:
         result = r.render(scene, precision="8bit" if kind == "png" else "float")
     for w in result.sidecar.get("warnings", []):
@@ -193,9 +196,21 @@ def cmd_export_mesh(args: argparse.Namespace) -> int:
 
 
 def print_keys() -> None:
-    """Every effect and the scene keys it declares, with defaults (what a scene file may set)."""
+    """The scene's own keys, then every effect and the keys it declares, with defaults (what a scene file
+    or --set may set)."""
     from vkd20.effects import registry
+    from vkd20.scene import Scene
 
+    defaults = Scene().as_dict()
+    effect_keys = {k for e in registry().values() for k in e.scene_keys}
+    print("scene (top level and the shared tables)")
+    for table, value in defaults.items():
+        if isinstance(value, dict):
+            for k, v in value.items():
+                if f"{table}.{k}" not in effect_keys and table not in registry():
+                    print(f"  {table}.{k} = {v!r}")
+        else:
+            print(f"  {table} = {value!r}")
     for e in registry().values():
         stages = sorted({s for m in e.modes for s, d in m.defines if d})
         print(f"{e.name} (binding {e.binding.binding} {e.binding.name}; stages {', '.join(stages)}"
@@ -452,6 +467,9 @@ def _main(argv: list[str] | None) -> int:
     except RecursionError:
         print("error: input nested too deeply", file=sys.stderr)
         return 2
+    except BrokenPipeError:          # `vkd20 info --keys | head`: the reader left; say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except MemoryError:
         print("error: out of memory (try a smaller --size or --samples 1)", file=sys.stderr)
         return 1

@@ -18,6 +18,7 @@ from vkd20.assets import layout
 from vkd20.errors import UserError
 from vkd20.frames import tangent_frames
 from vkd20.output import atomic_write_text
+from vkd20.resources import searched
 
 # The face the default camera looks at most directly gets 20; its opposite gets 1.
 FRONT_DIRECTION = np.array([math.sin(math.radians(25)), math.sin(math.radians(20)), math.cos(math.radians(25))])
@@ -221,7 +222,7 @@ def read_obj(path: Path) -> Mesh:
     try:
         raw = path.read_bytes()
     except OSError as exc:
-        raise UserError(f"cannot read mesh {path}: {exc.strerror}") from exc
+        raise UserError(f"cannot read mesh {path}: {exc.strerror}{searched(path)}") from exc
     parsed = _read_obj_fast(raw)
     if parsed is None:
         parsed = _read_obj_lines(path, raw.decode("latin-1"))

@@ -23,3 +23,25 @@ PRESET_DIR = DATA_DIR / "scenes"
 
 # What to tell a user whose SPIR-V is stale or missing: a developer rebuilds, a pip user reinstalls.
 SPV_FIX = "reinstall vkd20 (the installed SPIR-V does not match its shipped GLSL)" if INSTALLED else "run `make spv`"
+
+
+# Where relative input paths were looked for and not found (vkd20.scene.Scene.resolve), so that a
+# "not found" error can list every place tried. Bounded: the last few misses only.
+_SEARCHED: dict[str, tuple[str, ...]] = {}
+_MAX_SEARCHED = 64
+
+
+def record_search(result: Path, tried: list[Path]) -> None:
+    _SEARCHED.pop(str(result), None)
+    _SEARCHED[str(result)] = tuple(str(p) for p in tried)
+    while len(_SEARCHED) > _MAX_SEARCHED:
+        _SEARCHED.pop(next(iter(_SEARCHED)))
+
+
+def searched(path: Path) -> str:
+    """' (looked for it in: a, b, c)' for a path Scene.resolve could not find anywhere, else ''. A cube
+    face (NAME_posx.png, or DIR/posx.png) is looked up by its prefix or folder."""
+    path = Path(path)
+    tried = next((_SEARCHED[k] for k in (str(path), str(path.parent / path.stem.rpartition("_")[0]),
+                                         str(path.parent)) if k in _SEARCHED), None)
+    return f" (looked for it in: {', '.join(tried)})" if tried and len(tried) > 1 else ""

@@ -29,7 +29,7 @@ from typing import Any
 from vkd20.checks import MAX_DEPTH_RATIO, MIN_FOV, Vec3, choice_check, range_check, string_check, vec3_check
 from vkd20.effects import registry
 from vkd20.errors import UserError, show
-from vkd20.resources import DATA_DIR, PRESET_DIR
+from vkd20.resources import DATA_DIR, PRESET_DIR, record_search
 
 VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent")
 DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
@@ -108,9 +108,11 @@ class _SceneMethods:
         p = Path(path).expanduser()
         if p.is_absolute():
             return p
-        for base in (Path(self.base_dir), Path.cwd(), DATA_DIR):
+        bases = (Path(self.base_dir), Path.cwd(), DATA_DIR)
+        for base in bases:
             if exists(base / p):
                 return base / p
+        record_search(Path(self.base_dir) / p, [b / p for b in dict.fromkeys(bases)])
         return Path(self.base_dir) / p
 
     def replace(self, **changes: Any) -> Scene:
@@ -128,8 +130,8 @@ class _SceneMethods:
 
 
 # The full preset is the default: the effects marked default_on (the normal map is left out because the
-# displacement's per-pixel normals carry the same relief: measured, with it on top FLIP against the true
-# surface 0.032, without 0.007).
+# displacement's per-pixel normals carry the same relief: with it on top the error against the true
+# surface is several times higher, docs/tessellation.md).
 Scene = make_dataclass("Scene", [
     ("effects", tuple[str, ...], field(default=_default_effects())),
     ("size", tuple[int, int], field(default=(800, 800))),
@@ -247,12 +249,13 @@ def scene_from_dict(data: dict[str, Any], origin: str = "scene", base_dir: Path 
             for k, v in value.items():
                 if k not in known:
                     name = show(k)[1:-1] if isinstance(k, str) else show(k)
-                    raise UserError(f"{origin}: unknown key {key}.{name} (known: {', '.join(sorted(known))})")
+                    raise UserError(f"{origin}: unknown key {key}.{name}{_suggest(name, known)} "
+                                    f"(known: {', '.join(sorted(known))})")
                 sect[k] = _CHECKS[key][k](f"{origin}: {key}.{k}", v)
             kwargs[key] = cls(**sect)
         else:
             known = sorted([*_TOP, *_SECTIONS])
-            raise UserError(f"{origin}: unknown key {show(key)} (known: {', '.join(known)})")
+            raise UserError(f"{origin}: unknown key {show(key)}{_suggest(key, known)} (known: {', '.join(known)})")
     scene = Scene(**kwargs, base_dir=str(base_dir or DATA_DIR))
     check(scene, origin)
     object.__setattr__(scene, "_checked", True)     # not a field: equality and replace() ignore it
@@ -323,6 +326,14 @@ def load_scene(source: str | Path | None = None) -> Scene:
     return scene_from_dict(data, origin=str(path), base_dir=base)
 
 
+def _suggest(word, options) -> str:
+    """' (did you mean X?)' for the closest of options to a mistyped name, else ''."""
+    import difflib
+
+    close = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> Scene:
     """Replace keys, validated exactly like keys of a scene file.
 
@@ -343,7 +354,7 @@ def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> 
             dot = "."
         if dot:
             if sect not in _SECTIONS:
-                raise UserError(f"{origin}: unknown section {sect!r} in {show(key)}")
+                raise UserError(f"{origin}: unknown section {sect!r} in {show(key)}{_suggest(sect, _SECTIONS)}")
             data[sect][k] = value
         elif key in _SECTIONS:
             table = _listify(asdict(value)) if is_dataclass(value) else value

@@ -26,31 +26,32 @@ class FrameFacts:
     validation: list[str] | None = None
 
 
+def frame_part(scene, plan, matrices: dict, warnings: list[str], tessellation: dict | None) -> dict:
+    """What any API's sidecar says of the frame it drew (the frame description's facts, vkd20/frame.py):
+    the GL twin's sidecar has the same keys for these, so a GL frame can be reproduced from it too."""
+    out = {"scene": scene.as_dict(), "effects": list(plan.effects), "view": scene.view, "size": list(scene.size),
+           "samples": scene.samples, "matrices": {k: v.tolist() for k, v in matrices.items()},
+           "stages": plan.stages, "bindings": [b.as_dict() for b in plan.bindings], "warnings": warnings}
+    if tessellation is not None:
+        out["tessellation"] = tessellation
+    return out
+
+
 def build(f: FrameFacts) -> dict:
     scene, plan = f.scene, f.plan
     out = {
-        "scene": scene.as_dict(),
-        "effects": list(plan.effects),
-        "view": scene.view,
-        "size": list(scene.size),
-        "samples": scene.samples,
+        **frame_part(scene, plan, f.matrices, f.warnings, f.tessellation),
         "target_format": f.target_format,
-        "matrices": {k: v.tolist() for k, v in f.matrices.items()},
         "device": {"name": f.device.name, "driver": f.device.driver, "api_version": f.device.api_version,
                    "features": sorted(f.features)},
         # setup_ms includes the one-time work: device, mesh (parse, refine, patch info), upload
         # (decode, upload, mips) and pipelines (creation; lavapipe compiles at the first draw, in gpu_ms).
         "timings": f.timings,
         "textures": f.textures,
-        "stages": plan.stages,
-        "bindings": [b.as_dict() for b in plan.bindings],
         "shaders": f.shaders,
         "pipeline_statistics": f.statistics,
         "draws": f.draws,
-        "warnings": f.warnings,
     }
-    if f.tessellation is not None:
-        out["tessellation"] = f.tessellation
     if f.validation:
         out["validation"] = f.validation
     return out

@@ -9,6 +9,7 @@ from PIL import Image, UnidentifiedImageError
 
 from vkd20.assets.cubes import FACES
 from vkd20.errors import UserError, show
+from vkd20.resources import searched
 
 # The largest texture accepted, checked from the header before any pixel is decoded (a "decompression
 # bomb" PNG of 40000x40000 is a few kB on disk and 6 GB in memory). lavapipe's maxImageDimension2D is 16384.
@@ -19,7 +20,7 @@ MAX_IMAGE_PIXELS = 16384 * 8192
 def _open(path: Path) -> Image.Image:
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"image not found: {path}")
+        raise UserError(f"image not found: {path}{searched(path)}")
     pillow_limit = Image.MAX_IMAGE_PIXELS
     Image.MAX_IMAGE_PIXELS = None       # our own limit below, stated as a size, instead of Pillow's warning
     try:

@@ -39,6 +39,7 @@ from vkd20.gl.shaders import to_gl
 from vkd20.renderer import MAX_SAMPLERS, MAX_TARGETS, MESH_BUDGET, TEXTURE_BUDGET
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated
+from vkd20.sidecar import frame_part
 
 GL_PACKAGES = "libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri"
 COLOR_VIEWS = ("shaded", "albedo")
@@ -176,13 +177,14 @@ class GLRenderer:
         if precision == "float" and not np.isfinite(pixels).all():
             raise RenderError("the render produced non-finite values (NaN or Inf)")
         sidecar = {
+            **frame_part(scene, plan, frame.matrices, frame.warnings, frame.tessellation()),
             "api": "gl", "renderer": self._names[0], "version": self._names[1],
-            "size": [width, height], "samples": scene.samples, "view": scene.view, "effects": list(scene.effects),
-            "stages": plan.stages, "draws": frame.draws.draw_count if frame.draws is not None else 1,
-            "warnings": frame.warnings, "tessellation": frame.tessellation(),
+            "draws": frame.draws.draw_count if frame.draws is not None else 1,
             "pipeline_statistics": {"primitives_generated": int(primitives)},
             # llvmpipe's GL_TIME_ELAPSED leaves out vertex and tessellation work: compare the APIs by wall time
-            "timings": {"wall_ms": wall_ms, "setup_ms": (t1 - t0) * 1e3, "gl_time_elapsed_ms": elapsed / 1e6},
+            "timings": {"wall_ms": wall_ms, "setup_ms": (t1 - t0) * 1e3, "gl_time_elapsed_ms": elapsed / 1e6,
+                        "note": "gl_time_elapsed_ms leaves out llvmpipe's vertex and tessellation work: "
+                                "compare the APIs by wall_ms"},
         }
         srgb = scene.view in COLOR_VIEWS
         if precision == "float":

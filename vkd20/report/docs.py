@@ -131,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     if stale:
         print(f"out of date (run python -m vkd20.report.docs): {', '.join(stale)}", file=sys.stderr)
         return 1
+    if check:
+        print("docs are current")
     return 0
 
 
