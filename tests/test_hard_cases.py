@@ -101,7 +101,11 @@ CASES = [
          "non-finite texture coordinate", setup=lambda d: _obj(d / "m.obj", uv=(float("inf"), 0.5))),
     Case("uv-1e30", ["--effects", "none", "--view", "uv", "--set", "mesh='m.obj'", "-o", "o.npy"], 2,
          "texture coordinate 1e+30 is beyond", setup=lambda d: _obj(d / "m.obj", uv=(1e30, 0.5))),
-    Case("sigma-1e-30", ["--set", "displacement.sigma=1e-30", "-o", "o.png"], 2, "displacement.sigma: must be >="),
+    # a Gaussian below the floor is no filter (issue 23: rendered, not refused); a negative one is refused
+    Case("sigma-1e-30", ["--set", "displacement.sigma=1e-30", *SMALL, "-o", "o.png"], 0,
+         outputs=("o.png", "o.png.json")),
+    Case("sigma-negative", ["--set", "displacement.sigma=-1", "-o", "o.png"], 2, "displacement.sigma: must be >="),
+    Case("top-down-camera", ["--camera", "30,90,3", *SMALL, "-o", "o.png"], 0, outputs=("o.png", "o.png.json")),
     Case("samples-true", ["--scene", "s.toml", "-o", "o.png"], 2, "samples: must be 1 or 4",
          setup=lambda d: (d / "s.toml").write_text("samples = true\n")),
     Case("five-million-chars", ["--scene", "s.toml", "-o", "o.png"], 2, "chars)",

@@ -18,8 +18,22 @@ def _to_numpy(m: glm.mat4) -> np.ndarray:
     return np.array(m, dtype=np.float64)
 
 
+def effective_up(cam: Camera) -> tuple[tuple[float, float, float], bool]:
+    """(the up vector the view uses, whether it replaced camera.up). An up parallel to the viewing direction
+    (a top-down or bottom-up view with the usual +Y up) defines no roll; the fallback is the limit of an
+    orbit at azimuth 0: screen up towards -Z looking down, towards +Z looking up, +Y for any other view."""
+    d = np.subtract(cam.eye, cam.target, dtype=np.float64)
+    up = np.asarray(cam.up, np.float64)
+    if np.linalg.norm(np.cross(d, up)) >= 1e-9 * np.linalg.norm(d) * np.linalg.norm(up):
+        return tuple(cam.up), False
+    vertical = abs(d[1]) >= 0.5 * np.linalg.norm(d)
+    fallback = ((0.0, 0.0, -1.0) if d[1] > 0 else (0.0, 0.0, 1.0)) if vertical else (0.0, 1.0, 0.0)
+    return fallback, True
+
+
 def view_matrix(cam: Camera) -> np.ndarray:
-    return _to_numpy(glm.lookAtRH(glm.dvec3(*cam.eye), glm.dvec3(*cam.target), glm.dvec3(*cam.up)))
+    up, _ = effective_up(cam)
+    return _to_numpy(glm.lookAtRH(glm.dvec3(*cam.eye), glm.dvec3(*cam.target), glm.dvec3(*up)))
 
 
 def projection_matrix(cam: Camera, aspect: float) -> np.ndarray:

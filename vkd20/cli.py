@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import resource
 import sys
@@ -37,9 +38,18 @@ def _parse_camera(text: str) -> tuple[float, float, float]:
         raise UserError(f"--camera: expected AZ,EL,DIST (degrees, degrees, distance), got {text!r}") from None
     if not dist > 0 or not all(map(lambda v: abs(v) < float("inf"), (az, el, dist))):
         raise UserError(f"--camera: distance must be a positive finite number, got {text!r}")
-    if abs(el) >= 90:
-        raise UserError(f"--camera: elevation must be strictly between -90 and 90 degrees, got {el:g}")
+    if abs(el) > 90:
+        raise UserError(f"--camera: elevation must lie within -90 and 90 degrees, got {el:g}")
     return az, el, dist
+
+
+def _orbit_up(az: float, el: float) -> tuple[float, float, float]:
+    """+Y, except straight above or below the target, where +Y is the viewing direction: then the limit of
+    the orbit at that azimuth (screen up away from the eye's side looking down, towards it looking up)."""
+    if abs(el) < 90:
+        return (0.0, 1.0, 0.0)
+    side = (math.sin(math.radians(az)), 0.0, math.cos(math.radians(az)))
+    return tuple(-s if el > 0 else s for s in side)
 
 
 def _parse_set(items: list[str]) -> dict:
@@ -74,8 +84,9 @@ def scene_from_args(args: argparse.Namespace):
         if value is not None:
             scene = with_overrides(scene, origin=flag, **{name: parse(flag, value)})
     if getattr(args, "camera", None):
-        scene = with_overrides(scene, origin="--camera", camera_eye=orbit_eye(*_parse_camera(args.camera)),
-                               camera_target=(0.0, 0.0, 0.0), camera_up=(0.0, 1.0, 0.0))
+        az, el, dist = _parse_camera(args.camera)
+        scene = with_overrides(scene, origin="--camera", camera_eye=orbit_eye(az, el, dist),
+                               camera_target=(0.0, 0.0, 0.0), camera_up=_orbit_up(az, el))
     changes = _parse_set(getattr(args, "set", None) or [])
     return with_overrides(scene, origin="--set", **changes) if changes else scene
 

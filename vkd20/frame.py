@@ -23,7 +23,7 @@ import numpy as np
 from vkd20 import derived, drawlists
 from vkd20.adaptive import PatchGeometry
 from vkd20.cache import Cache
-from vkd20.camera import matrices
+from vkd20.camera import effective_up, matrices
 from vkd20.drawlists import DrawLists
 from vkd20.effects import Effect, unused_keys
 from vkd20.errors import UserError
@@ -131,6 +131,10 @@ class FramePlanner:
         plan = plan if plan is not None else make_plan(scene)
         owner = next((e for e in plan.active if e.tessellation), None) if plan.tessellated else None
         warnings: list[str] = list(unused_keys(scene))
+        up, fell_back = effective_up(scene.camera)
+        if fell_back:
+            warnings.append(f"camera.up is parallel to the viewing direction: the view uses up = {list(up)} "
+                            "(the limit of an orbit at azimuth 0)")
         levels = owner.tessellation.levels(scene, max_level, warnings) if owner else (1.0, 1.0)
         mesh_key, mesh = self._mesh(scene, owner, on_stale)
         frame = Frame(scene, plan, matrices(scene.camera, *scene.size), levels, mesh_key, mesh, owner=owner,

@@ -272,10 +272,8 @@ def check(scene: Scene, origin: str = "scene") -> None:
                         "(raise camera.near)")
     if math.dist(c.eye, c.target) == 0:
         raise UserError(f"{origin}: camera.eye and camera.target coincide")
-    d = [e - t for e, t in zip(c.eye, c.target, strict=True)]
-    cross = (d[1] * c.up[2] - d[2] * c.up[1], d[2] * c.up[0] - d[0] * c.up[2], d[0] * c.up[1] - d[1] * c.up[0])
-    if math.hypot(*cross) < 1e-9 * math.hypot(*d) * max(math.hypot(*c.up), 1e-300):
-        raise UserError(f"{origin}: camera.up is parallel to the viewing direction (or zero)")
+    if math.hypot(*c.up) == 0:        # parallel to the view is fine: vkd20.camera.effective_up falls back
+        raise UserError(f"{origin}: camera.up is zero")
     if scene.sampler.anisotropy > 1 and scene.sampler.mipmap == "none":
         # Anisotropic filtering is defined over a mip chain; lavapipe (Mesa 22.3) takes minutes per frame
         # on it without one (measured: 95 s for the full scene at 800x800).

@@ -41,10 +41,17 @@ def _open(path: Path) -> Image.Image:
 
 
 def read_rgba8(path: Path) -> np.ndarray:
-    """Any 8-bit colour or grey image as H x W x 4 uint8 (the lab's lodepng_decode32_file)."""
+    """Any colour or grey image as H x W x 4 uint8 (the lab's lodepng_decode32_file): 8-bit as it is,
+    16-bit grey rounded to 8 bits, palette, grey + alpha and CMYK converted."""
     img = _open(path)
-    if img.mode in ("I;16", "I;16B", "I"):
-        raise UserError(f"{path}: a 16-bit image where an 8-bit colour image is expected")
+    if img.mode in ("I;16", "I;16B", "I;16L", "I"):      # 16-bit grey: rounded to 8 bits (v / 257)
+        a = np.asarray(img).astype(np.int64)
+        if a.min() < 0 or a.max() > 65535:
+            raise UserError(f"{path}: values outside 0..65535")
+        g = ((a + 128) // 257).astype(np.uint8)
+        return np.dstack([g, g, g, np.full_like(g, 255)])
+    # Grey, grey + alpha, palette (with its transparency), RGB, CMYK: Pillow's conversion (CMYK without
+    # colour management: C, M, Y, K to R, G, B by 255 - ink)
     return np.asarray(img.convert("RGBA"))
 
 

@@ -65,7 +65,7 @@ class Displacement:
 # Tessellation levels are range-checked (and clamped with a warning) against the device later.
 CHECKS = {"scale": range_check, "inner": range_check, "outer": range_check,
           "spacing": choice(*SPACINGS), "sampling": choice(*SAMPLINGS),
-          "kernel_radius": in_range(0, 8, integer=True), "sigma": in_range(MIN_SIGMA, 64),
+          "kernel_radius": in_range(0, 8, integer=True), "sigma": in_range(0, 64),
           "normal_step": in_range(0, 0.5, lo_open=True), "patches_per_draw": in_range(1, integer=True),
           "subdivide": in_range(1, MAX_SUBDIVIDE, integer=True), "levels": choice("fixed", "adaptive"),
           "pixels_per_segment": in_range(0.25, 1024), "normals": choice("vertex", "pixel"),
@@ -103,7 +103,7 @@ def gaussian_filtered(height: np.ndarray, radius: int, sigma: float) -> np.ndarr
     (the engraving covers a few per cent of the atlas).
     """
     x = height.astype(np.float32) * np.float32(1 / 65535)
-    if radius == 0:
+    if radius == 0 or sigma < MIN_SIGMA:      # a Gaussian narrower than the floor is no filter at all
         return x
     k = np.arange(-radius, radius + 1)
     w = np.exp(-(k * k) / (2.0 * sigma * sigma))

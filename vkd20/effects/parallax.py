@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkd20.checks import MIN_SIGMA, in_range, range_check, string_check
+from vkd20.checks import in_range, range_check, string_check
 from vkd20.effects import Effect, Mode, TextureSource, file_stamp
 from vkd20.errors import UserError
 from vkd20.gpu.spec import BindingSpec
@@ -43,7 +43,7 @@ class Parallax:
 
 CHECKS = {"scale": range_check, "min_steps": in_range(1, MAX_STEPS, integer=True),
           "max_steps": in_range(1, MAX_STEPS, integer=True), "refine": in_range(0, 16, integer=True),
-          "sigma": in_range(MIN_SIGMA, 64)}
+          "sigma": in_range(0, 64)}
 
 
 def paths(scene: Scene):
