@@ -174,7 +174,6 @@ def _faces(tmp_path, sizes, mode="RGB", skip=None):
     ("missing", "image not found"),
     ("nonsquare", "cube face negy"),
     ("mismatched", "is 32x32 but posx is 16x16"),
-    ("mode", "has mode L"),
 ])
 def test_bad_cube_faces_are_one_line_errors(tmp_path, capsys, case, expect):
     sizes = [(16, 16)] * 6
@@ -183,9 +182,23 @@ def test_bad_cube_faces_are_one_line_errors(tmp_path, capsys, case, expect):
     if case == "mismatched":
         sizes[4] = (32, 32)
     d = _faces(tmp_path, sizes, skip="posz" if case == "missing" else None)
-    if case == "mode":
-        Image.new("L", (16, 16), 128).save(d / "negz.png")
     assert_scene_fails(tmp_path, capsys, f'effects = ["envmap"]\n[textures]\nenvironment = "{d}"\n', expect)
+
+
+def test_cube_faces_of_mixed_modes_are_converted_to_one(render, tmp_path):
+    """Grey, palette and RGB faces of the same grey render exactly like six RGB faces (issue 23)."""
+    rgb, mixed = tmp_path / "rgb", tmp_path / "mixed"
+    rgb.mkdir()
+    mixed.mkdir()
+    for i, name in enumerate(FACES):
+        img = Image.new("RGB", (16, 16), (128, 128, 128))
+        img.save(rgb / f"{name}.png")
+        other = img.convert("L") if i % 3 == 1 else img.convert("P", palette=Image.Palette.ADAPTIVE) if i % 3 else img
+        other.save(mixed / f"{name}.png")
+    common = {"effects": ["envmap"], "samples": 1, "size": [32, 32], "material": {"reflectivity": 1.0}}
+    a = render({**common, "textures": {"environment": str(rgb)}}, precision="8bit")
+    b = render({**common, "textures": {"environment": str(mixed)}}, precision="8bit")
+    assert np.array_equal(a.rgba8, b.rgba8)
 
 
 def test_six_listed_face_files_work_like_a_folder(render, coded_cube):

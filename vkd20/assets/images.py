@@ -88,7 +88,8 @@ def cube_exists(source: Path) -> bool:
 
 
 def read_cube_faces(paths: list[Path]) -> list[np.ndarray]:
-    """Six faces, each square, all one size and mode; errors name the face and what is wrong."""
+    """Six faces, each square and all one size, each in any mode read_rgba8 takes (converted to one: RGBA);
+    errors name the face and what is wrong."""
     if len(paths) != 6:
         raise UserError(f"a cube map needs 6 face images, got {len(paths)}")
     faces, first = [], None
@@ -98,10 +99,9 @@ def read_cube_faces(paths: list[Path]) -> list[np.ndarray]:
         if w != h:
             raise UserError(f"cube face {name} ({path}) is not square: {w}x{h}")
         if first is None:
-            first = (name, w, img.mode)
+            first = (name, w)
         elif w != first[1]:
             raise UserError(f"cube face {name} ({path}) is {w}x{h} but {first[0]} is {first[1]}x{first[1]}")
-        elif img.mode != first[2]:
-            raise UserError(f"cube face {name} ({path}) has mode {img.mode} but {first[0]} has {first[2]}")
-        faces.append(np.asarray(img.convert("RGBA")))
+        img.close()
+        faces.append(read_rgba8(path))
     return faces
