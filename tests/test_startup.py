@@ -343,3 +343,17 @@ def test_profile_reports_peak_rss_and_the_bytes_held(tmp_path):
     assert rows["held after the frame: render targets"] * 2**20 == pytest.approx(
         96 * 96 * (4 * (4 + 4) + 4 + 2 * 4), abs=0.06 * 2**20)
     assert rows["held after the frame: vertex buffers"] > 0
+
+
+def test_a_small_child_of_a_big_process_is_measured_small():
+    """The process study's peak RSS is the child's own (VmHWM), not the rusage that counts the parent's
+    memory at fork: with 400 MB held here, `vkd20 --version` still measures as the small process it is."""
+    import sys
+
+    from vkd20.studies.profile import _run_measured
+
+    held = bytearray(400 * 2**20)
+    held[::4096] = b"\1" * len(held[::4096])
+    _, peak = _run_measured([sys.executable, "-m", "vkd20", "--version"], dict(os.environ))
+    assert 5 < peak < 150, peak
+    del held

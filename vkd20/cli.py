@@ -9,7 +9,6 @@ import argparse
 import dataclasses
 import math
 import os
-import resource
 import sys
 import time
 import tomllib
@@ -168,7 +167,9 @@ def _render_animation(args: argparse.Namespace) -> int:
 
 def _print_memory(held: dict[str, int]) -> None:
     """--profile's memory section: the process's peak RSS and what the renderer held after the frame."""
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024     # KiB on Linux
+    from vkd20.progress import peak_rss_mb
+
+    peak_mb = peak_rss_mb()
     print(f"{'memory':64s} {'MB':>8s}", file=sys.stderr)
     print(f"{'peak RSS of the process':64s} {peak_mb:8.1f}", file=sys.stderr)
     for name, nbytes in held.items():

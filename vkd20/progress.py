@@ -12,6 +12,22 @@ from typing import TypeVar
 T = TypeVar("T")
 
 
+def peak_rss_mb() -> float:
+    """This process's peak resident memory (MB). VmHWM of its own address space: getrusage's ru_maxrss
+    also counts the parent's memory at fork (Linux keeps it across exec), which makes a small child of a
+    big process (a benchmark's) look big."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024     # KiB on Linux
+
+
 class Progress:
     def __init__(self, desc: str, total: int | None = None):
         self.desc, self.total, self.done = desc, total, 0

@@ -47,18 +47,27 @@ PROCESSES = (   # (name, api, render flags, disk cache on)
 )
 
 
+# `python -m vkd20 ARGS`, reporting the process's own peak RSS at exit into the file $VKD20_HWM_FILE (the
+# rusage of a child counts the parent's memory at fork: a benchmark's RSS would be every child's).
+_REPORTING = ("import atexit, os, runpy, sys\n"
+              "from vkd20.progress import peak_rss_mb\n"
+              "atexit.register(lambda: open(os.environ['VKD20_HWM_FILE'], 'w').write(str(peak_rss_mb())))\n"
+              "sys.argv[0] = 'vkd20'\n"
+              "runpy.run_module('vkd20', run_name='__main__')\n")
+
+
 def _run_measured(cmd: list[str], env: dict) -> tuple[float, float]:
-    """Wall seconds and peak RSS (MB) of one child process (os.wait4 gives that child's own rusage)."""
-    t = time.perf_counter()
-    p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(p.pid, 0)
-    wall = time.perf_counter() - t
-    p.returncode = os.waitstatus_to_exitcode(status)
-    err = p.stderr.read().decode(errors="replace")
-    p.stderr.close()
-    if p.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed ({p.returncode}): {err.strip()[-300:]}")
-    return wall, usage.ru_maxrss / 1024
+    """Wall seconds and peak RSS (MB) of one `python -m vkd20 ...` process (cmd[3:] are its arguments)."""
+    with tempfile.TemporaryDirectory() as d:
+        hwm = Path(d) / "hwm"
+        argv = [cmd[0], "-c", _REPORTING, *cmd[3:]]
+        t = time.perf_counter()
+        p = subprocess.run(argv, env={**env, "VKD20_HWM_FILE": str(hwm)}, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.PIPE)
+        wall = time.perf_counter() - t
+        if p.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)} failed ({p.returncode}): {p.stderr.decode()[-300:]}")
+        return wall, float(hwm.read_text())
 
 
 def process_study(runs: int = 5, with_gl: bool = True) -> list[dict]:
