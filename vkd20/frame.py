@@ -24,6 +24,7 @@ from vkd20 import derived, drawlists
 from vkd20.adaptive import PatchGeometry
 from vkd20.cache import Cache
 from vkd20.camera import effective_up, matrices
+from vkd20.colour import srgb_decode
 from vkd20.drawlists import DrawLists
 from vkd20.effects import Effect, unused_keys
 from vkd20.errors import UserError
@@ -70,6 +71,15 @@ def timed(phases: Counter, phase: str, create: Callable) -> Callable:
         finally:
             phases[phase] += (time.perf_counter() - t) * 1e3
     return run
+
+
+def clear_color(scene: Scene) -> tuple[float, float, float, float]:
+    """The linear RGBA the die is drawn over: the scene's sRGB background colour, or transparent black
+    where a named background (an effect's, e.g. the environment) is drawn instead."""
+    if isinstance(scene.background, str):
+        return (0.0, 0.0, 0.0, 0.0)
+    lin = srgb_decode(np.asarray(scene.background))
+    return (float(lin[0]), float(lin[1]), float(lin[2]), 0.0)
 
 
 @dataclass

@@ -20,11 +20,10 @@ import numpy as np
 from vkd20 import derived, frame_uniforms
 from vkd20.adaptive import PatchGeometry
 from vkd20.cache import Cache
-from vkd20.colour import srgb_decode
 from vkd20.drawlists import DrawLists
 from vkd20.effects import STREAM, Effect, TextureSource
 from vkd20.errors import RenderError, UserError
-from vkd20.frame import Frame, FramePlanner, names_other_version, timed
+from vkd20.frame import Frame, FramePlanner, clear_color, names_other_version, timed
 from vkd20.gpu.context import Context, Instance
 from vkd20.gpu.memory import Buffer, Image, Sampler, format_name, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
@@ -220,6 +219,7 @@ class _Device:
             return buf, len(data)
 
         return self.meshes.get(frame.vertex_key, upload)
+
     def close(self) -> None:
         if self.ctx.hung:        # abandoned with everything on it (see GPUHang)
             self.ctx.close()
@@ -329,8 +329,7 @@ class Renderer:
 
     def _render(self, scene: Scene, precision: str, wireframe: bool) -> RenderResult:
         t0 = time.perf_counter()
-        frame = self._prepare(scene, wireframe, precision)
-        dev = self._device(frame.plan)
+        frame, dev = self._prepare(scene, wireframe, precision)
         ctx = dev.ctx
         fmt = _target_format(scene, precision)
         target = dev.target(*scene.size, scene.samples, fmt)
@@ -347,7 +346,7 @@ class Renderer:
 
         t1 = time.perf_counter()
         q = dev.queries
-        clear = self._clear_color(scene)
+        clear = clear_color(scene)
 
         def record(cb):
             q.reset(cb)
@@ -387,9 +386,10 @@ class Renderer:
             return RenderResult(image=pixels, sidecar=sidecar, srgb=srgb)
         return RenderResult(pixels=pixels, sidecar=sidecar, srgb=srgb)
 
-    def _prepare(self, scene: Scene, wireframe: bool, precision: str):
-        """The API-independent frame (vkd20/frame.py), after the checks of the frame's size (the device's
-        limits and the memory budget): both come before any tessellation work is predicted."""
+    def _prepare(self, scene: Scene, wireframe: bool, precision: str) -> tuple[Frame, _Device]:
+        """The API-independent frame (vkd20/frame.py) and the device that draws it, after the checks of the
+        frame's size (the device's limits and the memory budget): both come before any tessellation work
+        is predicted."""
         self._phase.clear()              # one-time work this frame pays for (ms): see _timed
         plan = make_plan(scene, _extra_features(wireframe))
         dev = self._device(plan)
@@ -410,8 +410,9 @@ class Renderer:
             for d in self._devices.values():
                 d.meshes.discard(predicate)
 
-        return self._planner.prepare(scene, max_level=float(lim.maxTessellationGenerationLevel), vertex_cap=cap,
-                                     plan=plan, on_stale=stale)
+        frame = self._planner.prepare(scene, max_level=float(lim.maxTessellationGenerationLevel), vertex_cap=cap,
+                                      plan=plan, on_stale=stale)
+        return frame, dev
 
     def _passes(self, dev: _Device, plan: Plan, target: RenderTarget, wireframe: bool) -> list[tuple]:
         """(tessellated or whole-die pipeline, flat-patch pipeline or None) for the die and, with wireframe,
@@ -458,14 +459,6 @@ class Renderer:
             self._devices[plan.features] = self._timed("device", make)()
             self.counters["devices_created"] += 1
         return self._devices[plan.features]
-
-    @staticmethod
-    def _clear_color(scene: Scene) -> tuple[float, float, float, float]:
-        if isinstance(scene.background, str):      # a named background is drawn, not cleared to
-            return (0.0, 0.0, 0.0, 0.0)
-        lin = srgb_decode(np.asarray(scene.background))   # scene colours are sRGB, like the images
-        return (float(lin[0]), float(lin[1]), float(lin[2]), 0.0)
-
 
 
 def _target_format(scene: Scene, precision: str) -> int:

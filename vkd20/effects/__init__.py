@@ -211,10 +211,16 @@ def all_combinations() -> list[tuple[list[str], dict[str, Defines]]]:
     return out
 
 
-@functools.lru_cache(maxsize=16)       # per scene (frozen, hashable): a frame loop asks every frame
 def unused_keys(scene: Scene) -> tuple[str, ...]:
     """One line per key the scene sets (to a value other than its default) that this frame cannot use:
-    a key of an effect that is not on, or one its effect's current mode ignores (`Effect.unused`)."""
+    a key of an effect that is not on, or one its effect's current mode ignores (`Effect.unused`). No
+    effect key is a camera key, so the answer is cached per scene with its camera left out: a turntable
+    or a camera path asks once."""
+    return _unused_keys(dataclasses.replace(scene, camera=type(scene.camera)()))
+
+
+@functools.lru_cache(maxsize=16)       # per scene (frozen, hashable)
+def _unused_keys(scene: Scene) -> tuple[str, ...]:
     data = scene.as_dict()
 
     def value(key: str):

@@ -283,12 +283,20 @@ def tess_levels(scene: Scene, top: float, warnings: list[str]) -> tuple[float, f
     return out[0], out[1]
 
 
+def adaptive_levels(scene: Scene, mesh, info, mats: dict, top: float, geometry=None):
+    """(inner (F,), outer (F, 3)) of every patch as d20.tesc sets them for this scene (vkd20.adaptive)."""
+    from vkd20.adaptive import levels
+
+    d = scene.displacement
+    return levels(mesh.positions, mesh.normals, info, mats, scene.size, d.pixels_per_segment, top,
+                  scene.camera.eye, d.scale, scene.camera.near, geometry)
+
+
 def work(scene: Scene, mesh, levels: tuple[float, float], info, mats: dict, top: float,
          budget: int, geometry=None) -> tuple[np.ndarray, np.ndarray]:
     """Triangles and TES vertices per patch, predicted from the tessellator's counts (adaptive levels
     mirrored from d20.tesc; geometry: the mesh's cached vkd20.adaptive.PatchGeometry); refuses a frame
     above the budget before anything is drawn."""
-    from vkd20.adaptive import levels as adaptive_levels
     from vkd20.errors import UserError
     from vkd20.tessellator import triangle_count, vertex_count
 
@@ -298,8 +306,7 @@ def work(scene: Scene, mesh, levels: tuple[float, float], info, mats: dict, top:
         verts = np.full(mesh.face_count, vertex_count(levels[0], levels[1], d.spacing), np.int64)
         how = f"at inner {levels[0]:g} / outer {levels[1]:g}"
     else:
-        inner, outer = adaptive_levels(mesh.positions, mesh.normals, info, mats, scene.size, d.pixels_per_segment,
-                                       top, scene.camera.eye, d.scale, scene.camera.near, geometry)
+        inner, outer = adaptive_levels(scene, mesh, info, mats, top, geometry)
         tris, verts = _counts(inner, outer, d.spacing)
         how = f"adaptive at {d.pixels_per_segment:g} pixels per segment"
     total = int(tris.sum())

@@ -34,7 +34,7 @@ import numpy as np
 from vkd20 import derived, frame_uniforms
 from vkd20.cache import Cache
 from vkd20.errors import RenderError, UserError
-from vkd20.frame import Frame, FramePlanner, names_other_version
+from vkd20.frame import Frame, FramePlanner, clear_color, names_other_version
 from vkd20.gl.shaders import to_gl
 from vkd20.renderer import MAX_SAMPLERS, MAX_TARGETS, MESH_BUDGET, TEXTURE_BUDGET
 from vkd20.result import RenderResult
@@ -156,7 +156,7 @@ class GLRenderer:
             fbo.use()
             srgb_target = precision == "8bit" and scene.view in COLOR_VIEWS
             (self._gl.glEnable if srgb_target else self._gl.glDisable)(GL_FRAMEBUFFER_SRGB)
-            fbo.clear(*self._clear(scene), depth=1.0)
+            fbo.clear(*clear_color(scene), depth=1.0)
             t1 = time.perf_counter()
             if plan.background:
                 ctx.disable(self._mgl.DEPTH_TEST)
@@ -220,15 +220,6 @@ class GLRenderer:
         return np.frombuffer(raw, dtype).reshape(height, width, 4).copy()
 
     # ---- pieces -------------------------------------------------------------------------------------
-    @staticmethod
-    def _clear(scene: Scene) -> tuple[float, float, float, float]:
-        from vkd20.colour import srgb_decode
-
-        if isinstance(scene.background, str):
-            return (0.0, 0.0, 0.0, 0.0)
-        lin = srgb_decode(np.asarray(scene.background))
-        return (float(lin[0]), float(lin[1]), float(lin[2]), 0.0)
-
     def _framebuffer(self, scene: Scene, precision: str):
         """(framebuffer drawn into, single-sample framebuffer resolved into or None), cached by format."""
         key = (tuple(scene.size), scene.samples, precision, scene.view in COLOR_VIEWS)

@@ -24,6 +24,7 @@ from vkd20.studies.common import (
     markdown_table,
     progress,
     psnr,
+    reference,
     reference_budget,
     resize,
     srgb,
@@ -136,7 +137,7 @@ def _accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], r
                     warmup: int) -> list[dict]:
     w, h = size
     best = with_overrides(base, **dict(HIGHEST))
-    ref = srgb(downsample(renderer.render(with_overrides(best, size=[2 * w, 2 * h])).image, 2))
+    ref = reference(renderer, base, size)
     ref_depth = _depth_reference(renderer, best, size) if base.has("displacement") else None
     # Configurations that resolve to the same scene (the default reached from several knobs) are measured
     # once, so identical settings report identical numbers.

@@ -19,6 +19,7 @@ import vkd20.frame as frame_module
 from vkd20.colour import srgb_encode
 from vkd20.output import atomic_write_text
 from vkd20.progress import iterate
+from vkd20.scene import with_overrides
 
 # The reference: the converged surface (docs/tessellation.md shows it is: its FLIP to a finer setting is
 # 0.0003, a hundredth of the lab's method's error), rendered at twice the size and averaged down.
@@ -126,12 +127,15 @@ def resize(img: np.ndarray, w: int, h: int) -> np.ndarray:
         (w, h), Image.BILINEAR)) for c in range(img.shape[2])], axis=-1)
 
 
-def reference(renderer, base, size: tuple[int, int], **extra) -> np.ndarray:
-    """The converged reference of a scene (HIGHEST, plus extra overrides) at 2x size, averaged down, sRGB."""
-    from vkd20.scene import with_overrides
-
-    big = with_overrides(base, size=[2 * size[0], 2 * size[1]], **dict(HIGHEST), **extra)
+def supersampled(renderer, scene, size: tuple[int, int], **changes) -> np.ndarray:
+    """The scene (with changes) rendered at twice `size` and averaged down to it, sRGB-encoded."""
+    big = with_overrides(scene, size=[2 * size[0], 2 * size[1]], **changes)
     return srgb(downsample(renderer.render(big).image, 2))
+
+
+def reference(renderer, base, size: tuple[int, int]) -> np.ndarray:
+    """The converged reference of a scene: HIGHEST, supersampled (2x2)."""
+    return supersampled(renderer, base, size, **dict(HIGHEST))
 
 
 def flip_error(reference_srgb: np.ndarray, test_srgb: np.ndarray) -> float:

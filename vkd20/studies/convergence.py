@@ -16,7 +16,7 @@ from vkd20.camera import orbit_eye
 from vkd20.mesh import d20
 from vkd20.renderer import Renderer
 from vkd20.scene import load_scene, with_overrides
-from vkd20.studies.common import StudyRun, downsample, flip_error, markdown_table, reference_budget, srgb
+from vkd20.studies.common import StudyRun, flip_error, markdown_table, reference_budget, srgb, supersampled
 
 COLUMNS = ["preset", "config", "flip_vs_converged", "gpu_ms_median", "triangles", "depth_err_p95", "normal_err_p95_deg"]
 
@@ -48,9 +48,8 @@ def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], lis
             for preset in ("full", "lab3-4-displacement"):
                 base = with_overrides(load_scene(preset), size=list(size))
                 truth = {"effects": [e for e in base.effects if e != "normalmap"]}
-                big = [2 * size[0], 2 * size[1]]
-                ref = srgb(downsample(r.render(with_overrides(base, size=big, **truth, **CONVERGED)).image, 2))
-                finer = srgb(downsample(r.render(with_overrides(base, size=big, **truth, **FINER)).image, 2))
+                ref = supersampled(r, base, size, **truth, **CONVERGED)
+                finer = supersampled(r, base, size, **truth, **FINER)
                 facts[f"{preset}: converged vs finer FLIP"] = flip_error(ref, finer)
                 cases = {"lab's method (fixed 64/1, TES normals, one patch per face)": with_overrides(base, **LAB),
                          "default": base}

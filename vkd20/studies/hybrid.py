@@ -64,12 +64,13 @@ def estimates(size: tuple[int, int]) -> list[dict]:
     the TCS mirror): levels scaled by sqrt(sin theta) of the view angle (the screen error of a displacement
     along the normal scales with sin theta), and levels capped by the map's curvature per patch (linear
     interpolation's error M L^2 / 8 within 0.3 pixels, M the largest second difference in the patch)."""
+    from vkd20.effects.displacement import adaptive_levels
     from vkd20.frame import FramePlanner
     from vkd20.tessellator import counts
 
     scene = with_overrides(load_scene("full"), size=list(size))
     f = FramePlanner().prepare(scene, max_level=64.0)
-    inner, outer = _levels(f)
+    inner, outer = adaptive_levels(scene, f.mesh, f.patch_info, f.matrices, 64.0)
     p = f.mesh.positions.reshape(-1, 3, 3)
     relief = (f.patch_info.reshape(-1, 3, 4)[:, 0].any(axis=1)) & (inner > 0)
     base = int(counts(inner, outer, "equal")[0][relief].sum())
@@ -90,6 +91,7 @@ def estimates(size: tuple[int, int]) -> list[dict]:
 def _curvature_capped(frame, inner, outer, error_px: float):
     """Levels no finer than the map's largest second difference in each patch's UV box needs for an
     interpolation error of error_px pixels (M L^2 / 8 per segment of length L)."""
+    from vkd20.adaptive import EDGES
     from vkd20.effects.displacement import height_texels
 
     h = height_texels(frame.scene).astype(np.float64) / 65535
@@ -109,18 +111,10 @@ def _curvature_capped(frame, inner, outer, error_px: float):
     px_per_unit = 0.5 * frame.scene.size[1] * abs(frame.matrices["projection"][1, 1]) / z
     curvature = abs(frame.scene.displacement.scale) * peak * texels_per_unit ** 2      # per world unit^2
     per_unit = np.sqrt(px_per_unit * curvature / (8 * error_px))       # segments per world unit
-    lengths = np.stack([np.linalg.norm(pos[:, b] - pos[:, a], axis=1) for a, b in ((1, 2), (2, 0), (0, 1))], 1)
+    lengths = np.stack([np.linalg.norm(pos[:, b] - pos[:, a], axis=1) for a, b in EDGES], 1)
     cap = np.maximum(1.0, np.ceil(lengths * per_unit[:, None]))
     return (np.where(inner > 1, np.minimum(inner, cap.max(axis=1)), inner),
             np.where(outer > 1, np.minimum(outer, cap), outer))
-
-
-def _levels(frame):
-    from vkd20.adaptive import levels
-
-    d, s = frame.scene.displacement, frame.scene
-    return levels(frame.mesh.positions, frame.mesh.normals, frame.patch_info, frame.matrices, s.size,
-                  d.pixels_per_segment, 64.0, s.camera.eye, d.scale, s.camera.near)
 
 
 def hybrid_study(renderer, sizes, rounds: int, warmup: int, levers: bool = True) -> list[dict]:

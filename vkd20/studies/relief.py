@@ -14,15 +14,13 @@ import time
 from vkd20.renderer import Renderer
 from vkd20.scene import load_scene, with_overrides
 from vkd20.studies.common import (
-    HIGHEST,
     RELIEF,
     StudyRun,
-    downsample,
     flip_error,
     markdown_table,
     progress,
+    reference,
     reference_budget,
-    srgb,
 )
 from vkd20.studies.convergence import close_up_camera
 
@@ -38,8 +36,7 @@ def relief_study(size=(800, 800), rounds: int = 5, warmup: int = 2) -> list[dict
                 base = with_overrides(load_scene("full"), size=list(size))
                 if angle is not None:
                     base = with_overrides(base, camera=close_up_camera(angle, 1.2))
-                big = [2 * size[0], 2 * size[1]]
-                ref = srgb(downsample(r.render(with_overrides(base, size=big, **dict(HIGHEST))).image, 2))
+                ref = reference(r, base, size)
                 scenes = [(name, with_overrides(base, **dict(ch))) for name, ch in RELIEF]
                 for _ in range(warmup):
                     for _, s in scenes:

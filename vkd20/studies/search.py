@@ -19,7 +19,7 @@ import time
 
 from vkd20.renderer import Renderer
 from vkd20.scene import load_scene, with_overrides
-from vkd20.studies.common import HIGHEST, StudyRun, downsample, flip_error, markdown_table, reference_budget, srgb
+from vkd20.studies.common import StudyRun, flip_error, markdown_table, reference, reference_budget, srgb
 
 COLUMNS = ["config", "gpu_ms", "call_ms", "gpu_ms_float", "flip", "triangles", "pareto_run1", "pareto_run2",
            "gpu_ms_run2", "flip_run2"]
@@ -85,8 +85,7 @@ def search_study(size=(800, 800), rounds: int = 3, quick: bool = False) -> tuple
     with reference_budget():      # the references alone need more triangles
         with Renderer() as r:
             base = with_overrides(load_scene("full"), size=list(size))
-            ref = srgb(downsample(r.render(with_overrides(base, size=[2 * size[0], 2 * size[1]],
-                                                            **dict(HIGHEST))).image, 2))
+            ref = reference(r, base, size)
             run1 = _run(r, base, cfgs, ref, rounds)
             run2 = _run(r, base, cfgs, ref, rounds)
     f1, f2 = front(run1), front(run2)
