@@ -6,7 +6,7 @@ import numpy as np
 
 
 def pixel_rays(sidecar: dict) -> tuple[np.ndarray, np.ndarray]:
-    """World-space origin and unit direction of the ray through every pixel centre (H, W, 3)."""
+    """World-space origin (the eye) and unit direction of the ray through every pixel centre (H, W, 3)."""
     w, h = sidecar["size"]
     m = sidecar["matrices"]
     pv = np.array(m["projection"]) @ np.array(m["view"]) @ np.array(m["model"])
@@ -14,12 +14,11 @@ def pixel_rays(sidecar: dict) -> tuple[np.ndarray, np.ndarray]:
     xs = (np.arange(w) + 0.5) / w * 2 - 1
     ys = (np.arange(h) + 0.5) / h * 2 - 1        # Vulkan NDC: y down, row 0 at the top
     X, Y = np.meshgrid(xs, ys)
-    def unproject(z):
-        p = np.stack([X, Y, np.full_like(X, z), np.ones_like(X)], axis=-1) @ inv.T
-        return p[..., :3] / p[..., 3:4]
-    near, far = unproject(0.0), unproject(1.0)
-    d = far - near
-    return near, d / np.linalg.norm(d, axis=-1, keepdims=True)
+    p = np.stack([X, Y, np.full_like(X, 0.5), np.ones_like(X)], axis=-1) @ inv.T
+    p = p[..., :3] / p[..., 3:4]     # depth 0.5: in front of the eye with standard or reversed depth, finite or not
+    eye = np.linalg.inv(np.array(m["view"]) @ np.array(m["model"]))[:3, 3]
+    d = p - eye
+    return np.broadcast_to(eye, p.shape).copy(), d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
 def raycast(positions: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> dict[str, np.ndarray]:

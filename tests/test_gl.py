@@ -138,3 +138,20 @@ def test_the_gl_sidecar_holds_the_frame_like_vulkans(gl, renderer):
                 "tessellation"):
         assert a[key] == b[key], key
     assert "gl_time_elapsed_ms" in a["timings"] and "wall_ms" in a["timings"]["note"]
+
+
+@pytest.mark.parametrize("depth", ["standard", "reversed"])
+def test_gl_reversed_depth_tells_close_surfaces_apart_too(gl, tmp_path, depth):
+    """glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE) and a 32-bit float depth buffer: the twin passes the
+    z-fighting case of tests/test_world.py with reversed depth; with GL's defaults (-1..1, 24-bit) it fails."""
+    from tests.test_world import _quads
+    from vkd20.scene import scene_from_dict
+
+    path = tmp_path / "quads.obj"
+    _quads(path, 100.0)
+    res = gl.render(scene_from_dict({"effects": [], "view": "uv", "samples": 4, "size": [64, 64], "mesh": str(path),
+                                     "camera": {"eye": [0.0, 0.0, 1e6], "near": 1.0, "far": 2e6, "depth": depth}}))
+    covered = res.image[..., 3] > 0.99
+    back = np.isclose(res.image[..., 0], 0.75, atol=1e-3) & covered
+    assert covered.sum() > 300
+    assert (back.sum() == 0) if depth == "reversed" else (back.sum() > 0.5 * covered.sum())

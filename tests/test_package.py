@@ -223,6 +223,6 @@ def test_a_scene_built_in_python_is_checked_like_a_file(renderer):
     from vkd20.scene import Camera
 
     with pytest.raises(UserError, match=r"camera.eye\[2\]: must lie within"):
-        renderer.render(Scene(camera=Camera(eye=(0.0, 0.0, 1e30))))
+        renderer.render(Scene(camera=Camera(eye=(0.0, 0.0, 1e151))))
     with pytest.raises(UserError, match="expected a vkd20 Scene"):
         renderer.render({"effects": ["texture"]})

@@ -147,8 +147,11 @@ def _sphere_inside(centre: np.ndarray, radius: float, mvp: np.ndarray) -> bool:
     then no patch in it is wholly beyond one plane (the frustum is convex) and the per-patch test is skipped."""
     m = mvp.astype(np.float64)
     planes = np.array([m[3] + m[0], m[3] + m[1], m[3] - m[0], m[3] - m[1], m[2], m[3] - m[2]])
-    dist = (planes[:, :3] @ centre + planes[:, 3]) / np.linalg.norm(planes[:, :3], axis=1)
-    return bool((dist > radius * 1.001 + 1e-6).all())
+    norm = np.linalg.norm(planes[:, :3], axis=1)
+    # An infinite far plane (reversed depth: z_clip = near, a constant) has no normal: nothing is beyond it.
+    flat = norm == 0
+    dist = (planes[:, :3] @ centre + planes[:, 3]) / np.where(flat, 1.0, norm)
+    return bool(np.where(flat, planes[:, 3] > 0, dist > radius * 1.001 + 1e-6).all())
 
 
 def _outside(points: np.ndarray, mvp: np.ndarray) -> np.ndarray:

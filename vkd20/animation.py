@@ -10,7 +10,7 @@ turns its azimuth; the path file is TOML:
 
     frames_between = 8          # optional: frames interpolated (linearly) between consecutive cameras
     [[camera]]
-    eye = [3, 1, 2]             # every key of [camera] (eye, target, up, fov_y, near, far); the scene's
+    eye = [3, 1, 2]             # every key of [camera] (eye, target, up, fov_y, near, far, depth); the scene's
     [[camera]]                  # camera gives what a camera leaves out
     eye = [0, 1, 3.5]
 """
@@ -27,7 +27,7 @@ from vkd20.errors import UserError, show
 from vkd20.scene import Scene, with_overrides
 
 MAX_FRAMES = 3600          # two minutes at 30 fps: a bounded run and a bounded sidecar
-CAMERA_KEYS = ("eye", "target", "up", "fov_y", "near", "far")
+CAMERA_KEYS = ("eye", "target", "up", "fov_y", "near", "far", "depth")
 
 
 def check_frames(n: int, what: str = "--turntable") -> int:
@@ -102,5 +102,9 @@ def _interpolated(scene: Scene, cams: list[dict], between: int) -> list[dict]:
 
 def _lerp(a, b, t: float):
     if isinstance(a, list | tuple):
-        return [x + (y - x) * t for x, y in zip(a, b, strict=True)]
+        return [_lerp(x, y, t) for x, y in zip(a, b, strict=True)]
+    if isinstance(a, str) or a == b:       # camera.depth, or an infinite far plane on both sides (inf - inf)
+        return a
+    if math.isinf(a) or math.isinf(b):     # from or to an infinite far plane: infinite until the end
+        return b if t == 1 else math.inf
     return a + (b - a) * t

@@ -1,6 +1,13 @@
 """Model, view and projection matrices for Vulkan's clip space (y down, depth 0..1).
 
 Matrices are numpy float64, row-major, for column vectors: clip = P @ V @ M @ [x, y, z, 1].
+
+Depth (camera.depth): "reversed" maps the near plane to 1 and the far plane (or infinity) to 0, "standard"
+the near plane to 0 and the far one to 1. A float32 depth buffer holds numbers near 0 far more finely
+than numbers near 1; standard depth spends that fine end on the near plane, where 1/z already changes
+fastest, and leaves the far end a few thousand steps. Reversed, the two non-uniformities cancel: the
+relative depth resolution is about 2^-23 at every distance (Reed, "Depth Precision Visualized", 2015), so
+far/near of 1e12 or an infinite far plane still tells close surfaces apart. docs/porting.md has the figure.
 """
 
 from __future__ import annotations
@@ -37,10 +44,26 @@ def view_matrix(cam: Camera) -> np.ndarray:
 
 
 def projection_matrix(cam: Camera, aspect: float) -> np.ndarray:
-    # perspectiveRH_ZO maps depth to 0..1 as Vulkan wants; GL's -1..1 would waste half the depth range.
-    p = _to_numpy(glm.perspectiveRH_ZO(math.radians(cam.fov_y), aspect, cam.near, cam.far))
-    p[1] *= -1.0    # Vulkan clip-space y points down; flipping it keeps the image upright
+    """Right-handed perspective to Vulkan's clip space: depth 0..1 (GL's -1..1 would waste half of it),
+    reversed or standard, with a finite or infinite far plane; y flipped for Vulkan's y-down clip space."""
+    f = 1.0 / math.tan(math.radians(cam.fov_y) / 2)
+    n, r = cam.near, cam.near / cam.far          # r = 0 for an infinite far plane; no n * far to overflow
+    p = np.zeros((4, 4))
+    p[0, 0], p[1, 1], p[3, 2] = f / aspect, -f, -1.0      # -f: the flip that keeps the image upright
+    if cam.depth == "reversed":        # depth = n (far - d) / (d (far - n)) at distance d: n / d for far = inf
+        p[2, 2], p[2, 3] = r / (1 - r), n / (1 - r)
+    else:                              # glm's perspectiveRH_ZO: depth = far (d - n) / (d (far - n))
+        p[2, 2], p[2, 3] = -1 / (1 - r), -n / (1 - r)
     return p
+
+
+def depth_of(cam: Camera, distance) -> np.ndarray:
+    """The depth-buffer value (float64) of a point `distance` in front of the camera."""
+    d = np.asarray(distance, np.float64)
+    n, r = cam.near, cam.near / cam.far
+    if cam.depth == "reversed":
+        return (n / d) * (1 - d / cam.far) / (1 - r)
+    return (1 - n / d) / (1 - r)
 
 
 def orbit_eye(azimuth_deg: float, elevation_deg: float, distance: float) -> tuple[float, float, float]:
@@ -49,5 +72,6 @@ def orbit_eye(azimuth_deg: float, elevation_deg: float, distance: float) -> tupl
     return (distance * math.cos(el) * math.sin(az), distance * math.sin(el), distance * math.cos(el) * math.cos(az))
 
 
-def matrices(cam: Camera, width: int, height: int) -> dict[str, np.ndarray]:
-    return {"model": np.eye(4), "view": view_matrix(cam), "projection": projection_matrix(cam, width / height)}
+def matrices(cam: Camera, width: int, height: int, model: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    return {"model": np.eye(4) if model is None else model, "view": view_matrix(cam),
+            "projection": projection_matrix(cam, width / height)}

@@ -11,22 +11,45 @@ from vkd20.errors import UserError, show
 
 Vec3 = tuple[float, float, float]
 
-# Every number a scene gives lies within +-MAX_VALUE: beyond it float32 arithmetic in the shaders (squared
-# distances, products of intensities) overflows, and a camera there cannot be inverted in float64 either.
+# Numbers that reach the shaders as they are (intensities, exponents, levels) lie within +-MAX_VALUE:
+# beyond it float32 products of them overflow. Lengths and points (the camera, the light, the relief's
+# depth) are different: they stay float64 on the CPU and reach the GPU relative to the eye and divided by
+# the mesh's size (vkd20/world.py), so they may take any value whose square float64 still holds.
 MAX_VALUE = 1e6
-MIN_FOV = 0.01            # degrees; below it the projection's 1/tan overflows float32 precision
-MAX_DEPTH_RATIO = 1e7     # far / near: beyond it a 32-bit depth buffer cannot tell the die's faces apart
+MAX_LENGTH = 1e150        # 1e150^2 = 1e300 < 1.8e308: squared distances stay finite in float64
+MIN_FOV = 1e-3            # degrees: the projection's 1/tan(fov/2) = 1.1e5, a frame 2e-5 rad across
+MAX_DEPTH_RATIO = 1e7     # far / near with standard depth: beyond it a 32-bit float depth buffer cannot
+                          # tell the die's faces apart (reversed depth has no such limit: vkd20/camera.py)
 MIN_SIGMA = 0.05          # texels; below it the Gaussian's exp(-d^2 / 2 sigma^2) is 0/0 at the centre
 
 
-def number_check(key: str, v: Any) -> float:
+def number_check(key: str, v: Any, limit: float = MAX_VALUE) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float):
         raise UserError(f"{key}: expected a number, got {show(v)}")
     if not math.isfinite(v):
         raise UserError(f"{key}: must be finite, got {show(v)}")
-    if abs(v) > MAX_VALUE:
-        raise UserError(f"{key}: must lie within +-{MAX_VALUE:g}, got {v:g}")
+    if abs(v) > limit:
+        raise UserError(f"{key}: must lie within +-{limit:g}, got {v:g}")
     return float(v)
+
+
+def length_check(key: str, v: Any, *, positive: bool = False, infinite: bool = False) -> float:
+    """A length in world units (any magnitude float64 squares); positive: > 0; infinite: inf allowed."""
+    if infinite and (v == math.inf or v == "inf"):      # TOML's inf, or the sidecar's "inf" (strict JSON)
+        return math.inf
+    x = number_check(key, v, MAX_LENGTH)
+    if positive and not x > 0:
+        raise UserError(f"{key}: must be > 0, got {show(v)}")
+    if x != 0 and abs(x) < 1 / MAX_LENGTH:
+        raise UserError(f"{key}: must be 0 or of magnitude at least {1 / MAX_LENGTH:g}, got {v:g}")
+    return x
+
+
+def point_check(key: str, v: Any) -> Vec3:
+    """A point in the world (float64, within +-MAX_LENGTH)."""
+    if not isinstance(v, list | tuple) or len(v) != 3:
+        raise UserError(f"{key}: expected a list of 3 numbers, got {show(v)}")
+    return tuple(number_check(f"{key}[{i}]", x, MAX_LENGTH) for i, x in enumerate(v))  # type: ignore[return-value]
 
 
 def range_check(key: str, v: Any, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,

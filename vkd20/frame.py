@@ -3,8 +3,9 @@
     planner = FramePlanner()
     frame = planner.prepare(scene, max_level=64.0, vertex_cap=LAVAPIPE_TES_VERTICES)
 
-From a scene: the plan (stages, variants, bindings, vertex layout), the camera's matrices, the fixed
-tessellation levels, the mesh (refined into patches) and its patch info, the predicted tessellation work
+From a scene: the plan (stages, variants, bindings, vertex layout), the scene and matrices in GPU units
+(relative to the eye, in mesh sizes: vkd20/world.py) beside the world's matrices, the fixed tessellation
+levels, the mesh (refined into patches) and its patch info, the predicted tessellation work
 per patch, the patch classes and draw lists (vkd20/drawlists.py), and the warnings. The back ends only
 turn it into API calls (vkd20/renderer.py, vkd20/gl/renderer.py) and cache their own device objects by
 the keys it carries (`mesh_key`, `patch_info_key`). CPU meshes are cached here, a few at a time.
@@ -23,14 +24,15 @@ import numpy as np
 from vkd20 import derived, drawlists
 from vkd20.adaptive import PatchGeometry
 from vkd20.cache import Cache
-from vkd20.camera import effective_up, matrices
+from vkd20.camera import effective_up
 from vkd20.colour import srgb_decode
 from vkd20.drawlists import DrawLists
 from vkd20.effects import Effect, unused_keys
 from vkd20.errors import UserError
 from vkd20.mesh import Mesh, d20, read_obj, refine
-from vkd20.plan import Plan, make_plan
+from vkd20.plan import Plan, make_plan, respecialized
 from vkd20.scene import Scene
+from vkd20.world import GpuWorld, to_gpu, world_matrices
 
 # A frame's tessellated triangles (4 M take about 10 s on lavapipe at 2 cores) and patches after
 # subdivision (displacement.subdivide; vertex data about 6 MiB): refused before any work.
@@ -84,9 +86,10 @@ def clear_color(scene: Scene) -> tuple[float, float, float, float]:
 
 @dataclass
 class Frame:
-    scene: Scene
+    scene: Scene                            # as the user gave it (the sidecar's)
+    gpu: GpuWorld                           # the scene and matrices in GPU units: what every stage reads
     plan: Plan
-    matrices: dict[str, np.ndarray]
+    matrices: dict[str, np.ndarray]         # in world units (the sidecar's: clip = P V [world point, 1])
     levels: tuple[float, float]             # the fixed inner/outer levels (clamped), or (1, 1)
     mesh_key: tuple
     mesh: Mesh
@@ -101,7 +104,7 @@ class Frame:
     def texture_key(self, effect: Effect) -> tuple:
         """What decides an effect's uploaded texels: its files (as they are now), mips, the variant."""
         return ("image", effect.name, self.files[effect.name], self.scene.sampler.mipmap != "none",
-                effect.texture_variant(self.scene))
+                effect.texture_variant(self.gpu.scene))
 
     @property
     def vertex_key(self) -> tuple:
@@ -147,7 +150,9 @@ class FramePlanner:
                             "(the limit of an orbit at azimuth 0)")
         levels = owner.tessellation.levels(scene, max_level, warnings) if owner else (1.0, 1.0)
         mesh_key, mesh = self._mesh(scene, owner, on_stale)
-        frame = Frame(scene, plan, matrices(scene.camera, *scene.size), levels, mesh_key, mesh, owner=owner,
+        gpu = to_gpu(scene, mesh, warnings)
+        plan = respecialized(plan, gpu.scene)      # specialization constants that are lengths, in mesh sizes
+        frame = Frame(scene, gpu, plan, world_matrices(scene), levels, mesh_key, mesh, owner=owner,
                       warnings=warnings, files={e.name: file_key(e.source_paths(scene)) for e in plan.active})
         if plan.needs_patch_info:
             frame.patch_info_key, frame.patch_info = self._patch_info(frame)
@@ -179,16 +184,16 @@ class FramePlanner:
 
     def _patch_info(self, frame: Frame):
         """The per-patch vertex stream of the effect that asks for one (cached with the mesh and its files)."""
-        scene = frame.scene
+        scene = frame.gpu.scene
         (effect,) = [e for e in frame.plan.active if "patch_info" in e.mode(scene).needs]
         key = ("patch_info", effect.name, frame.mesh_key, frame.files[effect.name], effect.texture_variant(scene))
         return key, self.meshes.get(key, self.timed("mesh", lambda: derived.patch_info(effect, scene, frame.mesh)))
 
     def _draw_lists(self, frame: Frame, max_level: float, vertex_cap: int | None) -> None:
-        tess, scene = frame.owner.tessellation, frame.scene
+        tess, scene = frame.owner.tessellation, frame.gpu.scene
         geometry = (self.meshes.get(("geometry", frame.mesh_key), self.timed("mesh", lambda: PatchGeometry(
             frame.mesh.positions, frame.mesh.normals))) if frame.patch_info is not None else None)
-        frame.work = tess.work(scene, frame.mesh, frame.levels, frame.patch_info, frame.matrices, max_level,
+        frame.work = tess.work(scene, frame.mesh, frame.levels, frame.patch_info, frame.gpu.matrices, max_level,
                                MAX_TESS_TRIANGLES, geometry)
         tris, verts = frame.work
         hybrid = frame.plan.flat_shaders is not None

@@ -16,7 +16,7 @@ from vkd20.effects import registry
 from vkd20.scene import VIEWS, Scene
 
 FIELDS = (("model", "mat4"), ("view", "mat4"), ("proj", "mat4"), ("normal_matrix", "mat4"),
-          ("inv_view_proj", "mat4"), ("eye", "vec4"), ("light_pos", "vec4"), ("light_color", "vec4"),
+          ("ndc_to_ray", "mat4"), ("eye", "vec4"), ("light_pos", "vec4"), ("light_color", "vec4"),
           ("ambient", "vec4"), ("base_color", "vec4"), ("material", "vec4"), ("depth_range", "vec4"),
           ("tess", "vec4"), ("disp_kernel", "vec4"), ("viewport", "vec4"), ("modes", "ivec4"))
 _SIZES = {"mat4": 64, "vec4": 16, "ivec4": 16}
@@ -26,26 +26,35 @@ SIZE = sum(_SIZES[t] for _, t in FIELDS)
 
 
 def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float],
-         max_level: float = 64.0) -> bytes:
+         max_level: float = 64.0, raw_depth: bool = False) -> bytes:
+    """scene and mats in GPU units (vkd20/world.py: the eye at the origin); raw_depth: the depth view
+    writes the eye-space depth itself (Renderer.render(depth=True)) instead of its grey ramp."""
     model, view, proj = mats["model"], mats["view"], mats["projection"]
+    cam = scene.camera
+    # A view ray through an NDC point (x, y): the eye is the origin, so only the rotation and the
+    # projection's x/y scales matter, whatever the depth mapping (an infinite far plane has no inverse
+    # depth to unproject to).
+    ray = np.zeros((4, 4))
+    ray[:3, :3] = view[:3, :3].T @ np.diag([1 / proj[0, 0], 1 / proj[1, 1], 0.0])
+    ray[:3, 3] = view[:3, :3].T @ [0.0, 0.0, -1.0]
     normal = np.eye(4)
     normal[:3, :3] = np.linalg.inv(model[:3, :3]).T
     m, light = scene.material, scene.light
     values: dict = {
         "model": model, "view": view, "proj": proj, "normal_matrix": normal,
-        "inv_view_proj": np.linalg.inv(proj @ view),
-        "eye": (*scene.camera.eye, 1.0),
+        "ndc_to_ray": ray,
+        "eye": (*cam.eye, 1.0),
         "light_pos": (*light.position, 1.0),
         "light_color": (*(np.asarray(light.color) * light.intensity), 0.0),
         "ambient": (*light.ambient, 0.0),
         # Colours given in the scene are sRGB, like the images: lighting happens in linear space.
         "base_color": (*srgb_decode(m.base_color), 1.0),
         "material": (m.specular, m.shininess, 0.0, 0.0),
-        "depth_range": (scene.camera.near, scene.camera.far, 0.0, 0.0),
+        "depth_range": (cam.near, 0.0, 1.0, 0.0) if np.isinf(cam.far) else (cam.near, cam.far, 0.0, 0.0),
         "tess": (0.0, 0.0, 0.0, 0.0),
         "disp_kernel": (0.0, 0.0, 0.0, 0.0),
         "viewport": (float(scene.size[0]), float(scene.size[1]), 0.0, max_level),
-        "modes": (VIEWS.index(scene.view), 0, 0, 0),
+        "modes": (VIEWS.index(scene.view), 0, int(raw_depth), 0),
     }
     frame = {"tess_levels": tess_levels, "max_level": max_level}
     for effect in registry().values():       # every effect's members, on or off: one block for all variants

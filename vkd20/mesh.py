@@ -28,11 +28,23 @@ FRONT_DIRECTION = np.array([math.sin(math.radians(25)), math.sin(math.radians(20
 class Mesh:
     """Non-indexed triangles: corner k of face f is vertex 3f+k."""
 
-    positions: np.ndarray        # (3F, 3) float64
+    positions: np.ndarray        # (3F, 3) float64, in the mesh's own units: (file position - origin) / unit
     normals: np.ndarray          # (3F, 3) per-face normal at each corner
     uvs: np.ndarray              # (3F, 2) v up
     face_names: list[str]
     _tangents: np.ndarray | None = field(default=None, repr=False)
+    # Where the mesh lies in the world, in float64: its centre and its size (the largest distance of a
+    # vertex from the centre). The GPU only ever sees positions of order 1 (vkd20/world.py).
+    origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    unit: float = 1.0
+
+    def world_positions(self) -> np.ndarray:
+        """(3F, 3) float64 positions in the world (the file's coordinates)."""
+        return self.positions * self.unit + self.origin
+
+    def placed_like(self, positions, normals, uvs, names) -> Mesh:
+        """A mesh of new local geometry at this one's origin and unit (refinement, subdivision)."""
+        return Mesh(positions, normals, uvs, names, origin=self.origin, unit=self.unit)
 
     @property
     def face_count(self) -> int:
@@ -133,7 +145,7 @@ def subdivide(mesh: Mesh) -> Mesh:
         out.append(np.stack([a, ab, ca, ab, b, bc, ca, bc, c, ab, bc, ca], axis=1).reshape(-1, dims))
     normals = np.repeat(mesh.normals[0::3], 12, axis=0)
     names = [name for name in mesh.face_names for _ in range(4)]
-    return Mesh(out[0], normals, out[1], names)
+    return mesh.placed_like(out[0], normals, out[1], names)
 
 
 def refine(mesh: Mesh, k: int) -> Mesh:
@@ -179,7 +191,7 @@ def refine(mesh: Mesh, k: int) -> Mesh:
     texcoords = uvs[:, tris].reshape(-1, 2)
     normals = np.repeat(mesh.normals[0::3], 3 * len(tris), axis=0)
     names = [name for name in mesh.face_names for _ in range(len(tris))]
-    return Mesh(positions, normals, texcoords, names)
+    return mesh.placed_like(positions, normals, texcoords, names)
 
 
 def _lex_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -192,8 +204,8 @@ def _lex_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def write_obj(mesh: Mesh, path: Path) -> None:
     """v, vt, vn and one group per face name run (`g n1` ... `g n20`). OBJ's vt has v up, like ours."""
     n = len(mesh.positions)
-    parts = ["# vkd20 d20 mesh: circumradius 1, faces CCW from outside\n",
-             ("v %.9f %.9f %.9f\n" * n) % tuple(mesh.positions.ravel()),
+    parts = ["# vkd20 mesh: faces CCW from outside\n",
+             ("v %.17g %.17g %.17g\n" * n) % tuple(mesh.world_positions().ravel()),
              ("vt %.9f %.9f\n" * n) % tuple(mesh.uvs.ravel()),
              ("vn %.9f %.9f %.9f\n" * n) % tuple(mesh.normals.ravel())]
     names = mesh.face_names
@@ -205,9 +217,14 @@ def write_obj(mesh: Mesh, path: Path) -> None:
     atomic_write_text(path, "".join(parts))
 
 
-# Coordinates beyond these cannot be rendered meaningfully in float32 (positions through the projection,
-# texture coordinates to a thousandth of a texel cycle); larger values are refused, not rendered as noise.
-MAX_COORDINATE = 1e6
+# Positions stay float64 until the mesh's centre is subtracted and its size divided out, so any scale
+# float64 holds renders: MAX_COORDINATE keeps every squared distance finite (1e150^2 = 1e300 < 1.8e308)
+# and MIN_SIZE every squared size normal (1e-150^2 > 2.2e-308). (Far from the origin the file's own
+# numbers are coarse: vkd20/world.py warns.)
+# Texture coordinates go to the GPU as they are: beyond MAX_TEXCOORD float32 loses a thousandth of a texel
+# cycle, so larger values are refused, not rendered as noise.
+MAX_COORDINATE = 1e150
+MIN_SIZE = 1e-150
 MAX_TEXCOORD = 1e4
 
 def read_obj(path: Path) -> Mesh:
@@ -235,11 +252,23 @@ def read_obj(path: Path) -> Mesh:
         big = float(np.abs(arr).max())
         if big > limit:
             raise UserError(f"{path}: {what} {big:.3g} is beyond the supported range +-{limit:g}")
+    origin, unit = _placement(path, p.reshape(-1, 3))
+    p = (p - origin) / unit
     c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     length = np.linalg.norm(c, axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         normals = np.where((length > 0)[:, None], c / length[:, None], [0.0, 0.0, 1.0])
-    return Mesh(p.reshape(-1, 3), np.repeat(normals, 3, axis=0), uv.reshape(-1, 2), names)
+    return Mesh(p.reshape(-1, 3), np.repeat(normals, 3, axis=0), uv.reshape(-1, 2), names, origin=origin, unit=unit)
+
+
+def _placement(path: Path, p: np.ndarray) -> tuple[np.ndarray, float]:
+    """(centre of the bounding box, largest distance of a vertex from it), both float64."""
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    origin = lo + (hi - lo) / 2              # not (lo + hi) / 2: that overflows near the float64 limit
+    unit = float(np.sqrt(np.max(np.sum((p - origin) ** 2, axis=1))))
+    if not unit >= MIN_SIZE:
+        raise UserError(f"{path}: the mesh has no size (every vertex within {MIN_SIZE:g} of one point)")
+    return origin, unit
 
 
 class _Lines:

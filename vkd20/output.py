@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 from pathlib import Path
 
@@ -60,4 +61,16 @@ def npy_bytes(array: np.ndarray) -> bytes:
 
 
 def json_text(obj) -> str:
-    return json.dumps(obj, indent=2, sort_keys=False) + "\n"
+    """Strict JSON (no Infinity/NaN tokens, which most JSON readers refuse): an infinite number, an
+    infinite far plane, is written as the string "inf", which the scene's checks take back."""
+    return json.dumps(_finite(obj), indent=2, sort_keys=False, allow_nan=False) + "\n"
+
+
+def _finite(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return "inf" if obj > 0 else "-inf" if obj < 0 else "nan"
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj

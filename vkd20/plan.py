@@ -7,6 +7,7 @@ carries. An effect whose mode tessellates brings the two tessellation stages.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from vkd20.effects import SOURCES, Effect, combine, flat_modes, registry
@@ -37,6 +38,7 @@ class Plan:
     # The plain pipeline (vertex + fragment) that draws the patches needing no tessellation, over the same
     # vertex stream and descriptor set; None where every patch is tessellated (vkd20/drawlists.py).
     flat_shaders: tuple[tuple[str, str, tuple[tuple[str, str], ...]], ...] | None = None
+    reversed_depth: bool = True     # camera.depth: the depth test's direction and the depth clear value
 
     @property
     def stages(self) -> list[str]:
@@ -84,4 +86,11 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
         flat_stages, flat_defines = combine(flat)
         flat_shaders = tuple((s, SOURCES[s], flat_defines[s]) for s in flat_stages)
     return Plan(tuple(scene.effects), shaders, bindings, frozenset(features), layout, tess,
-                isinstance(scene.background, str), special, needs, flat_shaders)
+                isinstance(scene.background, str), special, needs, flat_shaders, scene.camera.depth == "reversed")
+
+
+def respecialized(plan: Plan, scene: Scene) -> Plan:
+    """The plan with its specialization constants taken from `scene`: the frame's scene in GPU units,
+    whose lengths (parallax.scale) are in mesh sizes (vkd20/world.py)."""
+    special = tuple(item for e in plan.active for item in e.specialization(scene))
+    return plan if special == plan.specialization else dataclasses.replace(plan, specialization=special)

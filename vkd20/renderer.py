@@ -128,7 +128,7 @@ class _Device:
         return self.targets.get((w, h, samples, fmt), lambda: RenderTarget(self.ctx, w, h, samples, fmt))
 
     def uploaded(self, effect: Effect, frame: Frame) -> tuple[tuple, _Uploaded]:
-        scene, files = frame.scene, frame.files[effect.name]
+        scene, files = frame.gpu.scene, frame.files[effect.name]
         key = frame.texture_key(effect)
         # A file changed on disk since: the uploads made from its old version can never be asked for again.
         for stamp in files if key not in self.textures else ():     # (a new stamp makes a new key)
@@ -177,7 +177,7 @@ class _Device:
         """The die's pipeline, or with flat=True the plain one of its flat patches (plan.flat_shaders)."""
         stages = plan.flat_shaders if flat else plan.shaders
         key = ("die", stages, plan.specialization, plan.bindings, plan.vertex_layout, target.format,
-               target.samples, wireframe)
+               target.samples, wireframe, plan.reversed_depth)
 
         def create() -> GraphicsPipeline:
             shaders = []
@@ -187,7 +187,7 @@ class _Device:
                 shaders.append((stage, self.shaders.get(src, dict(defs))))
             spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated and not flat else 0,
                                 wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
-                                specialization=plan.specialization)
+                                specialization=plan.specialization, reversed_depth=plan.reversed_depth)
             self.counters["pipelines_created"] += 1
             return GraphicsPipeline(self.ctx, spec, self.set_layout(plan).layout, target.render_pass,
                                     target.samples)
@@ -327,7 +327,7 @@ class Renderer:
         for scene in scenes:
             yield self.render(scene, precision=precision)
 
-    def _render(self, scene: Scene, precision: str, wireframe: bool) -> RenderResult:
+    def _render(self, scene: Scene, precision: str, wireframe: bool, raw_depth: bool = False) -> RenderResult:
         t0 = time.perf_counter()
         frame, dev = self._prepare(scene, wireframe, precision)
         ctx = dev.ctx
@@ -339,8 +339,8 @@ class Renderer:
         passes = self._passes(dev, frame.plan, target, wireframe)
         vbuf, vcount = dev.vertex_buffer(frame)
         ibuf = dev.indices.write(frame.draws.indices) if frame.draws is not None else None
-        dev.ubo.write(frame_uniforms.pack(scene, frame.matrices, frame.levels,
-                                          float(ctx.limits.maxTessellationGenerationLevel)))
+        dev.ubo.write(frame_uniforms.pack(frame.gpu.scene, frame.gpu.matrices, frame.levels,
+                                          float(ctx.limits.maxTessellationGenerationLevel), raw_depth))
         background = dev.background_pipeline(frame.plan, target) if frame.plan.background else None
         setup_ms = (time.perf_counter() - t0) * 1e3
 
@@ -351,7 +351,7 @@ class Renderer:
         def record(cb):
             q.reset(cb)
             q.stamp(cb, 0)
-            target.begin(cb, clear)
+            target.begin(cb, clear, 0.0 if frame.plan.reversed_depth else 1.0)
             if background is not None:
                 _bind(cb, background, dset)
                 vk.vkCmdDraw(cb, 3, 1, 0, 0)
@@ -373,6 +373,7 @@ class Renderer:
         phases = self._phase + self._planner.phases
         facts = FrameFacts(
             scene=scene, plan=frame.plan, target_format=format_name(fmt), matrices=frame.matrices,
+            gpu_space=frame.gpu.describe(),
             device=ctx.info(), features=ctx.features,
             timings={"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": setup_ms,
                      **{f"{k}_ms": v for k, v in sorted(phases.items())}},
@@ -424,12 +425,13 @@ class Renderer:
         return out
 
     def _depth(self, scene: Scene) -> np.ndarray:
-        """Eye-space depth per pixel from the depth view, inf where nothing is covered."""
+        """Eye-space depth per pixel (world units) from the depth view writing it raw, inf where nothing is
+        covered."""
         res = self._render(with_overrides(scene, view="depth", samples=1, background=[0.0, 0.0, 0.0]), "float",
-                           False)
+                           False, raw_depth=True)
         img = res.image
-        near, far = scene.camera.near, scene.camera.far
-        return np.where(img[..., 3] > 0.5, near + img[..., 0] * (far - near), np.inf).astype(np.float32)
+        unit = res.sidecar["gpu_space"]["unit"]
+        return np.where(img[..., 3] > 0.5, img[..., 0].astype(np.float64) * unit, np.inf).astype(np.float32)
 
     def close(self) -> None:
         """Release every device and the instance; safe to call twice."""

@@ -7,7 +7,7 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
     size = [800, 800]          samples = 4          view = "shaded"
     background = ...           # an effect's named background (envmap: "environment"), else [0.1, 0.1, 0.12]
     mesh = "d20"               # or a path to an OBJ file with vt
-    [camera]   eye, target, up, fov_y, near, far
+    [camera]   eye, target, up, fov_y, near, far, depth
     [light]    position, color, intensity, ambient
     [material] base_color, specular, shininess (+ keys effects declare)
     [sampler]  filter, mipmap, wrap, anisotropy
@@ -26,12 +26,23 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass, make_dat
 from pathlib import Path
 from typing import Any
 
-from vkd20.checks import MAX_DEPTH_RATIO, MIN_FOV, Vec3, choice_check, range_check, string_check, vec3_check
+from vkd20.checks import (
+    MAX_DEPTH_RATIO,
+    MIN_FOV,
+    Vec3,
+    choice_check,
+    length_check,
+    point_check,
+    range_check,
+    string_check,
+    vec3_check,
+)
 from vkd20.effects import registry
 from vkd20.errors import UserError, show
 from vkd20.resources import DATA_DIR, PRESET_DIR, record_search
 
 VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent")
+DEPTH_MODES = ("reversed", "standard")
 DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
 
 
@@ -42,7 +53,10 @@ class Camera:
     up: Vec3 = (0.0, 1.0, 0.0)
     fov_y: float = 35.0     # degrees
     near: float = 0.1
-    far: float = 20.0
+    far: float = 20.0       # or inf (TOML `inf`): an infinite far plane, with reversed depth
+    # "reversed": 1 at the near plane, 0 at the far one, in a float depth buffer (nearly uniform relative
+    # precision); "standard": 0 at near, 1 at far, as GL and most tutorials do (vkd20/camera.py).
+    depth: str = "reversed"
 
 
 @dataclass(frozen=True)
@@ -160,11 +174,12 @@ def _listify(obj):
 
 # ---- validation ----------------------------------------------------------------------------------
 _CHECKS = {
-    "camera": {"eye": vec3_check, "target": vec3_check, "up": vec3_check,
+    "camera": {"eye": point_check, "target": point_check, "up": vec3_check,
                "fov_y": lambda k, v: range_check(k, v, MIN_FOV, 179),
-               "near": lambda k, v: range_check(k, v, 0, lo_open=True),
-               "far": lambda k, v: range_check(k, v, 0, lo_open=True)},
-    "light": {"position": vec3_check, "color": lambda k, v: vec3_check(k, v, 0),
+               "near": lambda k, v: length_check(k, v, positive=True),
+               "far": lambda k, v: length_check(k, v, positive=True, infinite=True),
+               "depth": lambda k, v: choice_check(k, v, DEPTH_MODES)},
+    "light": {"position": point_check, "color": lambda k, v: vec3_check(k, v, 0),
               "intensity": lambda k, v: range_check(k, v, 0), "ambient": lambda k, v: vec3_check(k, v, 0)},
     "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
                  "shininess": lambda k, v: range_check(k, v, 0)},
@@ -267,9 +282,9 @@ def check(scene: Scene, origin: str = "scene") -> None:
     c = scene.camera
     if c.far <= c.near:
         raise UserError(f"{origin}: camera.far ({c.far:g}) must be greater than camera.near ({c.near:g})")
-    if c.far / c.near > MAX_DEPTH_RATIO:
-        raise UserError(f"{origin}: camera.far / camera.near = {c.far / c.near:.3g} exceeds {MAX_DEPTH_RATIO:g} "
-                        "(raise camera.near)")
+    if c.depth == "standard" and c.far / c.near > MAX_DEPTH_RATIO:
+        raise UserError(f"{origin}: camera.far / camera.near = {c.far / c.near:.3g} exceeds {MAX_DEPTH_RATIO:g}, "
+                        "which standard depth cannot resolve (raise camera.near, or camera.depth = \"reversed\")")
     if math.dist(c.eye, c.target) == 0:
         raise UserError(f"{origin}: camera.eye and camera.target coincide")
     if math.hypot(*c.up) == 0:        # parallel to the view is fine: vkd20.camera.effective_up falls back

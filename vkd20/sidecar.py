@@ -14,6 +14,7 @@ class FrameFacts:
     plan: object                  # vkd20.plan.Plan
     target_format: str
     matrices: dict
+    gpu_space: dict               # vkd20.world.GpuWorld.describe(): the eye and the unit the GPU works in
     device: object                # vkd20.gpu.context.DeviceInfo
     features: frozenset
     timings: dict
@@ -26,11 +27,14 @@ class FrameFacts:
     validation: list[str] | None = None
 
 
-def frame_part(scene, plan, matrices: dict, warnings: list[str], tessellation: dict | None) -> dict:
+def frame_part(scene, plan, matrices: dict, warnings: list[str], tessellation: dict | None,
+               gpu_space: dict | None = None) -> dict:
     """What any API's sidecar says of the frame it drew (the frame description's facts, vkd20/frame.py):
-    the GL twin's sidecar has the same keys for these, so a GL frame can be reproduced from it too."""
+    the GL twin's sidecar has the same keys for these, so a GL frame can be reproduced from it too.
+    matrices are in world units; gpu_space says where the GPU's origin is and its unit (vkd20/world.py)."""
     out = {"scene": scene.as_dict(), "effects": list(plan.effects), "view": scene.view, "size": list(scene.size),
            "samples": scene.samples, "matrices": {k: v.tolist() for k, v in matrices.items()},
+           **({"gpu_space": gpu_space} if gpu_space is not None else {}),
            "stages": plan.stages, "bindings": [b.as_dict() for b in plan.bindings], "warnings": warnings}
     if tessellation is not None:
         out["tessellation"] = tessellation
@@ -40,7 +44,7 @@ def frame_part(scene, plan, matrices: dict, warnings: list[str], tessellation: d
 def build(f: FrameFacts) -> dict:
     scene, plan = f.scene, f.plan
     out = {
-        **frame_part(scene, plan, f.matrices, f.warnings, f.tessellation),
+        **frame_part(scene, plan, f.matrices, f.warnings, f.tessellation, f.gpu_space),
         "target_format": f.target_format,
         "device": {"name": f.device.name, "driver": f.device.driver, "api_version": f.device.api_version,
                    "features": sorted(f.features)},

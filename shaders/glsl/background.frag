@@ -6,8 +6,6 @@ layout(set = 0, binding = 2) uniform samplerCube environment;
 layout(location = 0) in vec2 ndc;
 layout(location = 0) out vec4 outColor;
 void main() {
-    vec4 near = u.inv_view_proj * vec4(ndc, 0.0, 1.0);
-    vec4 far = u.inv_view_proj * vec4(ndc, 1.0, 1.0);
-    vec3 dir = far.xyz / far.w - near.xyz / near.w;
+    vec3 dir = (u.ndc_to_ray * vec4(ndc, 0.0, 1.0)).xyz;
     outColor = vec4(texture(environment, dir).rgb, 0.0);  // alpha 0: background, not die
 }

@@ -211,7 +211,9 @@ void main() {
     if (view == 3) { outColor = vec4(uv, 0.0, 1.0); return; }
     if (view == 4) {
         float z = -(u.view * vec4(fWorldPos, 1.0)).z;
-        float d = (z - u.depth_range.x) / (u.depth_range.y - u.depth_range.x);
+        // linear from near (0) to far (1); with an infinite far plane 1 - near / z, 1 at infinity
+        float d = u.modes.z != 0 ? z : u.depth_range.z > 0.5 ? 1.0 - u.depth_range.x / z
+                : (z - u.depth_range.x) / (u.depth_range.y - u.depth_range.x);
         outColor = vec4(d, d, d, 1.0);
         return;
     }

@@ -6,17 +6,19 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     mat4 view;
     mat4 proj;
     mat4 normal_matrix;   // inverse-transpose of model (upper 3x3 used)
-    mat4 inv_view_proj;   // clip -> world, for the environment background
-    vec4 eye;             // world-space camera position
+    mat4 ndc_to_ray;      // (ndc x, y, 0, 1) -> the world-space view ray, for the environment background
+    vec4 eye;             // world-space camera position: the origin (vkd20/world.py: relative to the eye,
+                          // in units of the mesh's size)
     vec4 light_pos;       // world-space point light
     vec4 light_color;     // linear rgb * intensity
     vec4 ambient;         // linear rgb
     vec4 base_color;      // linear rgb multiplied into the albedo
     vec4 material;        // x specular, y shininess, z reflectivity r, w specular mode (0 blinn-phong, 1 lab)
-    vec4 depth_range;     // x near, y far (for the linear depth view)
+    vec4 depth_range;     // x near, y far (for the linear depth view), z 1: infinite far (y unused)
     vec4 tess;            // x inner level, y outer level, z displacement scale, w normal step (edge fraction)
     vec4 disp_kernel;     // x kernel radius, y sigma, z sampling: for the sidecar only; the TES takes them as
                           // specialization constants (see d20.tese)
     vec4 viewport;        // x width, y height (pixels), z pixels per segment (adaptive levels), w max level
-    ivec4 modes;          // x view (0 shaded 1 albedo 2 normal 3 uv 4 depth 5 tangent), y bumps "in"
+    ivec4 modes;          // x view (0 shaded 1 albedo 2 normal 3 uv 4 depth 5 tangent), y bumps "in",
+                          // z depth view writes the eye-space depth itself (render(depth=True))
 } u;

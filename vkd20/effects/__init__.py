@@ -117,6 +117,9 @@ class Effect:
     source_paths: Callable[[Scene], tuple[Path, ...]]
     keys: dict[str, tuple[Any, Check]] = field(default_factory=dict)     # "table.key": (default, check)
     section: tuple[type, dict[str, Check]] | None = None                 # its own table: dataclass, checks
+    # Keys of its own table that are lengths in world units: divided by the mesh's size before they reach
+    # the GPU, the mesh's own units (vkd20/world.py).
+    lengths: tuple[str, ...] = ()
     background: str | None = None
     default_on: bool = False
     features: Callable[[Scene], frozenset[str]] = lambda scene: frozenset()

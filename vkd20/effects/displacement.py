@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkd20.checks import MIN_SIGMA, choice, in_range, range_check, string_check
+from vkd20.checks import MIN_SIGMA, choice, in_range, length_check, range_check, string_check
 from vkd20.effects import Effect, Mode, Tessellation, TextureSource, file_stamp
 from vkd20.gpu.spec import BindingSpec
 
@@ -63,7 +63,7 @@ class Displacement:
 
 
 # Tessellation levels are range-checked (and clamped with a warning) against the device later.
-CHECKS = {"scale": range_check, "inner": range_check, "outer": range_check,
+CHECKS = {"scale": length_check, "inner": range_check, "outer": range_check,
           "spacing": choice(*SPACINGS), "sampling": choice(*SAMPLINGS),
           "kernel_radius": in_range(0, 8, integer=True), "sigma": in_range(0, 64),
           "normal_step": in_range(0, 0.5, lo_open=True), "patches_per_draw": in_range(1, integer=True),
@@ -357,7 +357,7 @@ EFFECT = Effect(
     name="displacement", order=50, default_on=True,
     binding=BindingSpec(4, "displacement_map", "sampler2D", ("tessellation_evaluation", "fragment")),
     keys={"textures.displacement": ("numberline_df_inv.png", string_check)},
-    section=(Displacement, CHECKS),
+    section=(Displacement, CHECKS), lengths=("scale",),
     modes=tuple(MODES.values()), mode=mode,
     load=load, source_paths=paths, features=lambda scene: frozenset({"tessellationShader"}),
     specialization=specialization, texture_variant=texture_variant, sampler=sampler, patch_info=patch_info,

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkd20.checks import in_range, range_check, string_check
+from vkd20.checks import in_range, length_check, string_check
 from vkd20.effects import Effect, Mode, TextureSource, file_stamp
 from vkd20.errors import UserError
 from vkd20.gpu.spec import BindingSpec
@@ -41,7 +41,7 @@ class Parallax:
     sigma: float = 1.0           # texels: the Gaussian applied at load, as the displacement's default
 
 
-CHECKS = {"scale": range_check, "min_steps": in_range(1, MAX_STEPS, integer=True),
+CHECKS = {"scale": length_check, "min_steps": in_range(1, MAX_STEPS, integer=True),
           "max_steps": in_range(1, MAX_STEPS, integer=True), "refine": in_range(0, 16, integer=True),
           "sigma": in_range(0, 64)}
 
@@ -94,7 +94,7 @@ EFFECT = Effect(
     name="parallax", order=40,
     binding=BindingSpec(5, "height_map", "sampler2D", ("fragment",)),
     keys={"textures.height": ("numberline_df_inv.png", string_check)},
-    section=(Parallax, CHECKS), check=check,
+    section=(Parallax, CHECKS), lengths=("scale",), check=check,
     modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, sampler=sampler, specialization=specialization,
     texture_variant=lambda scene: ("gaussian", scene.parallax.sigma))

@@ -17,9 +17,13 @@ only the API, side by side with vkd20/renderer.py (the names of the Vulkan calls
 - pipeline statistics query            ->  GL_PRIMITIVES_GENERATED (the primitives the last geometry stage
                                            emits: Vulkan's clipping invocations)
 
-Clip space: Vulkan's depth is [0, 1] and GL's [-1, 1], so the projection is premultiplied by a matrix
-that maps z to 2z - w; the image's rows come out in the same order (row 0 at NDC y = -1 in both, see
-docs/porting.md). Front faces: the same triangles are counter-clockwise in Vulkan's framebuffer (y down)
+Clip space: Vulkan's depth is [0, 1] and GL's [-1, 1] by default. With reversed depth (the default,
+vkd20/camera.py) the twin asks GL for Vulkan's convention, glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE),
+a 32-bit float depth buffer (GL_DEPTH_COMPONENT32F), glDepthFunc(GL_GEQUAL) and a depth clear of 0: the
+same projection matrix and the same depth numbers as Vulkan. With standard depth it keeps GL's defaults,
+as a GL program would: the projection is premultiplied by a matrix that maps z to 2z - w, and moderngl's
+24-bit fixed-point depth buffer. The image's rows come out in the same order (row 0 at NDC y = -1 in
+both, see docs/porting.md). Front faces: the same triangles are counter-clockwise in Vulkan's framebuffer (y down)
 and clockwise in GL's window (y up), hence glFrontFace(GL_CW).
 """
 
@@ -55,6 +59,8 @@ GL_TEXTURE_2D, GL_TEXTURE_CUBE_MAP_POSITIVE_X, GL_UNPACK_ALIGNMENT = 0x0DE1, 0x8
 GL_RED, GL_RGBA, GL_UNSIGNED_BYTE, GL_UNSIGNED_SHORT = 0x1903, 0x1908, 0x1401, 0x1403
 GL_MAX_TESS_GEN_LEVEL, GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS, GL_MAX_TEXTURE_IMAGE_UNITS = 0x8E7E, 0x8B4D, 0x8872
 GL_MAX_TEXTURE_SIZE, GL_MAX_SAMPLES = 0x0D33, 0x8D57
+GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE, GL_ZERO_TO_ONE = 0x8CA1, 0x935E, 0x935F
+GL_TEXTURE_2D_MULTISAMPLE, GL_DEPTH_COMPONENT32F, GL_DEPTH_COMPONENT, GL_FLOAT = 0x9100, 0x8CAC, 0x1902, 0x1406
 GL_MIN = {("nearest", "none"): 0x2600, ("linear", "none"): 0x2601, ("nearest", "nearest"): 0x2700,
           ("linear", "nearest"): 0x2701, ("nearest", "linear"): 0x2702, ("linear", "linear"): 0x2703}
 GL_WRAP = {"repeat": 0x2901, "mirror": 0x8370, "clamp": 0x812F, "border": 0x812D}
@@ -77,6 +83,10 @@ def _gl_library():
     gl.glPixelStorei.argtypes = [ctypes.c_uint, ctypes.c_int]
     gl.glTexImage2D.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
                                 ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p]
+    gl.glTexImage2DMultisample.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_int, ctypes.c_int,
+                                           ctypes.c_ubyte]
+    gl.glBindTexture.argtypes = [ctypes.c_uint, ctypes.c_uint]
+    gl.glClipControl.argtypes = [ctypes.c_uint, ctypes.c_uint]
     return gl
 
 
@@ -143,9 +153,10 @@ class GLRenderer:
         ctx = self.ctx
         frame = self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard)
         plan, (width, height) = frame.plan, scene.size
-        gl_mats = {**frame.matrices, "projection": Z_TO_GL @ frame.matrices["projection"]}
-        self._ubo.write(frame_uniforms.pack(scene, gl_mats, frame.levels, float(self._max_level)))
-        fbo, resolve = self._framebuffer(scene, precision)
+        mats, reversed_depth = frame.gpu.matrices, plan.reversed_depth
+        gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}
+        self._ubo.write(frame_uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, float(self._max_level)))
+        fbo, resolve = self._framebuffer(scene, precision, reversed_depth)
         try:
             self._bind_textures(frame)
             vbo = self._geometry(frame)
@@ -156,13 +167,14 @@ class GLRenderer:
             fbo.use()
             srgb_target = precision == "8bit" and scene.view in COLOR_VIEWS
             (self._gl.glEnable if srgb_target else self._gl.glDisable)(GL_FRAMEBUFFER_SRGB)
-            fbo.clear(*clear_color(scene), depth=1.0)
+            self._gl.glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE if reversed_depth else GL_NEGATIVE_ONE_TO_ONE)
+            fbo.clear(*clear_color(scene), depth=0.0 if reversed_depth else 1.0)
             t1 = time.perf_counter()
             if plan.background:
                 ctx.disable(self._mgl.DEPTH_TEST)
                 self._background().render(self._mgl.TRIANGLES, vertices=3)
             ctx.enable(self._mgl.DEPTH_TEST | self._mgl.CULL_FACE)
-            ctx.depth_func = "<="
+            ctx.depth_func = ">=" if reversed_depth else "<="
             ctx.cull_face = "back"
             self._gl.glFrontFace(GL_CW)
             with self._query:
@@ -177,7 +189,7 @@ class GLRenderer:
         if precision == "float" and not np.isfinite(pixels).all():
             raise RenderError("the render produced non-finite values (NaN or Inf)")
         sidecar = {
-            **frame_part(scene, plan, frame.matrices, frame.warnings, frame.tessellation()),
+            **frame_part(scene, plan, frame.matrices, frame.warnings, frame.tessellation(), frame.gpu.describe()),
             "api": "gl", "renderer": self._names[0], "version": self._names[1],
             "draws": frame.draws.draw_count if frame.draws is not None else 1,
             "pipeline_statistics": {"primitives_generated": int(primitives)},
@@ -220,10 +232,11 @@ class GLRenderer:
         return np.frombuffer(raw, dtype).reshape(height, width, 4).copy()
 
     # ---- pieces -------------------------------------------------------------------------------------
-    def _framebuffer(self, scene: Scene, precision: str):
+    def _framebuffer(self, scene: Scene, precision: str, float_depth: bool):
         """(framebuffer drawn into, single-sample framebuffer resolved into or None), cached by format."""
-        key = (tuple(scene.size), scene.samples, precision, scene.view in COLOR_VIEWS)
-        fbo, resolve, _ = self._framebuffers.get(key, lambda: _new_framebuffer(self.ctx, scene, precision))
+        key = (tuple(scene.size), scene.samples, precision, scene.view in COLOR_VIEWS, float_depth)
+        fbo, resolve, _ = self._framebuffers.get(key, lambda: _new_framebuffer(self.ctx, self._gl, scene, precision,
+                                                                                float_depth))
         return fbo, resolve
 
     def _geometry(self, frame: Frame):
@@ -255,7 +268,7 @@ class GLRenderer:
 
     def _texture(self, effect, frame: Frame):
         """The effect's texels uploaded once per (effect, files, variant), every level from the CPU."""
-        scene, files, key = frame.scene, frame.files[effect.name], frame.texture_key(effect)
+        scene, files, key = frame.gpu.scene, frame.files[effect.name], frame.texture_key(effect)
         # a file changed on disk: what was made from its old version can never be asked for again
         for stamp in files if key not in self._textures else ():     # (a new stamp makes a new key)
             self._textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))
@@ -315,8 +328,9 @@ class GLRenderer:
         self.close()
 
 
-def _new_framebuffer(ctx, scene: Scene, precision: str):
-    """The multisampled framebuffer drawn into and, with MSAA, the single-sample one resolved into."""
+def _new_framebuffer(ctx, gl, scene: Scene, precision: str, float_depth: bool):
+    """The multisampled framebuffer drawn into and, with MSAA, the single-sample one resolved into.
+    float_depth: a GL_DEPTH_COMPONENT32F depth buffer (moderngl makes 24-bit fixed point ones)."""
     size = tuple(scene.size)
     if precision == "float":
         internal, dtype = GL_RGBA32F, "f4"
@@ -325,6 +339,15 @@ def _new_framebuffer(ctx, scene: Scene, precision: str):
     samples = scene.samples if scene.samples > 1 else 0
     color = ctx.texture(size, 4, samples=samples, dtype=dtype, internal_format=internal)
     depth = ctx.depth_texture(size, samples=samples)
+    if float_depth:        # respecify the texture's storage before it is attached (moderngl has no dtype here)
+        if samples:
+            gl.glBindTexture(GL_TEXTURE_2D_MULTISAMPLE, depth.glo)
+            gl.glTexImage2DMultisample(GL_TEXTURE_2D_MULTISAMPLE, samples, GL_DEPTH_COMPONENT32F, *size, 1)
+            gl.glBindTexture(GL_TEXTURE_2D_MULTISAMPLE, 0)
+        else:
+            gl.glBindTexture(GL_TEXTURE_2D, depth.glo)
+            gl.glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT32F, *size, 0, GL_DEPTH_COMPONENT, GL_FLOAT, None)
+            gl.glBindTexture(GL_TEXTURE_2D, 0)
     fbo = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
     if not samples:
         return fbo, None, [fbo, color, depth]

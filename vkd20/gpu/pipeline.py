@@ -102,6 +102,9 @@ class PipelineSpec:
     depth_test: bool = True
     wireframe: bool = False
     depth_bias: bool = False
+    # Reversed depth (1 near, 0 far): the test passes for greater-or-equal depth and the wireframe's bias
+    # pulls towards larger values. Standard: less-or-equal (vkd20/camera.py).
+    reversed_depth: bool = True
     # Specialization constants per stage: (stage, ((constant_id, "i" | "f", value), ...)). Values that steer
     # loops and branches belong here, not in the uniform block (see vkd20/plan.py for why on lavapipe).
     specialization: tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...] = ()
@@ -168,13 +171,14 @@ class GraphicsPipeline:
             # counter-clockwise in framebuffer coordinates.
             frontFace=vk.VK_FRONT_FACE_COUNTER_CLOCKWISE, lineWidth=1.0,
             depthBiasEnable=vk.VK_TRUE if spec.depth_bias else vk.VK_FALSE,
-            depthBiasConstantFactor=-2.0 if spec.depth_bias else 0.0,
-            depthBiasSlopeFactor=-1.0 if spec.depth_bias else 0.0)
+            depthBiasConstantFactor=(2.0 if spec.reversed_depth else -2.0) if spec.depth_bias else 0.0,
+            depthBiasSlopeFactor=(1.0 if spec.reversed_depth else -1.0) if spec.depth_bias else 0.0)
         multisample = vk.VkPipelineMultisampleStateCreateInfo(rasterizationSamples=samples, minSampleShading=1.0)
         depth = vk.VkPipelineDepthStencilStateCreateInfo(
             depthTestEnable=vk.VK_TRUE if spec.depth_test else vk.VK_FALSE,
             depthWriteEnable=vk.VK_TRUE if spec.depth_write else vk.VK_FALSE,
-            depthCompareOp=vk.VK_COMPARE_OP_LESS_OR_EQUAL, maxDepthBounds=1.0)
+            depthCompareOp=(vk.VK_COMPARE_OP_GREATER_OR_EQUAL if spec.reversed_depth
+                            else vk.VK_COMPARE_OP_LESS_OR_EQUAL), maxDepthBounds=1.0)
         attachment = vk.VkPipelineColorBlendAttachmentState(colorWriteMask=0xF)
         blend = vk.VkPipelineColorBlendStateCreateInfo(pAttachments=[attachment])
         dynamic = vk.VkPipelineDynamicStateCreateInfo(

@@ -82,9 +82,10 @@ class RenderTarget:
         info = vk.VkRenderPassCreateInfo(pAttachments=attachments, pSubpasses=[subpass], pDependencies=[dep])
         return vk.vkCreateRenderPass(self.ctx.device, info, None)
 
-    def begin(self, cb, clear_rgba: tuple[float, float, float, float]) -> None:
+    def begin(self, cb, clear_rgba: tuple[float, float, float, float], clear_depth: float = 1.0) -> None:
+        """clear_depth: the farthest depth, 0 with reversed depth (vkd20/camera.py)."""
         clears = [vk.VkClearValue(color=vk.VkClearColorValue(float32=list(clear_rgba))),
-                  vk.VkClearValue(depthStencil=vk.VkClearDepthStencilValue(depth=1.0, stencil=0))]
+                  vk.VkClearValue(depthStencil=vk.VkClearDepthStencilValue(depth=clear_depth, stencil=0))]
         area = vk.VkRect2D(offset=vk.VkOffset2D(x=0, y=0),
                            extent=vk.VkExtent2D(width=self.width, height=self.height))
         info = vk.VkRenderPassBeginInfo(renderPass=self.render_pass, framebuffer=self.framebuffer,

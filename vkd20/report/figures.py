@@ -55,7 +55,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 13    # the save() calls below and the turntable, for the progress report
+FIGURE_COUNT = 14    # the save() calls below, the turntable and the depth plot, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
@@ -113,6 +113,8 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         _comparisons(r, shot, save)
         written.append(relief_turntable(r, out / "relief-turntable.webp"))
         progress.step("relief-turntable.webp")
+    written.append(depth_precision(out / "depth-precision.png"))
+    progress.step("depth-precision.png")
     progress.close()
     return written
 
@@ -228,3 +230,54 @@ def _comparisons(r, shot, save) -> None:
         for label, changes in (("normal map", {"effects": ["texture", "envmap", "normalmap"]}),
                                ("parallax occlusion", {"effects": ["texture", "envmap", "parallax"]}),
                                ("displacement (default)", {}))], 3))
+
+
+def depth_resolution(distance: np.ndarray, near: float, far: float, convention: str) -> np.ndarray:
+    """The smallest distance step a depth buffer tells apart at each distance, relative to the distance:
+    one step of the stored number divided by how fast the depth changes there.
+
+    conventions: "gl" (GL's default: NDC -1..1, window 0..1 in a 24-bit fixed-point buffer), "gl-float"
+    (the same into a float32 buffer), "standard" (0 near, 1 far, float32: Vulkan's clip space),
+    "reversed" (1 near, 0 far, float32), "reversed-gl" (reversed, but through GL's -1..1 NDC, i.e.
+    without glClipControl)."""
+    from vkd20.camera import depth_of
+    from vkd20.scene import Camera
+
+    cam = Camera(near=near, far=far, depth="standard" if convention in ("gl", "gl-float", "standard") else "reversed")
+    d = np.asarray(distance, np.float64)
+    depth = depth_of(cam, d)
+    slope = near / (d * d * (1 - near / far))               # |d depth / d distance|, either direction
+    if convention == "gl":
+        step = np.full_like(d, 2.0 ** -24)
+    elif convention in ("gl-float", "reversed-gl"):          # NDC rounds to float32, then window = (ndc + 1) / 2
+        ndc = (2 * depth - 1).astype(np.float32)
+        step = np.maximum(np.abs(np.spacing(ndc)).astype(np.float64) / 2,
+                          np.abs(np.spacing(depth.astype(np.float32))).astype(np.float64))
+    else:
+        step = np.abs(np.spacing(depth.astype(np.float32))).astype(np.float64)
+    return step / slope / d
+
+
+def depth_precision(path: Path) -> Path:
+    """docs/porting.md's figure: relative depth resolution over distance for GL's and Vulkan's standard
+    depth and for reversed depth, near = 0.1, far = 1e6 (an infinite far plane for reversed 0..1)."""
+    from vkd20.report.plots import figure, save
+
+    near, far = 0.1, 1e6
+    d = np.geomspace(near * 1.0001, far * 0.99, 2000)
+    fig, ax = figure(6.4, 3.8)
+    for convention, label, style in (
+            ("gl", "GL default: -1..1, 24-bit fixed point (under the blue line)", "C3-"),
+            ("gl-float", "GL -1..1 into a float32 buffer", "C1--"),
+            ("standard", "standard 0..1, float32 (Vulkan's clip space)", "C0-"),
+            ("reversed-gl", "reversed through GL's -1..1 (no glClipControl)", "C4:"),
+            ("reversed", "reversed 0..1, float32 (vkd20's default)", "C2-")):
+        ax.loglog(d, depth_resolution(d, near, far, convention), style, label=label,
+                  lw=4.0 if convention == "gl" else 1.4, alpha=0.5 if convention == "gl" else 1.0)
+    inf = depth_resolution(d, near, np.inf, "reversed")
+    ax.loglog(d, inf, "k:", lw=1.0, label="reversed 0..1, float32, infinite far plane")
+    ax.set_xlabel("distance from the eye (near plane 0.1, far plane 1e6)")
+    ax.set_ylabel("smallest resolvable step / distance")
+    ax.grid(True, which="major", alpha=0.3)
+    save(fig, ax, path, "Depth precision over distance: standard against reversed depth")
+    return path

@@ -70,7 +70,7 @@ def estimates(size: tuple[int, int]) -> list[dict]:
 
     scene = with_overrides(load_scene("full"), size=list(size))
     f = FramePlanner().prepare(scene, max_level=64.0)
-    inner, outer = adaptive_levels(scene, f.mesh, f.patch_info, f.matrices, 64.0)
+    inner, outer = adaptive_levels(f.gpu.scene, f.mesh, f.patch_info, f.gpu.matrices, 64.0)
     p = f.mesh.positions.reshape(-1, 3, 3)
     relief = (f.patch_info.reshape(-1, 3, 4)[:, 0].any(axis=1)) & (inner > 0)
     base = int(counts(inner, outer, "equal")[0][relief].sum())
@@ -106,10 +106,11 @@ def _curvature_capped(frame, inner, outer, error_px: float):
     pos = frame.mesh.positions.reshape(-1, 3, 3)
     texels_per_unit = np.linalg.norm((uv[:, 1] - uv[:, 0]) * [cols, rows], axis=1) / np.linalg.norm(
         pos[:, 1] - pos[:, 0], axis=1)
-    vm = frame.matrices["view"] @ frame.matrices["model"]
+    mats = frame.gpu.matrices          # the mesh's own units (the d20's are the world's)
+    vm = mats["view"] @ mats["model"]
     z = -(pos.mean(axis=1) @ vm[:3, :3].T + vm[:3, 3])[:, 2]
-    px_per_unit = 0.5 * frame.scene.size[1] * abs(frame.matrices["projection"][1, 1]) / z
-    curvature = abs(frame.scene.displacement.scale) * peak * texels_per_unit ** 2      # per world unit^2
+    px_per_unit = 0.5 * frame.scene.size[1] * abs(mats["projection"][1, 1]) / z
+    curvature = abs(frame.gpu.scene.displacement.scale) * peak * texels_per_unit ** 2      # per unit^2
     per_unit = np.sqrt(px_per_unit * curvature / (8 * error_px))       # segments per world unit
     lengths = np.stack([np.linalg.norm(pos[:, b] - pos[:, a], axis=1) for a, b in EDGES], 1)
     cap = np.maximum(1.0, np.ceil(lengths * per_unit[:, None]))
