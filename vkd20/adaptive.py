@@ -97,14 +97,16 @@ class PatchGeometry:
     def __init__(self, positions: np.ndarray, normals: np.ndarray):
         f32 = np.float32
         self.p = positions.reshape(-1, 3, 3).astype(f32)
-        n = normals.reshape(-1, 3, 3)[:, 0].astype(f32)
-        self.n = n / np.linalg.norm(n, axis=1, keepdims=True)
+        corners = normals.reshape(-1, 3, 3).astype(f32)
+        self.flat = (corners == corners[:, :1]).all(axis=(1, 2))    # a smooth mesh's patches have three
+        self.nc = corners / np.linalg.norm(corners, axis=2, keepdims=True)
+        self.n = self.nc[:, 0]
         self.lengths = np.stack([np.linalg.norm(self.p[:, a] - self.p[:, b], axis=1) for a, b in EDGES], axis=1)
         self.mids = np.stack([(self.p[:, a] + self.p[:, b]) * f32(0.5) for a, b in EDGES], axis=1)
         corners = self.p.reshape(-1, 3).astype(np.float64)
         self.centre = (corners.min(axis=0) + corners.max(axis=0)) / 2
         self.radius = float(np.linalg.norm(corners - self.centre, axis=1).max())
-        self.nbytes = sum(x.nbytes for x in (self.p, self.n, self.lengths, self.mids))
+        self.nbytes = sum(x.nbytes for x in (self.p, self.nc, self.lengths, self.mids))
 
 
 def levels(positions: np.ndarray, normals: np.ndarray, info: np.ndarray, mats: dict[str, np.ndarray],
@@ -114,15 +116,16 @@ def levels(positions: np.ndarray, normals: np.ndarray, info: np.ndarray, mats: d
     discarded (invisible) patch has all levels 0. geometry: the mesh's PatchGeometry, if cached."""
     f32 = np.float32
     g = geometry if geometry is not None else PatchGeometry(positions, normals)
-    p, n = g.p, g.n
+    p = g.p
     mvp = (mats["projection"].astype(f32) @ mats["view"].astype(f32)) @ mats["model"].astype(f32)
     if _sphere_inside(g.centre, g.radius + abs(scale), mvp):      # all of the mesh in view (the default camera)
         outside = np.zeros(len(p), bool)
     else:
-        outside = _outside(np.concatenate([p, p + n[:, None] * f32(scale)], axis=1), mvp)
+        outside = _outside(np.concatenate([p, p + g.nc * f32(scale)], axis=1), mvp)
     eye_obj = (np.linalg.inv(mats["model"]) @ np.array([*eye, 1.0]))[:3].astype(f32)
-    if scale <= 0:
-        outside |= np.einsum("fi,fi->f", n, eye_obj - p[:, 0]) < 0
+    if scale <= 0:        # d20.tesc's invisible(): a flat patch by corner 0, a smooth one by all three
+        away = np.einsum("fki,fki->fk", g.nc, eye_obj - p) < 0
+        outside |= np.where(g.flat, away[:, 0], away.all(axis=1))
     patch = info.reshape(-1, 3, 4)[:, 0]
     flagged = patch.any(axis=1) & ~outside       # only these need their edges' sizes on screen
     inner = np.ones(len(p), f32)

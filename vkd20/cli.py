@@ -202,7 +202,22 @@ def cmd_export_mesh(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if not out.parent.is_dir():
         raise UserError(f"output folder does not exist: {out.parent}")
-    write_obj(d20(), out)
+    suffix = out.suffix.lower()
+    if suffix in (".gltf", ".glb"):      # the number atlas copied beside it, as its baseColorTexture
+        import shutil
+
+        from vkd20.gltf import write_gltf
+        from vkd20.resources import DATA_DIR
+        from vkd20.scene import Scene
+
+        atlas = out.parent / Scene().textures.albedo
+        if not atlas.exists():
+            shutil.copyfile(DATA_DIR / atlas.name, atlas)
+        write_gltf(d20(), out, albedo=atlas)
+    elif suffix == ".obj":
+        write_obj(d20(), out)
+    else:
+        raise UserError(f"export-mesh: {out.name}: the format follows the suffix: .obj, .gltf or .glb")
     print(out)
     return 0
 
@@ -381,8 +396,9 @@ def _add_render(sub) -> None:
 
 
 def _add_tools(sub) -> None:
-    e = sub.add_parser("export-mesh", help="write the d20 as OBJ (v, vt, vn, one group per face)")
-    e.add_argument("-o", "--output", default="d20.obj", help="OBJ file to write")
+    e = sub.add_parser("export-mesh", help="write the d20 as OBJ (v, vt, vn, one group per face) or glTF 2.0")
+    e.add_argument("-o", "--output", default="d20.obj",
+                   help="file to write: .obj, or .gltf/.glb (with the number atlas beside it)")
     e.set_defaults(func=cmd_export_mesh)
 
     i = sub.add_parser("info", help="the device and the limits the lab asks about")

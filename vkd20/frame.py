@@ -29,7 +29,10 @@ from vkd20.colour import srgb_decode
 from vkd20.drawlists import DrawLists
 from vkd20.effects import Effect, unused_keys
 from vkd20.errors import UserError
-from vkd20.mesh import Mesh, d20, read_obj, refine
+from vkd20.loaders import read_mesh
+from vkd20.materials import applied
+from vkd20.mesh import Mesh, d20, refine
+from vkd20.normals import shading_normals
 from vkd20.plan import Plan, make_plan, respecialized
 from vkd20.scene import Scene
 from vkd20.world import GpuWorld, to_gpu, world_matrices
@@ -39,6 +42,7 @@ from vkd20.world import GpuWorld, to_gpu, world_matrices
 MAX_TESS_TRIANGLES = 4_000_000
 MAX_PATCHES = 65_536
 MAX_CPU_MESHES = 8          # parsed, refined, patch info and patch geometry: two scenes' worth
+DEFAULT_SCENE = Scene()     # what a scene key left alone is: a mesh's material fills those (vkd20/materials.py)
 
 
 def file_key(paths) -> tuple:
@@ -150,6 +154,9 @@ class FramePlanner:
                             "(the limit of an orbit at azimuth 0)")
         levels = owner.tessellation.levels(scene, max_level, warnings) if owner else (1.0, 1.0)
         mesh_key, mesh = self._mesh(scene, owner, on_stale)
+        with_material = applied(scene, mesh.material, DEFAULT_SCENE, warnings)   # an MTL's or glTF's own
+        if with_material is not scene:
+            scene, plan = with_material, make_plan(with_material, plan.features)
         gpu = to_gpu(scene, mesh, warnings)
         plan = respecialized(plan, gpu.scene)      # specialization constants that are lengths, in mesh sizes
         frame = Frame(scene, gpu, plan, world_matrices(scene), levels, mesh_key, mesh, owner=owner,
@@ -172,12 +179,20 @@ class FramePlanner:
                 stale = lambda k: names_other_version(k, key[0])  # noqa: E731
                 self.meshes.discard(stale)
                 on_stale(stale)
-            mesh = self.meshes.get(key, self.timed("mesh", lambda: read_obj(path)))
+            mesh = self.meshes.get(key, self.timed("mesh", lambda: read_mesh(path)))
+        # The d20 is flat at the default crease (its faces meet at 41.8 degrees): nothing to compute.
+        if not (scene.mesh == "d20" and scene.normals in ("auto", "flat")):
+            base, key = mesh, (*key, "normals", scene.normals, scene.crease_angle)
+            mesh = self.meshes.get(key, self.timed("mesh", lambda: shading_normals(base, scene.normals,
+                                                                                   scene.crease_angle)))
         k = owner.tessellation.subdivide(scene) if owner else 1
         if k > 1:
             if mesh.face_count * k * k > MAX_PATCHES:
                 raise UserError(f"{owner.name}.subdivide = {k} makes {mesh.face_count * k * k:,} patches of "
-                                f"{mesh.face_count:,} triangles, above the budget of {MAX_PATCHES:,}: lower it")
+                                f"{mesh.face_count:,} triangles, above the budget of {MAX_PATCHES:,}: lower it"
+                                + ("" if scene.mesh == "d20" else
+                                   f" (the default {owner.name} engraves the d20's numbers; for your own model "
+                                   f"leave it out: --effects texture,envmap, or set {owner.name}.subdivide = 1)"))
             key, base = (*key, "refined", k), mesh
             mesh = self.meshes.get(key, self.timed("mesh", lambda: refine(base, k)))
         return key, mesh

@@ -17,6 +17,8 @@ import numpy as np
 from vkd20.assets import layout
 from vkd20.errors import UserError
 from vkd20.frames import tangent_frames
+from vkd20.materials import read_obj_material
+from vkd20.normals import is_flat, vertex_tangents
 from vkd20.output import atomic_write_text
 from vkd20.resources import searched
 
@@ -37,6 +39,8 @@ class Mesh:
     # vertex from the centre). The GPU only ever sees positions of order 1 (vkd20/world.py).
     origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
     unit: float = 1.0
+    file_normals: bool = False   # the normals are the file's own (OBJ vn, glTF NORMAL), not computed
+    material: object = None      # vkd20.materials.MeshMaterial from the file's MTL or glTF material, or None
 
     def world_positions(self) -> np.ndarray:
         """(3F, 3) float64 positions in the world (the file's coordinates)."""
@@ -44,18 +48,24 @@ class Mesh:
 
     def placed_like(self, positions, normals, uvs, names) -> Mesh:
         """A mesh of new local geometry at this one's origin and unit (refinement, subdivision)."""
-        return Mesh(positions, normals, uvs, names, origin=self.origin, unit=self.unit)
+        return Mesh(positions, normals, uvs, names, origin=self.origin, unit=self.unit,
+                    file_normals=self.file_normals, material=self.material)
 
     @property
     def face_count(self) -> int:
         return len(self.positions) // 3
 
     def tangents(self) -> np.ndarray:
-        """(3F, 4): per-face unit tangent and handedness, computed on first use (normal mapping only)."""
+        """(3F, 4): unit tangent and handedness per corner, computed on first use (normal mapping only):
+        the file's (glTF TANGENT), per face on a flat mesh (the d20's analytic frames), else per vertex in
+        the MikkTSpace convention (vkd20/normals.py)."""
         if self._tangents is None:
-            per_face = tangent_frames(self.positions.reshape(-1, 3, 3), self.uvs.reshape(-1, 3, 2),
-                                      self.normals[0::3])
-            self._tangents = np.repeat(per_face, 3, axis=0)
+            if is_flat(self.normals):
+                per_face = tangent_frames(self.positions.reshape(-1, 3, 3), self.uvs.reshape(-1, 3, 2),
+                                          self.normals[0::3])
+                self._tangents = np.repeat(per_face, 3, axis=0)
+            else:
+                self._tangents = vertex_tangents(self.positions, self.normals, self.uvs)
         return self._tangents
 
     def vertex_data(self, with_tangents: bool, patch_info: np.ndarray | None = None) -> np.ndarray:
@@ -150,7 +160,8 @@ def subdivide(mesh: Mesh) -> Mesh:
 
 def refine(mesh: Mesh, k: int) -> Mesh:
     """Each triangle into k x k sub-triangles with affine positions and UVs (patches finer than the device's
-    tessellation limit). The normal stays the parent's, so displacement follows the original surface.
+    tessellation limit). A flat face's normal stays the parent's, so displacement follows the original
+    surface; a smooth face's corner normals are interpolated (and normalised) like the positions.
 
     A point on a parent edge is interpolated between the edge's end points in a canonical order (the
     lexicographically smaller first), so the two faces sharing the edge compute bit-identical points and
@@ -171,6 +182,8 @@ def refine(mesh: Mesh, k: int) -> Mesh:
     wa, wb, wc = wa[None, :, None], wb[None, :, None], wc[None, :, None]
     pts = wa * tri_p[:, None, 0] + wb * tri_p[:, None, 1] + wc * tri_p[:, None, 2]
     uvs = wa * tri_uv[:, None, 0] + wb * tri_uv[:, None, 1] + wc * tri_uv[:, None, 2]
+    tri_n = mesh.normals.reshape(-1, 3, 3)
+    nrm = wa * tri_n[:, None, 0] + wb * tri_n[:, None, 1] + wc * tri_n[:, None, 2]
     # Parent-edge points, canonically: edge A-B (j = 0), B-C (i + j = k), C-A (i = 0).
     for on_edge, (e0, e1), t in (
             (jj == 0, (0, 1), ii / k), (ii + jj == k, (1, 2), jj / k), (ii == 0, (2, 0), 1 - jj / k)):
@@ -179,6 +192,9 @@ def refine(mesh: Mesh, k: int) -> Mesh:
         lo, hi = np.where(swap[:, None], pb, pa), np.where(swap[:, None], pa, pb)
         tt = np.where(swap[:, None], 1 - t[on_edge][None, :], t[on_edge][None, :])     # weight of `hi`
         pts[:, on_edge] = lo[:, None] * (1 - tt[..., None]) + hi[:, None] * tt[..., None]
+        na, nb = tri_n[:, e0], tri_n[:, e1]       # normals in the same canonical order: equal on both sides
+        n_lo, n_hi = np.where(swap[:, None], nb, na), np.where(swap[:, None], na, nb)
+        nrm[:, on_edge] = n_lo[:, None] * (1 - tt[..., None]) + n_hi[:, None] * tt[..., None]
     # Sub-triangles: "up" (i, j), (i+1, j), (i, j+1) and "down" (i+1, j), (i+1, j+1), (i, j+1); CCW like the parent.
     tris = []
     for i in range(k):
@@ -189,7 +205,10 @@ def refine(mesh: Mesh, k: int) -> Mesh:
     tris = np.array(tris)
     positions = pts[:, tris].reshape(-1, 3)
     texcoords = uvs[:, tris].reshape(-1, 2)
-    normals = np.repeat(mesh.normals[0::3], 3 * len(tris), axis=0)
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    flat = (tri_n == tri_n[:, :1]).all(axis=(1, 2))
+    nrm[flat] = tri_n[flat, :1]                  # a flat face: exactly its own normal, as before
+    normals = nrm[:, tris].reshape(-1, 3)
     names = [name for name in mesh.face_names for _ in range(len(tris))]
     return mesh.placed_like(positions, normals, texcoords, names)
 
@@ -201,19 +220,26 @@ def _lex_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 # ---- OBJ ------------------------------------------------------------------------------------------
-def write_obj(mesh: Mesh, path: Path) -> None:
-    """v, vt, vn and one group per face name run (`g n1` ... `g n20`). OBJ's vt has v up, like ours."""
+def write_obj(mesh: Mesh, path: Path, normals: bool = True, mtllib: str | None = None) -> None:
+    """v, vt, vn (unless normals=False) and one group per face name run (`g n1` ... `g n20`); mtllib: an
+    MTL file to name (its first material is used). OBJ's vt has v up, like ours."""
     n = len(mesh.positions)
     parts = ["# vkd20 mesh: faces CCW from outside\n",
+             *([f"mtllib {mtllib}\nusemtl {Path(mtllib).stem}\n"] if mtllib else []),
              ("v %.17g %.17g %.17g\n" * n) % tuple(mesh.world_positions().ravel()),
              ("vt %.9f %.9f\n" * n) % tuple(mesh.uvs.ravel()),
-             ("vn %.9f %.9f %.9f\n" * n) % tuple(mesh.normals.ravel())]
+             ("vn %.9f %.9f %.9f\n" * n) % tuple(mesh.normals.ravel()) if normals else ""]
     names = mesh.face_names
     starts = [f for f in range(len(names)) if f == 0 or names[f] != names[f - 1]] + [len(names)]
     for lo, hi in zip(starts, starts[1:], strict=False):
         i = 3 * np.arange(lo, hi) + 1
-        idx = np.stack([i, i, i, i + 1, i + 1, i + 1, i + 2, i + 2, i + 2], axis=1).ravel()
-        parts.append(f"g {names[lo]}\n" + ("f %d/%d/%d %d/%d/%d %d/%d/%d\n" * (hi - lo)) % tuple(idx.tolist()))
+        if normals:
+            idx = np.stack([i, i, i, i + 1, i + 1, i + 1, i + 2, i + 2, i + 2], axis=1).ravel()
+            face = "f %d/%d/%d %d/%d/%d %d/%d/%d\n"
+        else:
+            idx = np.stack([i, i, i + 1, i + 1, i + 2, i + 2], axis=1).ravel()
+            face = "f %d/%d %d/%d %d/%d\n"
+        parts.append(f"g {names[lo]}\n" + (face * (hi - lo)) % tuple(idx.tolist()))
     atomic_write_text(path, "".join(parts))
 
 
@@ -228,7 +254,8 @@ MIN_SIZE = 1e-150
 MAX_TEXCOORD = 1e4
 
 def read_obj(path: Path) -> Mesh:
-    """Triangles (polygons fan-split) with vt required; normals are recomputed per face (flat).
+    """Triangles (polygons fan-split) with vt required; the file's vn where every corner has one (else flat
+    face normals, smoothed later as the scene asks: vkd20/normals.py); the MTL material (vkd20/materials.py).
 
     Vectorised: a regular file (every face a triangle with positive v/vt or v/vt/vn indices, every v three
     numbers, every vt two or three) is parsed by numpy in one pass, about a second per million triangles;
@@ -243,7 +270,7 @@ def read_obj(path: Path) -> Mesh:
     parsed = _read_obj_fast(raw)
     if parsed is None:
         parsed = _read_obj_lines(path, raw.decode("latin-1"))
-    p, uv, names = parsed
+    p, uv, names, file_normals = parsed
     if len(p) == 0:
         raise UserError(f"{path}: no faces in OBJ file")
     for what, arr, limit in (("vertex position", p, MAX_COORDINATE), ("texture coordinate", uv, MAX_TEXCOORD)):
@@ -252,16 +279,32 @@ def read_obj(path: Path) -> Mesh:
         big = float(np.abs(arr).max())
         if big > limit:
             raise UserError(f"{path}: {what} {big:.3g} is beyond the supported range +-{limit:g}")
-    origin, unit = _placement(path, p.reshape(-1, 3))
+    origin, unit = placement(path, p.reshape(-1, 3))
+    normals = None
+    if file_normals is not None:
+        length = np.linalg.norm(file_normals, axis=2, keepdims=True)
+        if np.isfinite(file_normals).all() and (length > 0).all():
+            normals = (file_normals / length).reshape(-1, 3)
+    return placed(p, uv, names, origin, unit, normals, read_obj_material(path, raw))
+
+
+def placed(p: np.ndarray, uv: np.ndarray, names: list[str], origin: np.ndarray, unit: float,
+           normals: np.ndarray | None, material=None) -> Mesh:
+    """A Mesh of float64 triangles p (F, 3, 3) in the world, in its own units; normals (3F, 3) the file's,
+    or None for flat face normals (vkd20/normals.py smooths them later, as the scene asks)."""
     p = (p - origin) / unit
-    c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    length = np.linalg.norm(c, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        normals = np.where((length > 0)[:, None], c / length[:, None], [0.0, 0.0, 1.0])
-    return Mesh(p.reshape(-1, 3), np.repeat(normals, 3, axis=0), uv.reshape(-1, 2), names, origin=origin, unit=unit)
+    if normals is None:
+        c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        length = np.linalg.norm(c, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            face = np.where((length > 0)[:, None], c / length[:, None], [0.0, 0.0, 1.0])
+        return Mesh(p.reshape(-1, 3), np.repeat(face, 3, axis=0), uv.reshape(-1, 2), names, origin=origin,
+                    unit=unit, material=material)
+    return Mesh(p.reshape(-1, 3), normals, uv.reshape(-1, 2), names, origin=origin, unit=unit, file_normals=True,
+                material=material)
 
 
-def _placement(path: Path, p: np.ndarray) -> tuple[np.ndarray, float]:
+def placement(path: Path, p: np.ndarray) -> tuple[np.ndarray, float]:
     """(centre of the bounding box, largest distance of a vertex from it), both float64."""
     lo, hi = p.min(axis=0), p.max(axis=0)
     origin = lo + (hi - lo) / 2              # not (lo + hi) / 2: that overflows near the float64 limit
@@ -281,9 +324,11 @@ class _Lines:
         self.buf, self.starts, self.lengths = buf[:len(raw) + 1], starts, ends - starts + 1
         c0, c1 = buf[starts], buf[starts + 1]
         blank = (c1 == 32) | (c1 == 9)
-        self.kind = np.zeros(len(starts), np.uint8)          # 0 other, 1 v, 2 vt, 3 f, 4 g
+        self.kind = np.zeros(len(starts), np.uint8)          # 0 other, 1 v, 2 vt, 3 f, 4 g, 5 vn
         self.kind[(c0 == ord("v")) & blank] = 1
-        self.kind[(c0 == ord("v")) & (c1 == ord("t")) & ((buf[starts + 2] == 32) | (buf[starts + 2] == 9))] = 2
+        c2_blank = (buf[starts + 2] == 32) | (buf[starts + 2] == 9)
+        self.kind[(c0 == ord("v")) & (c1 == ord("t")) & c2_blank] = 2
+        self.kind[(c0 == ord("v")) & (c1 == ord("n")) & c2_blank] = 5
         self.kind[(c0 == ord("f")) & blank] = 3
         self.kind[(c0 == ord("g")) & (blank | (c1 == 10) | (c1 == 13))] = 4
 
@@ -337,8 +382,14 @@ def _read_obj_fast(raw: bytes):
     if (idx is None or idx.min() < 1 or idx[:, 0::per_corner].max() > len(vs)
             or idx[:, 1::per_corner].max() > len(vts)):
         return None                      # polygons, relative indices, missing vt, out of range: line by line
+    normals = None
+    if per_corner == 3:
+        vns = _table(lines.text(5), b"vn", lines.count(5), 3, np.float64)
+        if vns is None or idx[:, 2::3].max() > len(vns):
+            return None
+        normals = vns[idx[:, 2::3] - 1]
     names = _group_names(lines)
-    return vs[idx[:, 0::per_corner] - 1], vts[idx[:, 1::per_corner] - 1], names
+    return vs[idx[:, 0::per_corner] - 1], vts[idx[:, 1::per_corner] - 1], names, normals
 
 
 def _group_names(lines: _Lines) -> list[str]:
@@ -358,8 +409,8 @@ def _group_names(lines: _Lines) -> list[str]:
 
 def _read_obj_lines(path: Path, text: str):
     """The general reader: any polygon, relative indices; errors name the line."""
-    vs, vts = [], []
-    pos, uv, names = [], [], []
+    vs, vts, vns = [], [], []
+    pos, uv, nrm, names = [], [], [], []
     group = "g0"
     for lineno, line in enumerate(text.splitlines(), 1):
         parts = line.split("#", 1)[0].split()
@@ -374,6 +425,10 @@ def _read_obj_lines(path: Path, text: str):
                 vts.append([float(x) for x in parts[1:3]])
                 if len(vts[-1]) != 2:
                     raise ValueError("vt needs 2 numbers")
+            elif parts[0] == "vn":
+                vns.append([float(x) for x in parts[1:4]])
+                if len(vns[-1]) != 3:
+                    raise ValueError("vn needs 3 numbers")
             elif parts[0] == "g":
                 group = parts[1] if len(parts) > 1 else group
             elif parts[0] == "f":
@@ -385,17 +440,22 @@ def _read_obj_lines(path: Path, text: str):
                     vi, ti = int(idx[0]), int(idx[1])
                     vi = vi - 1 if vi > 0 else len(vs) + vi
                     ti = ti - 1 if ti > 0 else len(vts) + ti
-                    if not (0 <= vi < len(vs) and 0 <= ti < len(vts)):
+                    ni = int(idx[2]) if len(idx) > 2 and idx[2] else None
+                    ni = None if ni is None else ni - 1 if ni > 0 else len(vns) + ni
+                    if not (0 <= vi < len(vs) and 0 <= ti < len(vts) and (ni is None or 0 <= ni < len(vns))):
                         raise ValueError("index out of range")
-                    corners.append((vi, ti))
+                    corners.append((vi, ti, ni))
                 if len(corners) < 3:
                     raise ValueError("face with fewer than 3 corners")
                 for k in range(1, len(corners) - 1):
                     tri = [corners[0], corners[k], corners[k + 1]]
-                    pos.append([vs[i] for i, _ in tri])
-                    uv.append([vts[t] for _, t in tri])
+                    pos.append([vs[i] for i, _, _ in tri])
+                    uv.append([vts[t] for _, t, _ in tri])
+                    nrm.append([vns[n] if n is not None else [np.nan] * 3 for _, _, n in tri])
                     names.append(group)
         except ValueError as exc:
             raise UserError(f"{path}:{lineno}: bad OBJ line {line.strip()!r}: {exc}") from exc
+    normals = np.array(nrm, dtype=np.float64).reshape(-1, 3, 3)
+    # the file's normals only where every corner has one (a file that gives some is treated as giving none)
     return (np.array(pos, dtype=np.float64).reshape(-1, 3, 3), np.array(uv, dtype=np.float64).reshape(-1, 3, 2),
-            names)
+            names, normals if len(normals) and not np.isnan(normals).any() else None)

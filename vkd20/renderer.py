@@ -330,6 +330,7 @@ class Renderer:
     def _render(self, scene: Scene, precision: str, wireframe: bool, raw_depth: bool = False) -> RenderResult:
         t0 = time.perf_counter()
         frame, dev = self._prepare(scene, wireframe, precision)
+        scene = frame.scene          # with the mesh file's own material in the keys the scene left alone
         ctx = dev.ctx
         fmt = _target_format(scene, precision)
         target = dev.target(*scene.size, scene.samples, fmt)

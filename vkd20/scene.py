@@ -6,7 +6,9 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
     effects = [...]            # the effects marked default_on; the known ones are vkd20/effects/*.py
     size = [800, 800]          samples = 4          view = "shaded"
     background = ...           # an effect's named background (envmap: "environment"), else [0.1, 0.1, 0.12]
-    mesh = "d20"               # or a path to an OBJ file with vt
+    mesh = "d20"               # or a path to an OBJ file with vt, or a glTF 2.0 file (.gltf, .glb)
+    normals = "auto"           # the file's, else smooth; "file", "smooth" (angle-weighted) or "flat"
+    crease_angle = 30.0        # degrees: faces meeting at more stay sharp (the d20's meet at 41.8)
     [camera]   eye, target, up, fov_y, near, far, depth
     [light]    position, color, intensity, ambient
     [material] base_color, specular, shininess (+ keys effects declare)
@@ -39,6 +41,7 @@ from vkd20.checks import (
 )
 from vkd20.effects import registry
 from vkd20.errors import UserError, show
+from vkd20.normals import DEFAULT_CREASE, NORMAL_MODES
 from vkd20.resources import DATA_DIR, PRESET_DIR, record_search
 
 VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent")
@@ -153,6 +156,8 @@ Scene = make_dataclass("Scene", [
     ("view", str, field(default="shaded")),
     ("background", Any, field(default=None)),     # None: an effect's named background, else DEFAULT_BACKGROUND
     ("mesh", str, field(default="d20")),
+    ("normals", str, field(default="auto")),
+    ("crease_angle", float, field(default=DEFAULT_CREASE)),
     ("camera", Camera, field(default_factory=Camera)),
     ("light", Light, field(default_factory=Light)),
     ("material", Material, field(default_factory=Material)),
@@ -244,6 +249,8 @@ _TOP = {
     "effects": parse_effects, "size": parse_size,
     "samples": _samples,
     "view": lambda k, v: choice_check(k, v, VIEWS), "background": parse_background, "mesh": string_check,
+    "normals": lambda k, v: choice_check(k, v, NORMAL_MODES),
+    "crease_angle": lambda k, v: range_check(k, v, 0, 180),
 }
 
 

@@ -49,15 +49,23 @@ float screen_level(vec3 a, vec3 b) {
 }
 
 bool invisible() {
-    vec3 n = normalize(vNormal[0]);
-    if (ENGRAVED && dot(n, (inverse(u.model) * vec4(u.eye.xyz, 1.0)).xyz - vPosition[0]) < 0.0) {
+    // Engraved relief lies below the surface: hidden where the surface faces away (a flat patch: its
+    // normal at one corner; a smooth one: at all three). vkd20/adaptive.py mirrors this test.
+    vec3 eye = (inverse(u.model) * vec4(u.eye.xyz, 1.0)).xyz;
+    bool flat_patch = vNormal[0] == vNormal[1] && vNormal[0] == vNormal[2];
+    bool away = dot(normalize(vNormal[0]), eye - vPosition[0]) < 0.0;
+    if (!flat_patch) {
+        away = away && dot(normalize(vNormal[1]), eye - vPosition[1]) < 0.0
+                    && dot(normalize(vNormal[2]), eye - vPosition[2]) < 0.0;
+    }
+    if (ENGRAVED && away) {
         return true;
     }
     bvec4 all_lo = bvec4(true);     // every point beyond x = -w, y = -w, x = w, y = w
     bool all_near = true;           // every point in front of the near plane (z < 0)
     bool all_far = true;
     for (int i = 0; i < 6; ++i) {
-        vec3 p = vPosition[i % 3] + (i < 3 ? vec3(0.0) : n * u.tess.z);
+        vec3 p = vPosition[i % 3] + (i < 3 ? vec3(0.0) : normalize(vNormal[i % 3]) * u.tess.z);
         vec4 c = u.proj * u.view * u.model * vec4(p, 1.0);
         all_lo = bvec4(all_lo.x && c.x < -c.w, all_lo.y && c.y < -c.w, all_lo.z && c.x > c.w, all_lo.w && c.y > c.w);
         all_near = all_near && c.z < 0.0;

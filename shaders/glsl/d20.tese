@@ -55,9 +55,12 @@ float displacement(vec2 uv) {
 // two edge end points alone, ordered the same way in both patches that share the edge, so both produce
 // bit-identical vertices and displacements (no cracks); `precise` stops the compiler from fusing or
 // reordering that arithmetic.
-void patch_point(vec3 b, out vec3 p, out vec2 uv) {
+// The normal is interpolated the same way (a smooth mesh's corners differ; shared corners are equal, so
+// the displaced points on a shared edge are too).
+void patch_point(vec3 b, out vec3 p, out vec2 uv, out vec3 nrm) {
     precise vec3 pp;
     precise vec2 tt;
+    precise vec3 nn;
     if (b.x == 0.0 || b.y == 0.0 || b.z == 0.0) {
         int ia; int ib; float wa; float wb;
         if (b.x == 0.0) { ia = 1; ib = 2; wa = b.y; wb = b.z; }
@@ -65,19 +68,24 @@ void patch_point(vec3 b, out vec3 p, out vec2 uv) {
         else { ia = 0; ib = 1; wa = b.x; wb = b.y; }
         vec3 pa = tcPosition[ia]; vec3 pb = tcPosition[ib];
         vec2 ua = tcTexCoord[ia]; vec2 ub = tcTexCoord[ib];
+        vec3 na = tcNormal[ia]; vec3 nb = tcNormal[ib];
         // Canonical order: lexicographically smaller end point first.
         bool swap_ends = pb.x < pa.x || (pb.x == pa.x && (pb.y < pa.y || (pb.y == pa.y && pb.z < pa.z)));
         if (swap_ends) {
             vec3 tp = pa; pa = pb; pb = tp; vec2 tu = ua; ua = ub; ub = tu; float tw = wa; wa = wb; wb = tw;
+            vec3 tn = na; na = nb; nb = tn;
         }
         pp = pa * wa + pb * wb;
         tt = ua * wa + ub * wb;
+        nn = na * wa + nb * wb;
     } else {
         pp = tcPosition[0] * b.x + tcPosition[1] * b.y + tcPosition[2] * b.z;
         tt = tcTexCoord[0] * b.x + tcTexCoord[1] * b.y + tcTexCoord[2] * b.z;
+        nn = tcNormal[0] * b.x + tcNormal[1] * b.y + tcNormal[2] * b.z;
     }
     p = pp;
     uv = tt;
+    nrm = nn;
 }
 
 void main() {
@@ -85,13 +93,15 @@ void main() {
     vec3 e2 = tcPosition[2] - tcPosition[0];
     vec2 t1 = tcTexCoord[1] - tcTexCoord[0];
     vec2 t2 = tcTexCoord[2] - tcTexCoord[0];
-    // The original surface's normal (the parent triangle's, for a refined mesh), the same in every
-    // sub-patch: the displacement direction never depends on how finely the mesh was split.
-    vec3 n = normalize(tcNormal[0]);
-
+    // A flat patch's normal is the original surface's (the parent triangle's, for a refined mesh), the same
+    // in every sub-patch: the displacement direction never depends on how finely the mesh was split. A
+    // smooth mesh's is interpolated from its corners.
     vec3 v;
     vec2 uv;
-    patch_point(gl_TessCoord, v, uv);
+    vec3 nv;
+    patch_point(gl_TessCoord, v, uv, nv);
+    bool flat_patch = tcNormal[0] == tcNormal[1] && tcNormal[0] == tcNormal[2];
+    vec3 n = normalize(flat_patch ? tcNormal[0] : nv);
     float scale = u.tess.z;
     precise vec3 p = v + n * (scale * displacement(uv));
 

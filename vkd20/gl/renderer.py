@@ -152,6 +152,7 @@ class GLRenderer:
         t0 = time.perf_counter()
         ctx = self.ctx
         frame = self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard)
+        scene = frame.scene          # with the mesh file's own material in the keys the scene left alone
         plan, (width, height) = frame.plan, scene.size
         mats, reversed_depth = frame.gpu.matrices, plan.reversed_depth
         gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}

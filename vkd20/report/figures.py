@@ -55,7 +55,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 14    # the save() calls below, the turntable and the depth plot, for the progress report
+FIGURE_COUNT = 15    # the save() calls below, the turntable and the depth plot, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
@@ -111,6 +111,7 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         _lab_figures(shot, save, tmpdir)
         _views_and_wraps(r, shot, save, tmpdir)
         _comparisons(r, shot, save)
+        save("models.png", own_models(r, tmpdir))
         written.append(relief_turntable(r, out / "relief-turntable.webp"))
         progress.step("relief-turntable.webp")
     written.append(depth_precision(out / "depth-precision.png"))
@@ -281,3 +282,39 @@ def depth_precision(path: Path) -> Path:
     ax.grid(True, which="major", alpha=0.3)
     save(fig, ax, path, "Depth precision over distance: standard against reversed depth")
     return path
+
+
+def own_models(r, tmp: Path, size: int = 224) -> np.ndarray:
+    """docs/models.md's sheet: the sample models of vkd20/assets/samples.py as vkd20 renders them, each
+    beside what it is meant to show."""
+    from vkd20.assets import samples
+    from vkd20.gltf import write_gltf
+    from vkd20.mesh import d20, write_obj
+    from vkd20.scene import scene_from_dict
+
+    write_obj(samples.sphere(16, 32), tmp / "sphere.obj", normals=False)
+    samples.dome_normal_map(tmp / "dome.png")
+    write_gltf(samples.mirror_quads(), tmp / "mirror.gltf", normal=tmp / "dome.png")
+    samples.quadrant_texture(tmp / "four.png")
+    write_gltf(samples.orientation_quad(), tmp / "quad.gltf", albedo=tmp / "four.png")
+    atlas = DATA_DIR / load_scene("full").textures.albedo
+    write_gltf(d20(), tmp / "d20.gltf", albedo=atlas, node={"scale": [-1.0, 1.0, 1.0]})
+    front = {"eye": [0.0, 0.0, 3.2], "target": [0.0, 0.0, 0.0]}
+    light = {"position": [-2.0, 2.0, 4.0]}
+    far = {**front, "eye": [0.0, 0.0, 4.6]}
+    cases = [
+        ("sphere.obj, no vn: smooth (auto)", {"mesh": str(tmp / "sphere.obj"), "effects": ["envmap"], "camera": far}),
+        ("the same, normals = flat", {"mesh": str(tmp / "sphere.obj"), "effects": ["envmap"], "normals": "flat",
+                                      "camera": far}),
+        ("mirrored UVs: two domes", {"mesh": str(tmp / "mirror.gltf"), "effects": ["normalmap"],
+                                     "camera": {**front, "eye": [0.0, 0.0, 2.4]},
+                                     "light": {"position": [-4.0, 1.0, 1.5]}}),
+        ("glTF uv origin: red top left", {"mesh": str(tmp / "quad.gltf"), "effects": ["texture"],
+                                          "camera": {**front, "fov_y": 45.0}}),
+        ("d20.gltf, node scale -1 in x", {"mesh": str(tmp / "d20.gltf"), "effects": ["texture"]}),
+    ]
+    panels = []
+    for label, data in cases:
+        scene = scene_from_dict({"size": [size, size], "camera": front, "light": light, **data})   # data wins
+        panels.append((label, r.render(scene, precision="8bit").rgba8[..., :3]))
+    return _labelled(panels, 5)

@@ -1,0 +1,285 @@
+"""Issue 21: a user's own model. Smooth normals (angle-weighted, with a crease angle) or the file's own,
+per-vertex tangents in the MikkTSpace convention, MTL materials, glTF 2.0 with node transforms, materials
+and samplers; each checked by what it is meant to show (vkd20/assets/samples.py), not by goldens."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.oracle import interior, pixel_rays, raycast
+from vkd20.assets import samples
+from vkd20.errors import UserError
+from vkd20.frames import tangent_frames
+from vkd20.gltf import read_gltf, write_gltf
+from vkd20.loaders import read_mesh
+from vkd20.mesh import Mesh, d20, read_obj, refine, write_obj
+from vkd20.normals import shading_normals, smooth_normals, vertex_tangents
+from vkd20.resources import DATA_DIR
+from vkd20.scene import load_scene, scene_from_dict, with_overrides
+
+SMALL = {"size": [96, 96], "samples": 1}
+
+
+def _front(mesh_path: Path, **extra) -> dict:
+    """A scene looking at a unit-sized model from +Z."""
+    return {"mesh": str(mesh_path), **SMALL, "camera": {"eye": [0.0, 0.0, 3.2], "target": [0.0, 0.0, 0.0]},
+            **extra}
+
+
+# ---- normals ----------------------------------------------------------------------------------------
+def test_the_d20_stays_faceted_and_exact():
+    m = d20()
+    out = shading_normals(m, "auto", 30.0)
+    assert np.array_equal(out.normals, m.normals)                 # 41.8 degrees between faces > 30
+    smooth = shading_normals(m, "smooth", 80.0).normals
+    assert np.allclose(np.linalg.norm(smooth, axis=1), 1)
+    # with a crease above 70.5 degrees (the five faces around a vertex differ by 41.8 or 70.5) every corner
+    # is the mean of its five faces: the direction to the vertex
+    assert np.allclose(smooth, m.positions / np.linalg.norm(m.positions, axis=1, keepdims=True), atol=1e-9)
+
+
+def test_smooth_normals_are_angle_weighted_and_respect_the_crease():
+    # a corner shared by a face of angle 90 degrees and two of 45 (normals +z, +x, +x): weights 90, 45, 45
+    p = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0],           # +z, angle 90 at the origin
+                  [0, 0, 0], [0, 1, 0], [0, 1, 1],           # +x (x = 0 plane), angle 45
+                  [0, 0, 0], [0, 1, 1], [0, 0, 1]], float)   # +x, angle 45
+    faces = np.repeat(np.array([[0, 0, 1], [-1, 0, 0], [-1, 0, 0]], float), 3, axis=0)
+    n = smooth_normals(p, faces, 100.0)
+    want = np.array([-np.pi / 4 - np.pi / 4, 0, np.pi / 2])
+    assert np.allclose(n[0], want / np.linalg.norm(want))
+    sharp = smooth_normals(p, faces, 30.0)
+    assert np.array_equal(sharp[0], faces[0]) and np.allclose(sharp[3], faces[3])
+
+
+def test_a_sphere_without_vn_renders_smooth_and_flat_on_request(render, tmp_path):
+    path = tmp_path / "sphere.obj"
+    write_obj(samples.sphere(12, 24), path, normals=False)
+    views = {mode: render(_front(path, effects=[], view="normal", normals=mode)).image for mode in ("auto", "flat")}
+    for mode, img in views.items():
+        inside = img[..., 3] > 0.5
+        both = inside[:, 1:] & inside[:, :-1]
+        same = (np.abs(img[:, 1:, :3] - img[:, :-1, :3]).max(axis=2) < 1e-6)[both].mean()
+        # flat: neighbours inside one face have the same normal; smooth: it varies from pixel to pixel
+        assert (same < 0.05) if mode == "auto" else (same > 0.5), (mode, same)
+
+
+def test_the_files_own_vn_are_the_ones_used(render, tmp_path):
+    m = samples.sphere(8, 16)
+    tilted = np.tile([0.6, 0.0, 0.8], (len(m.positions), 1))        # no computed normal is this everywhere
+    path = tmp_path / "vn.obj"
+    write_obj(Mesh(m.positions, tilted, m.uvs, m.face_names), path)
+    got = read_obj(path)
+    assert got.file_normals and np.allclose(got.normals, tilted)
+    img = render(_front(path, effects=[], view="normal")).image
+    inside = img[..., 3] > 0.5
+    assert np.allclose(img[inside][:, :3], [0.8, 0.5, 0.9], atol=2e-3)
+    with pytest.raises(UserError, match="no normals of its own"):
+        shading_normals(read_obj(_written(tmp_path, m, normals=False)), "file", 30.0)
+
+
+def _written(folder: Path, mesh: Mesh, **kw) -> Path:
+    path = folder / "m.obj"
+    write_obj(mesh, path, **kw)
+    return path
+
+
+def test_refinement_interpolates_smooth_normals_canonically():
+    m = shading_normals(samples.sphere(6, 12), "smooth", 60.0)      # its faces meet at about 30 degrees
+    r = refine(m, 4)
+    assert np.allclose(np.linalg.norm(r.normals, axis=1), 1)
+    # every corner at the same position has the same normal, bit for bit: displacement cannot crack
+    _, group = np.unique(r.positions, axis=0, return_inverse=True)
+    group = group.ravel()
+    for g in np.unique(group)[:400]:
+        rows = r.normals[group == g]
+        assert (rows == rows[0]).all()
+    assert np.array_equal(refine(d20(), 4).normals, np.repeat(d20().normals[0::3], 48, axis=0))
+
+
+def test_smooth_displacement_is_crack_free(render, tmp_path):
+    grey = tmp_path / "grey.png"
+    from PIL import Image
+
+    Image.fromarray(np.full((64, 64), 40000, np.uint16)).save(grey)
+    path = _written(tmp_path, samples.sphere(10, 20), normals=False)
+    res = render(_front(path, effects=["displacement"], view="normal", **{
+        "displacement": {"scale": 0.05, "subdivide": 2, "draw": "tessellated"},
+        "textures": {"displacement": str(grey)}}))
+    covered = res.image[..., 3] > 0.5
+    ys, xs = np.nonzero(covered)
+    c, r = np.array([ys.mean(), xs.mean()]), (ys.max() - ys.min()) / 2
+    yy, xx = np.mgrid[:covered.shape[0], :covered.shape[1]]
+    well_inside = np.hypot(yy - c[0], xx - c[1]) < r - 2
+    assert covered[well_inside].all(), f"{(~covered[well_inside]).sum()} holes"
+
+
+# ---- tangents ---------------------------------------------------------------------------------------
+def test_vertex_tangents_equal_the_per_face_frames_on_a_flat_mesh():
+    m = d20()
+    per_face = np.repeat(tangent_frames(m.positions.reshape(-1, 3, 3), m.uvs.reshape(-1, 3, 2), m.normals[0::3]),
+                         3, axis=0)
+    np.testing.assert_allclose(vertex_tangents(m.positions, m.normals, m.uvs), per_face, atol=1e-9)
+
+
+def test_mirrored_uvs_get_the_opposite_handedness_and_the_same_bump(render, tmp_path):
+    m = samples.mirror_quads()
+    t = vertex_tangents(m.positions, m.normals, m.uvs)
+    assert (t[:6, 3] == -1).all() and (t[6:, 3] == 1).all()
+    assert np.allclose(t[:6, :3], [-1, 0, 0]) and np.allclose(t[6:, :3], [1, 0, 0])
+    samples.dome_normal_map(tmp_path / "dome.png")
+    path = tmp_path / "mirror.gltf"
+    write_gltf(m, path, normal=tmp_path / "dome.png")
+    img = render({"mesh": str(path), "size": [128, 64], "samples": 1, "effects": ["normalmap"], "view": "normal",
+                  "camera": {"eye": [0.0, 0.0, 2.2], "fov_y": 40.0}}).image
+    n = img[..., :3] * 2 - 1
+    mirrored = n[:, ::-1] * [-1, 1, 1]                    # the left half, reflected in x = 0
+    inside = (img[..., 3] > 0.5) & (img[:, ::-1, 3] > 0.5)
+    assert np.abs(n - mirrored)[inside].max() < 0.03      # a bump on both halves, not a bump and a dent
+    right = n[:, 64:][inside[:, 64:]]
+    assert right[:, 0].max() > 0.15 and right[:, 0].min() < -0.15   # the dome tilts both ways on each half
+
+
+# ---- MTL ----------------------------------------------------------------------------------------------
+def _mtl_die(folder: Path, mtl: str | None, texture: bool = True) -> Path:
+    if texture:
+        samples.quadrant_texture(folder / "four.png")
+    path = folder / "die.obj"
+    write_obj(d20(), path, mtllib="die.mtl")
+    if mtl is not None:
+        (folder / "die.mtl").write_text(mtl)
+    return path
+
+
+def test_the_mtl_texture_and_colour_are_used_unless_the_scene_names_its_own(renderer, tmp_path):
+    path = _mtl_die(tmp_path, "newmtl die\nKd 0.5 0.25 1\nmap_Kd -bm 1 four.png\n")
+    scene = scene_from_dict({"mesh": str(path), "effects": ["texture"], **SMALL})
+    side = renderer.render(scene).sidecar
+    assert side["scene"]["textures"]["albedo"] == str(tmp_path / "four.png")
+    assert side["scene"]["material"]["base_color"] == [0.5, 0.25, 1.0]
+    own = renderer.render(with_overrides(scene, textures={"albedo": "numberline_df_inv.png"})).sidecar
+    assert own["scene"]["textures"]["albedo"] == "numberline_df_inv.png"
+
+
+@pytest.mark.parametrize("mtl,warning", [(None, "No such file"), ("newmtl die\nmap_Kd gone.png\n", "is missing")])
+def test_a_missing_mtl_or_texture_is_a_warning(renderer, tmp_path, mtl, warning):
+    path = _mtl_die(tmp_path, mtl, texture=False)
+    res = renderer.render(scene_from_dict({"mesh": str(path), "effects": ["texture"], **SMALL}))
+    assert any(warning in w for w in res.sidecar["warnings"]), res.sidecar["warnings"]
+    assert res.sidecar["scene"]["textures"]["albedo"] == load_scene("full").textures.albedo
+
+
+# ---- glTF ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("suffix", [".gltf", ".glb"])
+def test_the_d20_as_gltf_renders_like_the_lab_texture_preset(renderer, tmp_path, suffix):
+    lab = load_scene("lab3-1-texture")
+    atlas = Path(lab.resolve(lab.textures.albedo))
+    shutil.copy(atlas, tmp_path / atlas.name)
+    path = tmp_path / f"d20{suffix}"
+    write_gltf(d20(), path, albedo=tmp_path / atlas.name)
+    got = read_gltf(path)
+    assert np.allclose(got.world_positions(), d20().positions, atol=1e-6) and got.file_normals
+    want = renderer.render(with_overrides(lab, size=[128, 128]), precision="8bit")
+    res = renderer.render(with_overrides(lab, size=[128, 128], mesh=str(path),
+                                         textures={"albedo": "numberline_df_inv.png"}), precision="8bit")
+    # the scene's own albedo wins; without it the glTF's is used, the same atlas
+    assert res.sidecar["scene"]["textures"]["albedo"] == "numberline_df_inv.png"
+    res = renderer.render(with_overrides(lab, size=[128, 128], mesh=str(path)), precision="8bit")
+    diff = np.abs(res.rgba8.astype(int) - want.rgba8.astype(int)).mean() / 255
+    assert diff < 0.01, diff
+
+
+def test_gltf_texture_coordinates_start_at_the_images_top_left(render, tmp_path):
+    samples.quadrant_texture(tmp_path / "four.png")
+    path = tmp_path / "quad.gltf"
+    write_gltf(samples.orientation_quad(), path, albedo=tmp_path / "four.png")
+    img = render({"mesh": str(path), **SMALL, "effects": ["texture"], "view": "albedo",
+                  "camera": {"eye": [0.0, 0.0, 3.0], "fov_y": 45.0}}, precision="8bit").rgba8
+    for name, (y, x) in {"top left": (30, 30), "top right": (30, 66), "bottom left": (66, 30),
+                         "bottom right": (66, 66)}.items():
+        assert np.abs(img[y, x, :3].astype(int) - samples.QUADRANTS[name]).max() <= 3, name
+
+
+def test_a_mirroring_node_transform_keeps_the_die_outward(render, tmp_path):
+    lab = load_scene("lab3-1-texture")
+    plain, mirrored = tmp_path / "plain.gltf", tmp_path / "mirrored.gltf"
+    write_gltf(d20(), plain)
+    write_gltf(d20(), mirrored, node={"scale": [-1.0, 1.0, 1.0]})
+    cam = {"eye": [0.0, 0.4, 3.6], "target": [0.0, 0.0, 0.0]}
+    a = render(with_overrides(lab, mesh=str(plain), view="albedo", camera=cam, **SMALL)).image
+    b = render(with_overrides(lab, mesh=str(mirrored), view="albedo", camera=cam, **SMALL)).image
+    assert (a[..., 3] > 0.5).sum() > 2000
+    # culling keeps the front faces of the mirror image: the same picture, reflected
+    assert np.abs(a[:, ::-1] - b)[..., 3].mean() < 0.01 and np.abs(a[:, ::-1] - b)[..., :3].mean() < 0.02
+
+
+def test_gltf_samplers_and_unsupported_features_are_said(renderer, tmp_path):
+    samples.quadrant_texture(tmp_path / "four.png")
+    path = tmp_path / "quad.gltf"
+    write_gltf(samples.orientation_quad(), path, albedo=tmp_path / "four.png",
+               sampler={"wrapS": 33648, "wrapT": 33648, "magFilter": 9728, "minFilter": 9728})
+    res = renderer.render(scene_from_dict({"mesh": str(path), "effects": ["texture"], **SMALL}))
+    s = res.sidecar["scene"]["sampler"]
+    assert (s["wrap"], s["filter"], s["mipmap"]) == ("mirror", "nearest", "none")
+    text = path.read_text().replace('"asset"', '"extensionsUsed": ["KHR_materials_sheen"], "asset"', 1)
+    path.write_text(text)
+    res = renderer.render(scene_from_dict({"mesh": str(path), "effects": ["texture"], **SMALL}))
+    assert sum("KHR_materials_sheen is not supported" in w for w in res.sidecar["warnings"]) == 1
+
+
+@pytest.mark.parametrize("content,message", [(b"not json", "not a glTF 2.0 file"),
+                                             (b'{"asset": {"version": "2.0"}}', "no triangle primitives")])
+def test_bad_gltf_files_are_one_line_errors(tmp_path, content, message):
+    path = tmp_path / "bad.gltf"
+    path.write_bytes(content)
+    with pytest.raises(UserError, match=message):
+        read_mesh(path)
+    with pytest.raises(UserError, match="unknown format"):
+        read_mesh(tmp_path / "model.fbx")
+
+
+def test_the_patch_budget_says_how_to_leave_displacement_out(tmp_path):
+    from vkd20.frame import FramePlanner
+
+    path = _written(tmp_path, samples.sphere(40, 80))
+    with pytest.raises(UserError, match="--effects texture,envmap"):
+        FramePlanner().prepare(scene_from_dict({"mesh": str(path)}), max_level=64.0)
+
+
+def test_gl_twin_reads_the_same_gltf(tmp_path):
+    pytest.importorskip("moderngl")
+    from vkd20.gl.renderer import GLRenderer
+
+    path = tmp_path / "d20.glb"
+    write_gltf(d20(), path)
+    try:
+        gl = GLRenderer()
+    except UserError as exc:
+        pytest.skip(str(exc))
+    try:
+        res = gl.render(scene_from_dict({"mesh": str(path), "effects": ["texture"], **SMALL}))
+    finally:
+        gl.close()
+    o, d = pixel_rays(res.sidecar)
+    hit = raycast(d20().positions, o, d)
+    ok = interior(hit["face"], 1)
+    assert ((res.image[..., 3] > 0.5) == (hit["face"] >= 0))[ok].all()
+
+
+def test_data_dir_has_the_lab_atlas():
+    assert (DATA_DIR / "numberline_df_inv.png").is_file()
+
+
+def test_export_mesh_writes_gltf_with_the_atlas(tmp_path, capsys):
+    from tests.test_cli import run_cli
+
+    out = tmp_path / "die.glb"
+    code, _, err = run_cli(capsys, "export-mesh", "-o", str(out))
+    assert code == 0, err
+    m = read_gltf(out)
+    assert m.face_count == 20 and m.material.albedo == (tmp_path / load_scene("full").textures.albedo).resolve()
+    code, _, err = run_cli(capsys, "export-mesh", "-o", str(tmp_path / "die.fbx"))
+    assert code == 2 and "the format follows the suffix" in err

@@ -1,0 +1,126 @@
+"""A mesh file's own material (an OBJ's MTL, a glTF material), and how it fills a scene's keys.
+
+What a file names is used unless the scene names its own (a key left at its default):
+
+    MTL          glTF                                     scene key
+    map_Kd       baseColorTexture                         textures.albedo
+    Kd           baseColorFactor (linear, made sRGB)       material.base_color (sRGB)
+    map_Bump,    normalTexture (its scale: a warning       textures.normal (an 8-bit tangent-space map)
+    bump, norm   when it is not 1)
+    -            the texture's sampler                    sampler.filter, sampler.mipmap, sampler.wrap
+
+Paths are resolved next to the MTL (or the glTF). A missing MTL file or a missing texture it names is a
+warning (the mesh's geometry is fine; the scene's own texture is used instead, as a viewer would do).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vkd20.colour import srgb_encode
+
+
+@dataclass(frozen=True)
+class MeshMaterial:
+    name: str
+    albedo: Path | None = None
+    normal: Path | None = None
+    base_color: tuple[float, float, float] | None = None     # sRGB, as the scene's
+    sampler: dict = field(default_factory=dict)               # filter / mipmap / wrap (glTF)
+    warnings: tuple[str, ...] = ()
+
+
+def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
+    """The material of the first `usemtl` (or the MTL's first) from the OBJ's `mtllib`, or None."""
+    lib = re.search(rb"^[ \t]*mtllib[ \t]+([^\r\n#]+)", raw, re.M)
+    if lib is None:
+        return None
+    name = lib.group(1).decode("latin-1").strip()
+    path = obj_path.resolve().parent / name
+    try:
+        text = path.read_text(encoding="latin-1")
+    except OSError as exc:
+        return MeshMaterial(name, warnings=(f"{obj_path}: mtllib {name}: {exc.strerror}: the scene's textures are "
+                                            "used",))
+    uses = list(dict.fromkeys(u.decode("latin-1").strip()
+                              for u in re.findall(rb"^[ \t]*usemtl[ \t]+([^\r\n#]+)", raw, re.M)))
+    return _parse_mtl(path, text, uses)
+
+
+def _parse_mtl(path: Path, text: str, uses: list[str]) -> MeshMaterial:
+    wanted = uses[0] if uses else None
+    blocks: dict[str, dict[str, list[str]]] = {}
+    current = None
+    for line in text.splitlines():
+        parts = line.split("#", 1)[0].split()
+        if not parts:
+            continue
+        if parts[0] == "newmtl":
+            current = " ".join(parts[1:])
+            blocks.setdefault(current, {})
+        elif current is not None:
+            blocks[current][parts[0].lower()] = parts[1:]
+    if not blocks:
+        return MeshMaterial(path.name, warnings=(f"{path}: no materials (newmtl) in the MTL file",))
+    name = wanted if wanted in blocks else next(iter(blocks))
+    keys, notes = blocks[name], []
+    if wanted is not None and wanted not in blocks:
+        notes.append(f"{path}: no material {wanted!r} (usemtl): {name!r} is used")
+    if len(uses) > 1:
+        notes.append(f"{path}: the mesh uses {len(uses)} materials; one material per scene: {name!r} is used for "
+                     "the whole mesh")
+
+    def texture(*names: str) -> Path | None:
+        for key in names:
+            if keys.get(key):
+                file = path.parent / keys[key][-1]         # the file is the last word (options come first)
+                if file.is_file():
+                    return file
+                notes.append(f"{path}: {key} {keys[key][-1]} is missing: the scene's texture is used")
+                return None
+        return None
+
+    kd = None
+    if len(keys.get("kd", [])) >= 3:
+        try:
+            kd = tuple(min(1.0, max(0.0, float(x))) for x in keys["kd"][:3])
+        except ValueError:
+            notes.append(f"{path}: Kd {' '.join(keys['kd'])} is not three numbers: ignored")
+    return MeshMaterial(name, texture("map_kd"), texture("map_bump", "bump", "norm"), kd,  # type: ignore[arg-type]
+                        warnings=tuple(notes))
+
+
+def linear_to_srgb(rgb) -> tuple[float, float, float]:
+    """glTF's baseColorFactor is linear; the scene's base_color is sRGB like its images."""
+    return tuple(round(float(x), 9) for x in srgb_encode(np.asarray(rgb, np.float64)))  # type: ignore[return-value]
+
+
+def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str]):
+    """The scene with the file's material in the keys the scene leaves at their defaults (`defaults`: a
+    Scene() to compare with); the material's warnings added."""
+    if material is None:
+        return scene
+    warnings.extend(material.warnings)
+    textures, mat, sampler = {}, {}, {}
+    if material.albedo is not None and scene.textures.albedo == defaults.textures.albedo:
+        textures["albedo"] = str(material.albedo)
+    if material.normal is not None and scene.textures.normal == defaults.textures.normal:
+        textures["normal"] = str(material.normal)
+    if material.base_color is not None and tuple(scene.material.base_color) == tuple(defaults.material.base_color):
+        mat["base_color"] = material.base_color
+    for key, value in material.sampler.items():
+        if getattr(scene.sampler, key) == getattr(defaults.sampler, key):
+            sampler[key] = value
+    changes = {}
+    if textures:
+        changes["textures"] = dataclasses.replace(scene.textures, **textures)
+    if mat:
+        changes["material"] = dataclasses.replace(scene.material, **mat)
+    if sampler:
+        changes["sampler"] = dataclasses.replace(scene.sampler, **sampler)
+    return dataclasses.replace(scene, **changes) if changes else scene
