@@ -51,7 +51,12 @@ def test_every_frame_member_sits_where_the_packing_puts_it(reflection):
 
 
 def test_every_sampler_is_declared_by_its_effect(reflection):
-    declared = {e.binding.name: e.binding for e in registry().values()}
+    declared, stages_of = {}, {}
+    for e in registry().values():       # two effects may share a binding (displacement's map, the relief mesh's)
+        if e.binding.name in declared:
+            assert declared[e.binding.name].binding == e.binding.binding, e.name
+        declared[e.binding.name] = e.binding
+        stages_of.setdefault(e.binding.name, set()).update(e.binding.stages)
     seen = set()
     for source, defines, section, name, offset, binding, stages, _ in reflection:
         if section != "Uniform reflection" or offset != -1:
@@ -59,7 +64,7 @@ def test_every_sampler_is_declared_by_its_effect(reflection):
         assert name in declared, (source, name)
         spec = declared[name]
         assert binding == spec.binding, (source, defines, name, binding)
-        allowed = sum(STAGE_BITS[s] for s in spec.stages)
+        allowed = sum(STAGE_BITS[s] for s in stages_of[name])
         assert stages & ~allowed == 0, (source, name, stages, spec.stages)
         seen.add(name)
     assert seen == set(declared)                            # no declaration without a shader using it

@@ -126,13 +126,16 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.profile:
         t = result.sidecar["timings"]
         render_ms = (t_close - t_render) * 1e3
-        one_time = sum(t.get(k, 0.0) for k in ("device_ms", "mesh_ms", "upload_ms", "pipelines_ms"))
+        built = {k: v for k, v in t.items() if k.endswith(" mesh_ms")}     # an effect's mesh (the relief mesh)
+        one_time = sum(t.get(k, 0.0) for k in ("device_ms", "mesh_ms", "upload_ms", "pipelines_ms")) + sum(
+            built.values())
         startup_ms = _since_process_start_ms() - (time.perf_counter() - _IMPORTED_AT) * 1e3
         rows = [("interpreter and imports (process start to main)", max(0.0, startup_ms)),
                 ("scene: file, flags, checks", (t_instance - t_scene) * 1e3),
                 ("Vulkan instance (loader, driver, layers)", (t_render - t_instance) * 1e3),
                 ("device", t.get("device_ms", 0.0)),
                 ("mesh (parse, refine, patch info)", t.get("mesh_ms", 0.0)),
+                *((f"{k[:-3]}: built on the CPU, once per level of detail", v) for k, v in built.items()),
                 ("textures: decode, filter, upload, mips", t.get("upload_ms", 0.0)),
                 ("pipelines: creation", t.get("pipelines_ms", 0.0)),
                 ("per-frame set-up (plan, uniforms, prediction)", t["setup_ms"] - one_time),

@@ -116,7 +116,7 @@ class Frame:
         return (self.mesh_key, self.plan.needs_tangents, self.patch_info_key)
 
     def vertex_data(self) -> np.ndarray:
-        return self.mesh.vertex_data(self.plan.needs_tangents, self.patch_info)
+        return self.mesh.vertex_data(self.plan.needs_tangents, self.patch_info, "jacobian" in self.plan.vertex_needs)
 
     def tessellation(self) -> dict | None:
         """The sidecar's "tessellation" entry (None without tessellation)."""
@@ -159,8 +159,15 @@ class FramePlanner:
             scene, plan = with_material, make_plan(with_material, plan.features)
         gpu = to_gpu(scene, mesh, warnings)
         plan = respecialized(plan, gpu.scene)      # specialization constants that are lengths, in mesh sizes
+        builder = next((e for e in plan.active if e.build_mesh is not None), None)
+        draws = None
+        if builder is not None:                    # a mesh made for this frame's view (a relief mesh)
+            mesh_key, mesh, draws = builder.build_mesh(gpu.scene, mesh, mesh_key, gpu.matrices,
+                                                       lambda key, create: self.meshes.get(key, self.timed(
+                                                           f"{builder.name} mesh", create)))
         frame = Frame(scene, gpu, plan, world_matrices(scene), levels, mesh_key, mesh, owner=owner,
                       warnings=warnings, files={e.name: file_key(e.source_paths(scene)) for e in plan.active})
+        frame.draws = draws
         if plan.needs_patch_info:
             frame.patch_info_key, frame.patch_info = self._patch_info(frame)
         if owner is not None:

@@ -57,7 +57,9 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         "modes": (VIEWS.index(scene.view), 0, int(raw_depth), 0),
     }
     frame = {"tess_levels": tess_levels, "max_level": max_level}
-    for effect in registry().values():       # every effect's members, on or off: one block for all variants
+    # Every effect's members, on or off: one block for all variants; the effects that are on come last, so
+    # where two fill the same member (displacement's and the relief mesh's depth) the one drawing wins.
+    for effect in sorted(registry().values(), key=lambda e: scene.has(e.name)):
         for key, value in effect.uniforms.items():
             name, _, comp = key.partition(".")
             if comp:

@@ -41,6 +41,8 @@ class Mesh:
     unit: float = 1.0
     file_normals: bool = False   # the normals are the file's own (OBJ vn, glTF NORMAL), not computed
     material: object = None      # vkd20.materials.MeshMaterial from the file's MTL or glTF material, or None
+    jacobian: np.ndarray | None = None   # (3F, 8): the base surface's dP/du, 0, dP/dv, 0 (vkd20/reliefmesh.py)
+    patch_ranges: np.ndarray | None = None   # (P, 2): first triangle and count per sub-patch (a relief mesh)
 
     def world_positions(self) -> np.ndarray:
         """(3F, 3) float64 positions in the world (the file's coordinates)."""
@@ -68,14 +70,18 @@ class Mesh:
                 self._tangents = vertex_tangents(self.positions, self.normals, self.uvs)
         return self._tangents
 
-    def vertex_data(self, with_tangents: bool, patch_info: np.ndarray | None = None) -> np.ndarray:
+    def vertex_data(self, with_tangents: bool, patch_info: np.ndarray | None = None,
+                    with_jacobian: bool = False) -> np.ndarray:
         """Interleaved float32: position, normal, uv (+ tangent when normal mapping, + per-patch info for
-        adaptive tessellation), in the order of vkd20.plan.EXTRA_ATTRIBUTES."""
+        adaptive tessellation, + the base Jacobian of a relief mesh), in the order of
+        vkd20.plan.EXTRA_ATTRIBUTES."""
         cols = [self.positions, self.normals, self.uvs]
         if with_tangents:
             cols.append(self.tangents())
         if patch_info is not None:
             cols.append(patch_info)
+        if with_jacobian:
+            cols.append(self.jacobian)
         return np.ascontiguousarray(np.concatenate(cols, axis=1), dtype=np.float32)
 
 
@@ -184,13 +190,16 @@ def refine(mesh: Mesh, k: int) -> Mesh:
     uvs = wa * tri_uv[:, None, 0] + wb * tri_uv[:, None, 1] + wc * tri_uv[:, None, 2]
     tri_n = mesh.normals.reshape(-1, 3, 3)
     nrm = wa * tri_n[:, None, 0] + wb * tri_n[:, None, 1] + wc * tri_n[:, None, 2]
-    # Parent-edge points, canonically: edge A-B (j = 0), B-C (i + j = k), C-A (i = 0).
-    for on_edge, (e0, e1), t in (
-            (jj == 0, (0, 1), ii / k), (ii + jj == k, (1, 2), jj / k), (ii == 0, (2, 0), 1 - jj / k)):
+    # Parent-edge points, canonically: edge A-B (j = 0), B-C (i + j = k), C-A (i = 0). The weight of the
+    # lexicographically larger end is (steps from the smaller end) / k, one division of integers, so the
+    # two faces sharing the edge compute it bit for bit alike whichever way they run along it (1 - i/k
+    # and (k - i)/k can differ in the last bit when k is not a power of two).
+    for on_edge, (e0, e1), m in (
+            (jj == 0, (0, 1), ii), (ii + jj == k, (1, 2), jj), (ii == 0, (2, 0), k - jj)):
         pa, pb = tri_p[:, e0], tri_p[:, e1]
-        swap = _lex_less(pb, pa)
+        swap = lex_less(pb, pa)
         lo, hi = np.where(swap[:, None], pb, pa), np.where(swap[:, None], pa, pb)
-        tt = np.where(swap[:, None], 1 - t[on_edge][None, :], t[on_edge][None, :])     # weight of `hi`
+        tt = np.where(swap[:, None], k - m[on_edge][None, :], m[on_edge][None, :]) / k     # weight of `hi`
         pts[:, on_edge] = lo[:, None] * (1 - tt[..., None]) + hi[:, None] * tt[..., None]
         na, nb = tri_n[:, e0], tri_n[:, e1]       # normals in the same canonical order: equal on both sides
         n_lo, n_hi = np.where(swap[:, None], nb, na), np.where(swap[:, None], na, nb)
@@ -213,7 +222,7 @@ def refine(mesh: Mesh, k: int) -> Mesh:
     return mesh.placed_like(positions, normals, texcoords, names)
 
 
-def _lex_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def lex_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a < b lexicographically, row by row (x, then y, then z)."""
     x, y = (a[:, 0] < b[:, 0]), (a[:, 0] == b[:, 0])
     return x | (y & ((a[:, 1] < b[:, 1]) | ((a[:, 1] == b[:, 1]) & (a[:, 2] < b[:, 2]))))

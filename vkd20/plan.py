@@ -18,7 +18,7 @@ from vkd20.scene import Scene
 
 BASE_FEATURES = frozenset({"pipelineStatisticsQuery"})   # every frame reports pipeline statistics
 # Optional vertex attributes after position (0), normal (1), uv (2): location, components, name.
-EXTRA_ATTRIBUTES = ((3, 4, "tangents"), (4, 4, "patch_info"))
+EXTRA_ATTRIBUTES = ((3, 4, "tangents"), (4, 4, "patch_info"), (5, 4, "jacobian"), (6, 4, "jacobian"))
 
 
 @dataclass(frozen=True)

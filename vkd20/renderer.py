@@ -493,17 +493,18 @@ def _record_die(cb, passes: list[tuple], dset: DescriptorSet, vbuf: Buffer, ibuf
         for first, count in draws.relief:
             vk.vkCmdDrawIndexed(cb, count, 1, first, 0, 0)
         if draws.flat is not None:
-            _bind(cb, flat, dset)
+            if flat is not None:        # (a plan without tessellation draws its list with its one pipeline)
+                _bind(cb, flat, dset)
             vk.vkCmdDrawIndexed(cb, draws.flat[1], 1, draws.flat[0], 0, 0)
 
 
 def _cpu_bytes(value) -> int:
     if isinstance(value, np.ndarray):
         return value.nbytes
-    if isinstance(value, PatchGeometry):
-        return value.nbytes
+    if isinstance(value, PatchGeometry) or hasattr(value, "nbytes"):     # (a relief mesh's ReliefPatches too)
+        return int(value.nbytes)
     if isinstance(value, Mesh):
-        return sum(a.nbytes for a in (value.positions, value.normals, value.uvs) if a is not None)
+        return sum(a.nbytes for a in (value.positions, value.normals, value.uvs, value.jacobian) if a is not None)
     return 0
 
 

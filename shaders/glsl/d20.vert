@@ -14,6 +14,12 @@ layout(location = 3) in vec4 Tangent;   // xyz tangent, w handedness of the UV m
 #ifdef PATCH_INFO
 layout(location = 4) in vec4 PatchInfo; // per patch: where the displacement map is non-zero (d20.tesc)
 #endif
+#ifdef MESH_JACOBIAN
+// The relief mesh (vkd20/reliefmesh.py): displaced on the CPU, so the base surface's UV Jacobian, which
+// the TES computes for per-pixel normals, comes with each vertex (xyz; w unused).
+layout(location = 5) in vec4 JacU;
+layout(location = 6) in vec4 JacV;
+#endif
 
 #ifdef DISPLACEMENT
 layout(location = 0) out vec3 vPosition;
@@ -43,6 +49,10 @@ layout(location = 2) out vec2 fTexCoord;
 #ifdef TANGENTS
 layout(location = 3) out vec4 fTangent;
 #endif
+#ifdef MESH_JACOBIAN
+layout(location = 4) out vec3 fJacU;
+layout(location = 5) out vec3 fJacV;
+#endif
 #ifdef TBN_VERTEX
 // Lab 3.3's alternative (material.tbn = "vertex"): the light and view vectors moved into tangent space
 // here, once per vertex, instead of the sampled normal out of it per fragment.
@@ -63,6 +73,10 @@ void main() {
     mat3 tbn = mat3(tw, cross(nw, tw) * fTangent.w, nw);      // orthonormal: its inverse is its transpose
     fTanLight = transpose(tbn) * (u.light_pos.xyz - world.xyz);
     fTanView = transpose(tbn) * (u.eye.xyz - world.xyz);
+#endif
+#ifdef MESH_JACOBIAN
+    fJacU = mat3(u.model) * JacU.xyz;
+    fJacV = mat3(u.model) * JacV.xyz;
 #endif
     gl_Position = u.proj * u.view * world;
 }

@@ -47,7 +47,8 @@ SOURCES = {"vertex": "d20.vert", "tessellation_control": "d20.tesc", "tessellati
            "fragment": "d20.frag"}       # the die's GLSL file per stage (shaders/glsl/)
 # What the vertex stream can carry beyond position, normal, uv: the define that declares the attribute
 # and its varyings, and the stages that see it.
-STREAM = {"tangents": ("TANGENTS", STAGES), "patch_info": ("PATCH_INFO", ("vertex",))}
+STREAM = {"tangents": ("TANGENTS", STAGES), "patch_info": ("PATCH_INFO", ("vertex",)),
+          "jacobian": ("MESH_JACOBIAN", ("vertex",))}
 
 Defines = tuple[tuple[str, str], ...]    # sorted (name, value) pairs
 
@@ -120,6 +121,11 @@ class Effect:
     # Keys of its own table that are lengths in world units: divided by the mesh's size before they reach
     # the GPU, the mesh's own units (vkd20/world.py).
     lengths: tuple[str, ...] = ()
+    excludes: tuple[str, ...] = ()           # effects that cannot be on with it (no variants compiled)
+    # Builds the frame's mesh from the scene's, per frame (a relief mesh displaced on the CPU, its level of
+    # detail chosen from the view): (scene in GPU units, mesh, mesh key, GPU matrices, get(key, create))
+    # -> (key, mesh, DrawLists of its plain draw); get is the frame planner's bounded cache of CPU meshes.
+    build_mesh: Callable | None = None
     background: str | None = None
     default_on: bool = False
     features: Callable[[Scene], frozenset[str]] = lambda scene: frozenset()
@@ -206,6 +212,9 @@ def all_combinations() -> list[tuple[list[str], dict[str, Defines]]]:
     out = []
     for k in range(len(effects) + 1):
         for subset in itertools.combinations(effects, k):
+            names = {e.name for e in subset}
+            if any(x in names for e in subset for x in e.excludes):
+                continue
             for modes in itertools.product(*(e.modes for e in subset)):
                 out.append(combine(list(modes)))
                 flat = flat_modes(list(modes))

@@ -47,7 +47,7 @@ from vkd20.sidecar import frame_part
 
 GL_PACKAGES = "libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri"
 COLOR_VIEWS = ("shaded", "albedo")
-ATTRIBUTE_NAMES = {0: "Position", 1: "Normal", 2: "TexCoord", 3: "Tangent", 4: "PatchInfo"}
+ATTRIBUTE_NAMES = {0: "Position", 1: "Normal", 2: "TexCoord", 3: "Tangent", 4: "PatchInfo", 5: "JacU", 6: "JacV"}
 # VkFormat of a TextureSource -> (GL internal format, moderngl dtype)
 GL_SRGB8_ALPHA8, GL_RGBA8, GL_R16, GL_RGBA16 = 0x8C43, 0x8058, 0x822A, 0x805B
 GL_RGBA32F, GL_FRAMEBUFFER_SRGB, GL_TEXTURE_CUBE_MAP_SEAMLESS = 0x8814, 0x8DB9, 0x884F
@@ -214,8 +214,8 @@ class GLRenderer:
         for first, count in frame.draws.relief:          # glDrawElements(GL_PATCHES, count, ..., first)
             vao.render(self._mgl.PATCHES, vertices=count, first=first)
         if frame.draws.flat is not None:
-            first, count = frame.draws.flat
-            flat.render(self._mgl.TRIANGLES, vertices=count, first=first)
+            first, count = frame.draws.flat        # (a plan without tessellation: its one program)
+            (flat or vao).render(self._mgl.TRIANGLES, vertices=count, first=first)
 
     def _bind_textures(self, frame: Frame) -> None:
         """Texture unit and sampler N per binding N (Vulkan's descriptor set)."""

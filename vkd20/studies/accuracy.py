@@ -19,7 +19,8 @@ from vkd20.studies.common import (
     RELIEF,
     StudyRun,
     Timing,
-    downsample,
+    depth_error,
+    depth_reference,
     flip_error,
     markdown_table,
     progress,
@@ -138,7 +139,7 @@ def _accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], r
     w, h = size
     best = with_overrides(base, **dict(HIGHEST))
     ref = reference(renderer, base, size)
-    ref_depth = _depth_reference(renderer, best, size) if base.has("displacement") else None
+    ref_depth = depth_reference(renderer, best, size) if base.has("displacement") else None
     # Configurations that resolve to the same scene (the default reached from several knobs) are measured
     # once, so identical settings report identical numbers.
     scenes = [with_overrides(base, size=[max(1, round(w * c.scale)), max(1, round(h * c.scale))], **dict(c.changes))
@@ -157,27 +158,12 @@ def _accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], r
                "triangles": result.sidecar["pipeline_statistics"]["clipping_invocations"],
                "is_default": cfg.knob == "default"}
         if ref_depth is not None and scene.has("displacement"):
-            row["depth_err_mean"] = _depth_error(renderer, scene, ref_depth, size, base.camera.far - base.camera.near)
+            row["depth_err_mean"] = depth_error(renderer, scene, ref_depth, size, base.camera.far - base.camera.near)
         rows.append(row)
     _mark_fronts(rows, [i for i, sc in enumerate(scenes) if sc.has("displacement")])
     return rows
 
 
-def _depth_reference(renderer, best, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """(depth, covered) of the converged surface at 2x size, averaged down over the covered samples."""
-    w, h = size
-    d = renderer.render(with_overrides(best, view="depth", samples=1, size=[2 * w, 2 * h])).image
-    cover = downsample(d[..., 3:4], 2)[..., 0]
-    return downsample(d[..., :1] * d[..., 3:4], 2)[..., 0] / np.maximum(cover, 1e-9), cover > 0.999
-
-
-def _depth_error(renderer, scene, ref_depth, size: tuple[int, int], span: float) -> float:
-    """Mean absolute depth error (world units) where both cover the pixel."""
-    dimg = renderer.render(with_overrides(scene, view="depth", samples=1)).image
-    if tuple(scene.size) != tuple(size):
-        dimg = resize(dimg, *size)
-    both = ref_depth[1] & (dimg[..., 3] > 0.999)
-    return float(np.mean(np.abs(dimg[..., 0] - ref_depth[0])[both]) * span)
 
 
 def _timed_rounds(renderer, scenes: list, cfg_of: dict, warmup: int, repeats: int) -> tuple[dict, dict]:

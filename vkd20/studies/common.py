@@ -38,7 +38,10 @@ RELIEF = (("flat (no relief)", (("effects", ["texture", "envmap"]),)),
           ("parallax 16-64", (("effects", ["texture", "envmap", "parallax"]), ("parallax.min_steps", 16),
                               ("parallax.max_steps", 64), ("parallax.refine", 6))),
           ("displacement, lab 64/1", LAB),
-          ("displacement (default)", ()))
+          ("displacement (default)", ()),
+          ("relief mesh (CPU), pixel normals", (("effects", ["texture", "envmap", "meshrelief"]),)),
+          ("relief mesh (CPU), vertex normals", (("effects", ["texture", "envmap", "meshrelief"]),
+                                                 ("meshrelief.normals", "vertex"))))
 
 
 @dataclass
@@ -131,6 +134,23 @@ def supersampled(renderer, scene, size: tuple[int, int], **changes) -> np.ndarra
     """The scene (with changes) rendered at twice `size` and averaged down to it, sRGB-encoded."""
     big = with_overrides(scene, size=[2 * size[0], 2 * size[1]], **changes)
     return srgb(downsample(renderer.render(big).image, 2))
+
+
+def depth_reference(renderer, best, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(depth, covered) of the converged surface at 2x size, averaged down over the covered samples."""
+    w, h = size
+    d = renderer.render(with_overrides(best, view="depth", samples=1, size=[2 * w, 2 * h])).image
+    cover = downsample(d[..., 3:4], 2)[..., 0]
+    return downsample(d[..., :1] * d[..., 3:4], 2)[..., 0] / np.maximum(cover, 1e-9), cover > 0.999
+
+
+def depth_error(renderer, scene, ref_depth, size: tuple[int, int], span: float) -> float:
+    """Mean absolute depth error (world units) where both cover the pixel."""
+    dimg = renderer.render(with_overrides(scene, view="depth", samples=1)).image
+    if tuple(scene.size) != tuple(size):
+        dimg = resize(dimg, *size)
+    both = ref_depth[1] & (dimg[..., 3] > 0.999)
+    return float(np.mean(np.abs(dimg[..., 0] - ref_depth[0])[both]) * span)
 
 
 def reference(renderer, base, size: tuple[int, int]) -> np.ndarray:

@@ -1,9 +1,10 @@
 """`bench --study relief`: the lab's question "when is displacement better than normal mapping, and vice
 versa?" answered by measurement. Each relief technique (none, the normal map, parallax occlusion mapping,
-the lab's displacement, the converged default) renders the full scene at the default camera and at
-close-ups of the "20" from 0, 60 and 80 degrees off its normal; each is compared by FLIP with the
-converged displaced surface at that camera (studies.common.HIGHEST, 2x2 supersampled), and timed on the 8-bit
-path (GPU timestamps, medians of interleaved rounds after a warm-up).
+the lab's displacement, the converged default, the relief mesh displaced on the CPU) renders the full scene
+at the default camera and at close-ups of the "20" from 0, 60 and 80 degrees off its normal; each is compared
+by FLIP with the converged displaced surface at that camera (studies.common.HIGHEST, 2x2 supersampled) and,
+where it moves the geometry, by its mean depth error, and timed on the 8-bit path (GPU timestamps, medians
+of interleaved rounds after a warm-up).
 """
 
 from __future__ import annotations
@@ -14,8 +15,11 @@ import time
 from vkd20.renderer import Renderer
 from vkd20.scene import load_scene, with_overrides
 from vkd20.studies.common import (
+    HIGHEST,
     RELIEF,
     StudyRun,
+    depth_error,
+    depth_reference,
     flip_error,
     markdown_table,
     progress,
@@ -24,8 +28,13 @@ from vkd20.studies.common import (
 )
 from vkd20.studies.convergence import close_up_camera
 
-COLUMNS = ["camera", "technique", "gpu_ms", "wall_ms", "flip", "triangles"]
+COLUMNS = ["camera", "technique", "gpu_ms", "wall_ms", "flip", "depth_err", "triangles"]
 CAMERAS = (("default", None), ("close-up 0 deg", 0.0), ("close-up 60 deg", 60.0), ("close-up 80 deg", 80.0))
+
+
+def moves(scene) -> bool:
+    """Whether a technique moves the geometry (the others' depth is the flat die's)."""
+    return scene.has("displacement") or scene.has("meshrelief")
 
 
 def relief_study(size=(800, 800), rounds: int = 5, warmup: int = 2) -> list[dict]:
@@ -37,6 +46,7 @@ def relief_study(size=(800, 800), rounds: int = 5, warmup: int = 2) -> list[dict
                 if angle is not None:
                     base = with_overrides(base, camera=close_up_camera(angle, 1.2))
                 ref = reference(r, base, size)
+                ref_depth = depth_reference(r, with_overrides(base, **dict(HIGHEST)), size)
                 scenes = [(name, with_overrides(base, **dict(ch))) for name, ch in RELIEF]
                 for _ in range(warmup):
                     for _, s in scenes:
@@ -50,11 +60,16 @@ def relief_study(size=(800, 800), rounds: int = 5, warmup: int = 2) -> list[dict
                         last[name] = r.render(s, precision="8bit")
                         wall[name].append((time.perf_counter() - t) * 1e3)
                         gpu[name].append(last[name].sidecar["timings"]["gpu_ms"])
+                scenes_by = dict(scenes)
                 for name, _ in scenes:
                     res = last[name]
                     rows.append({"camera": cam_name, "technique": name, "gpu_ms": statistics.median(gpu[name]),
                                  "wall_ms": statistics.median(wall[name]),
                                  "flip": flip_error(ref, res.rgba8[..., :3].astype("float32") / 255.0),
+                                 # the displaced geometry's mean depth error (world units), where it is moved
+                                 "depth_err": (depth_error(r, scenes_by[name], ref_depth, size,
+                                                           base.camera.far - base.camera.near)
+                                               if moves(scenes_by[name]) else ""),
                                  "triangles": res.sidecar["pipeline_statistics"]["clipping_invocations"]})
     return rows
 
