@@ -283,3 +283,19 @@ def test_export_mesh_writes_gltf_with_the_atlas(tmp_path, capsys):
     assert m.face_count == 20 and m.material.albedo == (tmp_path / load_scene("full").textures.albedo).resolve()
     code, _, err = run_cli(capsys, "export-mesh", "-o", str(tmp_path / "die.fbx"))
     assert code == 2 and "the format follows the suffix" in err
+
+
+def test_gltf_normal_texture_scale_is_applied(renderer, tmp_path):
+    samples.dome_normal_map(tmp_path / "dome.png")
+    tilt = {}
+    for scale in (0.0, 1.0, 2.0):
+        path = tmp_path / f"quads-{scale:g}.gltf"
+        write_gltf(samples.mirror_quads(), path, normal=tmp_path / "dome.png", normal_scale=scale)
+        res = renderer.render(scene_from_dict({"mesh": str(path), "size": [128, 64], "samples": 1,
+                                               "effects": ["normalmap"], "view": "normal",
+                                               "camera": {"eye": [0.0, 0.0, 2.2], "fov_y": 40.0}}))
+        assert res.sidecar["scene"]["material"]["normal_scale"] == scale
+        img = res.image
+        n = img[..., :3][img[..., 3] > 0.5] * 2 - 1
+        tilt[scale] = np.abs(n[:, 0]).max()
+    assert tilt[0.0] < 1e-3 < tilt[1.0] < tilt[2.0]            # 0: the flat quad; 2: twice the slope

@@ -71,7 +71,8 @@ def read_gltf(path: Path) -> Mesh:
         mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
     if notes:
         m = mesh.material or MeshMaterial(path.name)
-        mesh.material = MeshMaterial(m.name, m.albedo, m.normal, m.base_color, m.sampler, (*m.warnings, *notes))
+        mesh.material = MeshMaterial(m.name, m.albedo, m.normal, m.base_color, m.sampler, (*m.warnings, *notes),
+                                     m.normal_scale)
     return mesh
 
 
@@ -231,17 +232,16 @@ class _Reader:
             metallic = 1.0 if pbr.metallicFactor is None else pbr.metallicFactor        # glTF's default: metal
             if pbr.metallicRoughnessTexture is not None or metallic > 0:
                 notes.append(f"{self.path}: metal-roughness shading is not supported: vkd20 lights with Blinn-Phong")
-        normal = None
+        normal, normal_scale = None, None
         if mat.normalTexture is not None:
             normal, _ = self._texture(mat.normalTexture, "normalTexture", notes)
-            if (mat.normalTexture.scale or 1.0) != 1.0:
-                notes.append(f"{self.path}: normalTexture.scale {mat.normalTexture.scale:g} is not applied")
+            normal_scale = float(mat.normalTexture.scale if mat.normalTexture.scale is not None else 1.0)
         for what in ("occlusionTexture", "emissiveTexture"):
             if getattr(mat, what) is not None:
                 notes.append(f"{self.path}: {what} is not supported: ignored")
         if mat.alphaMode not in (None, "OPAQUE"):
             notes.append(f"{self.path}: alphaMode {mat.alphaMode} is not supported: drawn opaque")
-        return MeshMaterial(name, albedo, normal, base, sampler or {})
+        return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale)
 
     def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:
         if (info.texCoord or 0) != 0:
@@ -315,7 +315,8 @@ def _embedded(data: bytes, mime: str) -> Path:
 
 
 def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path | None = None,
-               sampler: dict | None = None, node: dict | None = None, base_color=None) -> None:
+               sampler: dict | None = None, node: dict | None = None, base_color=None,
+               normal_scale: float = 1.0) -> None:
     """The mesh as glTF 2.0 (.gltf with an embedded buffer, or .glb by the suffix): world positions,
     normals, TEXCOORD_0 (v flipped to glTF's top-left origin), one material whose textures are the given
     image files (referenced by relative path), an optional sampler (glTF numbers) and node properties
@@ -342,7 +343,7 @@ def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path 
                                                                                         TEXCOORD_0=2),
                                                                   material=0, mode=4)])],
               accessors=accessors, bufferViews=views, buffers=[Buffer(byteLength=len(blob))])
-    _material(g, path, albedo, normal, sampler, base_color)
+    _material(g, path, albedo, normal, sampler, base_color, normal_scale)
     if path.suffix.lower() == ".glb":
         g.set_binary_blob(blob)
         data = b"".join(g.save_to_bytes())
@@ -352,7 +353,8 @@ def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path 
     atomic_write_bytes(path, data)
 
 
-def _material(g, path: Path, albedo: Path | None, normal: Path | None, sampler: dict | None, base_color) -> None:
+def _material(g, path: Path, albedo: Path | None, normal: Path | None, sampler: dict | None, base_color,
+              normal_scale: float = 1.0) -> None:
     """write_gltf's one material: its images referenced by path (relative where they lie beside the file)."""
     from pygltflib import Image, Material, NormalMaterialTexture, PbrMetallicRoughness, Sampler, Texture, TextureInfo
 
@@ -364,6 +366,7 @@ def _material(g, path: Path, albedo: Path | None, normal: Path | None, sampler: 
     pbr = PbrMetallicRoughness(baseColorFactor=[*(base_color or (1.0, 1.0, 1.0)), 1.0], metallicFactor=0.0,
                                baseColorTexture=TextureInfo(index=0) if albedo is not None else None)
     mat = Material(name="material", pbrMetallicRoughness=pbr,
-                   normalTexture=(NormalMaterialTexture(index=len(textures) - 1) if normal is not None else None))
+                   normalTexture=(NormalMaterialTexture(index=len(textures) - 1, scale=normal_scale)
+                                  if normal is not None else None))
     g.images, g.textures, g.materials = images, textures, [mat]
     g.samplers = [Sampler(**sampler)] if sampler else []

@@ -5,8 +5,8 @@ What a file names is used unless the scene names its own (a key left at its defa
     MTL          glTF                                     scene key
     map_Kd       baseColorTexture                         textures.albedo
     Kd           baseColorFactor (linear, made sRGB)       material.base_color (sRGB)
-    map_Bump,    normalTexture (its scale: a warning       textures.normal (an 8-bit tangent-space map)
-    bump, norm   when it is not 1)
+    map_Bump,    normalTexture                            textures.normal (an 8-bit tangent-space map)
+    bump, norm   normalTexture.scale                      material.normal_scale
     -            the texture's sampler                    sampler.filter, sampler.mipmap, sampler.wrap
 
 Paths are resolved next to the MTL (or the glTF). A missing MTL file or a missing texture it names is a
@@ -33,6 +33,7 @@ class MeshMaterial:
     base_color: tuple[float, float, float] | None = None     # sRGB, as the scene's
     sampler: dict = field(default_factory=dict)               # filter / mipmap / wrap (glTF)
     warnings: tuple[str, ...] = ()
+    normal_scale: float | None = None                        # glTF normalTexture.scale
 
 
 def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
@@ -113,6 +114,8 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
         textures["normal"] = str(material.normal)
     if material.base_color is not None and tuple(scene.material.base_color) == tuple(defaults.material.base_color):
         mat["base_color"] = material.base_color
+    if material.normal_scale is not None and scene.material.normal_scale == defaults.material.normal_scale:
+        mat["normal_scale"] = material.normal_scale
     for key, value in material.sampler.items():
         if getattr(scene.sampler, key) == getattr(defaults.sampler, key):
             sampler[key] = value

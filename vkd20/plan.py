@@ -79,7 +79,7 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
             attrs.append((location, vk.VK_FORMAT_R32G32B32A32_SFLOAT, offset * f32))
             offset += size
     layout = VertexLayout(stride=offset * f32, attributes=tuple(attrs))
-    special = tuple(item for e in on for item in e.specialization(scene))
+    special = _merged(item for e in on for item in e.specialization(scene))
     flat = flat_modes(modes)
     flat_shaders = None
     if flat is not None:
@@ -92,5 +92,16 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
 def respecialized(plan: Plan, scene: Scene) -> Plan:
     """The plan with its specialization constants taken from `scene`: the frame's scene in GPU units,
     whose lengths (parallax.scale) are in mesh sizes (vkd20/world.py)."""
-    special = tuple(item for e in plan.active for item in e.specialization(scene))
+    special = _merged(item for e in plan.active for item in e.specialization(scene))
     return plan if special == plan.specialization else dataclasses.replace(plan, specialization=special)
+
+
+def _merged(items) -> tuple:
+    """One (stage, constants) entry per stage: two effects may both set constants of the fragment stage
+    (parallax's and the normal map's), each under its own constant_id."""
+    stages: dict[str, list] = {}
+    for stage, constants in items:
+        stages.setdefault(stage, []).extend(constants)
+    ids = [(s, cid) for s, constants in stages.items() for cid, _, _ in constants]
+    assert len(ids) == len(set(ids)), f"two effects set the same constant_id: {ids}"
+    return tuple((stage, tuple(constants)) for stage, constants in stages.items())

@@ -145,6 +145,8 @@ layout(set = 0, binding = 2) uniform samplerCube environment;  // sRGB cube, sea
 #endif
 #ifdef NORMALMAP
 layout(set = 0, binding = 3) uniform sampler2D normal_map;     // UNORM: data, never sRGB-decoded
+// The map's xy scaled before normalising: glTF's normalTexture.scale (scene key material.normal_scale).
+layout(constant_id = 10) const float NORMAL_SCALE = 1.0;
 #endif
 
 layout(location = 0) out vec4 outColor;
@@ -177,6 +179,7 @@ void main() {
     vec3 m = texture(normal_map, fTexCoord).xyz * 2.0 - 1.0;
 #endif
     if (u.modes.y != 0) m.xy = -m.xy;                 // bumps = "in": cavities instead of bumps
+    m.xy *= NORMAL_SCALE;                             // glTF's normalTexture.scale (material.normal_scale)
     float len2 = dot(m, m);
     m = len2 > 1e-8 ? m * inversesqrt(len2) : vec3(0.0, 0.0, 1.0);
 #ifdef TBN_VERTEX

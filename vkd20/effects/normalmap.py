@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vkd20.assets.images import read_rgba8
-from vkd20.checks import choice, string_check
+from vkd20.checks import choice, in_range, string_check
 from vkd20.effects import Effect, Mode, TextureSource, registry
 from vkd20.effects.texture import features
 from vkd20.errors import UserError
@@ -109,7 +109,10 @@ EFFECT = Effect(
     binding=BindingSpec(3, "normal_map", "sampler2D", ("fragment",)),
     keys={"textures.normal": (DERIVED, string_check),   # or an 8-bit image, e.g. the raised numberline_nmap_hires.png
           "material.bumps": ("out", choice("out", "in")),     # "in" negates the map's xy (cavities)
-          "material.tbn": ("fragment", choice("fragment", "vertex"))},
+          "material.tbn": ("fragment", choice("fragment", "vertex")),
+          # xy of the sampled normal scaled before normalising, as glTF's normalTexture.scale
+          "material.normal_scale": (1.0, in_range(0, 100))},
+    specialization=lambda scene: (("fragment", ((10, "f", scene.material.normal_scale),)),),
     modes=(MODE, VERTEX_TBN), mode=mode,
     load=load, source_paths=paths, features=features, texture_variant=texture_variant,
     uniforms={"modes.y": lambda scene, frame: 1 if scene.material.bumps == "in" else 0})
