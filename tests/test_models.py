@@ -299,3 +299,14 @@ def test_gltf_normal_texture_scale_is_applied(renderer, tmp_path):
         n = img[..., :3][img[..., 3] > 0.5] * 2 - 1
         tilt[scale] = np.abs(n[:, 0]).max()
     assert tilt[0.0] < 1e-3 < tilt[1.0] < tilt[2.0]            # 0: the flat quad; 2: twice the slope
+
+
+def test_gltf_node_translation_rotation_and_scale_compose(tmp_path):
+    """T R S of a node (glTF's order), in float64: a quarter turn about +y maps +x to -z."""
+    path = tmp_path / "turned.gltf"
+    half = np.sqrt(0.5)
+    write_gltf(d20(), path, node={"translation": [5.0, 0.0, 0.0], "rotation": [0.0, half, 0.0, half],
+                                  "scale": [2.0, 2.0, 2.0]})
+    p = d20().positions
+    want = np.stack([2 * p[:, 2], 2 * p[:, 1], -2 * p[:, 0]], axis=1) + [5.0, 0.0, 0.0]
+    np.testing.assert_allclose(read_gltf(path).world_positions(), want, atol=1e-6)

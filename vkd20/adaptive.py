@@ -44,7 +44,7 @@ def patch_info(positions: np.ndarray, uvs: np.ndarray, height: np.ndarray) -> np
         t = np.linspace(0.0, 1.0, steps)[None, :, None]
         sx, sy = texel(ua[:, None] * (1 - t) + ub[:, None] * t)
         flags[:, e] = grown[sy, sx].any(axis=1)
-    flags = _share_edges(tri_p, flags)
+    flags = share_edges(tri_p, flags)
     info = np.concatenate([flags, content[:, None]], axis=1).astype(np.float32)
     return np.repeat(info, 3, axis=0)
 
@@ -75,8 +75,9 @@ def summed_area(mask: np.ndarray) -> np.ndarray:
     return sat
 
 
-def _share_edges(tri_p: np.ndarray, flags: np.ndarray) -> np.ndarray:
-    """OR each edge's flag with that of every other patch edge with the same two end points."""
+def share_edges(tri_p: np.ndarray, flags: np.ndarray) -> np.ndarray:
+    """OR each edge's flag (F, 3), in EDGES order, with that of every other patch edge with the same two end
+    points."""
     ends = []
     for a, b in EDGES:
         pa, pb = tri_p[:, a], tri_p[:, b]

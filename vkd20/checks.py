@@ -47,14 +47,12 @@ def length_check(key: str, v: Any, *, positive: bool = False, infinite: bool = F
 
 def point_check(key: str, v: Any) -> Vec3:
     """A point in the world (float64, within +-MAX_LENGTH)."""
-    if not isinstance(v, list | tuple) or len(v) != 3:
-        raise UserError(f"{key}: expected a list of 3 numbers, got {show(v)}")
-    return tuple(number_check(f"{key}[{i}]", x, MAX_LENGTH) for i, x in enumerate(v))  # type: ignore[return-value]
+    return vec3_check(key, v, limit=MAX_LENGTH)
 
 
 def range_check(key: str, v: Any, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-           integer: bool = False) -> float | int:
-    x = number_check(key, v)
+           integer: bool = False, limit: float = MAX_VALUE) -> float | int:
+    x = number_check(key, v, limit)
     if integer and x != int(x):
         raise UserError(f"{key}: expected an integer, got {show(v)}")
     if lo is not None and (x < lo or (lo_open and x == lo)):
@@ -64,10 +62,11 @@ def range_check(key: str, v: Any, lo: float | None = None, hi: float | None = No
     return int(x) if integer else x
 
 
-def vec3_check(key: str, v: Any, lo: float | None = None, hi: float | None = None) -> Vec3:
+def vec3_check(key: str, v: Any, lo: float | None = None, hi: float | None = None, *,
+               limit: float = MAX_VALUE) -> Vec3:
     if not isinstance(v, list | tuple) or len(v) != 3:
         raise UserError(f"{key}: expected a list of 3 numbers, got {show(v)}")
-    return tuple(range_check(f"{key}[{i}]", x, lo, hi) for i, x in enumerate(v))  # type: ignore[return-value]
+    return tuple(range_check(f"{key}[{i}]", x, lo, hi, limit=limit) for i, x in enumerate(v))  # type: ignore[return-value]
 
 
 def choice_check(key: str, v: Any, choices) -> str:

@@ -21,6 +21,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from pyglm import glm
 
 from vkd20.errors import UserError
 from vkd20.materials import MeshMaterial, linear_to_srgb
@@ -274,11 +275,9 @@ def _local(node) -> np.ndarray:
     if node.matrix is not None:
         return np.array(node.matrix, np.float64).reshape(4, 4).T      # glTF stores columns
     m = np.eye(4)
-    if node.rotation is not None:
+    if node.rotation is not None:          # glTF's quaternion is (x, y, z, w), glm's constructor (w, x, y, z)
         x, y, z, w = node.rotation
-        m[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+        m[:3, :3] = np.array(glm.mat3_cast(glm.dquat(w, x, y, z)), np.float64)   # row-major through numpy
     if node.scale is not None:
         m[:3, :3] = m[:3, :3] @ np.diag(node.scale)
     if node.translation is not None:

@@ -18,7 +18,7 @@ from vkd20.assets import layout
 from vkd20.errors import UserError
 from vkd20.frames import tangent_frames
 from vkd20.materials import read_obj_material
-from vkd20.normals import is_flat, vertex_tangents
+from vkd20.normals import face_normals, is_flat, vertex_tangents
 from vkd20.output import atomic_write_text
 from vkd20.resources import searched
 
@@ -197,13 +197,9 @@ def refine(mesh: Mesh, k: int) -> Mesh:
     for on_edge, (e0, e1), m in (
             (jj == 0, (0, 1), ii), (ii + jj == k, (1, 2), jj), (ii == 0, (2, 0), k - jj)):
         pa, pb = tri_p[:, e0], tri_p[:, e1]
-        swap = lex_less(pb, pa)
-        lo, hi = np.where(swap[:, None], pb, pa), np.where(swap[:, None], pa, pb)
-        tt = np.where(swap[:, None], k - m[on_edge][None, :], m[on_edge][None, :]) / k     # weight of `hi`
-        pts[:, on_edge] = lo[:, None] * (1 - tt[..., None]) + hi[:, None] * tt[..., None]
-        na, nb = tri_n[:, e0], tri_n[:, e1]       # normals in the same canonical order: equal on both sides
-        n_lo, n_hi = np.where(swap[:, None], nb, na), np.where(swap[:, None], na, nb)
-        nrm[:, on_edge] = n_lo[:, None] * (1 - tt[..., None]) + n_hi[:, None] * tt[..., None]
+        pts[:, on_edge] = edge_points(pa, pb, pa, pb, m[on_edge], k)
+        # normals in the same canonical order: equal on both sides
+        nrm[:, on_edge] = edge_points(pa, pb, tri_n[:, e0], tri_n[:, e1], m[on_edge], k)
     # Sub-triangles: "up" (i, j), (i+1, j), (i, j+1) and "down" (i+1, j), (i+1, j+1), (i, j+1); CCW like the parent.
     tris = []
     for i in range(k):
@@ -220,6 +216,17 @@ def refine(mesh: Mesh, k: int) -> Mesh:
     normals = nrm[:, tris].reshape(-1, 3)
     names = [name for name in mesh.face_names for _ in range(len(tris))]
     return mesh.placed_like(positions, normals, texcoords, names)
+
+
+def edge_points(pa: np.ndarray, pb: np.ndarray, va: np.ndarray, vb: np.ndarray, steps: np.ndarray,
+                n: int) -> np.ndarray:
+    """(F, S, D): an attribute (va at end pa, vb at end pb, per face) at `steps` of n from pa along each
+    edge, computed from the lexicographically smaller end with weight (steps from it) / n: the two faces
+    sharing an edge get it bit for bit alike, whichever way they run along it."""
+    swap = lex_less(pb, pa)[:, None]
+    lo, hi = np.where(swap, vb, va), np.where(swap, va, vb)
+    tt = np.where(swap, n - np.asarray(steps)[None, :], np.asarray(steps)[None, :]) / n     # weight of `hi`
+    return lo[:, None] * (1 - tt[..., None]) + hi[:, None] * tt[..., None]
 
 
 def lex_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -303,11 +310,7 @@ def placed(p: np.ndarray, uv: np.ndarray, names: list[str], origin: np.ndarray, 
     or None for flat face normals (vkd20/normals.py smooths them later, as the scene asks)."""
     p = (p - origin) / unit
     if normals is None:
-        c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-        length = np.linalg.norm(c, axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            face = np.where((length > 0)[:, None], c / length[:, None], [0.0, 0.0, 1.0])
-        return Mesh(p.reshape(-1, 3), np.repeat(face, 3, axis=0), uv.reshape(-1, 2), names, origin=origin,
+        return Mesh(p.reshape(-1, 3), face_normals(p.reshape(-1, 3)), uv.reshape(-1, 2), names, origin=origin,
                     unit=unit, material=material)
     return Mesh(p.reshape(-1, 3), normals, uv.reshape(-1, 2), names, origin=origin, unit=unit, file_normals=True,
                 material=material)

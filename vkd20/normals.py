@@ -125,18 +125,23 @@ def is_flat(normals: np.ndarray) -> bool:
     return bool((n == n[:, :1]).all())
 
 
-def vertex_tangents(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray) -> np.ndarray:
-    """(3F, 4) per-corner unit tangents and handedness w = +-1 (MikkTSpace's convention, module docstring)."""
+def uv_jacobians(positions: np.ndarray, uvs: np.ndarray, min_det: float = 0.0):
+    """(dP/du (F, 3), dP/dv (F, 3), det (F,)) of each triangle's affine map from UV to position, as
+    d20.tese computes them: [e1 e2] = [Pu Pv] [[du1 du2], [dv1 dv2]]; 0 where |det| <= min_det."""
     p, uv = positions.reshape(-1, 3, 3), uvs.reshape(-1, 3, 2)
     e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
     t1, t2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
     det = t1[:, 0] * t2[:, 1] - t1[:, 1] * t2[:, 0]
-    ok = np.abs(det) > 1e-20
+    ok = np.abs(det) > min_det
     inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)[:, None]
-    tan = (t2[:, 1:2] * e1 - t1[:, 1:2] * e2) * inv          # dP/du
-    bit = (t1[:, 0:1] * e2 - t2[:, 0:1] * e1) * inv          # dP/dv
+    return (t2[:, 1:2] * e1 - t1[:, 1:2] * e2) * inv, (t1[:, 0:1] * e2 - t2[:, 0:1] * e1) * inv, det
+
+
+def vertex_tangents(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray) -> np.ndarray:
+    """(3F, 4) per-corner unit tangents and handedness w = +-1 (MikkTSpace's convention, module docstring)."""
+    tan, bit, det = uv_jacobians(positions, uvs, 1e-20)      # dP/du, dP/dv
     sign = np.where(det < 0, -1.0, 1.0)
-    weight = corner_angles(p).ravel()
+    weight = corner_angles(positions.reshape(-1, 3, 3)).ravel()
     t_c, b_c, s_c = (np.repeat(a, 3, axis=0) for a in (tan, bit, sign))
     # Corners share a frame where position, normal, UV and handedness agree (MikkTSpace splits the rest).
     group = _groups(positions, normals, uvs, s_c)

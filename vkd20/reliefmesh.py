@@ -18,48 +18,43 @@ from __future__ import annotations
 
 import numpy as np
 
-from vkd20.adaptive import PatchGeometry, levels, patch_info
-from vkd20.mesh import Mesh, lex_less, refine
+from vkd20.adaptive import PatchGeometry, levels, patch_info, share_edges
+from vkd20.effects.displacement import height_gradient
+from vkd20.mesh import Mesh, edge_points, refine
+from vkd20.normals import uv_jacobians
 
 LODS = (1, 2, 3, 4, 5, 6, 8, 10, 12, 16)
 
 
 def jacobians(mesh: Mesh) -> np.ndarray:
-    """(F, 2, 3): dP/du and dP/dv of each triangle's affine map from UV to position (0 where the UV
-    triangle is degenerate), as d20.tese computes them."""
-    p, uv = mesh.positions.reshape(-1, 3, 3), mesh.uvs.reshape(-1, 3, 2)
-    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    t1, t2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
-    det = t1[:, 0] * t2[:, 1] - t1[:, 1] * t2[:, 0]
-    inv = np.where(det != 0, 1.0 / np.where(det != 0, det, 1.0), 0.0)[:, None]
-    pu = (t2[:, 1:2] * e1 - t1[:, 1:2] * e2) * inv
-    pv = (t1[:, 0:1] * e2 - t2[:, 0:1] * e1) * inv
+    """(F, 2, 3): dP/du and dP/dv of each triangle (vkd20.normals.uv_jacobians: 0 for a degenerate UV map)."""
+    pu, pv, _ = uv_jacobians(mesh.positions, mesh.uvs)
     return np.stack([pu, pv], axis=1)
 
 
-def bilinear(texels: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Heights in [0, 1] at uv (N, 2) from uint16 texels (row 0 at v = 0), as textureLod with a linear,
-    clamped sampler reads them (texel centres at half-integers)."""
+def bilinear(texels: np.ndarray, uv: np.ndarray, scale: float = 1 / 65535) -> np.ndarray:
+    """Values at uv (N, 2) of a map (row 0 at v = 0) times scale, as textureLod with a linear, clamped
+    sampler reads them (texel centres at half-integers); the default scale reads uint16 heights as 0..1.
+    Only the four taps are converted to float64, never the whole map."""
     h, w = texels.shape
     x = np.clip(uv[:, 0] * w - 0.5, 0, w - 1)
     y = np.clip(uv[:, 1] * h - 0.5, 0, h - 1)
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
     fx, fy = x - x0, y - y0
-    t = texels.astype(np.float64) * (1 / 65535)
-    top = t[y0, x0] * (1 - fx) + t[y0, x1] * fx
-    bottom = t[y1, x0] * (1 - fx) + t[y1, x1] * fx
-    return top * (1 - fy) + bottom * fy
+    def tap(yy, xx):
+        return texels[yy, xx].astype(np.float64)
+    top = tap(y0, x0) * (1 - fx) + tap(y0, x1) * fx
+    bottom = tap(y1, x0) * (1 - fx) + tap(y1, x1) * fx
+    return (top * (1 - fy) + bottom * fy) * scale
 
 
 def displaced_normals(texels: np.ndarray, mesh: Mesh, jac: np.ndarray, scale: float) -> np.ndarray:
     """(3F, 3): the normal of S = P + s h N at each corner: dS/du = Pu + s h_u N, dS/dv = Pv + s h_v N,
     h_u and h_v from the map's central differences, read bilinearly (d20.frag's displaced_normal)."""
-    t = texels.astype(np.float64)
-    p = np.pad(t, 1, mode="edge")
-    rows, cols = t.shape
-    gx = bilinear(np.clip((p[1:-1, 2:] - p[1:-1, :-2]) / 2 + 32767.5, 0, 65535), mesh.uvs) - 32767.5 / 65535
-    gy = bilinear(np.clip((p[2:, 1:-1] - p[:-2, 1:-1]) / 2 + 32767.5, 0, 65535), mesh.uvs) - 32767.5 / 65535
+    rows, cols = texels.shape
+    dx, dy = height_gradient(texels)
+    gx, gy = bilinear(dx, mesh.uvs, 1.0), bilinear(dy, mesh.uvs, 1.0)
     n = mesh.normals
     pu, pv = np.repeat(jac[:, 0], 3, axis=0), np.repeat(jac[:, 1], 3, axis=0)
     du = pu + (scale * gx * cols)[:, None] * n
@@ -119,7 +114,9 @@ class ReliefPatches:
                    if vertex_normals else fine.normals]
         parts_uv, parts_j = [fine.uvs], [np.repeat(jac_all[relief], lod * lod, axis=0)]
         count = np.where(relief, lod * lod, 1)
-        split = self._split_edges(relief) if lod > 1 else np.zeros((len(relief), 3), bool)
+        # edges A-B, B-C, C-A shared with a relief sub-patch (share_edges works in EDGES order: B-C, C-A, A-B)
+        split = (share_edges(tri_p, np.repeat(relief[:, None], 3, axis=1))[:, [2, 0, 1]] if lod > 1
+                 else np.zeros((len(relief), 3), bool))
         patterns = sorted({tuple(x) for x in split[~relief].tolist()})
         groups = [np.flatnonzero(~relief & (split == pat).all(axis=1)) for pat in patterns]
         for pattern, members in zip(patterns, groups, strict=True):      # flat patches, by split edges
@@ -147,43 +144,20 @@ class ReliefPatches:
         out.jacobian, out.patch_ranges = jac8, np.stack([first, count], axis=1)
         return out
 
-    def _split_edges(self, relief: np.ndarray) -> np.ndarray:
-        """(P, 3) bool: edge e (A-B, B-C, C-A) of each sub-patch is shared with a relief sub-patch."""
-        tri = self.patches.positions.reshape(-1, 3, 3)
-        ends = []
-        for a, b in ((0, 1), (1, 2), (2, 0)):
-            pa, pb = tri[:, a], tri[:, b]
-            swap = lex_less(pb, pa)[:, None]
-            ends.append(np.concatenate([np.where(swap, pb, pa), np.where(swap, pa, pb)], axis=1))
-        keys = np.concatenate(ends) + 0.0                      # (3P, 6): edge e of patch i at e * P + i
-        rows = np.ascontiguousarray(keys).view(np.dtype((np.void, 48))).ravel()
-        group = np.unique(rows, return_inverse=True)[1].ravel()
-        touches = np.zeros(group.max() + 1, bool)
-        np.logical_or.at(touches, group, np.tile(relief, 3))
-        return touches[group].reshape(3, -1).T
-
 
 def _fan(tri_p: np.ndarray, tri_uv: np.ndarray, split: tuple, lod: int) -> tuple[np.ndarray, np.ndarray]:
     """(F, T, 3, 3) positions and (F, T, 3, 2) uvs of each flat triangle as a fan from its centroid over its
-    boundary: a split edge in lod segments at refine()'s canonical points, the others in one."""
+    boundary: a split edge in lod segments at refine()'s canonical points (vkd20.mesh.edge_points), the
+    others in one."""
     centre_p, centre_uv = tri_p.mean(axis=1), tri_uv.mean(axis=1)
     ring_p, ring_uv = [], []
     for e, (a, b) in enumerate(((0, 1), (1, 2), (2, 0))):
         n = lod if split[e] else 1
-        for step in range(n):                                 # the points from corner a up to (not) b
-            ring_p.append(_canonical(tri_p[:, a], tri_p[:, b], tri_p[:, a], tri_p[:, b], step, n))
-            ring_uv.append(_canonical(tri_p[:, a], tri_p[:, b], tri_uv[:, a], tri_uv[:, b], step, n))
-    ring_p, ring_uv = np.stack(ring_p, axis=1), np.stack(ring_uv, axis=1)
+        steps = np.arange(n)                                  # the points from corner a up to (not) b
+        ring_p.append(edge_points(tri_p[:, a], tri_p[:, b], tri_p[:, a], tri_p[:, b], steps, n))
+        ring_uv.append(edge_points(tri_p[:, a], tri_p[:, b], tri_uv[:, a], tri_uv[:, b], steps, n))
+    ring_p, ring_uv = np.concatenate(ring_p, axis=1), np.concatenate(ring_uv, axis=1)
     nxt = np.roll(np.arange(ring_p.shape[1]), -1)
     fan_p = np.stack([np.broadcast_to(centre_p[:, None], ring_p.shape), ring_p, ring_p[:, nxt]], axis=2)
     fan_uv = np.stack([np.broadcast_to(centre_uv[:, None], ring_uv.shape), ring_uv, ring_uv[:, nxt]], axis=2)
     return fan_p, fan_uv
-
-
-def _canonical(pa: np.ndarray, pb: np.ndarray, va: np.ndarray, vb: np.ndarray, step: int, n: int) -> np.ndarray:
-    """The attribute (va at pa, vb at pb) at `step` of n from pa along the edge, computed as refine()
-    computes it: from the lexicographically smaller end, weight (steps from it) / n."""
-    swap = lex_less(pb, pa)[:, None]
-    lo, hi = np.where(swap, vb, va), np.where(swap, va, vb)
-    tt = np.where(swap, n - step, step) / n
-    return lo * (1 - tt) + hi * tt
