@@ -7,6 +7,7 @@ Opposite faces carry numbers that sum to 21, as on a real die.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -175,32 +176,64 @@ def refine(mesh: Mesh, k: int) -> Mesh:
     """
     if k == 1:
         return mesh
-    tri_p = mesh.positions.reshape(-1, 3, 3)
-    tri_uv = mesh.uvs.reshape(-1, 3, 2)
-    # Grid points (i, j) with i + j <= k: barycentric (1 - (i+j)/k, i/k, j/k) over corners (A, B, C).
-    ii, jj = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
-    keep = ii + jj <= k
-    ii, jj = ii[keep], jj[keep]
-    index = -np.ones((k + 1, k + 1), int)
-    index[ii, jj] = np.arange(len(ii))
+    pts, uvs, nrm, tris = grid(mesh.positions.reshape(-1, 3, 3), mesh.uvs.reshape(-1, 3, 2),
+                               mesh.normals.reshape(-1, 3, 3), k)
+    names = [name for name in mesh.face_names for _ in range(len(tris))]
+    return mesh.placed_like(pts[:, tris].reshape(-1, 3), nrm[:, tris].reshape(-1, 3), uvs[:, tris].reshape(-1, 2),
+                            names)
+
+
+def grid(tri_p: np.ndarray, tri_uv: np.ndarray, tri_n: np.ndarray, k: int, edge_levels: np.ndarray | None = None,
+         canonical_uvs: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The k x k grid of each triangle (F, 3, D): points (F, V, 3), uvs (F, V, 2), unit normals (F, V, 3) and
+    the sub-triangles' grid indices (T, 3) (grid_layout).
+
+    Points on the parent's edges A-B, B-C, C-A come from edge_points (canonical: bit-identical on both faces
+    of an edge). edge_levels (F, 3), each in 1..k, puts an edge's k + 1 points onto the nearest of its own
+    level's points (what the tessellator does with an outer level below the inner one): two faces that give
+    a shared edge the same level share its points bit for bit, whatever their k, and the grid triangles
+    between merged points become degenerate (vkd20/reliefmesh.py drops them). canonical_uvs: the edge
+    points' uvs too (refine keeps its affine uvs).
+    """
+    ii, jj, tris = grid_layout(k)
     wb, wc = ii / k, jj / k
     wa = 1.0 - wb - wc
     wa, wb, wc = wa[None, :, None], wb[None, :, None], wc[None, :, None]
     pts = wa * tri_p[:, None, 0] + wb * tri_p[:, None, 1] + wc * tri_p[:, None, 2]
     uvs = wa * tri_uv[:, None, 0] + wb * tri_uv[:, None, 1] + wc * tri_uv[:, None, 2]
-    tri_n = mesh.normals.reshape(-1, 3, 3)
     nrm = wa * tri_n[:, None, 0] + wb * tri_n[:, None, 1] + wc * tri_n[:, None, 2]
     # Parent-edge points, canonically: edge A-B (j = 0), B-C (i + j = k), C-A (i = 0). The weight of the
-    # lexicographically larger end is (steps from the smaller end) / k, one division of integers, so the
+    # lexicographically larger end is (steps from the smaller end) / n, one division of integers, so the
     # two faces sharing the edge compute it bit for bit alike whichever way they run along it (1 - i/k
     # and (k - i)/k can differ in the last bit when k is not a power of two).
-    for on_edge, (e0, e1), m in (
-            (jj == 0, (0, 1), ii), (ii + jj == k, (1, 2), jj), (ii == 0, (2, 0), k - jj)):
+    for e, (on_edge, (e0, e1), m) in enumerate((
+            (jj == 0, (0, 1), ii), (ii + jj == k, (1, 2), jj), (ii == 0, (2, 0), k - jj))):
+        steps, n = m[on_edge], k
+        if edge_levels is not None:          # the nearest of the edge's own n + 1 points (round half up)
+            n = edge_levels[:, e:e + 1]
+            steps = (2 * steps[None, :] * n + k) // (2 * k)
         pa, pb = tri_p[:, e0], tri_p[:, e1]
-        pts[:, on_edge] = edge_points(pa, pb, pa, pb, m[on_edge], k)
+        pts[:, on_edge] = edge_points(pa, pb, pa, pb, steps, n)
         # normals in the same canonical order: equal on both sides
-        nrm[:, on_edge] = edge_points(pa, pb, tri_n[:, e0], tri_n[:, e1], m[on_edge], k)
-    # Sub-triangles: "up" (i, j), (i+1, j), (i, j+1) and "down" (i+1, j), (i+1, j+1), (i, j+1); CCW like the parent.
+        nrm[:, on_edge] = edge_points(pa, pb, tri_n[:, e0], tri_n[:, e1], steps, n)
+        if canonical_uvs:
+            uvs[:, on_edge] = edge_points(pa, pb, tri_uv[:, e0], tri_uv[:, e1], steps, n)
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    flat = (tri_n == tri_n[:, :1]).all(axis=(1, 2))
+    nrm[flat] = tri_n[flat, :1]                  # a flat face: exactly its own normal, as before
+    return pts, uvs, nrm, tris
+
+
+@functools.lru_cache(maxsize=64)
+def grid_layout(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The k x k grid's points (i, j), i + j <= k (barycentric (1 - (i+j)/k, i/k, j/k) over A, B, C), and its
+    sub-triangles as point indices (T, 3): "up" (i, j), (i+1, j), (i, j+1) and "down" (i+1, j), (i+1, j+1),
+    (i, j+1), CCW like the parent. Read-only, shared by every call at this k."""
+    ii, jj = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+    keep = ii + jj <= k
+    ii, jj = ii[keep], jj[keep]
+    index = -np.ones((k + 1, k + 1), int)
+    index[ii, jj] = np.arange(len(ii))
     tris = []
     for i in range(k):
         for j in range(k - i):
@@ -208,24 +241,21 @@ def refine(mesh: Mesh, k: int) -> Mesh:
             if i + j < k - 1:
                 tris.append((index[i + 1, j], index[i + 1, j + 1], index[i, j + 1]))
     tris = np.array(tris)
-    positions = pts[:, tris].reshape(-1, 3)
-    texcoords = uvs[:, tris].reshape(-1, 2)
-    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
-    flat = (tri_n == tri_n[:, :1]).all(axis=(1, 2))
-    nrm[flat] = tri_n[flat, :1]                  # a flat face: exactly its own normal, as before
-    normals = nrm[:, tris].reshape(-1, 3)
-    names = [name for name in mesh.face_names for _ in range(len(tris))]
-    return mesh.placed_like(positions, normals, texcoords, names)
+    for a in (ii, jj, tris):
+        a.flags.writeable = False
+    return ii, jj, tris
 
 
 def edge_points(pa: np.ndarray, pb: np.ndarray, va: np.ndarray, vb: np.ndarray, steps: np.ndarray,
-                n: int) -> np.ndarray:
+                n: int | np.ndarray) -> np.ndarray:
     """(F, S, D): an attribute (va at end pa, vb at end pb, per face) at `steps` of n from pa along each
     edge, computed from the lexicographically smaller end with weight (steps from it) / n: the two faces
     sharing an edge get it bit for bit alike, whichever way they run along it."""
     swap = lex_less(pb, pa)[:, None]
     lo, hi = np.where(swap, vb, va), np.where(swap, va, vb)
-    tt = np.where(swap, n - np.asarray(steps)[None, :], np.asarray(steps)[None, :]) / n     # weight of `hi`
+    s = np.asarray(steps)
+    s = s[None, :] if s.ndim == 1 else s                     # (S,) for every face, or (F, S)
+    tt = np.where(swap, n - s, s) / n                        # weight of `hi`; n: an int or (F, 1)
     return lo[:, None] * (1 - tt[..., None]) + hi[:, None] * tt[..., None]
 
 

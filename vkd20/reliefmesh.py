@@ -1,29 +1,30 @@
-"""Relief as a mesh: the displaced surface built once on the CPU and drawn as plain triangles.
+"""Relief as a mesh: the displaced surface built on the CPU and drawn as plain triangles.
 
 The same surface the tessellated displacement draws: the mesh split into k x k sub-patches (vkd20.mesh.refine,
 canonical edges), each sub-patch whose map is non-zero along an edge or inside (vkd20.adaptive.patch_info's
-flags, the TCS's) split again into L x L triangles, and every vertex moved along the face's normal by
-scale * h(u, v), h read bilinearly from the same filtered, 16-bit map the TES samples. Sub-patches with no
-relief stay one undisplaced triangle: their edges are straight, and the points a relief neighbour puts on a
-shared edge whose flag is off are undisplaced too (the map is zero there), so no crack opens; edges shared
-by two relief patches get bit-identical points from the canonical order. The fragment stage shades with
-the same per-pixel normals as the tessellated path, from the base surface's UV Jacobian carried per vertex.
+flags, the TCS's) split again into a grid, and every vertex moved along the face's normal by scale * h(u, v),
+h read bilinearly from the same filtered, 16-bit map the TES samples. The fragment stage shades with the
+same per-pixel normals as the tessellated path, from the base surface's UV Jacobian carried per vertex.
 
-L, the level of detail, is one of LODS, chosen per frame from the on-screen size of the sub-patches with
-relief (the largest edge level the adaptive TCS would give them), so the triangle count follows the view
-the way the adaptive TCS does; each (mesh, map, settings, L) is built once and cached.
+The levels are the adaptive TCS's, per sub-patch and per edge (vkd20.adaptive.levels): an edge's level
+depends on that edge alone, so both sub-patches sharing it cut it into the same points (vkd20.mesh.grid
+puts a finer grid's edge points onto them, canonically: bit for bit alike, no T-junction), and the grid's
+level is the inner one. Sub-patches with no relief stay one undisplaced triangle: their edges are unflagged,
+level 1 on both sides. Only the sub-patches the TCS would keep are built, so the triangle count follows the
+view the way the tessellator's does; each distinct set of levels is built once and cached (Levels.key).
 """
 
 from __future__ import annotations
 
+import hashlib
+from dataclasses import dataclass
+
 import numpy as np
 
-from vkd20.adaptive import PatchGeometry, levels, patch_info, share_edges
+from vkd20.adaptive import PatchGeometry, levels, patch_info
 from vkd20.effects.displacement import height_gradient
-from vkd20.mesh import Mesh, edge_points, refine
+from vkd20.mesh import Mesh, grid, grid_layout, refine
 from vkd20.normals import uv_jacobians
-
-LODS = (1, 2, 3, 4, 5, 6, 8, 10, 12, 16)
 
 
 def jacobians(mesh: Mesh) -> np.ndarray:
@@ -49,24 +50,38 @@ def bilinear(texels: np.ndarray, uv: np.ndarray, scale: float = 1 / 65535) -> np
     return (top * (1 - fy) + bottom * fy) * scale
 
 
-def displaced_normals(texels: np.ndarray, mesh: Mesh, jac: np.ndarray, scale: float) -> np.ndarray:
-    """(3F, 3): the normal of S = P + s h N at each corner: dS/du = Pu + s h_u N, dS/dv = Pv + s h_v N,
-    h_u and h_v from the map's central differences, read bilinearly (d20.frag's displaced_normal)."""
+def displaced_normals(texels: np.ndarray, uvs: np.ndarray, normals: np.ndarray, pu: np.ndarray, pv: np.ndarray,
+                      scale: float) -> np.ndarray:
+    """(N, 3): the normal of S = P + s h N at each point (uvs (N, 2), base normals and base dP/du, dP/dv
+    (N, 3)): dS/du = Pu + s h_u N, dS/dv = Pv + s h_v N, h_u and h_v from the map's central differences,
+    read bilinearly (d20.frag's displaced_normal)."""
     rows, cols = texels.shape
     dx, dy = height_gradient(texels)
-    gx, gy = bilinear(dx, mesh.uvs, 1.0), bilinear(dy, mesh.uvs, 1.0)
-    n = mesh.normals
-    pu, pv = np.repeat(jac[:, 0], 3, axis=0), np.repeat(jac[:, 1], 3, axis=0)
-    du = pu + (scale * gx * cols)[:, None] * n
-    dv = pv + (scale * gy * rows)[:, None] * n
+    gx, gy = bilinear(dx, uvs, 1.0), bilinear(dy, uvs, 1.0)
+    du = pu + (scale * gx * cols)[:, None] * normals
+    dv = pv + (scale * gy * rows)[:, None] * normals
     m = np.cross(du, dv)
     length = np.linalg.norm(m, axis=1, keepdims=True)
-    m = np.where(length > 0, m / np.where(length > 0, length, 1.0), n)
-    return np.where(np.einsum("ij,ij->i", m, n)[:, None] < 0, -m, m)
+    m = np.where(length > 0, m / np.where(length > 0, length, 1.0), normals)
+    return np.where(np.einsum("ij,ij->i", m, normals)[:, None] < 0, -m, m)
+
+
+@dataclass(frozen=True)
+class Levels:
+    """One view's levels of detail, per sub-patch: drawn or not, the grid's level, and each edge's."""
+
+    visible: np.ndarray        # (P,) bool: not discarded by the TCS's test (frustum, engraving facing away)
+    level: np.ndarray          # (P,) int32: a visible relief sub-patch is split level x level (else 1)
+    edges: np.ndarray          # (P, 3) int32: edges A-B, B-C, C-A in that many segments (1 where unflagged)
+
+    def key(self) -> str:
+        """A digest of the three arrays: one cached mesh per distinct set of levels."""
+        return hashlib.blake2b(b"".join(a.tobytes() for a in (self.visible, self.level, self.edges)),
+                               digest_size=12).hexdigest()
 
 
 class ReliefPatches:
-    """The sub-patches of a mesh and which of them carry relief: what every level of detail starts from."""
+    """The sub-patches of a mesh and which of them carry relief: what every view's mesh is built from."""
 
     def __init__(self, mesh: Mesh, texels: np.ndarray, subdivide: int):
         self.patches = refine(mesh, subdivide)
@@ -74,90 +89,78 @@ class ReliefPatches:
         self.info = info
         self.relief = info.reshape(-1, 3, 4)[:, 0].any(axis=1)
         self.geometry = PatchGeometry(self.patches.positions, self.patches.normals)
-        self.nbytes = self.patches.positions.nbytes * 3 + info.nbytes + self.geometry.nbytes
+        p = self.patches
+        self.tri_p, self.tri_n, self.tri_uv = (a.reshape(-1, 3, a.shape[1]) for a in (p.positions, p.normals, p.uvs))
+        self.jac = jacobians(p)
+        self.jac8 = np.zeros((len(self.jac), 8), np.float32)    # the vertex attributes: dP/du, 0, dP/dv, 0
+        self.jac8[:, 0:3], self.jac8[:, 4:7] = self.jac[:, 0], self.jac[:, 1]
+        self.names = np.array(p.face_names, dtype=object)         # the parent face's name per sub-patch
+        self.nbytes = p.positions.nbytes * 3 + info.nbytes + self.geometry.nbytes + self.jac.nbytes * 2
 
     def view(self, mats: dict, size: tuple[int, int], pixels_per_segment: float, eye, scale: float, near: float,
-             max_lod: int) -> tuple[int, np.ndarray]:
-        """(level of detail, visible sub-patches) for this view. The level: the smallest of LODS at or above
-        the segments (equal spacing: the level rounded up) of the largest edge the adaptive TCS would give a
-        visible relief sub-patch, so the mesh is never coarser than the tessellated surface; 1 when none is
-        visible. Visible: not discarded by the TCS's test (frustum, engraving facing away)."""
+             max_lod: int) -> Levels:
+        """This view's levels by the adaptive TCS's rule (vkd20.adaptive.levels, capped at max_lod): an edge
+        in as many segments as the tessellator would cut it into (its level rounded up, equal spacing; 1
+        where its flag is off), a relief sub-patch's grid at its inner level rounded up and at least its
+        edges', so the mesh is nowhere coarser than the tessellated surface; only visible ones drawn."""
         inner, outer = levels(self.patches.positions, self.patches.normals, self.info, mats, size,
-                              pixels_per_segment, 64.0, eye, scale, near, self.geometry)
+                              pixels_per_segment, float(max_lod), eye, scale, near, self.geometry)
         visible = inner > 0
-        shown = self.relief & visible
-        need = float(np.ceil(np.max(outer[shown]))) if shown.any() else 1.0
-        top = max(n for n in LODS if n <= max_lod)
-        return next((n for n in LODS if need <= n <= top), top), visible
+        relief = self.relief & visible
+        # the TCS's outer levels are in EDGES order (B-C, C-A, A-B): A-B, B-C, C-A as grid() takes them
+        edges = np.where(relief[:, None], np.ceil(outer[:, [2, 0, 1]]), 1).astype(np.int32)
+        level = np.where(relief, np.maximum(np.ceil(inner).astype(np.int32), edges.max(axis=1)), 1)
+        return Levels(visible, level.astype(np.int32), edges)
 
-    def indices(self, visible: np.ndarray, mesh: Mesh) -> np.ndarray:
-        """uint32 vertex indices of the triangles of the visible sub-patches in a mesh made by build()."""
-        first, count = mesh.patch_ranges[visible, 0], mesh.patch_ranges[visible, 1]
-        tri = np.repeat(first - np.cumsum(count) + count, count) + np.arange(int(count.sum()))
-        return (tri[:, None] * 3 + np.arange(3)).ravel().astype(np.uint32)
+    def uniform(self, lod: int) -> Levels:
+        """Every sub-patch drawn, each relief one and each flagged edge at level lod (the build-cost study's
+        and the tests' levels)."""
+        flagged = self.info.reshape(-1, 3, 4)[:, 0, [2, 0, 1]] > 0
+        return Levels(np.ones(len(self.relief), bool), np.where(self.relief, lod, 1).astype(np.int32),
+                      np.where(flagged, lod, 1).astype(np.int32))
 
-    def build(self, texels: np.ndarray, scale: float, lod: int, vertex_normals: bool = False) -> Mesh:
-        """The displaced mesh at level of detail `lod`: relief sub-patches split lod x lod and displaced;
-        flat ones one undisplaced triangle, or, beside a relief one, a fan from their centre through the
-        relief side's edge points (the same points, bit for bit: no T-junction, no pixel-sized gap).
+    def build(self, texels: np.ndarray, scale: float, lv: Levels, vertex_normals: bool = False) -> Mesh:
+        """The displaced mesh of the visible sub-patches at these levels: each relief one split level x level
+        (vkd20.mesh.grid with its edge levels) and displaced, the grid triangles its coarser edges merge
+        dropped; each flat one one undisplaced triangle (its edges are unflagged: level 1 on both sides, so
+        a relief neighbour meets it at its two corners, where the map is zero).
         vertex_normals: each vertex gets the displaced surface's normal (from the map's gradient, as the
         fragment stage computes it per pixel) instead of the base normal."""
-        p, relief = self.patches, self.relief
-        tri_p, tri_n, tri_uv = (a.reshape(-1, 3, a.shape[1]) for a in (p.positions, p.normals, p.uvs))
-        corner = np.repeat(relief, 3)
-        grid = Mesh(p.positions[corner], p.normals[corner], p.uvs[corner], [])
-        fine = refine(grid, lod) if lod > 1 else grid
-        h = bilinear(texels, fine.uvs)
-        jac_all = jacobians(p)
-        parts_p = [fine.positions + fine.normals * (scale * h)[:, None]]
-        parts_n = [displaced_normals(texels, fine, np.repeat(jac_all[relief], lod * lod, axis=0), scale)
-                   if vertex_normals else fine.normals]
-        parts_uv, parts_j = [fine.uvs], [np.repeat(jac_all[relief], lod * lod, axis=0)]
-        count = np.where(relief, lod * lod, 1)
-        # edges A-B, B-C, C-A shared with a relief sub-patch (share_edges works in EDGES order: B-C, C-A, A-B)
-        split = (share_edges(tri_p, np.repeat(relief[:, None], 3, axis=1))[:, [2, 0, 1]] if lod > 1
-                 else np.zeros((len(relief), 3), bool))
-        patterns = sorted({tuple(x) for x in split[~relief].tolist()})
-        groups = [np.flatnonzero(~relief & (split == pat).all(axis=1)) for pat in patterns]
-        for pattern, members in zip(patterns, groups, strict=True):      # flat patches, by split edges
-            if any(pattern):
-                fan_p, fan_uv = _fan(tri_p[members], tri_uv[members], pattern, lod)
-            else:                                                          # no relief beside it: as it is
-                fan_p, fan_uv = tri_p[members][:, None], tri_uv[members][:, None]
-            parts_p.append(fan_p.reshape(-1, 3))
-            parts_uv.append(fan_uv.reshape(-1, 2))
-            per = fan_p.shape[1]
-            parts_n.append(np.repeat(tri_n[members, 0], 3 * per, axis=0))
-            parts_j.append(np.repeat(jac_all[members], per, axis=0))
-            count[members] = per
-        order = np.concatenate([np.flatnonzero(relief), *groups])
-        first = np.zeros(len(relief), np.int64)
-        first[order] = np.concatenate([[0], np.cumsum(count[order])[:-1]])
-        jac = np.concatenate(parts_j)
-        jac8 = np.zeros((len(jac) * 3, 8), np.float32)
-        jac8[:, 0:3] = np.repeat(jac[:, 0], 3, axis=0)
-        jac8[:, 4:7] = np.repeat(jac[:, 1], 3, axis=0)
-        names = [p.face_names[i] for i in order for _ in range(count[i])]
-        # float32, as the vertex buffer holds them (a fine level of the whole mesh is large: 16 is about
-        # half a million triangles), and nothing reads them in float64 again
-        out = p.placed_like(*(np.concatenate(x).astype(np.float32) for x in (parts_p, parts_n, parts_uv)), names)
-        out.jacobian, out.patch_ranges = jac8, np.stack([first, count], axis=1)
+        relief = lv.visible & self.relief
+        parts = [self._relief_part(np.flatnonzero(relief & (lv.level == k)), int(k), lv.edges, texels, scale,
+                                   vertex_normals) for k in np.unique(lv.level[relief])]
+        flat = np.flatnonzero(lv.visible & ~self.relief)
+        f32 = np.float32
+        parts.append((self.tri_p[flat].astype(f32), self.tri_n[flat].astype(f32), self.tri_uv[flat].astype(f32),
+                      flat))
+        p, n, uv, owner = (np.concatenate(x) for x in zip(*parts, strict=True))
+        out = self.patches.placed_like(p.reshape(-1, 3), n.reshape(-1, 3), uv.reshape(-1, 2),
+                                       self.names[owner].tolist())
+        out.jacobian = np.repeat(self.jac8[owner], 3, axis=0)
         return out
 
-
-def _fan(tri_p: np.ndarray, tri_uv: np.ndarray, split: tuple, lod: int) -> tuple[np.ndarray, np.ndarray]:
-    """(F, T, 3, 3) positions and (F, T, 3, 2) uvs of each flat triangle as a fan from its centroid over its
-    boundary: a split edge in lod segments at refine()'s canonical points (vkd20.mesh.edge_points), the
-    others in one."""
-    centre_p, centre_uv = tri_p.mean(axis=1), tri_uv.mean(axis=1)
-    ring_p, ring_uv = [], []
-    for e, (a, b) in enumerate(((0, 1), (1, 2), (2, 0))):
-        n = lod if split[e] else 1
-        steps = np.arange(n)                                  # the points from corner a up to (not) b
-        ring_p.append(edge_points(tri_p[:, a], tri_p[:, b], tri_p[:, a], tri_p[:, b], steps, n))
-        ring_uv.append(edge_points(tri_p[:, a], tri_p[:, b], tri_uv[:, a], tri_uv[:, b], steps, n))
-    ring_p, ring_uv = np.concatenate(ring_p, axis=1), np.concatenate(ring_uv, axis=1)
-    nxt = np.roll(np.arange(ring_p.shape[1]), -1)
-    fan_p = np.stack([np.broadcast_to(centre_p[:, None], ring_p.shape), ring_p, ring_p[:, nxt]], axis=2)
-    fan_uv = np.stack([np.broadcast_to(centre_uv[:, None], ring_uv.shape), ring_uv, ring_uv[:, nxt]], axis=2)
-    return fan_p, fan_uv
+    def _relief_part(self, members: np.ndarray, k: int, edges: np.ndarray, texels: np.ndarray, scale: float,
+                     vertex_normals: bool):
+        """(T, 3, 3) positions, normals, (T, 3, 2) uvs and the owning sub-patch of each kept triangle of the
+        sub-patches `members`, all at grid level k."""
+        pts, uvs, nrm, tris = grid(self.tri_p[members], self.tri_uv[members], self.tri_n[members], k,
+                                   edge_levels=edges[members], canonical_uvs=True)
+        # a merged edge's zero-area triangles go: only those with two points on an edge can be one
+        ii, jj, _ = grid_layout(k)
+        rim = np.flatnonzero(((ii == 0) | (jj == 0) | (ii + jj == k))[tris].sum(axis=1) >= 2)
+        corners = pts[:, tris[rim]]                                 # (F, R, 3, 3), undisplaced
+        same = [(corners[:, :, a] == corners[:, :, b]).all(axis=-1) for a, b in ((0, 1), (1, 2), (2, 0))]
+        keep = np.ones((len(members), len(tris)), bool)
+        keep[:, rim] = ~(same[0] | same[1] | same[2])
+        f, t = np.nonzero(keep)
+        h = bilinear(texels, uvs.reshape(-1, 2)).reshape(uvs.shape[:2])
+        moved = pts + nrm * (scale * h)[..., None]
+        if vertex_normals:
+            jac = np.repeat(self.jac[members], pts.shape[1], axis=0)
+            nrm = displaced_normals(texels, uvs.reshape(-1, 2), nrm.reshape(-1, 3), jac[:, 0], jac[:, 1],
+                                    scale).reshape(nrm.shape)
+        # float32 per grid point before the gather (a point is in up to six triangles), as the vertex buffer
+        # holds them; nothing reads them in float64 again
+        moved, nrm, uvs = (a.astype(np.float32) for a in (moved, nrm, uvs))
+        vid = tris[t]
+        return moved[f[:, None], vid], nrm[f[:, None], vid], uvs[f[:, None], vid], members[f]

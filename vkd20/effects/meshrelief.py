@@ -32,21 +32,14 @@ class MeshRelief:
     scale: float = -0.1               # world units: displacement's default (negative: engraved)
     sigma: float = 1.0                # texels: the Gaussian applied at load, as displacement's default
     subdivide: int = 16               # each triangle into k x k sub-patches, as displacement's default
-    pixels_per_segment: float = 4.0   # the level of detail's target, as displacement's adaptive levels
-    max_lod: int = 16                 # each relief sub-patch into at most max_lod x max_lod triangles
+    pixels_per_segment: float = 3.0   # finer than displacement's 4: a plain triangle costs about half a tessellated one
+    max_lod: int = 64                 # a relief sub-patch's grid at most max_lod x max_lod (the tessellator's 64)
     normals: str = "pixel"            # per pixel from the map, as the tessellated default, or "vertex"
 
 
 CHECKS = {"scale": length_check, "sigma": in_range(0, 64), "subdivide": in_range(1, 32, integer=True),
-          "pixels_per_segment": in_range(0.25, 1024), "max_lod": lambda k, v: _lod_check(k, v),
+          "pixels_per_segment": in_range(0.25, 1024), "max_lod": in_range(1, 256, integer=True),
           "normals": choice("pixel", "vertex")}
-
-
-def _lod_check(key: str, v):
-    from vkd20.checks import choice_check
-    from vkd20.reliefmesh import LODS
-
-    return int(choice_check(key, v, LODS))
 
 
 def paths(scene: Scene):
@@ -80,8 +73,10 @@ def sampler(scene: Scene):
 
 
 def build_mesh(scene: Scene, mesh, mesh_key: tuple, mats: dict, get):
-    """(key, the relief mesh for this view, its draw list): the sub-patches once per mesh and map, each
-    level of detail once; per frame only the visible sub-patches' triangles are drawn."""
+    """(key, the relief mesh for this view, its draw list): the sub-patches once per mesh and map, the mesh
+    once per distinct set of levels (a still camera reuses it; a moving one builds its view's)."""
+    import numpy as np
+
     from vkd20.drawlists import DrawLists
     from vkd20.reliefmesh import ReliefPatches
 
@@ -90,13 +85,17 @@ def build_mesh(scene: Scene, mesh, mesh_key: tuple, mats: dict, get):
     (path,) = paths(scene)
     base_key = (mesh_key, "meshrelief", str(path), file_stamp(path), m.sigma, m.subdivide)
     patches = get(base_key, lambda: ReliefPatches(mesh, texels, m.subdivide))
-    lod, visible = patches.view(mats, scene.size, m.pixels_per_segment, scene.camera.eye, m.scale,
-                                scene.camera.near, m.max_lod)
-    key = (*base_key, m.scale, lod, m.normals)
-    built = get(key, lambda: patches.build(texels, m.scale, lod, vertex_normals=m.normals == "vertex"))
-    indices = patches.indices(visible, built)
-    counts = {"visible sub-patches": {"patches": int(visible.sum()), "triangles": len(indices) // 3},
-              "culled sub-patches": {"patches": int((~visible).sum()), "triangles": 0}}
+    lv = patches.view(mats, scene.size, m.pixels_per_segment, scene.camera.eye, m.scale, scene.camera.near,
+                      m.max_lod)
+    key = (*base_key, m.scale, m.normals, lv.key())
+    built = get(key, lambda: patches.build(texels, m.scale, lv, vertex_normals=m.normals == "vertex"))
+    indices = np.arange(3 * built.face_count, dtype=np.uint32)
+    relief = lv.visible & patches.relief
+    counts = {"relief sub-patches": {"patches": int(relief.sum()), "triangles": built.face_count - int(
+                  (lv.visible & ~patches.relief).sum()), "largest level": int(lv.level.max())},
+              "flat sub-patches": {"patches": int((lv.visible & ~patches.relief).sum()),
+                                   "triangles": int((lv.visible & ~patches.relief).sum())},
+              "culled sub-patches": {"patches": int((~lv.visible).sum()), "triangles": 0}}
     return key, built, DrawLists(indices, (), (0, len(indices)), counts)
 
 

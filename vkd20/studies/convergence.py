@@ -24,6 +24,7 @@ LAB = {"displacement.levels": "fixed", "displacement.subdivide": 1, "displacemen
        "displacement.patches_per_draw": 1, "displacement.inner": 64, "displacement.outer": 1}
 CONVERGED = {"displacement.levels": "adaptive", "displacement.subdivide": 16, "displacement.normals": "pixel",
              "displacement.pixels_per_segment": 1.0, "displacement.patches_per_draw": 64}
+MESH_EFFECTS = ["texture", "envmap", "meshrelief"]     # the meshrelief preset's: the relief displaced on the CPU
 FINER = {**CONVERGED, "displacement.subdivide": 32, "displacement.pixels_per_segment": 0.7}
 
 
@@ -60,6 +61,7 @@ def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], lis
                         **{"textures.normal": "numberline_nmap_hires.png", "material.bumps": "out"}, **LAB)
                     cases["default + normal map (doubled relief)"] = with_overrides(
                         base, effects=["texture", "envmap", "normalmap", "displacement"])
+                    cases["relief mesh (preset meshrelief)"] = with_overrides(base, effects=MESH_EFFECTS)
                 for s in cases.values():
                     r.render(s, precision="8bit")
                 times = {k: [] for k in cases}
@@ -84,7 +86,7 @@ def _grazing_rows(r, size) -> list[dict]:
                           **{f"camera.{k}": v for k, v in close_up_camera(80.0, 1.2).items()})
     ref_depth = r.render(with_overrides(base, view="depth", **CONVERGED)).image
     ref_normal = r.render(with_overrides(base, view="normal", **CONVERGED)).image
-    for name, extra in (("lab's method", LAB), ("default", {})):
+    for name, extra in (("lab's method", LAB), ("default", {}), ("relief mesh", {"effects": MESH_EFFECTS})):
         s = with_overrides(base, **extra)
         dep = r.render(with_overrides(s, view="depth")).image
         nrm = r.render(with_overrides(s, view="normal")).image

@@ -1,7 +1,8 @@
 """`bench --study meshrelief`: what the relief mesh (vkd20/reliefmesh.py) costs to build and hold, per
-sub-patch grid and level of detail, for the default map: the sub-patches and their flags once per mesh and
-map, then each level of detail (built once, cached). Bytes are the CPU arrays (float32 positions, normals,
-uvs and the per-vertex Jacobian); the vertex buffer holds the same."""
+sub-patch grid and level, for the default map: the sub-patches and their flags once per mesh and map, then
+a mesh per view (here every sub-patch drawn, every relief one at one level: the most a view at that level
+can cost; a view's own mesh holds only its visible sub-patches, each at its own level). Bytes are the CPU
+arrays (float32 positions, normals, uvs and the per-vertex Jacobian); the vertex buffer holds the same."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import time
 from vkd20.effects.meshrelief import height_texels
 from vkd20.mesh import d20
 from vkd20.reliefmesh import ReliefPatches
-from vkd20.scene import load_scene
+from vkd20.scene import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table
 
 COLUMNS = ["case", "subdivide", "lod", "triangles", "build_ms", "mb", "patches_ms"]
@@ -25,7 +26,7 @@ def build_costs(subdivides=(8, 16), lods=(1, 2, 4, 8, 16)) -> list[dict]:
         patches_ms = (time.perf_counter() - t) * 1e3
         for lod in lods:
             t = time.perf_counter()
-            mesh = patches.build(texels, -0.1, lod)
+            mesh = patches.build(texels, -0.1, patches.uniform(lod))
             build_ms = (time.perf_counter() - t) * 1e3
             mb = sum(a.nbytes for a in (mesh.positions, mesh.normals, mesh.uvs, mesh.jacobian)) / 2**20
             rows.append({"case": f"subdivide {k}, lod {lod}", "subdivide": k, "lod": lod,
@@ -33,7 +34,40 @@ def build_costs(subdivides=(8, 16), lods=(1, 2, 4, 8, 16)) -> list[dict]:
     return rows
 
 
+def view_costs(cameras) -> list[dict]:
+    """A view's own mesh (its visible sub-patches, each at its own levels), built as a frame builds it:
+    (name, size, [camera] table or None) per row."""
+    from vkd20.frame import FramePlanner
+
+    scene0 = load_scene("meshrelief")
+    texels = height_texels(scene0)
+    t = time.perf_counter()
+    patches = ReliefPatches(d20(), texels, scene0.meshrelief.subdivide)
+    patches_ms = (time.perf_counter() - t) * 1e3
+    rows = []
+    for name, size, camera in cameras:
+        scene = with_overrides(scene0, size=[size, size], **({"camera": camera} if camera else {}))
+        gpu = FramePlanner().prepare(scene, max_level=64.0).gpu
+        m = gpu.scene.meshrelief
+        t = time.perf_counter()
+        lv = patches.view(gpu.matrices, scene.size, m.pixels_per_segment, gpu.scene.camera.eye, m.scale,
+                          gpu.scene.camera.near, m.max_lod)
+        mesh = patches.build(texels, m.scale, lv)
+        build_ms = (time.perf_counter() - t) * 1e3
+        mb = sum(a.nbytes for a in (mesh.positions, mesh.normals, mesh.uvs, mesh.jacobian)) / 2**20
+        rows.append({"case": f"view: {name}, {size}x{size}", "subdivide": scene0.meshrelief.subdivide,
+                     "lod": f"up to {int(lv.level.max())}", "triangles": mesh.face_count, "build_ms": build_ms,
+                     "mb": mb, "patches_ms": patches_ms})
+    return rows
+
+
 def run(ctx: StudyRun) -> None:
+    from vkd20.studies.convergence import close_up_camera
+
     rows = build_costs(lods=(1, 2, 4) if ctx.quick else (1, 2, 4, 8, 16))
-    ctx.write("meshrelief", rows, COLUMNS, f"Building the relief mesh on {ctx.device}'s CPU (one thread of numpy).\n\n"
-              + markdown_table(rows, COLUMNS))
+    rows += view_costs([("default camera", 512, None), ("default camera", 800, None),
+                        *((f"close-up {a:g} deg", 800, close_up_camera(a, 1.2)) for a in (0.0, 60.0, 80.0))])
+    ctx.write("meshrelief", rows, COLUMNS, f"Building the relief mesh on {ctx.device}'s CPU (one thread of numpy): "
+              "every sub-patch at one level (the most a view at that level can cost), then the views of the "
+              "relief study, each its own visible sub-patches at their own levels (what a frame builds when "
+              "its levels change; a still camera reuses it).\n\n" + markdown_table(rows, COLUMNS))

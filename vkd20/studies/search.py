@@ -43,6 +43,11 @@ def grid(quick: bool) -> list[tuple[str, dict]]:
         out.append((f"fixed {inner}/1 {normals} {samples}x",
                     {**fixed, "displacement.inner": float(inner), "displacement.normals": normals,
                      "samples": samples}))
+    mesh = {"effects": ["texture", "envmap", "meshrelief"]}
+    for pps, normals, samples in itertools.product((3, 8) if quick else (2, 3, 4, 8), ("pixel", "vertex"), (1, 4)):
+        out.append((f"relief mesh pps{pps} {normals} {samples}x",
+                    {**mesh, "meshrelief.pixels_per_segment": float(pps), "meshrelief.normals": normals,
+                     "samples": samples}))
     return out
 
 
