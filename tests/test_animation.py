@@ -15,6 +15,7 @@ import vkd20.renderer as renderer_module
 from tests.test_cli import assert_one_line_error, run_cli
 from vkd20.animation import MAX_FRAMES, turntable
 from vkd20.animation_io import AnimationWriter
+from vkd20.errors import UserError
 from vkd20.scene import load_scene, with_overrides
 
 SMALL = ["--size", "48x48", "--samples", "1"]
@@ -154,16 +155,15 @@ def test_a_folder_output_that_is_not_empty_is_refused(tmp_path, capsys):
 @pytest.mark.parametrize("suffix", [".webp", ".gif", "/"])
 @pytest.mark.parametrize("failure", [KeyboardInterrupt, RuntimeError])
 def test_an_interrupted_animation_leaves_nothing(tmp_path, capsys, monkeypatch, suffix, failure):
-    real = renderer_module.Renderer.render
-    calls = []
+    real = renderer_module.Renderer.render_many
 
-    def render(self, *a, **k):
-        calls.append(1)
-        if len(calls) == 3:
-            raise failure("stop")
-        return real(self, *a, **k)
+    def render_many(self, scenes, **k):          # fails at the third frame, with the fourth in flight
+        for i, result in enumerate(real(self, scenes, **k)):
+            if i == 2:
+                raise failure("stop")
+            yield result
 
-    monkeypatch.setattr(renderer_module.Renderer, "render", render)
+    monkeypatch.setattr(renderer_module.Renderer, "render_many", render_many)
     out = f"{tmp_path / 'spin'}{suffix}"
     code, _, err = run_cli(capsys, "render", "--turntable", "6", *SMALL, "-o", out)
     assert code == (130 if failure is KeyboardInterrupt else 1), err
@@ -197,3 +197,72 @@ def test_memory_stays_flat_over_200_frames(renderer, tmp_path):
         w.finish({"frames": len(scenes)})
     assert grown[1] - grown[0] < 8.0, grown
     assert len(_frames(tmp_path / "long.webp")) == 200
+
+
+def _mixed_scenes() -> list:
+    """Frames that change what the GPU holds between them: size, effects (another device), precision-relevant
+    views, a tessellated and a relief-mesh frame, a moving camera."""
+    full = with_overrides(load_scene("full"), size=[48, 48], samples=1)
+    spin = turntable(full, 3)
+    return [spin[0], with_overrides(load_scene("lab3-1-texture"), size=[32, 40], samples=1), spin[1],
+            with_overrides(load_scene("meshrelief"), size=[48, 48], samples=4), with_overrides(spin[2], view="normal"),
+            with_overrides(load_scene("lab3-2-envmap"), size=[24, 24], samples=1)]
+
+
+@pytest.mark.parametrize("precision", ["8bit", "float"])
+def test_render_many_with_a_frame_in_flight_gives_render_s_images(renderer, precision):
+    """One frame in flight while the next is prepared: every frame as render() draws it alone, whatever the
+    frames before it left on the GPU (validation silent: nothing rewritten or freed while in use)."""
+    scenes = _mixed_scenes()
+    many = [(r.pixels if precision == "8bit" else r.image).copy()
+            for r in renderer.render_many(scenes, precision=precision)]
+    for scene, got in zip(scenes, many, strict=True):
+        alone = renderer.render(scene, precision=precision)
+        np.testing.assert_array_equal(got, alone.pixels if precision == "8bit" else alone.image)
+
+
+def test_an_abandoned_or_failing_render_many_leaves_the_renderer_usable(renderer):
+    scenes = turntable(with_overrides(load_scene("full"), size=[40, 40], samples=1), 6)
+    gen = renderer.render_many(scenes, precision="8bit")
+    first = next(gen)
+    next(gen)
+    gen.close()                                    # the third frame was in flight: it finishes, nothing leaks
+    bad = [scenes[0], with_overrides(scenes[1], size=[16384, 16384], samples=4)]    # refused with frame 0 in flight
+    with pytest.raises(UserError, match="GiB of frame memory"):
+        list(renderer.render_many(bad, precision="8bit"))
+    np.testing.assert_array_equal(renderer.render(scenes[0], precision="8bit").pixels, first.pixels)
+
+
+def test_one_in_flight_prepares_the_next_frame_before_finishing_this_one():
+    """The order of the steps (vkd20/inflight.py): frame i+1 prepared while frame i is in flight, started
+    before frame i is handed out; a loop stopped early or failing abandons the frame in flight, once."""
+    from vkd20.inflight import one_in_flight
+
+    log = []
+
+    def steps(fail_at=None):
+        def prepare(s):
+            log.append(f"prepare {s}")
+            if s == fail_at:
+                raise ValueError(s)
+            return s
+
+        return (prepare, lambda s: log.append(f"start {s}") or s, lambda s: log.append(f"finish {s}") or s,
+                lambda s: log.append(f"abandon {s}"))
+
+    out = []
+    for r in one_in_flight([0, 1, 2], *steps()):
+        log.append(f"got {r}")
+        out.append(r)
+    assert out == [0, 1, 2]
+    assert log == ["prepare 0", "start 0", "prepare 1", "finish 0", "start 1", "got 0", "prepare 2", "finish 1",
+                   "start 2", "got 1", "finish 2", "got 2"]
+    log.clear()
+    gen = one_in_flight([0, 1, 2], *steps())
+    next(gen)
+    gen.close()
+    assert log == ["prepare 0", "start 0", "prepare 1", "finish 0", "start 1", "abandon 1"]
+    log.clear()
+    with pytest.raises(ValueError):
+        list(one_in_flight([0, 1, 2], *steps(fail_at=2)))
+    assert log[-2:] == ["prepare 2", "abandon 1"]

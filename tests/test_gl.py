@@ -155,3 +155,13 @@ def test_gl_reversed_depth_tells_close_surfaces_apart_too(gl, tmp_path, depth):
     back = np.isclose(res.image[..., 0], 0.75, atol=1e-3) & covered
     assert covered.sum() > 300
     assert (back.sum() == 0) if depth == "reversed" else (back.sum() > 0.5 * covered.sum())
+
+
+def test_gl_render_many_gives_render_s_images(gl):
+    """The twin's frame in flight (frame i+1 prepared while GL draws frame i): the images of render()."""
+    from tests.test_animation import _mixed_scenes
+
+    scenes = _mixed_scenes()
+    many = [r.pixels.copy() for r in gl.render_many(scenes, precision="8bit")]
+    for scene, got in zip(scenes, many, strict=True):
+        np.testing.assert_array_equal(got, gl.render(scene, precision="8bit").pixels)

@@ -19,7 +19,7 @@ from vkd20.colour import srgb_decode, srgb_encode
 from vkd20.effects import registry
 from vkd20.effects.displacement import gaussian_filtered
 from vkd20.mipmaps import encode_srgb8, mip_chain
-from vkd20.scene import load_scene
+from vkd20.scene import load_scene, with_overrides
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -357,3 +357,24 @@ def test_a_small_child_of_a_big_process_is_measured_small():
     _, peak = _run_measured([sys.executable, "-m", "vkd20", "--version"], dict(os.environ))
     assert 5 < peak < 150, peak
     del held
+
+
+def test_textures_are_written_in_place_with_the_same_pixels(renderer, monkeypatch):
+    """On a unified-memory device (lavapipe) every texture with its CPU mip chain is a linear image written
+    in place, with no staging buffer or copy; each preset draws the same pixels, bit for bit, as through
+    the staging copy."""
+    import vkd20.gpu.memory as memory
+    from vkd20.renderer import Renderer
+
+    scenes = [with_overrides(load_scene(p), size=[96, 96]) for p in ("full", "lab3-2-envmap", "lab3-3-normalmap",
+                                                                    "parallax", "meshrelief")]
+    placed = [renderer.render(s) for s in scenes]
+    for res in placed:
+        assert {t["upload"] for t in res.sidecar["textures"]} == {"in place"}
+    monkeypatch.setattr(memory, "_writable_in_place", lambda ctx, spec: False)
+    with Renderer(validation=True) as staged:
+        for scene, res in zip(scenes, placed, strict=True):
+            other = staged.render(scene)
+            assert {t["upload"] for t in other.sidecar["textures"]} == {"staging"}
+            np.testing.assert_array_equal(other.image, res.image)
+        assert not staged.validation_messages

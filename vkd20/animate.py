@@ -49,8 +49,8 @@ def render_animation(args: argparse.Namespace, scene) -> int:
         progress = Progress("frames", len(scenes))
         t0 = time.perf_counter()
         with renderer as r:
-            for i, s in enumerate(scenes):
-                result = r.render(s, precision=precision)
+            # one frame in flight: the next is prepared and submitted while this one is written
+            for i, (s, result) in enumerate(zip(scenes, r.render_many(scenes, precision=precision), strict=True)):
                 writer.add(result)
                 side = result.sidecar
                 frames.append({"frame": i, "camera": _camera(s), "timings": side["timings"]})

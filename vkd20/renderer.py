@@ -10,6 +10,7 @@ with tessellation enabled); pipelines, textures, samplers, meshes and targets ca
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections import Counter
 from collections.abc import Iterator
@@ -30,6 +31,7 @@ from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline
 from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import vk
+from vkd20.inflight import one_in_flight
 from vkd20.mesh import Mesh
 from vkd20.plan import Plan, make_plan
 from vkd20.result import RenderResult
@@ -58,7 +60,9 @@ class _Uploaded:
     def describe(self) -> dict:
         s = self.image.spec
         return {"name": self.source.name, "width": s.width, "height": s.height, "format": format_name(s.format),
-                "mip_levels": s.mip_levels, "layers": s.layers, "files": [str(p) for p in self.source.paths]}
+                "mip_levels": s.mip_levels, "layers": s.layers, "files": [str(p) for p in self.source.paths],
+                # written in place (a linear image in host-visible memory) or through a staging copy
+                "upload": "in place" if s.linear else "staging"}
 
 
 # What a long-lived Renderer keeps per device, least recently used first out (vkd20/cache.py). A new
@@ -306,32 +310,48 @@ class Renderer:
         target that PNG output uses. depth=True adds `.depth` from a second, 1-sample pass of the depth view.
         Bad input raises UserError; a failing Vulkan call or a closed renderer raises RenderError."""
         self._check_open()
-        if precision not in PRECISIONS:
-            raise UserError(f"precision must be one of {PRECISIONS}")
+        _check_precision(precision)
         scene = validated(scene)        # a Scene built directly in Python skips the file checks otherwise
-        try:
+        with _vulkan_errors(scene):
             result = self._render(scene, precision, wireframe)
             if depth:
                 result.depth = self._depth(scene)
             return result
-        except (vk.VkErrorOutOfHostMemory, vk.VkErrorOutOfDeviceMemory) as exc:
-            w, h = scene.size
-            raise RenderError(f"out of memory rendering {w}x{h} at {scene.samples}x MSAA ({type(exc).__name__}): "
-                              "try a smaller --size or --samples 1") from exc
-        except (vk.VkError, vk.VkException) as exc:
-            raise RenderError(f"a Vulkan call failed: {type(exc).__name__}") from exc
 
     def render_many(self, scenes, *, precision: str = "float") -> Iterator[RenderResult]:
         """render() of each scene in turn, on this renderer's one device and caches (a turntable:
-        vkd20.animation.turntable). A generator: each result is made when it is asked for."""
-        for scene in scenes:
-            yield self.render(scene, precision=precision)
+        vkd20.animation.turntable). A generator: each result is made when it is asked for. One frame is in
+        flight while the next is prepared (vkd20/inflight.py); the images are render()'s."""
+        self._check_open()
+        _check_precision(precision)
+
+        def prepare(scene: Scene):
+            scene = validated(scene)
+            with _vulkan_errors(scene):
+                return (*self._prepare(scene, False, precision), time.perf_counter())
+
+        def start(ready) -> _InFlight:
+            frame, dev, t0 = ready
+            with _vulkan_errors(frame.scene):
+                return self._start(frame, dev, precision, False, False, t0)
+
+        def finish(f: _InFlight) -> RenderResult:
+            with _vulkan_errors(f.frame.scene):
+                return self._finish(f)
+
+        return one_in_flight(scenes, prepare, start, finish, lambda f: f.dev.ctx.wait())
 
     def _render(self, scene: Scene, precision: str, wireframe: bool, raw_depth: bool = False) -> RenderResult:
         t0 = time.perf_counter()
         frame, dev = self._prepare(scene, wireframe, precision)
+        return self._finish(self._start(frame, dev, precision, wireframe, raw_depth, t0))
+
+    def _start(self, frame: Frame, dev: _Device, precision: str, wireframe: bool, raw_depth: bool,
+               t0: float) -> _InFlight:
+        """Upload what the frame needs, record it and submit it without waiting."""
         scene = frame.scene          # with the mesh file's own material in the keys the scene left alone
         ctx = dev.ctx
+        ctx.wait()                   # the last frame's buffers (uniforms, indices, readback) are rewritten below
         fmt = _target_format(scene, precision)
         target = dev.target(*scene.size, scene.samples, fmt)
         textures = {e.binding.binding: dev.uploaded(e, frame) for e in frame.plan.active}
@@ -362,25 +382,32 @@ class Renderer:
             target.end_and_copy(cb)
             q.stamp(cb, 1)
 
-        ctx.run(record)
-        gpu_ms, stats = q.results()
-        pixels = target.pixels()
-        wall_ms = (time.perf_counter() - t1) * 1e3
+        ctx.start(record)
+        # this frame's one-time work, before the next frame's preparation clears the counters
+        return _InFlight(frame, dev, target, fmt, setup_ms, t1, self._phase + self._planner.phases,
+                         [textures[b][1].describe() for b in sorted(textures)],
+                         [code.name for _, code in passes[0][0].spec.shaders], len(passes))
+
+    def _finish(self, f: _InFlight) -> RenderResult:
+        """Wait for a submitted frame and read it back."""
+        f.dev.ctx.wait()
+        gpu_ms, stats = f.dev.queries.results()
+        pixels = f.target.pixels()
+        wall_ms = (time.perf_counter() - f.t1) * 1e3
         self.counters["frames"] += 1
+        frame, fmt, scene = f.frame, f.fmt, f.frame.scene
         is_float = fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
         if is_float and not np.isfinite(pixels).all():    # 8-bit pixels are finite by construction
             raise RenderError("the render produced non-finite values (NaN or Inf)")
         draws = frame.draws.draw_count if frame.draws is not None else 1
-        phases = self._phase + self._planner.phases
         facts = FrameFacts(
             scene=scene, plan=frame.plan, target_format=format_name(fmt), matrices=frame.matrices,
             gpu_space=frame.gpu.describe(),
-            device=ctx.info(), features=ctx.features,
-            timings={"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": setup_ms,
-                     **{f"{k}_ms": v for k, v in sorted(phases.items())}},
-            textures=[textures[b][1].describe() for b in sorted(textures)],
-            shaders=[code.name for _, code in passes[0][0].spec.shaders], statistics=stats,
-            draws=draws * len(passes), warnings=frame.warnings, tessellation=frame.tessellation(),
+            device=f.dev.ctx.info(), features=f.dev.ctx.features,
+            timings={"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": f.setup_ms,
+                     **{f"{k}_ms": v for k, v in sorted(f.phases.items())}},
+            textures=f.textures, shaders=f.shaders, statistics=stats,
+            draws=draws * f.passes, warnings=frame.warnings, tessellation=frame.tessellation(),
             validation=[m.text for m in self.validation_messages] if self.validation else None)
         sidecar = lambda: build_sidecar(facts)  # noqa: E731  (built when first read: a loop that never reads it pays nothing)
         srgb = scene.view in COLOR_VIEWS
@@ -410,6 +437,7 @@ class Renderer:
 
         def stale(predicate) -> None:
             for d in self._devices.values():
+                d.ctx.wait()                 # a frame in flight may still read the buffers that go
                 d.meshes.discard(predicate)
 
         frame = self._planner.prepare(scene, max_level=float(lim.maxTessellationGenerationLevel), vertex_cap=cap,
@@ -462,6 +490,40 @@ class Renderer:
             self._devices[plan.features] = self._timed("device", make)()
             self.counters["devices_created"] += 1
         return self._devices[plan.features]
+
+
+@dataclass
+class _InFlight:
+    """A submitted frame and what its result needs once the GPU is done."""
+
+    frame: Frame
+    dev: _Device
+    target: RenderTarget
+    fmt: int
+    setup_ms: float
+    t1: float
+    phases: Counter
+    textures: list
+    shaders: list
+    passes: int
+
+
+def _check_precision(precision: str) -> None:
+    if precision not in PRECISIONS:
+        raise UserError(f"precision must be one of {PRECISIONS}")
+
+
+@contextlib.contextmanager
+def _vulkan_errors(scene: Scene) -> Iterator[None]:
+    """Vulkan's failures as RenderError, out-of-memory with what to do about it."""
+    try:
+        yield
+    except (vk.VkErrorOutOfHostMemory, vk.VkErrorOutOfDeviceMemory) as exc:
+        w, h = scene.size
+        raise RenderError(f"out of memory rendering {w}x{h} at {scene.samples}x MSAA ({type(exc).__name__}): "
+                          "try a smaller --size or --samples 1") from exc
+    except (vk.VkError, vk.VkException) as exc:
+        raise RenderError(f"a Vulkan call failed: {type(exc).__name__}") from exc
 
 
 def _target_format(scene: Scene, precision: str) -> int:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import time
 
 import numpy as np
@@ -40,6 +41,7 @@ from vkd20.cache import Cache
 from vkd20.errors import RenderError, UserError
 from vkd20.frame import Frame, FramePlanner, clear_color, names_other_version
 from vkd20.gl.shaders import to_gl
+from vkd20.inflight import one_in_flight
 from vkd20.renderer import MAX_SAMPLERS, MAX_TARGETS, MESH_BUDGET, TEXTURE_BUDGET
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated
@@ -87,6 +89,7 @@ def _gl_library():
                                            ctypes.c_ubyte]
     gl.glBindTexture.argtypes = [ctypes.c_uint, ctypes.c_uint]
     gl.glClipControl.argtypes = [ctypes.c_uint, ctypes.c_uint]
+    gl.glFlush.argtypes = []
     return gl
 
 
@@ -140,20 +143,37 @@ class GLRenderer:
 
     # ---- the frame --------------------------------------------------------------------------------
     def render(self, scene: Scene, *, precision: str = "float") -> RenderResult:
-        if self._closed:
-            raise RenderError("the GL renderer is closed")
+        self._check_open()
         scene = validated(scene)
         with self.ctx:            # EGL contexts are current per thread: make ours current for the frame
-            return self._render(scene, precision)
+            return self._collect(self._issue(self._prepare(scene), precision))
 
-    def _render(self, scene: Scene, precision: str) -> RenderResult:
+    def render_many(self, scenes, *, precision: str = "float"):
+        """render() of each scene in turn, as vkd20.Renderer.render_many (vkd20/inflight.py): frame i+1's
+        description is made while GL draws frame i (issued and flushed, not waited for); each frame's pixels
+        are read before the next one draws into the same framebuffer."""
+        self._check_open()
+        current = functools.partial(_current, self.ctx)     # each GL step with our context current
+        return one_in_flight(scenes, lambda scene: self._prepare(validated(scene)),
+                             current(lambda ready: self._issue(ready, precision)), current(self._collect),
+                             current(self._abandon))
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RenderError("the GL renderer is closed")
+
+    def _prepare(self, scene: Scene) -> tuple[Frame, float]:
         for cache in (self._textures, self._samplers, self._geometries, self._framebuffers, self._vaos):
             cache.begin_frame()
         t0 = time.perf_counter()
+        return self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard), t0
+
+    def _issue(self, prepared: tuple[Frame, float], precision: str) -> dict:
+        """Upload what the frame needs and issue its draws (flushed: GL runs them while Python goes on)."""
+        frame, t0 = prepared
         ctx = self.ctx
-        frame = self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard)
         scene = frame.scene          # with the mesh file's own material in the keys the scene left alone
-        plan, (width, height) = frame.plan, scene.size
+        plan = frame.plan
         mats, reversed_depth = frame.gpu.matrices, plan.reversed_depth
         gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}
         self._ubo.write(frame_uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, float(self._max_level)))
@@ -182,27 +202,23 @@ class GLRenderer:
                 self._draw_die(vao, flat, frame)
             if resolve is not None:
                 ctx.copy_framebuffer(resolve, fbo)
-            pixels = self._read(resolve or fbo, precision, width, height)
-            wall_ms = (time.perf_counter() - t1) * 1e3
-            primitives, elapsed = self._query.primitives, self._query.elapsed
+            self._gl.glFlush()
         finally:
             ctx.disable(self._mgl.CULL_FACE)
-        if precision == "float" and not np.isfinite(pixels).all():
-            raise RenderError("the render produced non-finite values (NaN or Inf)")
-        sidecar = {
-            **frame_part(scene, plan, frame.matrices, frame.warnings, frame.tessellation(), frame.gpu.describe()),
-            "api": "gl", "renderer": self._names[0], "version": self._names[1],
-            "draws": frame.draws.draw_count if frame.draws is not None else 1,
-            "pipeline_statistics": {"primitives_generated": int(primitives)},
-            # llvmpipe's GL_TIME_ELAPSED leaves out vertex and tessellation work: compare the APIs by wall time
-            "timings": {"wall_ms": wall_ms, "setup_ms": (t1 - t0) * 1e3, "gl_time_elapsed_ms": elapsed / 1e6,
-                        "note": "gl_time_elapsed_ms leaves out llvmpipe's vertex and tessellation work: "
-                                "compare the APIs by wall_ms"},
-        }
-        srgb = scene.view in COLOR_VIEWS
-        if precision == "float":
-            return RenderResult(image=pixels, sidecar=sidecar, srgb=srgb)
-        return RenderResult(pixels=pixels, sidecar=sidecar, srgb=srgb)
+        return {"frame": frame, "precision": precision, "read": resolve or fbo, "t0": t0, "t1": t1}
+
+    def _collect(self, issued: dict) -> RenderResult:
+        """Read an issued frame's pixels (this waits for GL) and its queries."""
+        frame, precision, (width, height) = issued["frame"], issued["precision"], issued["frame"].scene.size
+        pixels = self._read(issued["read"], precision, width, height)
+        wall_ms = (time.perf_counter() - issued["t1"]) * 1e3
+        return _result(frame, precision, pixels, self._names, self._query.primitives, {
+            "wall_ms": wall_ms, "setup_ms": (issued["t1"] - issued["t0"]) * 1e3,
+            "gl_time_elapsed_ms": self._query.elapsed / 1e6})
+
+    def _abandon(self, issued: dict) -> None:
+        """A frame abandoned in flight: GL finishes it before anything is released."""
+        self.ctx.finish()
 
     def _draw_die(self, vao, flat, frame: Frame) -> None:
         """The die's draws: the whole stream, or the frame's draw lists (vkd20/drawlists.py) -- relief
@@ -327,6 +343,33 @@ class GLRenderer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _current(ctx, step):
+    def run(arg):
+        with ctx:
+            return step(arg)
+    return run
+
+
+def _result(frame: Frame, precision: str, pixels: np.ndarray, names: tuple[str, str], primitives: int,
+            timings: dict) -> RenderResult:
+    scene, plan = frame.scene, frame.plan
+    if precision == "float" and not np.isfinite(pixels).all():
+        raise RenderError("the render produced non-finite values (NaN or Inf)")
+    sidecar = {
+        **frame_part(scene, plan, frame.matrices, frame.warnings, frame.tessellation(), frame.gpu.describe()),
+        "api": "gl", "renderer": names[0], "version": names[1],
+        "draws": frame.draws.draw_count if frame.draws is not None else 1,
+        "pipeline_statistics": {"primitives_generated": int(primitives)},
+        # llvmpipe's GL_TIME_ELAPSED leaves out vertex and tessellation work: compare the APIs by wall time
+        "timings": {**timings, "note": "gl_time_elapsed_ms leaves out llvmpipe's vertex and tessellation work: "
+                                       "compare the APIs by wall_ms"},
+    }
+    srgb = scene.view in COLOR_VIEWS
+    if precision == "float":
+        return RenderResult(image=pixels, sidecar=sidecar, srgb=srgb)
+    return RenderResult(pixels=pixels, sidecar=sidecar, srgb=srgb)
 
 
 def _new_framebuffer(ctx, gl, scene: Scene, precision: str, float_depth: bool):

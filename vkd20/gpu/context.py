@@ -159,6 +159,7 @@ class Context:
     def __init__(self, instance: Instance, features: frozenset[str] = frozenset()):
         self.gpu = instance
         self.hung = False
+        self.in_flight = False           # a submission not yet waited for (start())
         self.features = frozenset(features)
         self.physical = instance.physical
         self.properties = instance.properties
@@ -241,27 +242,48 @@ class Context:
     @contextlib.contextmanager
     def recording(self) -> Iterator[object]:
         """Record into the context's command buffer, then submit and wait on the fence."""
+        cb = self._begin()
+        yield cb
+        vk.vkEndCommandBuffer(cb)
+        self._submit(cb)
+        self.wait()
+
+    def run(self, record: Callable[[object], None]) -> None:
+        with self.recording() as cb:
+            record(cb)
+
+    def start(self, record: Callable[[object], None]) -> None:
+        """Record and submit without waiting, so that the CPU can prepare the next frame meanwhile; whatever
+        the commands use stays untouched until wait() (every other submission waits for it first)."""
+        cb = self._begin()
+        record(cb)
+        vk.vkEndCommandBuffer(cb)
+        self._submit(cb)
+
+    def _begin(self):
+        self.wait()                      # a frame still in flight owns the command buffer and the fence
         cb = self.command_buffer
         vk.vkResetCommandBuffer(cb, 0)
         vk.vkBeginCommandBuffer(cb, vk.VkCommandBufferBeginInfo(
             flags=vk.VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT))
-        yield cb
-        vk.vkEndCommandBuffer(cb)
-        self.submit_and_wait(cb)
+        return cb
 
-    def submit_and_wait(self, cb) -> None:
+    def _submit(self, cb) -> None:
         submit = vk.VkSubmitInfo(pCommandBuffers=[cb])
         vk.vkResetFences(self.device, 1, [self.fence])
         vk.vkQueueSubmit(self.queue, 1, [submit], self.fence)
+        self.in_flight = True
+
+    def wait(self) -> None:
+        """Wait for the last submission, if it is still in flight."""
+        if not self.in_flight:
+            return
+        self.in_flight = False
         try:
             vk.vkWaitForFences(self.device, 1, [self.fence], vk.VK_TRUE, FENCE_TIMEOUT_NS)
         except vk.VkTimeout as exc:  # the binding raises VK_TIMEOUT as an exception
             self.hung = True
             raise GPUHang(f"the GPU did not finish within {FENCE_TIMEOUT_NS / 1e9:g} s") from exc
-
-    def run(self, record: Callable[[object], None]) -> None:
-        with self.recording() as cb:
-            record(cb)
 
     @property
     def abandoned(self) -> bool:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -87,6 +87,7 @@ class ImageSpec:
     layers: int = 1
     samples: int = 1
     cube: bool = False
+    linear: bool = False     # linear tiling in host-visible memory, written in place (upload_texture)
 
     @property
     def aspect(self) -> int:
@@ -96,7 +97,9 @@ class ImageSpec:
 
 
 class Image:
-    """An optimal-tiling image with one view (2D, or cube when spec.cube)."""
+    """An image with one view (2D, or cube when spec.cube): optimal tiling in device memory, or with
+    spec.linear, linear tiling in memory that is device-local and host-visible, PREINITIALIZED, for
+    write_level()."""
 
     def __init__(self, ctx: Context, spec: ImageSpec):
         self.ctx, self.spec = ctx, spec
@@ -105,14 +108,16 @@ class Image:
             imageType=vk.VK_IMAGE_TYPE_2D, format=spec.format,
             extent=vk.VkExtent3D(width=spec.width, height=spec.height, depth=1),
             mipLevels=spec.mip_levels, arrayLayers=spec.layers, samples=spec.samples,
-            tiling=vk.VK_IMAGE_TILING_OPTIMAL, usage=spec.usage, sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE,
-            initialLayout=vk.VK_IMAGE_LAYOUT_UNDEFINED)
+            tiling=vk.VK_IMAGE_TILING_LINEAR if spec.linear else vk.VK_IMAGE_TILING_OPTIMAL, usage=spec.usage,
+            sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE,
+            initialLayout=vk.VK_IMAGE_LAYOUT_PREINITIALIZED if spec.linear else vk.VK_IMAGE_LAYOUT_UNDEFINED)
         self.image = self.memory = self.view = None
         try:                                 # a failed step releases what the earlier ones made
             self.image = vk.vkCreateImage(ctx.device, info, None)
             req = vk.vkGetImageMemoryRequirements(ctx.device, self.image)
             self.memory = vk.vkAllocateMemory(ctx.device, vk.VkMemoryAllocateInfo(
-                allocationSize=req.size, memoryTypeIndex=ctx.memory_type(req.memoryTypeBits, DEVICE)), None)
+                allocationSize=req.size, memoryTypeIndex=ctx.memory_type(
+                    req.memoryTypeBits, DEVICE | HOST if spec.linear else DEVICE)), None)
             vk.vkBindImageMemory(ctx.device, self.image, self.memory, 0)
             rng = self.subresource_range()
             view_info = vk.VkImageViewCreateInfo(
@@ -122,6 +127,28 @@ class Image:
         except BaseException:
             self.close()
             raise
+
+    def write_levels(self, per_level: list[list[np.ndarray]]) -> None:
+        """A linear image's texels in place, level by level, each level's layers (row 0 first), each row at
+        the driver's pitch (vkGetImageSubresourceLayout): one copy, no staging buffer, no copy command."""
+        mapped = vk.vkMapMemory(self.ctx.device, self.memory, 0, vk.vkGetImageMemoryRequirements(
+            self.ctx.device, self.image).size, 0)
+        try:
+            dst = np.frombuffer(mapped, np.uint8)
+            for level, arrays in enumerate(per_level):
+                for layer, a in enumerate(arrays):
+                    lay = vk.vkGetImageSubresourceLayout(self.ctx.device, self.image, vk.VkImageSubresource(
+                        aspectMask=self.spec.aspect, mipLevel=level, arrayLayer=layer))
+                    rows, row_bytes = a.shape[0], a.nbytes // a.shape[0]
+                    src = np.ascontiguousarray(a).view(np.uint8).reshape(rows, row_bytes)
+                    start = int(lay.offset)
+                    if int(lay.rowPitch) == row_bytes:
+                        dst[start:start + rows * row_bytes] = src.reshape(-1)
+                    else:
+                        view = dst[start:start + rows * int(lay.rowPitch)].reshape(rows, int(lay.rowPitch))
+                        view[:, :row_bytes] = src
+        finally:
+            vk.vkUnmapMemory(self.ctx.device, self.memory)
 
     def subresource_range(self, base_mip: int = 0, mips: int | None = None):
         return vk.VkImageSubresourceRange(
@@ -187,6 +214,8 @@ def upload_texture(ctx: Context, layers: list[np.ndarray], fmt: int, *, mipmaps:
     spec = ImageSpec(w, h, fmt, usage, mip_levels=levels, layers=len(layers), cube=cube)
     # Buffer order: level by level, each level's layers one after the other (one region per level).
     per_level = [list(layers)] + ([[c[i] for c in chain] for i in range(levels - 1)] if chain and mipmaps else [])
+    if not gpu_mips and _writable_in_place(ctx, spec):
+        return _upload_in_place(ctx, replace(spec, usage=IN_PLACE_USAGE, linear=True), per_level)
     offsets, at = [], 0
     for level in per_level:
         offsets.append(at)
@@ -221,6 +250,44 @@ def upload_texture(ctx: Context, layers: list[np.ndarray], fmt: int, *, mipmaps:
         raise
     finally:
         staging.close()
+    return image
+
+
+IN_PLACE_USAGE = vk.VK_IMAGE_USAGE_SAMPLED_BIT | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT    # (read back by tests)
+
+
+def _writable_in_place(ctx: Context, spec: ImageSpec) -> bool:
+    """Whether the device samples (with linear filtering) a linear image of this shape, in memory both
+    device-local and host-visible: a unified-memory device such as lavapipe. Then the texels are written
+    straight into the image: what glTexImage2D does behind the scenes, without a staging copy."""
+    # (the usage, with TRANSFER_SRC, is checked by vkGetPhysicalDeviceImageFormatProperties below)
+    needs = vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_BIT | vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT
+    if not ctx.format_supports(spec.format, needs, optimal=False):
+        return False
+    mp = ctx.memory_properties
+    if not any((mp.memoryTypes[i].propertyFlags & (DEVICE | HOST)) == DEVICE | HOST for i in range(mp.memoryTypeCount)):
+        return False
+    try:
+        props = vk.vkGetPhysicalDeviceImageFormatProperties(
+            ctx.physical, spec.format, vk.VK_IMAGE_TYPE_2D, vk.VK_IMAGE_TILING_LINEAR, IN_PLACE_USAGE,
+            vk.VK_IMAGE_CREATE_CUBE_COMPATIBLE_BIT if spec.cube else 0)
+    except vk.VkErrorFormatNotSupported:
+        return False
+    return (props.maxMipLevels >= spec.mip_levels and props.maxArrayLayers >= spec.layers
+            and props.maxExtent.width >= spec.width and props.maxExtent.height >= spec.height)
+
+
+def _upload_in_place(ctx: Context, spec: ImageSpec, per_level: list[list[np.ndarray]]) -> Image:
+    image = Image(ctx, spec)
+    try:
+        image.write_levels(per_level)
+        ctx.run(lambda cb: image.barrier(
+            cb, vk.VK_IMAGE_LAYOUT_PREINITIALIZED, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
+            vk.VK_ACCESS_HOST_WRITE_BIT, vk.VK_ACCESS_SHADER_READ_BIT, vk.VK_PIPELINE_STAGE_HOST_BIT,
+            vk.VK_PIPELINE_STAGE_ALL_GRAPHICS_BIT))
+    except BaseException:
+        image.close()
+        raise
     return image
 
 
