@@ -121,3 +121,10 @@ def test_the_search_front_is_plain_dominance_and_transitive():
             for c in rows:
                 if dominates(a, b) and dominates(b, c):
                     assert dominates(a, c)
+
+
+def test_bench_output_that_is_a_file_is_one_line(tmp_path, capsys):
+    (tmp_path / "out").write_text("mine")
+    code, _, err = run_cli(capsys, "bench", "--study", "profile", "-o", str(tmp_path / "out"))
+    assert_one_line_error(code, err, "cannot make the output folder")
+    assert (tmp_path / "out").read_text() == "mine"

@@ -102,7 +102,10 @@ def run_bench(args: argparse.Namespace) -> int:
     if repeats < 1 or args.warmup < 0:
         raise UserError("--repeats must be >= 1 and --warmup >= 0")
     out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:     # a file in the way, no permission, a read-only disk
+        raise UserError(f"-o {out}: cannot make the output folder ({exc.strerror or exc})") from None
     with Renderer() as r:
         ctx = StudyRun(out, size, repeats, args.warmup, args.quick, r.device_info().name, r, args.scene, knobs,
                        levels)

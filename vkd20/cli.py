@@ -135,7 +135,7 @@ def cmd_render(args: argparse.Namespace) -> int:
                 ("Vulkan instance (loader, driver, layers)", (t_render - t_instance) * 1e3),
                 ("device", t.get("device_ms", 0.0)),
                 ("mesh (parse, refine, patch info)", t.get("mesh_ms", 0.0)),
-                *((f"{k[:-3]}: built on the CPU, once per level of detail", v) for k, v in built.items()),
+                *((f"{k[:-3]}: CPU build (sub-patches once, a mesh per view)", v) for k, v in built.items()),
                 ("textures: decode, filter, upload, mips", t.get("upload_ms", 0.0)),
                 ("pipelines: creation", t.get("pipelines_ms", 0.0)),
                 ("per-frame set-up (plan, uniforms, prediction)", t["setup_ms"] - one_time),

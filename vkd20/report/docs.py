@@ -28,7 +28,8 @@ KEYS = {"accuracy": ("knob", "setting"), "relief": ("camera", "technique"), "sea
         "overhead": ("scene", "size", "precision"), "draws": ("patches", "patches_per_draw"),
         "memory": ("frame",), "mesh": ("case",), "gl": ("preset",), "limits": ("question",),
         "profile": ("phase",), "relief_cameras": ("camera",), "hybrid": ("case", "size"),
-        "turntable": ("preset",), "turntable_processes": ("case",), "models": ("case",), "meshrelief": ("case",)}
+        "turntable": ("preset",), "turntable_processes": ("case",), "models": ("case",), "meshrelief": ("case",),
+        "processes": ("process", "api", "disk_cache")}
 _PLACEHOLDER = re.compile(r"\{\{(.+?)\}\}", re.DOTALL)
 _SPEC = re.compile(r"^\s*[<>=^]?[+\- ]?#?0?\d*[,_]?(\.\d+)?[bcdeEfFgGnosxX%]?\s*$")
 

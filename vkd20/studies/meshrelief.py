@@ -14,23 +14,30 @@ from vkd20.reliefmesh import ReliefPatches
 from vkd20.scene import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table
 
-COLUMNS = ["case", "subdivide", "lod", "triangles", "build_ms", "mb", "patches_ms"]
+COLUMNS = ["case", "map", "subdivide", "lod", "triangles", "build_ms", "mb", "patches_ms"]
 
 
-def build_costs(subdivides=(8, 16), lods=(1, 2, 4, 8, 16)) -> list[dict]:
-    texels = height_texels(load_scene("meshrelief"))
+def build_costs(subdivides=(8, 16), lods=(1, 2, 4, 8, 16), shrinks=(1, 2, 4)) -> list[dict]:
+    """Every sub-patch at one level, per grid of sub-patches and per size of the map (the default map, then
+    its means over 2x2 and 4x4 texels: the flags' cost follows the texels, the build's the triangles)."""
+    full = height_texels(load_scene("meshrelief"))
     rows = []
-    for k in subdivides:
-        t = time.perf_counter()
-        patches = ReliefPatches(d20(), texels, k)
-        patches_ms = (time.perf_counter() - t) * 1e3
-        for lod in lods:
+    for shrink in shrinks:
+        h, w = full.shape[0] // shrink, full.shape[1] // shrink
+        texels = full[:h * shrink, :w * shrink].reshape(h, shrink, w, shrink).mean(axis=(1, 3)).round().astype(
+            full.dtype) if shrink > 1 else full
+        for k in subdivides if shrink == 1 else subdivides[-1:]:
             t = time.perf_counter()
-            mesh = patches.build(texels, -0.1, patches.uniform(lod))
-            build_ms = (time.perf_counter() - t) * 1e3
-            mb = sum(a.nbytes for a in (mesh.positions, mesh.normals, mesh.uvs, mesh.jacobian)) / 2**20
-            rows.append({"case": f"subdivide {k}, lod {lod}", "subdivide": k, "lod": lod,
-                         "triangles": mesh.face_count, "build_ms": build_ms, "mb": mb, "patches_ms": patches_ms})
+            patches = ReliefPatches(d20(), texels, k)
+            patches_ms = (time.perf_counter() - t) * 1e3
+            for lod in lods if shrink == 1 else lods[2:4]:
+                t = time.perf_counter()
+                mesh = patches.build(texels, -0.1, patches.uniform(lod))
+                build_ms = (time.perf_counter() - t) * 1e3
+                mb = sum(a.nbytes for a in (mesh.positions, mesh.normals, mesh.uvs, mesh.jacobian)) / 2**20
+                rows.append({"case": f"map {w}x{h}, subdivide {k}, lod {lod}", "map": f"{w}x{h}", "subdivide": k,
+                             "lod": lod, "triangles": mesh.face_count, "build_ms": build_ms, "mb": mb,
+                             "patches_ms": patches_ms})
     return rows
 
 
@@ -55,7 +62,8 @@ def view_costs(cameras) -> list[dict]:
         mesh = patches.build(texels, m.scale, lv)
         build_ms = (time.perf_counter() - t) * 1e3
         mb = sum(a.nbytes for a in (mesh.positions, mesh.normals, mesh.uvs, mesh.jacobian)) / 2**20
-        rows.append({"case": f"view: {name}, {size}x{size}", "subdivide": scene0.meshrelief.subdivide,
+        rows.append({"case": f"view: {name}, {size}x{size}", "map": f"{texels.shape[1]}x{texels.shape[0]}",
+                     "subdivide": scene0.meshrelief.subdivide,
                      "lod": f"up to {int(lv.level.max())}", "triangles": mesh.face_count, "build_ms": build_ms,
                      "mb": mb, "patches_ms": patches_ms})
     return rows

@@ -25,7 +25,7 @@ from vkd20.studies.common import StudyRun, markdown_table, progress
 COLUMNS = ["preset", "size", "frames", "turntable_fps", "steady_fps", "turntable_over_steady"]
 PROCESS_COLUMNS = ["case", "size", "process_s_24", "process_s_1", "difference_s", "gpu_s_frames_2_to_24",
                    "difference_over_gpu"]
-PRESETS = ("lab3-1-texture", "lab3-2-envmap", "lab3-3-normalmap", "parallax", "full")
+PRESETS = ("lab3-1-texture", "lab3-2-envmap", "lab3-3-normalmap", "parallax", "full", "meshrelief")
 
 
 def turntable_study(renderer, size, frames: int = 24, presets=PRESETS) -> list[dict]:
