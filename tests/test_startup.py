@@ -378,3 +378,46 @@ def test_textures_are_written_in_place_with_the_same_pixels(renderer, monkeypatc
             assert {t["upload"] for t in other.sidecar["textures"]} == {"staging"}
             np.testing.assert_array_equal(other.image, res.image)
         assert not staged.validation_messages
+
+
+def test_prefetched_texels_are_the_same_and_taken_once(tmp_path, monkeypatch):
+    """derived.prefetch reads the texels on a worker thread (what `render` does while it makes the instance
+    and device): texels() takes each result once, equal to the texels read without it, and reads the disk
+    cache only through the worker (a miss each, then no second read)."""
+    monkeypatch.setenv("VKD20_CACHE_DIR", str(tmp_path))
+    diskcache.reset_shared()
+    try:
+        scene = load_scene("full")
+        effects = [registry()[e] for e in scene.effects]
+        derived.prefetch(effects, scene)
+        got = [derived.texels(e, scene) for e in effects]
+        cache = diskcache.shared()
+        assert cache.misses == len(effects) and cache.hits == 0 and not derived._AHEAD
+        for e, src in zip(effects, got, strict=True):
+            want = derived.texels(e, scene, diskcache.DiskCache(None))
+            assert all(np.array_equal(a, b) for a, b in zip(src.layers, want.layers, strict=True))
+            assert all(np.array_equal(a, b) for c, d in zip(src.chain, want.chain, strict=True)
+                       for a, b in zip(c, d, strict=True))
+        assert cache.hits == 0                      # the checks above read no entry of this cache
+    finally:
+        diskcache.reset_shared()
+
+
+def test_a_failing_prefetch_is_repeated_and_reported_by_texels(tmp_path, monkeypatch):
+    """A file that breaks after the prefetch read it (or a prefetch that failed) changes nothing: texels()
+    does the work itself and its error is the one a user sees."""
+    from vkd20.errors import UserError
+
+    monkeypatch.setenv("VKD20_CACHE", "0")
+    diskcache.reset_shared()
+    try:
+        bad = tmp_path / "bad.png"
+        bad.write_bytes(b"not a png")
+        scene = with_overrides(load_scene("lab3-1-texture"), **{"textures.albedo": str(bad)})
+        effect = registry()["texture"]
+        derived.prefetch([effect], scene)
+        with pytest.raises(UserError, match="bad.png"):
+            derived.texels(effect, scene)
+        assert not derived._AHEAD
+    finally:
+        diskcache.reset_shared()

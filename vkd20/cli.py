@@ -95,6 +95,7 @@ def _bad(flag: str, value, expected: str):
 
 
 def cmd_render(args: argparse.Namespace) -> int:
+    from vkd20 import derived
     from vkd20.console import report
     from vkd20.effects import registry
     from vkd20.image_io import output_kind, refuse_inputs_as_output, write_render
@@ -108,6 +109,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     scene = scene_from_args(args)
     inputs = [p for e in scene.effects for p in registry()[e].source_paths(scene)]
     refuse_inputs_as_output(out, inputs + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
+    derived.prefetch([registry()[e] for e in scene.effects], scene)     # beside the instance and device
     if args.api == "gl":
         return _render_gl(args, scene, out, kind)
     t_instance = time.perf_counter()

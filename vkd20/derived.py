@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+import concurrent.futures
+import threading
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -49,13 +51,45 @@ def _cached(cache: diskcache.DiskCache | None, key, build):
     return build() if k is None else cache.get_or_build(k, build)
 
 
-def texels(effect: Effect, scene: Scene, cache: diskcache.DiskCache | None = None) -> TextureSource:
-    """The effect's texture with every level, from the disk cache when its inputs were seen before. The key:
-    the content of every file, the effect's variant and whether mips are made."""
-    def key():
-        inputs = _input_hashes(effect, scene)
-        return None if inputs is None else ("texels", effect.name, inputs, effect.texture_variant(scene),
-                                            scene.sampler.mipmap != "none")
+# Texels read ahead on a worker thread (prefetch), taken once by texels(): key -> Future of (meta, arrays).
+_AHEAD: dict[tuple, concurrent.futures.Future] = {}
+_AHEAD_LOCK = threading.Lock()
+
+
+def prefetch(effects: list[Effect], scene: Scene) -> None:
+    """Start reading these effects' texels (from the disk cache, or decoding and filtering them) on a worker
+    thread, so that a process's first frame overlaps them with what does not need them: the Vulkan instance
+    and device, the mesh. texels() takes a result whose key matches its own and otherwise works as without
+    it; a failure here is not reported (texels() repeats the work and reports it). What is not taken is
+    dropped by the next prefetch: at most one scene's texels are held."""
+    jobs = [(k, (lambda e=e: _texels_entry(e, scene, None, ahead=False)[1]))
+            for e in effects if e.load is not None and (k := _texels_key(e, scene)) is not None]
+    if not jobs:
+        return
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="vkd20-prefetch")
+    with _AHEAD_LOCK:
+        _AHEAD.clear()
+        _AHEAD.update({k: pool.submit(job) for k, job in jobs})
+    pool.shutdown(wait=False)            # the thread ends with its last job
+
+
+def _texels_key(effect: Effect, scene: Scene):
+    inputs = _input_hashes(effect, scene)
+    return None if inputs is None else ("texels", effect.name, inputs, effect.texture_variant(scene),
+                                        scene.sampler.mipmap != "none")
+
+
+def _texels_entry(effect: Effect, scene: Scene, cache: diskcache.DiskCache | None, ahead: bool = True):
+    """(key, (meta, arrays)) through the disk cache, or (ahead) a prefetched result with the same key."""
+    cache = diskcache.shared() if cache is None else cache
+    k = _texels_key(effect, scene) if cache.enabled or (ahead and _AHEAD) else None
+    with _AHEAD_LOCK:
+        ready = _AHEAD.pop(k, None) if ahead and k is not None else None
+    if ready is not None:
+        try:
+            return k, ready.result()
+        except Exception:        # noqa: BLE001  (the work is repeated below and its error reported there)
+            pass
 
     def build():
         src = _build(effect, scene)
@@ -65,7 +99,13 @@ def texels(effect: Effect, scene: Scene, cache: diskcache.DiskCache | None = Non
                 "layers": len(src.layers), "levels": len(src.chain[0]) if src.chain else 0}
         return meta, arrays
 
-    meta, arrays = _cached(cache, key, build)
+    return k, (cache.get_or_build(k, build) if cache.enabled and k is not None else build())
+
+
+def texels(effect: Effect, scene: Scene, cache: diskcache.DiskCache | None = None) -> TextureSource:
+    """The effect's texture with every level, from the disk cache when its inputs were seen before (or from
+    prefetch()). The key: the content of every file, the effect's variant and whether mips are made."""
+    _, (meta, arrays) = _texels_entry(effect, scene, cache)
     layers = tuple(arrays[f"l{i}"] for i in range(meta["layers"]))
     chain = tuple(tuple(arrays[f"l{i}m{m}"] for m in range(meta["levels"])) for i in range(meta["layers"]))
     return TextureSource(meta["name"], effect.source_paths(scene), layers, meta["format"], cube=meta["cube"],
