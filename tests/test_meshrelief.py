@@ -221,3 +221,18 @@ def test_it_cannot_be_on_with_displacement_or_parallax():
     for other in ("displacement", "parallax"):
         with pytest.raises(UserError, match="two ways to draw the same relief"):
             scene_from_dict({"effects": ["texture", "meshrelief", other]})
+
+
+def test_a_moving_camera_holds_the_cpu_meshes_within_their_budget(monkeypatch):
+    """Every view of a moving camera builds its own relief mesh (tens of MB close up): the planner's CPU
+    meshes stay within their byte budget, the least recently used going first."""
+    import vkd20.frame as frame_module
+
+    monkeypatch.setattr(frame_module, "CPU_MESH_BUDGET", 24 << 20)
+    planner = FramePlanner()
+    base = with_overrides(load_scene("meshrelief"), size=[400, 400])
+    held = []
+    for a in (0.0, 20.0, 40.0, 60.0, 80.0):
+        planner.prepare(with_overrides(base, camera=close_up_camera(a, 1.2)), max_level=64.0)
+        held.append(planner.meshes.total_cost)
+    assert planner.meshes.evicted >= 2 and max(held) <= 24 << 20 and held[-1] > 12 << 20

@@ -42,6 +42,7 @@ from vkd20.world import GpuWorld, to_gpu, world_matrices
 MAX_TESS_TRIANGLES = 4_000_000
 MAX_PATCHES = 65_536
 MAX_CPU_MESHES = 8          # parsed, refined, patch info and patch geometry: two scenes' worth
+CPU_MESH_BUDGET = 256 << 20  # bytes of them (a relief mesh per view of a moving camera is tens of MB)
 DEFAULT_SCENE = Scene()     # what a scene key left alone is: a mesh's material fills those (vkd20/materials.py)
 
 
@@ -128,11 +129,22 @@ class Frame:
         return {**out, "classes": self.draws.describe()}
 
 
+def cpu_bytes(value) -> int:
+    """Bytes of what the planner keeps: arrays, meshes (their vertex attributes) and whatever says its nbytes
+    (PatchGeometry, a relief mesh's ReliefPatches)."""
+    if isinstance(value, np.ndarray):
+        return value.nbytes
+    if isinstance(value, Mesh):
+        return sum(a.nbytes for a in (value.positions, value.normals, value.uvs, value.jacobian) if a is not None)
+    return int(getattr(value, "nbytes", 0))
+
+
 class FramePlanner:
     """Scene -> Frame, with the CPU meshes (parsed, refined, patch info) kept for the next frame."""
 
     def __init__(self):
-        self.meshes: Cache = Cache("CPU meshes", max_items=MAX_CPU_MESHES, close=lambda m: None)
+        self.meshes: Cache = Cache("CPU meshes", max_items=MAX_CPU_MESHES, max_cost=CPU_MESH_BUDGET, cost=cpu_bytes,
+                                   close=lambda m: None)
         self.phases: Counter = Counter()      # one-time work (ms) the last frame paid for: see timed()
 
     def timed(self, phase: str, create: Callable):

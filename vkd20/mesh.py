@@ -43,7 +43,6 @@ class Mesh:
     file_normals: bool = False   # the normals are the file's own (OBJ vn, glTF NORMAL), not computed
     material: object = None      # vkd20.materials.MeshMaterial from the file's MTL or glTF material, or None
     jacobian: np.ndarray | None = None   # (3F, 8): the base surface's dP/du, 0, dP/dv, 0 (vkd20/reliefmesh.py)
-    patch_ranges: np.ndarray | None = None   # (P, 2): first triangle and count per sub-patch (a relief mesh)
 
     def world_positions(self) -> np.ndarray:
         """(3F, 3) float64 positions in the world (the file's coordinates)."""

@@ -83,9 +83,12 @@ class Levels:
 class ReliefPatches:
     """The sub-patches of a mesh and which of them carry relief: what every view's mesh is built from."""
 
-    def __init__(self, mesh: Mesh, texels: np.ndarray, subdivide: int):
+    def __init__(self, mesh: Mesh, texels: np.ndarray, subdivide: int, info_of=None):
+        """info_of(refined mesh): its per-patch flags (vkd20.adaptive.patch_info) from somewhere cheaper,
+        the disk cache (vkd20.derived.patch_info); None computes them."""
         self.patches = refine(mesh, subdivide)
-        info = patch_info(self.patches.positions, self.patches.uvs, texels)
+        info = (patch_info(self.patches.positions, self.patches.uvs, texels) if info_of is None
+                else info_of(self.patches))
         self.info = info
         self.relief = info.reshape(-1, 3, 4)[:, 0].any(axis=1)
         self.geometry = PatchGeometry(self.patches.positions, self.patches.normals)

@@ -19,7 +19,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vkd20 import derived, frame_uniforms
-from vkd20.adaptive import PatchGeometry
 from vkd20.cache import Cache
 from vkd20.drawlists import DrawLists
 from vkd20.effects import STREAM, Effect, TextureSource
@@ -32,7 +31,6 @@ from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import vk
 from vkd20.inflight import one_in_flight
-from vkd20.mesh import Mesh
 from vkd20.plan import Plan, make_plan
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated, with_overrides
@@ -297,7 +295,7 @@ class Renderer:
                 w, h, samples, fmt = key
                 targets += frame_bytes(w, h, samples, "float" if fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
                                        else "8bit")
-        cpu = sum(_cpu_bytes(v) for v in self._planner.meshes.values())
+        cpu = self._planner.meshes.total_cost
         return {"textures": textures, "vertex buffers": vertices, "render targets": targets, "CPU meshes": cpu}
 
     def device_info(self):
@@ -558,16 +556,6 @@ def _record_die(cb, passes: list[tuple], dset: DescriptorSet, vbuf: Buffer, ibuf
             if flat is not None:        # (a plan without tessellation draws its list with its one pipeline)
                 _bind(cb, flat, dset)
             vk.vkCmdDrawIndexed(cb, draws.flat[1], 1, draws.flat[0], 0, 0)
-
-
-def _cpu_bytes(value) -> int:
-    if isinstance(value, np.ndarray):
-        return value.nbytes
-    if isinstance(value, PatchGeometry) or hasattr(value, "nbytes"):     # (a relief mesh's ReliefPatches too)
-        return int(value.nbytes)
-    if isinstance(value, Mesh):
-        return sum(a.nbytes for a in (value.positions, value.normals, value.uvs, value.jacobian) if a is not None)
-    return 0
 
 
 def frame_bytes(width: int, height: int, samples: int, precision: str) -> int:

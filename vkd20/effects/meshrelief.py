@@ -77,6 +77,7 @@ def build_mesh(scene: Scene, mesh, mesh_key: tuple, mats: dict, get):
     once per distinct set of levels (a still camera reuses it; a moving one builds its view's)."""
     import numpy as np
 
+    from vkd20 import derived
     from vkd20.drawlists import DrawLists
     from vkd20.reliefmesh import ReliefPatches
 
@@ -84,19 +85,28 @@ def build_mesh(scene: Scene, mesh, mesh_key: tuple, mats: dict, get):
     texels = height_texels(scene)
     (path,) = paths(scene)
     base_key = (mesh_key, "meshrelief", str(path), file_stamp(path), m.sigma, m.subdivide)
-    patches = get(base_key, lambda: ReliefPatches(mesh, texels, m.subdivide))
+    # the sub-patches' flags through the disk cache, as displacement's (the same map and grid: the same flags)
+    patches = get(base_key, lambda: ReliefPatches(mesh, texels, m.subdivide,
+                                                  info_of=lambda refined: derived.patch_info(EFFECT, scene, refined)))
     lv = patches.view(mats, scene.size, m.pixels_per_segment, scene.camera.eye, m.scale, scene.camera.near,
                       m.max_lod)
     key = (*base_key, m.scale, m.normals, lv.key())
     built = get(key, lambda: patches.build(texels, m.scale, lv, vertex_normals=m.normals == "vertex"))
     indices = np.arange(3 * built.face_count, dtype=np.uint32)
-    relief = lv.visible & patches.relief
-    counts = {"relief sub-patches": {"patches": int(relief.sum()), "triangles": built.face_count - int(
-                  (lv.visible & ~patches.relief).sum()), "largest level": int(lv.level.max())},
-              "flat sub-patches": {"patches": int((lv.visible & ~patches.relief).sum()),
-                                   "triangles": int((lv.visible & ~patches.relief).sum())},
+    relief, flat = int((lv.visible & patches.relief).sum()), int((lv.visible & ~patches.relief).sum())
+    counts = {"relief sub-patches": {"patches": relief, "triangles": built.face_count - flat,
+                                     "largest level": int(lv.level.max())},
+              "flat sub-patches": {"patches": flat, "triangles": flat},       # one undisplaced triangle each
               "culled sub-patches": {"patches": int((~lv.visible).sum()), "triangles": 0}}
     return key, built, DrawLists(indices, (), (0, len(indices)), counts)
+
+
+def patch_info(scene: Scene, mesh):
+    """The refined mesh's per-patch flags from the filtered map (vkd20.adaptive.patch_info): what the relief
+    mesh is built from, cached on disk like displacement's."""
+    from vkd20.adaptive import patch_info as flags
+
+    return flags(mesh.positions, mesh.uvs, height_texels(scene))
 
 
 def check(scene: Scene, origin: str) -> None:
@@ -118,4 +128,5 @@ EFFECT = Effect(
     modes=tuple(MODES.values()), mode=lambda scene: MODES[scene.meshrelief.normals], load=load, source_paths=paths,
     sampler=sampler,
     texture_variant=lambda scene: ("gaussian", scene.meshrelief.sigma), build_mesh=build_mesh, check=check,
+    patch_info=patch_info,
     uniforms={"tess.z": lambda scene, frame: scene.meshrelief.scale})
