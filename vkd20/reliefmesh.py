@@ -66,7 +66,7 @@ def displaced_normals(texels: np.ndarray, uvs: np.ndarray, normals: np.ndarray, 
     return np.where(np.einsum("ij,ij->i", m, normals)[:, None] < 0, -m, m)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)     # (arrays: compared by key(), not ==)
 class Levels:
     """One view's levels of detail, per sub-patch: drawn or not, the grid's level, and each edge's."""
 
