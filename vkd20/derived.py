@@ -99,7 +99,7 @@ def _texels_entry(effect: Effect, scene: Scene, cache: diskcache.DiskCache | Non
                 "layers": len(src.layers), "levels": len(src.chain[0]) if src.chain else 0}
         return meta, arrays
 
-    return k, (cache.get_or_build(k, build) if cache.enabled and k is not None else build())
+    return k, _cached(cache, lambda: k, build)
 
 
 def texels(effect: Effect, scene: Scene, cache: diskcache.DiskCache | None = None) -> TextureSource:

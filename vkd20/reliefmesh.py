@@ -26,6 +26,10 @@ from vkd20.effects.displacement import height_gradient
 from vkd20.mesh import Mesh, grid, grid_layout, refine
 from vkd20.normals import uv_jacobians
 
+# The TCS's outer levels and the patch flags are in vkd20.adaptive.EDGES order (B-C, C-A, A-B); these
+# columns put them in A-B, B-C, C-A order, as vkd20.mesh.grid takes its edge levels.
+GRID_EDGES = [2, 0, 1]
+
 
 def jacobians(mesh: Mesh) -> np.ndarray:
     """(F, 2, 3): dP/du and dP/dv of each triangle (vkd20.normals.uv_jacobians: 0 for a degenerate UV map)."""
@@ -37,27 +41,35 @@ def bilinear(texels: np.ndarray, uv: np.ndarray, scale: float = 1 / 65535) -> np
     """Values at uv (N, 2) of a map (row 0 at v = 0) times scale, as textureLod with a linear, clamped
     sampler reads them (texel centres at half-integers); the default scale reads uint16 heights as 0..1.
     Only the four taps are converted to float64, never the whole map."""
-    h, w = texels.shape
+    taps, fx, fy = _taps(texels.shape, uv)
+    return _mix([texels[yy, xx].astype(np.float64) for yy, xx in taps], fx, fy) * scale
+
+
+def _taps(shape: tuple[int, int], uv: np.ndarray):
+    """The four texels (row, column index arrays) a linear, clamped sampler reads at uv, and the weights."""
+    h, w = shape
     x = np.clip(uv[:, 0] * w - 0.5, 0, w - 1)
     y = np.clip(uv[:, 1] * h - 0.5, 0, h - 1)
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
-    fx, fy = x - x0, y - y0
-    def tap(yy, xx):
-        return texels[yy, xx].astype(np.float64)
-    top = tap(y0, x0) * (1 - fx) + tap(y0, x1) * fx
-    bottom = tap(y1, x0) * (1 - fx) + tap(y1, x1) * fx
-    return (top * (1 - fy) + bottom * fy) * scale
+    return ((y0, x0), (y0, x1), (y1, x0), (y1, x1)), x - x0, y - y0
+
+
+def _mix(t: list[np.ndarray], fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
+    top = t[0] * (1 - fx) + t[1] * fx
+    bottom = t[2] * (1 - fx) + t[3] * fx
+    return top * (1 - fy) + bottom * fy
 
 
 def displaced_normals(texels: np.ndarray, uvs: np.ndarray, normals: np.ndarray, pu: np.ndarray, pv: np.ndarray,
                       scale: float) -> np.ndarray:
     """(N, 3): the normal of S = P + s h N at each point (uvs (N, 2), base normals and base dP/du, dP/dv
     (N, 3)): dS/du = Pu + s h_u N, dS/dv = Pv + s h_v N, h_u and h_v from the map's central differences,
-    read bilinearly (d20.frag's displaced_normal)."""
+    read bilinearly (d20.frag's displaced_normal); the differences at the four taps only."""
     rows, cols = texels.shape
-    dx, dy = height_gradient(texels)
-    gx, gy = bilinear(dx, uvs, 1.0), bilinear(dy, uvs, 1.0)
+    taps, fx, fy = _taps(texels.shape, uvs)
+    grads = [height_gradient(texels, at=tap) for tap in taps]
+    gx, gy = _mix([g[0] for g in grads], fx, fy), _mix([g[1] for g in grads], fx, fy)
     du = pu + (scale * gx * cols)[:, None] * normals
     dv = pv + (scale * gy * rows)[:, None] * normals
     m = np.cross(du, dv)
@@ -110,15 +122,14 @@ class ReliefPatches:
                               pixels_per_segment, float(max_lod), eye, scale, near, self.geometry)
         visible = inner > 0
         relief = self.relief & visible
-        # the TCS's outer levels are in EDGES order (B-C, C-A, A-B): A-B, B-C, C-A as grid() takes them
-        edges = np.where(relief[:, None], np.ceil(outer[:, [2, 0, 1]]), 1).astype(np.int32)
+        edges = np.where(relief[:, None], np.ceil(outer[:, GRID_EDGES]), 1).astype(np.int32)
         level = np.where(relief, np.maximum(np.ceil(inner).astype(np.int32), edges.max(axis=1)), 1)
         return Levels(visible, level.astype(np.int32), edges)
 
     def uniform(self, lod: int) -> Levels:
         """Every sub-patch drawn, each relief one and each flagged edge at level lod (the build-cost study's
         and the tests' levels)."""
-        flagged = self.info.reshape(-1, 3, 4)[:, 0, [2, 0, 1]] > 0
+        flagged = self.info.reshape(-1, 3, 4)[:, 0, GRID_EDGES] > 0
         return Levels(np.ones(len(self.relief), bool), np.where(self.relief, lod, 1).astype(np.int32),
                       np.where(flagged, lod, 1).astype(np.int32))
 

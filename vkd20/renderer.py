@@ -311,7 +311,7 @@ class Renderer:
         _check_precision(precision)
         scene = validated(scene)        # a Scene built directly in Python skips the file checks otherwise
         with _vulkan_errors(scene):
-            result = self._render(scene, precision, wireframe)
+            result, _ = self._render(scene, precision, wireframe)
             if depth:
                 result.depth = self._depth(scene)
             return result
@@ -339,10 +339,11 @@ class Renderer:
 
         return one_in_flight(scenes, prepare, start, finish, lambda f: f.dev.ctx.wait())
 
-    def _render(self, scene: Scene, precision: str, wireframe: bool, raw_depth: bool = False) -> RenderResult:
+    def _render(self, scene: Scene, precision: str, wireframe: bool,
+                raw_depth: bool = False) -> tuple[RenderResult, Frame]:
         t0 = time.perf_counter()
         frame, dev = self._prepare(scene, wireframe, precision)
-        return self._finish(self._start(frame, dev, precision, wireframe, raw_depth, t0))
+        return self._finish(self._start(frame, dev, precision, wireframe, raw_depth, t0)), frame
 
     def _start(self, frame: Frame, dev: _Device, precision: str, wireframe: bool, raw_depth: bool,
                t0: float) -> _InFlight:
@@ -454,10 +455,9 @@ class Renderer:
     def _depth(self, scene: Scene) -> np.ndarray:
         """Eye-space depth per pixel (world units) from the depth view writing it raw, inf where nothing is
         covered."""
-        res = self._render(with_overrides(scene, view="depth", samples=1, background=[0.0, 0.0, 0.0]), "float",
-                           False, raw_depth=True)
-        img = res.image
-        unit = res.sidecar["gpu_space"]["unit"]
+        res, frame = self._render(with_overrides(scene, view="depth", samples=1, background=[0.0, 0.0, 0.0]),
+                                  "float", False, raw_depth=True)
+        img, unit = res.image, frame.gpu.unit     # the GPU's lengths are in the mesh's size (vkd20/world.py)
         return np.where(img[..., 3] > 0.5, img[..., 0].astype(np.float64) * unit, np.inf).astype(np.float32)
 
     def close(self) -> None:

@@ -173,9 +173,20 @@ def decoded_height(path: str, stamp, gaussian: bool, radius: int, sigma: float) 
 GRADIENT_GAIN = 4.0
 
 
-def height_gradient(height: np.ndarray, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+def height_gradient(height: np.ndarray, dtype=np.float64, at=None) -> tuple[np.ndarray, np.ndarray]:
     """dh/dx and dh/dy per texel of a uint16 map (h in [0, 1]): central differences, edges clamped.
-    Rows run along +v (the map as uploaded). Shared by the pixel normals and the derived normal map."""
+    Rows run along +v (the map as uploaded). Shared by the pixel normals and the derived normal map.
+    at: (rows, columns) index arrays: the same values at those texels only, without the whole map's."""
+    if at is not None:
+        yy, xx = at
+        last_y, last_x = height.shape[0] - 1, height.shape[1] - 1
+
+        def h_at(y, x):
+            return height[y, x].astype(dtype) * dtype(1 / 65535)
+
+        half = dtype(0.5)
+        return ((h_at(yy, np.minimum(xx + 1, last_x)) - h_at(yy, np.maximum(xx - 1, 0))) * half,
+                (h_at(np.minimum(yy + 1, last_y), xx) - h_at(np.maximum(yy - 1, 0), xx)) * half)
     h = height.astype(dtype) * dtype(1 / 65535)
     p = np.pad(h, 1, mode="edge")
     half = dtype(0.5)

@@ -227,11 +227,16 @@ class Context:
         return DeviceInfo(self.device_name, driver, api, limits)
 
     def memory_type(self, type_bits: int, flags: int) -> int:
+        found = self.find_memory_type(type_bits, flags)
+        if found is None:
+            raise RenderError(f"no memory type with flags {flags:#x} for bits {type_bits:#x}")
+        return found
+
+    def find_memory_type(self, type_bits: int, flags: int) -> int | None:
+        """The first memory type allowed by type_bits with all of flags, or None."""
         mp = self.memory_properties
-        for i in range(mp.memoryTypeCount):
-            if type_bits & (1 << i) and (mp.memoryTypes[i].propertyFlags & flags) == flags:
-                return i
-        raise RenderError(f"no memory type with flags {flags:#x} for bits {type_bits:#x}")
+        return next((i for i in range(mp.memoryTypeCount)
+                     if type_bits & (1 << i) and (mp.memoryTypes[i].propertyFlags & flags) == flags), None)
 
     def format_supports(self, fmt: int, features: int, optimal: bool = True) -> bool:
         props = vk.vkGetPhysicalDeviceFormatProperties(self.physical, fmt)

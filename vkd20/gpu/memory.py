@@ -99,7 +99,7 @@ class ImageSpec:
 class Image:
     """An image with one view (2D, or cube when spec.cube): optimal tiling in device memory, or with
     spec.linear, linear tiling in memory that is device-local and host-visible, PREINITIALIZED, for
-    write_level()."""
+    write_levels()."""
 
     def __init__(self, ctx: Context, spec: ImageSpec):
         self.ctx, self.spec = ctx, spec
@@ -115,6 +115,7 @@ class Image:
         try:                                 # a failed step releases what the earlier ones made
             self.image = vk.vkCreateImage(ctx.device, info, None)
             req = vk.vkGetImageMemoryRequirements(ctx.device, self.image)
+            self.nbytes = req.size
             self.memory = vk.vkAllocateMemory(ctx.device, vk.VkMemoryAllocateInfo(
                 allocationSize=req.size, memoryTypeIndex=ctx.memory_type(
                     req.memoryTypeBits, DEVICE | HOST if spec.linear else DEVICE)), None)
@@ -131,8 +132,7 @@ class Image:
     def write_levels(self, per_level: list[list[np.ndarray]]) -> None:
         """A linear image's texels in place, level by level, each level's layers (row 0 first), each row at
         the driver's pitch (vkGetImageSubresourceLayout): one copy, no staging buffer, no copy command."""
-        mapped = vk.vkMapMemory(self.ctx.device, self.memory, 0, vk.vkGetImageMemoryRequirements(
-            self.ctx.device, self.image).size, 0)
+        mapped = vk.vkMapMemory(self.ctx.device, self.memory, 0, self.nbytes, 0)
         try:
             dst = np.frombuffer(mapped, np.uint8)
             for level, arrays in enumerate(per_level):
@@ -264,8 +264,7 @@ def _writable_in_place(ctx: Context, spec: ImageSpec) -> bool:
     needs = vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_BIT | vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT
     if not ctx.format_supports(spec.format, needs, optimal=False):
         return False
-    mp = ctx.memory_properties
-    if not any((mp.memoryTypes[i].propertyFlags & (DEVICE | HOST)) == DEVICE | HOST for i in range(mp.memoryTypeCount)):
+    if ctx.find_memory_type(~0, DEVICE | HOST) is None:
         return False
     try:
         props = vk.vkGetPhysicalDeviceImageFormatProperties(

@@ -203,3 +203,27 @@ def markdown_table(rows: list[dict], columns: list[str]) -> str:
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(_cell(r.get(c, "")) for c in columns) + " |" for r in rows]
     return "\n".join(lines) + "\n"
+
+
+def write_indexed_obj(path: Path, mesh, normals: bool = False, number: str = "%.9g",
+                      decimals: int | None = None) -> int:
+    """An indexed OBJ (shared v, vt and, with normals, vn) of a mesh, as modelling tools write them, for the
+    loading studies; returns its triangle count. number: the format of each coordinate; decimals: round
+    before sharing (points a float64 computation made equal only to that many decimals)."""
+    def shared(a):
+        return np.unique(a if decimals is None else np.round(a, decimals), axis=0, return_inverse=True)
+
+    (p, ip), (uv, iu) = shared(mesh.positions), shared(mesh.uvs)
+    parts = [(f"v {number} {number} {number}\n" * len(p)) % tuple(p.ravel()),
+             (f"vt {number} {number}\n" * len(uv)) % tuple(uv.ravel())]
+    index = [ip.ravel() + 1, iu.ravel() + 1]
+    if normals:
+        n, i_n = shared(mesh.normals)
+        parts.append((f"vn {number} {number} {number}\n" * len(n)) % tuple(n.ravel()))
+        index.append(i_n.ravel() + 1)
+    corners = np.stack(index, axis=1).ravel().tolist()
+    corner = "/".join(["%d"] * len(index))
+    triangles = len(corners) // (3 * len(index))
+    parts.append((f"f {corner} {corner} {corner}\n" * triangles) % tuple(corners))
+    atomic_write_text(path, "".join(parts))
+    return triangles

@@ -10,33 +10,24 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from vkd20.mesh import d20, subdivide
-from vkd20.output import atomic_write_text
-from vkd20.studies.common import StudyRun, markdown_table
+from vkd20.studies.common import StudyRun, markdown_table, write_indexed_obj
 
 MESH_COLUMNS = ["case", "triangles", "file_mb", "exit_code", "process_s_median", "process_s_min", "runs",
                 "message"]
 
 
-def write_indexed_obj(path: Path, splits: int = 8) -> int:
+def write_split_d20(path: Path, splits: int = 8) -> int:
     """The d20 split `splits` times (20 * 4^splits triangles) as an indexed OBJ (shared v and vt)."""
     m = d20()
     for _ in range(splits):
         m = subdivide(m)
-    p, ip = np.unique(np.round(m.positions, 9), axis=0, return_inverse=True)
-    uv, iu = np.unique(np.round(m.uvs, 9), axis=0, return_inverse=True)
-    corners = np.stack([ip.ravel() + 1, iu.ravel() + 1], axis=1).ravel().tolist()
-    atomic_write_text(path, ("v %.7f %.7f %.7f\n" * len(p)) % tuple(p.ravel())
-                      + ("vt %.7f %.7f\n" * len(uv)) % tuple(uv.ravel())
-                      + ("f %d/%d %d/%d %d/%d\n" * (len(corners) // 6)) % tuple(corners))
-    return len(corners) // 6
+    return write_indexed_obj(path, m, number="%.7f", decimals=9)
 
 
 def mesh_study(workdir: Path, repeats: int) -> list[dict]:
     obj = workdir / "d20-1.3M.obj"
-    triangles = write_indexed_obj(obj)
+    triangles = write_split_d20(obj)
     rows = []
     try:
         cases = [("texture-only 256x256", ["--effects", "texture"]), ("full scene 256x256 (refused)", [])]

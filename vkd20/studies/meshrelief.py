@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 
 from vkd20.effects.meshrelief import height_texels
+from vkd20.frame import FramePlanner, cpu_bytes
 from vkd20.mesh import d20
 from vkd20.reliefmesh import ReliefPatches
 from vkd20.scene import load_scene, with_overrides
@@ -34,7 +35,7 @@ def build_costs(subdivides=(8, 16), lods=(1, 2, 4, 8, 16), shrinks=(1, 2, 4)) ->
                 t = time.perf_counter()
                 mesh = patches.build(texels, -0.1, patches.uniform(lod))
                 build_ms = (time.perf_counter() - t) * 1e3
-                mb = sum(a.nbytes for a in (mesh.positions, mesh.normals, mesh.uvs, mesh.jacobian)) / 2**20
+                mb = cpu_bytes(mesh) / 2**20
                 rows.append({"case": f"map {w}x{h}, subdivide {k}, lod {lod}", "map": f"{w}x{h}", "subdivide": k,
                              "lod": lod, "triangles": mesh.face_count, "build_ms": build_ms, "mb": mb,
                              "patches_ms": patches_ms})
@@ -44,8 +45,6 @@ def build_costs(subdivides=(8, 16), lods=(1, 2, 4, 8, 16), shrinks=(1, 2, 4)) ->
 def view_costs(cameras) -> list[dict]:
     """A view's own mesh (its visible sub-patches, each at its own levels), built as a frame builds it:
     (name, size, [camera] table or None) per row."""
-    from vkd20.frame import FramePlanner
-
     scene0 = load_scene("meshrelief")
     texels = height_texels(scene0)
     t = time.perf_counter()
@@ -61,7 +60,7 @@ def view_costs(cameras) -> list[dict]:
                           gpu.scene.camera.near, m.max_lod)
         mesh = patches.build(texels, m.scale, lv)
         build_ms = (time.perf_counter() - t) * 1e3
-        mb = sum(a.nbytes for a in (mesh.positions, mesh.normals, mesh.uvs, mesh.jacobian)) / 2**20
+        mb = cpu_bytes(mesh) / 2**20
         rows.append({"case": f"view: {name}, {size}x{size}", "map": f"{texels.shape[1]}x{texels.shape[0]}",
                      "subdivide": scene0.meshrelief.subdivide,
                      "lod": f"up to {int(lv.level.max())}", "triangles": mesh.face_count, "build_ms": build_ms,

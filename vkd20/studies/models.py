@@ -13,31 +13,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from vkd20.assets.samples import sphere
 from vkd20.gltf import write_gltf
 from vkd20.normals import shading_normals
-from vkd20.output import atomic_write_text
-from vkd20.studies.common import StudyRun, markdown_table
+from vkd20.studies.common import StudyRun, markdown_table, write_indexed_obj
 
 COLUMNS = ["case", "triangles", "file_mb", "process_s_median", "mesh_ms_median", "runs"]
-
-
-def write_indexed_obj(path: Path, mesh, normals: bool) -> None:
-    """An indexed OBJ (shared v, vt and vn) of a mesh, as modelling tools write them."""
-    p, ip = np.unique(mesh.positions, axis=0, return_inverse=True)
-    uv, iu = np.unique(mesh.uvs, axis=0, return_inverse=True)
-    parts = [("v %.9g %.9g %.9g\n" * len(p)) % tuple(p.ravel()), ("vt %.9g %.9g\n" * len(uv)) % tuple(uv.ravel())]
-    if normals:
-        n, i_n = np.unique(mesh.normals, axis=0, return_inverse=True)
-        parts.append(("vn %.9g %.9g %.9g\n" * len(n)) % tuple(n.ravel()))
-        corners = np.stack([ip.ravel() + 1, iu.ravel() + 1, i_n.ravel() + 1], axis=1).ravel().tolist()
-        parts.append(("f %d/%d/%d %d/%d/%d %d/%d/%d\n" * (len(corners) // 9)) % tuple(corners))
-    else:
-        corners = np.stack([ip.ravel() + 1, iu.ravel() + 1], axis=1).ravel().tolist()
-        parts.append(("f %d/%d %d/%d %d/%d\n" * (len(corners) // 6)) % tuple(corners))
-    atomic_write_text(path, "".join(parts))
 
 
 def models_study(workdir: Path, repeats: int) -> list[dict]:
