@@ -131,6 +131,35 @@ def test_flat_class_needs_every_flag_off():
     assert lists.counts["relief"] == {"patches": 2, "triangles": 14} and lists.tes_vertices == 21
 
 
+def test_levels_from_the_cached_flags_equal_a_fresh_geometry_and_follow_a_new_patch_info():
+    """levels() keeps the flagged patches per (mesh, patch info) (adaptive.Flagged): the same bits as a fresh
+    PatchGeometry at several cameras (flat and smooth patches, engraved and raised), and another info array
+    is never served the last one's flags."""
+    from vkd20.camera import matrices
+    from vkd20.mesh import d20, refine, subdivide
+    from vkd20.normals import shading_normals
+    from vkd20.scene import Camera
+
+    rng = np.random.default_rng(7)
+    smooth = shading_normals(subdivide(d20()), "smooth", 60.0)       # 60 > 41.8 degrees: no crease left
+    for mesh in (refine(d20(), 4), smooth):
+        g = adaptive.PatchGeometry(mesh.positions, mesh.normals)
+        assert g.all_flat == (mesh is not smooth)
+        for _ in range(6):
+            info = np.repeat((rng.random((mesh.face_count, 4)) < 0.3).astype(np.float32), 3, axis=0)
+            eye = tuple(float(x) for x in rng.normal(size=3) * 3)
+            mats = matrices(Camera(eye=eye), 200, 150)
+            for scale in (-0.05, 0.05):
+                args = (mesh.positions, mesh.normals, info, mats, (200, 150), 3.0, 64.0, eye, scale, 0.1)
+                fresh, cached = adaptive.levels(*args), adaptive.levels(*args, g)
+                assert fresh[0].tobytes() == cached[0].tobytes() and fresh[1].tobytes() == cached[1].tobytes()
+            index = np.flatnonzero(info.reshape(-1, 3, 4)[:, 0].any(axis=1))
+            assert g.flagged(info).index.tolist() == index.tolist()
+            tris = rng.integers(0, 3, mesh.face_count)
+            assert (drawlists.classify(info, tris, True, g.flagged(info).index).tolist()
+                    == drawlists.classify(info, tris, True).tolist())
+
+
 # ---- a UV seam: one shared edge, relief next to it on one side only --------------------------------
 SEAM_ROW = 8          # the edge runs along the centre of this (zero) row of the map on side A
 

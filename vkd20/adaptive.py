@@ -100,6 +100,7 @@ class PatchGeometry:
         self.p = positions.reshape(-1, 3, 3).astype(f32)
         corners = normals.reshape(-1, 3, 3).astype(f32)
         self.flat = (corners == corners[:, :1]).all(axis=(1, 2))    # a smooth mesh's patches have three
+        self.all_flat = bool(self.flat.all())
         self.nc = corners / np.linalg.norm(corners, axis=2, keepdims=True)
         self.n = self.nc[:, 0]
         self.lengths = np.stack([np.linalg.norm(self.p[:, a] - self.p[:, b], axis=1) for a, b in EDGES], axis=1)
@@ -108,6 +109,28 @@ class PatchGeometry:
         self.centre = (corners.min(axis=0) + corners.max(axis=0)) / 2
         self.radius = float(np.linalg.norm(corners - self.centre, axis=1).max())
         self.nbytes = sum(x.nbytes for x in (self.p, self.nc, self.lengths, self.mids))
+        self._flags: tuple[np.ndarray, Flagged] | None = None
+
+    def flagged(self, info: np.ndarray) -> Flagged:
+        """The patches with a flag in this patch info, with what levels() reads of them (one entry: a frame
+        asks with the same cached info as the last one)."""
+        if self._flags is None or self._flags[0] is not info:
+            self._flags = (info, Flagged(self, info))
+        return self._flags[1]
+
+
+class Flagged:
+    """The patches of a PatchGeometry with at least one flag (edge or content), in patch order: only these
+    need their edges' sizes on screen. Per mesh and patch info; the rest of levels() is per frame."""
+
+    def __init__(self, g: PatchGeometry, info: np.ndarray):
+        patch = info.reshape(-1, 3, 4)[:, 0]
+        self.index = np.flatnonzero(patch.any(axis=1))
+        self.lengths = g.lengths[self.index]
+        self.mids = g.mids[self.index].reshape(-1, 3)
+        self.edges = patch[self.index, :3] > 0
+        self.content = patch[self.index, 3] > 0
+        self.nbytes = sum(x.nbytes for x in (self.index, self.lengths, self.mids, self.edges, self.content))
 
 
 def levels(positions: np.ndarray, normals: np.ndarray, info: np.ndarray, mats: dict[str, np.ndarray],
@@ -120,30 +143,40 @@ def levels(positions: np.ndarray, normals: np.ndarray, info: np.ndarray, mats: d
     p = g.p
     mvp = (mats["projection"].astype(f32) @ mats["view"].astype(f32)) @ mats["model"].astype(f32)
     if _sphere_inside(g.centre, g.radius + abs(scale), mvp):      # all of the mesh in view (the default camera)
-        outside = np.zeros(len(p), bool)
+        outside = None
     else:
         outside = _outside(np.concatenate([p, p + g.nc * f32(scale)], axis=1), mvp)
-    eye_obj = (np.linalg.inv(mats["model"]) @ np.array([*eye, 1.0]))[:3].astype(f32)
     if scale <= 0:        # d20.tesc's invisible(): a flat patch by corner 0, a smooth one by all three
-        away = np.einsum("fki,fki->fk", g.nc, eye_obj - p) < 0
-        outside |= np.where(g.flat, away[:, 0], away.all(axis=1))
-    patch = info.reshape(-1, 3, 4)[:, 0]
-    flagged = patch.any(axis=1) & ~outside       # only these need their edges' sizes on screen
+        eye_obj = (np.linalg.inv(mats["model"]) @ np.array([*eye, 1.0]))[:3].astype(f32)
+        away = _facing_away(g, eye_obj)
+        outside = away if outside is None else outside | away
     inner = np.ones(len(p), f32)
     outer = np.ones((len(p), 3), f32)
-    if flagged.any():
+    fl = g.flagged(info)
+    keep = fl.index if outside is None else fl.index[~outside[fl.index]]
+    if len(keep):
+        sel = slice(None) if outside is None else ~outside[fl.index]
         view_model = mats["view"].astype(f32) @ mats["model"].astype(f32)
         per_unit = f32(0.5) * f32(size[1]) * f32(abs(mats["projection"][1, 1]))
-        mids = g.mids[flagged].reshape(-1, 3)
+        mids = fl.mids.reshape(-1, 3, 3)[sel].reshape(-1, 3)
         z = -(mids @ view_model[:3, :3].T + view_model[:3, 3])[:, 2].reshape(-1, 3)
-        seg = g.lengths[flagged] * per_unit / np.maximum(z, f32(near))
+        seg = fl.lengths[sel] * per_unit / np.maximum(z, f32(near))
         seg = np.clip(seg.astype(f32) / f32(pixels_per_segment), f32(1.0), f32(max_level))
-        sub = patch[flagged]
-        outer[flagged] = np.where(sub[:, :3] > 0, seg, f32(1.0))
-        inner[flagged] = np.where(sub[:, 3] > 0, seg.max(axis=1), f32(1.0))
-    outer[outside] = 0
-    inner[outside] = 0
+        outer[keep] = np.where(fl.edges[sel], seg, f32(1.0))
+        inner[keep] = np.where(fl.content[sel], seg.max(axis=1), f32(1.0))
+    if outside is not None:
+        outer[outside] = 0
+        inner[outside] = 0
     return inner, outer
+
+
+def _facing_away(g: PatchGeometry, eye_obj: np.ndarray) -> np.ndarray:
+    """An engraving's patch seen from behind its plane (d20.tesc's invisible()): by corner 0 for a flat
+    patch, by all three corners for a smooth one; the same float32 arithmetic for the corners it reads."""
+    if g.all_flat:
+        return np.einsum("fi,fi->f", g.nc[:, 0], eye_obj - g.p[:, 0]) < 0
+    away = np.einsum("fki,fki->fk", g.nc, eye_obj - g.p) < 0
+    return np.where(g.flat, away[:, 0], away.all(axis=1))
 
 
 def _sphere_inside(centre: np.ndarray, radius: float, mvp: np.ndarray) -> bool:

@@ -29,11 +29,14 @@ def effective_up(cam: Camera) -> tuple[tuple[float, float, float], bool]:
     """(the up vector the view uses, whether it replaced camera.up). An up parallel to the viewing direction
     (a top-down or bottom-up view with the usual +Y up) defines no roll; the fallback is the limit of an
     orbit at azimuth 0: screen up towards -Z looking down, towards +Z looking up, +Y for any other view."""
-    d = np.subtract(cam.eye, cam.target, dtype=np.float64)
-    up = np.asarray(cam.up, np.float64)
-    if np.linalg.norm(np.cross(d, up)) >= 1e-9 * np.linalg.norm(d) * np.linalg.norm(up):
+    # Plain floats: three 3-vectors, every frame (numpy's per-call cost is most of this at that size).
+    d = [float(e) - float(t) for e, t in zip(cam.eye, cam.target, strict=True)]
+    u = [float(c) for c in cam.up]
+    cross = (d[1] * u[2] - d[2] * u[1], d[2] * u[0] - d[0] * u[2], d[0] * u[1] - d[1] * u[0])
+    norm_d = math.hypot(*d)
+    if math.hypot(*cross) >= 1e-9 * norm_d * math.hypot(*u):
         return tuple(cam.up), False
-    vertical = abs(d[1]) >= 0.5 * np.linalg.norm(d)
+    vertical = abs(d[1]) >= 0.5 * norm_d
     fallback = ((0.0, 0.0, -1.0) if d[1] > 0 else (0.0, 0.0, 1.0)) if vertical else (0.0, 1.0, 0.0)
     return fallback, True
 

@@ -47,14 +47,18 @@ class DrawLists:
         return {name: dict(c) for name, c in self.counts.items()}
 
 
-def classify(info: np.ndarray | None, triangles: np.ndarray, hybrid: bool) -> np.ndarray:
+def classify(info: np.ndarray | None, triangles: np.ndarray, hybrid: bool,
+             flagged: np.ndarray | None = None) -> np.ndarray:
     """Class per patch. info: the (3F, 4) patch info (edge flags, content) or None (fixed levels: no flags,
-    every patch is relief); triangles: predicted per patch, 0 where the TCS discards it."""
+    every patch is relief); triangles: predicted per patch, 0 where the TCS discards it; flagged: the
+    patches with a flag, if known already (vkd20.adaptive.Flagged.index)."""
     cls = np.full(len(triangles), RELIEF, np.int8)
     if info is None or not hybrid:
         return cls
-    flat = ~info.reshape(-1, 3, 4)[:, 0].any(axis=1)
-    cls[flat] = FLAT
+    if flagged is None:
+        flagged = np.flatnonzero(info.reshape(-1, 3, 4)[:, 0].any(axis=1))
+    cls[:] = FLAT
+    cls[flagged] = RELIEF
     cls[triangles == 0] = INVISIBLE
     return cls
 

@@ -231,7 +231,8 @@ class FramePlanner:
                                MAX_TESS_TRIANGLES, geometry)
         tris, verts = frame.work
         hybrid = frame.plan.flat_shaders is not None
-        cls = drawlists.classify(frame.patch_info, tris, hybrid)
+        cls = drawlists.classify(frame.patch_info, tris, hybrid,
+                                 geometry.flagged(frame.patch_info).index if geometry is not None else None)
         per_draw = min(tess.patches_per_draw(scene), frame.mesh.face_count)
         frame.draws = drawlists.build(cls, tris, verts, per_draw, vertex_cap)
         if frame.draws.split:

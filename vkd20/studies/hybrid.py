@@ -22,7 +22,7 @@ from vkd20.scene import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table, progress
 
 COLUMNS = ["case", "size", "gpu_ms_median", "gpu_ms_min", "over_no_displacement", "setup_ms_median", "tcs_patches",
-           "invisible", "flat", "relief", "relief_triangles", "triangles"]
+           "invisible", "flat", "relief", "relief_triangles", "triangles", "fragment_invocations"]
 NO_DISPLACEMENT = "full without displacement"
 LEVERS = (("full, subdivide 24", {"displacement.subdivide": 24}),
           ("full, subdivide 32", {"displacement.subdivide": 32}),
@@ -149,7 +149,9 @@ def _hybrid_study(renderer, sizes, rounds: int, warmup: int, levers: bool, workd
                          "tcs_patches": sc["pipeline_statistics"]["tessellation_control_shader_patches"],
                          **{c: classes.get(c, {}).get("patches", 0) for c in ("invisible", "flat", "relief")},
                          "relief_triangles": classes.get("relief", {}).get("triangles", 0),
-                         "triangles": sc["pipeline_statistics"]["clipping_invocations"]})
+                         "triangles": sc["pipeline_statistics"]["clipping_invocations"],
+                         # lavapipe runs the fragment shader per 4x4 block a triangle touches, and counts 16
+                         "fragment_invocations": sc["pipeline_statistics"]["fragment_shader_invocations"]})
     return rows
 
 
