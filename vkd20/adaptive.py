@@ -114,7 +114,7 @@ class PatchGeometry:
     def flagged(self, info: np.ndarray) -> Flagged:
         """The patches with a flag in this patch info, with what levels() reads of them (one entry: a frame
         asks with the same cached info as the last one)."""
-        if self._flags is None or self._flags[0] is not info:
+        if self._flags is None or self._flags[0] is not info:     # (the info it pins: 48 bytes a patch)
             self._flags = (info, Flagged(self, info))
         return self._flags[1]
 
@@ -127,7 +127,7 @@ class Flagged:
         patch = info.reshape(-1, 3, 4)[:, 0]
         self.index = np.flatnonzero(patch.any(axis=1))
         self.lengths = g.lengths[self.index]
-        self.mids = g.mids[self.index].reshape(-1, 3)
+        self.mids = g.mids[self.index]
         self.edges = patch[self.index, :3] > 0
         self.content = patch[self.index, 3] > 0
         self.nbytes = sum(x.nbytes for x in (self.index, self.lengths, self.mids, self.edges, self.content))
@@ -153,17 +153,17 @@ def levels(positions: np.ndarray, normals: np.ndarray, info: np.ndarray, mats: d
     inner = np.ones(len(p), f32)
     outer = np.ones((len(p), 3), f32)
     fl = g.flagged(info)
-    keep = fl.index if outside is None else fl.index[~outside[fl.index]]
+    vis = slice(None) if outside is None else ~outside[fl.index]     # the flagged patches the TCS keeps
+    keep = fl.index[vis]
     if len(keep):
-        sel = slice(None) if outside is None else ~outside[fl.index]
         view_model = mats["view"].astype(f32) @ mats["model"].astype(f32)
         per_unit = f32(0.5) * f32(size[1]) * f32(abs(mats["projection"][1, 1]))
-        mids = fl.mids.reshape(-1, 3, 3)[sel].reshape(-1, 3)
+        mids = fl.mids[vis].reshape(-1, 3)
         z = -(mids @ view_model[:3, :3].T + view_model[:3, 3])[:, 2].reshape(-1, 3)
-        seg = fl.lengths[sel] * per_unit / np.maximum(z, f32(near))
+        seg = fl.lengths[vis] * per_unit / np.maximum(z, f32(near))
         seg = np.clip(seg.astype(f32) / f32(pixels_per_segment), f32(1.0), f32(max_level))
-        outer[keep] = np.where(fl.edges[sel], seg, f32(1.0))
-        inner[keep] = np.where(fl.content[sel], seg.max(axis=1), f32(1.0))
+        outer[keep] = np.where(fl.edges[vis], seg, f32(1.0))
+        inner[keep] = np.where(fl.content[vis], seg.max(axis=1), f32(1.0))
     if outside is not None:
         outer[outside] = 0
         inner[outside] = 0
