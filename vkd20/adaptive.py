@@ -49,6 +49,12 @@ def patch_info(positions: np.ndarray, uvs: np.ndarray, height: np.ndarray) -> np
     return np.repeat(info, 3, axis=0)
 
 
+def flagged_patches(info: np.ndarray) -> np.ndarray:
+    """(F,) bool: the patches with a flag (edge or content) in the (3F, 4) patch info. Only these can differ
+    from their own undisplaced triangle at levels 1/1."""
+    return info.reshape(-1, 3, 4)[:, 0].any(axis=1)
+
+
 def dilated_nonzero(height: np.ndarray) -> np.ndarray:
     """Texels that are non-zero or next to one (8-neighbourhood): bilinear filtering reaches the
     neighbours of a non-zero texel."""
@@ -125,7 +131,7 @@ class Flagged:
 
     def __init__(self, g: PatchGeometry, info: np.ndarray):
         patch = info.reshape(-1, 3, 4)[:, 0]
-        self.index = np.flatnonzero(patch.any(axis=1))
+        self.index = np.flatnonzero(flagged_patches(info))
         self.lengths = g.lengths[self.index]
         self.mids = g.mids[self.index]
         self.edges = patch[self.index, :3] > 0
@@ -174,7 +180,7 @@ def _facing_away(g: PatchGeometry, eye_obj: np.ndarray) -> np.ndarray:
     """An engraving's patch seen from behind its plane (d20.tesc's invisible()): by corner 0 for a flat
     patch, by all three corners for a smooth one; the same float32 arithmetic for the corners it reads."""
     if g.all_flat:
-        return np.einsum("fi,fi->f", g.nc[:, 0], eye_obj - g.p[:, 0]) < 0
+        return np.einsum("fi,fi->f", g.n, eye_obj - g.p[:, 0]) < 0
     away = np.einsum("fki,fki->fk", g.nc, eye_obj - g.p) < 0
     return np.where(g.flat, away[:, 0], away.all(axis=1))
 

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vkd20.adaptive import flagged_patches
+
 INVISIBLE, FLAT, RELIEF = 0, 1, 2
 CLASS_NAMES = ("invisible", "flat", "relief")
 
@@ -56,7 +58,7 @@ def classify(info: np.ndarray | None, triangles: np.ndarray, hybrid: bool,
     if info is None or not hybrid:
         return cls
     if flagged is None:
-        flagged = np.flatnonzero(info.reshape(-1, 3, 4)[:, 0].any(axis=1))
+        flagged = np.flatnonzero(flagged_patches(info))
     cls[:] = FLAT
     cls[flagged] = RELIEF
     cls[triangles == 0] = INVISIBLE

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vkd20.adaptive import PatchGeometry, levels, patch_info
+from vkd20.adaptive import PatchGeometry, flagged_patches, levels, patch_info
 from vkd20.effects.displacement import height_gradient
 from vkd20.mesh import Mesh, grid, grid_layout, refine
 from vkd20.normals import uv_jacobians
@@ -102,7 +102,7 @@ class ReliefPatches:
         info = (patch_info(self.patches.positions, self.patches.uvs, texels) if info_of is None
                 else info_of(self.patches))
         self.info = info
-        self.relief = info.reshape(-1, 3, 4)[:, 0].any(axis=1)
+        self.relief = flagged_patches(info)
         self.geometry = PatchGeometry(self.patches.positions, self.patches.normals)
         p = self.patches
         self.tri_p, self.tri_n, self.tri_uv = (a.reshape(-1, 3, a.shape[1]) for a in (p.positions, p.normals, p.uvs))

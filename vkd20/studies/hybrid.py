@@ -64,6 +64,7 @@ def estimates(size: tuple[int, int]) -> list[dict]:
     the TCS mirror): levels scaled by sqrt(sin theta) of the view angle (the screen error of a displacement
     along the normal scales with sin theta), and levels capped by the map's curvature per patch (linear
     interpolation's error M L^2 / 8 within 0.3 pixels, M the largest second difference in the patch)."""
+    from vkd20.adaptive import flagged_patches
     from vkd20.effects.displacement import adaptive_levels
     from vkd20.frame import FramePlanner
     from vkd20.tessellator import counts
@@ -72,7 +73,7 @@ def estimates(size: tuple[int, int]) -> list[dict]:
     f = FramePlanner().prepare(scene, max_level=64.0)
     inner, outer = adaptive_levels(f.gpu.scene, f.mesh, f.patch_info, f.gpu.matrices, 64.0)
     p = f.mesh.positions.reshape(-1, 3, 3)
-    relief = (f.patch_info.reshape(-1, 3, 4)[:, 0].any(axis=1)) & (inner > 0)
+    relief = flagged_patches(f.patch_info) & (inner > 0)
     base = int(counts(inner, outer, "equal")[0][relief].sum())
     view = np.asarray(scene.camera.eye) - p.mean(axis=1)
     cos = np.abs(np.einsum("fi,fi->f", f.mesh.normals[0::3], view / np.linalg.norm(view, axis=1, keepdims=True)))
