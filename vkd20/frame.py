@@ -107,9 +107,7 @@ class Frame:
     files: dict[str, tuple] = field(default_factory=dict)   # effect -> file_key of its source files
 
     def texture_key(self, effect: Effect) -> tuple:
-        """What decides an effect's uploaded texels: its files (as they are now), mips, the variant."""
-        return ("image", effect.name, self.files[effect.name], self.scene.sampler.mipmap != "none",
-                effect.texture_variant(self.gpu.scene))
+        return texture_key(effect, self.scene, self.gpu.scene, self.files[effect.name])
 
     @property
     def vertex_key(self) -> tuple:
@@ -127,6 +125,11 @@ class Frame:
         out = self.owner.tessellation.describe(self.scene, self.levels, self.mesh.face_count, self.draws.triangles,
                                                self.draws.tes_vertices, per_draw)
         return {**out, "classes": self.draws.describe()}
+
+
+def texture_key(effect: Effect, scene: Scene, gpu_scene: Scene, files: tuple) -> tuple:
+    """What decides an effect's uploaded texels: its files (file_key, as they are now), mips, the variant."""
+    return ("image", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(gpu_scene))
 
 
 def cpu_bytes(value) -> int:
@@ -151,10 +154,13 @@ class FramePlanner:
         return timed(self.phases, phase, create)
 
     def prepare(self, scene: Scene, *, max_level: float, vertex_cap: int | None = None,
-                plan: Plan | None = None, on_stale: Callable[[Callable], None] = lambda stale: None) -> Frame:
+                plan: Plan | None = None, on_stale: Callable[[Callable], None] = lambda stale: None,
+                on_plan: Callable[[Plan, Scene, Scene], None] = lambda plan, scene, gpu_scene: None) -> Frame:
         """vertex_cap: at most this many evaluated vertices per tessellated draw (lavapipe's limit); plan:
         the scene's, if the caller made it already; on_stale(predicate): a mesh file changed, drop whatever
-        the back end made from its old version."""
+        the back end made from its old version; on_plan(plan, scene, gpu scene): the plan and the scenes
+        are final, before the patch info and the per-view prediction (a back end starts what needs only
+        them: vkd20/gpu/warmup.py)."""
         self.phases = Counter()
         self.meshes.begin_frame()
         plan = plan if plan is not None else make_plan(scene)
@@ -171,6 +177,7 @@ class FramePlanner:
             scene, plan = with_material, make_plan(with_material, plan.features)
         gpu = to_gpu(scene, mesh, warnings)
         plan = respecialized(plan, gpu.scene)      # specialization constants that are lengths, in mesh sizes
+        on_plan(plan, scene, gpu.scene)
         builder = next((e for e in plan.active if e.build_mesh is not None), None)
         draws = None
         if builder is not None:                    # a mesh made for this frame's view (a relief mesh)

@@ -23,13 +23,14 @@ from vkd20.cache import Cache
 from vkd20.drawlists import DrawLists
 from vkd20.effects import STREAM, Effect, TextureSource
 from vkd20.errors import RenderError, UserError
-from vkd20.frame import Frame, FramePlanner, clear_color, names_other_version, timed
+from vkd20.frame import Frame, FramePlanner, clear_color, file_key, names_other_version, texture_key, timed
 from vkd20.gpu.context import Context, Instance
 from vkd20.gpu.memory import Buffer, Image, Sampler, format_name, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
 from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import vk
+from vkd20.gpu.warmup import WarmUp
 from vkd20.inflight import one_in_flight
 from vkd20.plan import Plan, make_plan
 from vkd20.result import RenderResult
@@ -82,6 +83,7 @@ class _Device:
         self.ctx = Context(instance, features)
         self.shaders, self.counters, self.phases = shaders, counters, phases
         self._owned: list = []          # everything below, in order of creation; close() pops it
+        self.warming: WarmUp | None = None     # first uses submitted, not yet waited for (settle_warm_ups)
         own = self._own
         # Cached objects depend only on caches created before theirs: a descriptor set names a layout,
         # images and samplers (and goes when either goes), a pipeline names a layout.
@@ -129,7 +131,9 @@ class _Device:
     def target(self, w: int, h: int, samples: int, fmt: int) -> RenderTarget:
         return self.targets.get((w, h, samples, fmt), lambda: RenderTarget(self.ctx, w, h, samples, fmt))
 
-    def uploaded(self, effect: Effect, frame: Frame) -> tuple[tuple, _Uploaded]:
+    def uploaded(self, effect: Effect, frame: Frame,
+                 source: TextureSource | None = None) -> tuple[tuple, _Uploaded]:
+        """source: the effect's texels when the caller has them already (derived.texels)."""
         scene, files = frame.gpu.scene, frame.files[effect.name]
         key = frame.texture_key(effect)
         # A file changed on disk since: the uploads made from its old version can never be asked for again.
@@ -137,15 +141,15 @@ class _Device:
             self.textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))
 
         def upload() -> _Uploaded:
-            source = derived.texels(effect, scene)      # decoded, filtered and mipped, or from the disk cache
+            src = source or derived.texels(effect, scene)   # decoded, filtered and mipped, or from the disk cache
             limit = self.ctx.limits.maxImageDimension2D
-            h, w = source.layers[0].shape[:2]
+            h, w = src.layers[0].shape[:2]
             if max(w, h) > limit:
-                raise UserError(f"{source.paths[0]}: {w}x{h} exceeds the device limit {limit}")
-            image = upload_texture(self.ctx, list(source.layers), source.format, mipmaps=source.mipmaps,
-                                   cube=source.cube, chain=list(source.chain) if source.mipmaps else None)
+                raise UserError(f"{src.paths[0]}: {w}x{h} exceeds the device limit {limit}")
+            image = upload_texture(self.ctx, list(src.layers), src.format, mipmaps=src.mipmaps,
+                                   cube=src.cube, chain=list(src.chain) if src.mipmaps else None)
             self.counters["textures_uploaded"] += 1
-            return _Uploaded(image, replace(source, layers=(), chain=()), derived.nbytes(source))
+            return _Uploaded(image, replace(src, layers=(), chain=()), derived.nbytes(src))
 
         return key, self.textures.get(key, self.timed("upload", upload))
 
@@ -222,11 +226,63 @@ class _Device:
 
         return self.meshes.get(frame.vertex_key, upload)
 
+    def warm_pipelines(self, plan: Plan, scene: Scene, gpu_scene: Scene, target: RenderTarget,
+                       wireframe: bool) -> dict[tuple, TextureSource]:
+        """The frame's pipelines, each new one drawn once as soon as it is made, on stand-ins of the textures
+        still to upload (vkd20/gpu/warmup.py), so that lavapipe builds its code while the CPU makes the next
+        pipeline, predicts the frame and uploads the texels. Returns the texels read for the stand-ins'
+        shapes, by texture key: the ones the frame uploads."""
+        ahead, textures = {}, {}
+        for e in plan.active:
+            key = texture_key(e, scene, gpu_scene, file_key(e.source_paths(scene)))
+            if key in self.textures:
+                tex = self.textures.get(key, None).image
+            else:
+                tex = ahead[key] = derived.texels(e, gpu_scene)
+            textures[e.binding.binding] = (tex, self.sampler(e, scene)[1])
+        for make in self.pipeline_makers(plan, target, wireframe):
+            created = self.counters["pipelines_created"]
+            pipe = make()
+            if self.counters["pipelines_created"] == created:
+                continue
+            warm = self.warm_up(target)
+            if not warm.bound:
+                warm.bind(self.set_layout(plan), self.ubo.size, plan.vertex_layout.stride, textures)
+            warm.draw(pipe)
+            self.counters["warm_up_draws"] += 1
+        return ahead
+
+    def pipeline_makers(self, plan: Plan, target: RenderTarget, wireframe: bool) -> list:
+        """The frame's pipelines to get from the cache (or make), the quickest to make first."""
+        makers = []
+        for wire in (False, True) if wireframe else (False,):
+            if plan.flat_shaders:
+                makers.append(lambda w=wire: self.pipeline(plan, target, wireframe=w, flat=True))
+            if not wire and plan.background:
+                makers.append(lambda: self.background_pipeline(plan, target))
+            makers.append(lambda w=wire: self.pipeline(plan, target, wireframe=w))
+        return makers
+
+    def warm_up(self, target: RenderTarget) -> WarmUp:
+        """The first uses submitted ahead of the frame that draws into target (vkd20/gpu/warmup.py); the
+        frame's end settles them."""
+        if self.warming is None or self.warming.target is not target:
+            self.settle_warm_ups()
+            self.warming = WarmUp(self.ctx, target)
+            self.counters["warm_ups"] += 1
+        return self.warming
+
+    def settle_warm_ups(self) -> None:
+        if self.warming is not None:
+            warm, self.warming = self.warming, None
+            warm.close()
+
     def close(self) -> None:
         if self.ctx.hung:        # abandoned with everything on it (see GPUHang)
             self.ctx.close()
             return
         self.ctx.wait_idle()
+        self.settle_warm_ups()
         self._release()
 
 
@@ -264,6 +320,7 @@ class Renderer:
         self.lavapipe_draw_cap = lavapipe_draw_cap
         self.counters: Counter = Counter()
         self._phase: Counter = Counter()
+        self._texels_ahead: dict[tuple, TextureSource] = {}     # read by _warm_up for _start (one frame's)
         self.shaders = ShaderLibrary()
         self._instance = Instance(validation=validation, device_name=device)
         self._devices: dict[frozenset[str], _Device] = {}
@@ -353,15 +410,17 @@ class Renderer:
         ctx.wait()                   # the last frame's buffers (uniforms, indices, readback) are rewritten below
         fmt = _target_format(scene, precision)
         target = dev.target(*scene.size, scene.samples, fmt)
-        textures = {e.binding.binding: dev.uploaded(e, frame) for e in frame.plan.active}
         samplers = {e.binding.binding: dev.sampler(e, scene) for e in frame.plan.active}
-        dset = dev.descriptor_set(frame.plan, textures, samplers)
         passes = self._passes(dev, frame.plan, target, wireframe)
+        background = dev.background_pipeline(frame.plan, target) if frame.plan.background else None
         vbuf, vcount = dev.vertex_buffer(frame)
         ibuf = dev.indices.write(frame.draws.indices) if frame.draws is not None else None
+        ahead, self._texels_ahead = self._texels_ahead, {}
+        textures = {e.binding.binding: dev.uploaded(e, frame, ahead.get(frame.texture_key(e)))
+                    for e in frame.plan.active}
+        dset = dev.descriptor_set(frame.plan, textures, samplers)
         dev.ubo.write(frame_uniforms.pack(frame.gpu.scene, frame.gpu.matrices, frame.levels,
                                           float(ctx.limits.maxTessellationGenerationLevel), raw_depth))
-        background = dev.background_pipeline(frame.plan, target) if frame.plan.background else None
         setup_ms = (time.perf_counter() - t0) * 1e3
 
         t1 = time.perf_counter()
@@ -390,6 +449,7 @@ class Renderer:
     def _finish(self, f: _InFlight) -> RenderResult:
         """Wait for a submitted frame and read it back."""
         f.dev.ctx.wait()
+        f.dev.settle_warm_ups()
         gpu_ms, stats = f.dev.queries.results()
         pixels = f.target.pixels()
         wall_ms = (time.perf_counter() - f.t1) * 1e3
@@ -432,6 +492,9 @@ class Renderer:
             raise UserError(f"size {width}x{height} at {scene.samples}x MSAA ({precision}) needs about "
                             f"{need / 2**30:.1f} GiB of frame memory, above the {FRAME_BUDGET / 2**30:g} GiB budget: "
                             "use a smaller size or 1 sample")
+        fmt = _target_format(scene, precision)
+        if (width, height, scene.samples, fmt) not in dev.targets:      # its first use, while the CPU goes on
+            dev.warm_up(dev.target(width, height, scene.samples, fmt)).target_first_use()
         cap = LAVAPIPE_TES_VERTICES if self.lavapipe_draw_cap and "llvmpipe" in dev.ctx.device_name.lower() else None
 
         def stale(predicate) -> None:
@@ -440,8 +503,16 @@ class Renderer:
                 d.meshes.discard(predicate)
 
         frame = self._planner.prepare(scene, max_level=float(lim.maxTessellationGenerationLevel), vertex_cap=cap,
-                                      plan=plan, on_stale=stale)
+                                      plan=plan, on_stale=stale,
+                                      on_plan=lambda p, s, g: self._warm_up(dev, p, s, g, wireframe, precision))
         return frame, dev
+
+    def _warm_up(self, dev: _Device, plan: Plan, scene: Scene, gpu_scene: Scene, wireframe: bool,
+                 precision: str) -> None:
+        """As soon as the plan is final: the frame's pipelines, new ones warmed up (_Device.warm_pipelines);
+        the texels read for that are the ones _start uploads."""
+        target = dev.target(*scene.size, scene.samples, _target_format(scene, precision))
+        self._texels_ahead = dev.warm_pipelines(plan, scene, gpu_scene, target, wireframe)
 
     def _passes(self, dev: _Device, plan: Plan, target: RenderTarget, wireframe: bool) -> list[tuple]:
         """(tessellated or whole-die pipeline, flat-patch pipeline or None) for the die and, with wireframe,

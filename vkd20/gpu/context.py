@@ -160,6 +160,7 @@ class Context:
         self.gpu = instance
         self.hung = False
         self.in_flight = False           # a submission not yet waited for (start())
+        self._deferred: dict[int, Callable[[object], None]] = {}     # id(owner) -> commands (defer())
         self.features = frozenset(features)
         self.physical = instance.physical
         self.properties = instance.properties
@@ -265,12 +266,28 @@ class Context:
         vk.vkEndCommandBuffer(cb)
         self._submit(cb)
 
+    def defer(self, owner: object, record: Callable[[object], None]) -> None:
+        """Commands recorded at the start of the next command buffer submitted, whichever it is (a host-
+        written image's layout change): no submission, and no wait, of their own. A submission ahead in the
+        queue (vkd20/gpu/warmup.py) would otherwise hold the CPU until it is done. cancel(owner) drops them."""
+        self._deferred[id(owner)] = record
+
+    def cancel(self, owner: object) -> None:
+        self._deferred.pop(id(owner), None)
+
+    def record_deferred(self, cb) -> None:
+        """Record what defer() holds into cb, which is submitted next."""
+        deferred, self._deferred = self._deferred, {}
+        for record in deferred.values():
+            record(cb)
+
     def _begin(self):
         self.wait()                      # a frame still in flight owns the command buffer and the fence
         cb = self.command_buffer
         vk.vkResetCommandBuffer(cb, 0)
         vk.vkBeginCommandBuffer(cb, vk.VkCommandBufferBeginInfo(
             flags=vk.VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT))
+        self.record_deferred(cb)
         return cb
 
     def _submit(self, cb) -> None:
@@ -284,11 +301,7 @@ class Context:
         if not self.in_flight:
             return
         self.in_flight = False
-        try:
-            vk.vkWaitForFences(self.device, 1, [self.fence], vk.VK_TRUE, FENCE_TIMEOUT_NS)
-        except vk.VkTimeout as exc:  # the binding raises VK_TIMEOUT as an exception
-            self.hung = True
-            raise GPUHang(f"the GPU did not finish within {FENCE_TIMEOUT_NS / 1e9:g} s") from exc
+        wait_for_fence(self, self.fence)
 
     @property
     def abandoned(self) -> bool:
@@ -312,6 +325,14 @@ class Context:
                 vk.vkDestroyCommandPool(self.device, self.command_pool, None)
             vk.vkDestroyDevice(self.device, None)  # validation reports leaked children here
             self.device = None
+
+
+def wait_for_fence(ctx: Context, fence) -> None:
+    try:
+        vk.vkWaitForFences(ctx.device, 1, [fence], vk.VK_TRUE, FENCE_TIMEOUT_NS)
+    except vk.VkTimeout as exc:  # the binding raises VK_TIMEOUT as an exception
+        ctx.hung = True
+        raise GPUHang(f"the GPU did not finish within {FENCE_TIMEOUT_NS / 1e9:g} s") from exc
 
 
 def destroy(ctx: Context, destroy_fn, handle):

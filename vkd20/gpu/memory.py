@@ -168,6 +168,7 @@ class Image:
     def close(self) -> None:
         if self.ctx.abandoned:      # after a GPU hang nothing is destroyed (see GPUHang)
             return
+        self.ctx.cancel(self)       # a layout change not yet submitted
         # Reverse order of creation; a failed constructor may not have made every one.
         self.view = destroy(self.ctx, vk.vkDestroyImageView, self.view)
         self.image = destroy(self.ctx, vk.vkDestroyImage, self.image)
@@ -277,10 +278,12 @@ def _writable_in_place(ctx: Context, spec: ImageSpec) -> bool:
 
 
 def _upload_in_place(ctx: Context, spec: ImageSpec, per_level: list[list[np.ndarray]]) -> Image:
+    """The texels written by the host; the change to the sampled layout goes into the next submission
+    (Context.defer): the host writes before a submit are visible to it."""
     image = Image(ctx, spec)
     try:
         image.write_levels(per_level)
-        ctx.run(lambda cb: image.barrier(
+        ctx.defer(image, lambda cb: image.barrier(
             cb, vk.VK_IMAGE_LAYOUT_PREINITIALIZED, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
             vk.VK_ACCESS_HOST_WRITE_BIT, vk.VK_ACCESS_SHADER_READ_BIT, vk.VK_PIPELINE_STAGE_HOST_BIT,
             vk.VK_PIPELINE_STAGE_ALL_GRAPHICS_BIT))

@@ -82,12 +82,14 @@ class RenderTarget:
         info = vk.VkRenderPassCreateInfo(pAttachments=attachments, pSubpasses=[subpass], pDependencies=[dep])
         return vk.vkCreateRenderPass(self.ctx.device, info, None)
 
-    def begin(self, cb, clear_rgba: tuple[float, float, float, float], clear_depth: float = 1.0) -> None:
-        """clear_depth: the farthest depth, 0 with reversed depth (vkd20/camera.py)."""
+    def begin(self, cb, clear_rgba: tuple[float, float, float, float], clear_depth: float = 1.0,
+              area: tuple[int, int] | None = None) -> None:
+        """clear_depth: the farthest depth, 0 with reversed depth (vkd20/camera.py); area: (w, h) of the
+        render area and scissor at the top left (the viewport is the whole target all the same), else all."""
         clears = [vk.VkClearValue(color=vk.VkClearColorValue(float32=list(clear_rgba))),
                   vk.VkClearValue(depthStencil=vk.VkClearDepthStencilValue(depth=clear_depth, stencil=0))]
-        area = vk.VkRect2D(offset=vk.VkOffset2D(x=0, y=0),
-                           extent=vk.VkExtent2D(width=self.width, height=self.height))
+        w, h = area or (self.width, self.height)
+        area = vk.VkRect2D(offset=vk.VkOffset2D(x=0, y=0), extent=vk.VkExtent2D(width=w, height=h))
         info = vk.VkRenderPassBeginInfo(renderPass=self.render_pass, framebuffer=self.framebuffer,
                                         renderArea=area, pClearValues=clears)
         vk.vkCmdBeginRenderPass(cb, info, vk.VK_SUBPASS_CONTENTS_INLINE)
