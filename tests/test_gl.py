@@ -165,3 +165,57 @@ def test_gl_render_many_gives_render_s_images(gl):
     many = [r.pixels.copy() for r in gl.render_many(scenes, precision="8bit")]
     for scene, got in zip(scenes, many, strict=True):
         np.testing.assert_array_equal(got, gl.render(scene, precision="8bit").pixels)
+
+
+def test_textures_uploaded_on_the_shared_context_are_the_inline_ones(monkeypatch):
+    """The default scene's three textures go to the upload worker's shared context (vkd20/gl/textures.py)
+    and draw the pixels they draw when uploaded on the renderer's own context (no EGL extensions)."""
+    import vkd20.gl.textures as textures
+    from vkd20.gl.renderer import GLRenderer
+
+    scene = with_overrides(load_scene("full"), size=[96, 96])
+    with GLRenderer() as r:
+        shared = r.render(scene, precision="8bit").pixels
+        uploads = r._textures.uploads
+        assert uploads.pool is not None and uploads.started == 3 and not uploads.pending
+
+    def missing(self):
+        raise OSError("no EGL extensions (test)")
+
+    monkeypatch.setattr(textures.SharedContext, "__init__", missing)
+    with GLRenderer() as r:
+        inline = r.render(scene, precision="8bit").pixels
+        assert r._textures.uploads.pool is None and r._textures.uploads.started == 0
+    np.testing.assert_array_equal(shared, inline)
+
+
+def test_an_upload_that_fails_on_the_worker_is_the_frames_error_and_nothing_is_left(monkeypatch, tmp_path):
+    """A texture the worker cannot read fails the frame with the loader's one-line error; the next frame
+    draws; an upload started and never taken is deleted (glIsTexture in the renderer's context)."""
+    import ctypes
+
+    from vkd20 import derived
+    from vkd20.effects import registry
+    from vkd20.errors import UserError
+    from vkd20.gl.renderer import GLRenderer, _gl_format
+
+    scene = with_overrides(load_scene("lab3-1-texture"), size=[64, 64])
+    real = derived.texels
+
+    def failing(effect, s, cache=None):
+        raise UserError(f"{effect.name}: unreadable (test)")
+
+    with GLRenderer() as r:
+        monkeypatch.setattr(derived, "texels", failing)
+        with pytest.raises(UserError, match="unreadable"):
+            r.render(scene)
+        monkeypatch.setattr(derived, "texels", real)
+        assert r.render(scene, precision="8bit").pixels.any()
+        with r.ctx:
+            uploads = r._textures.uploads
+            uploads.start(("orphan",), lambda: real(registry()["texture"], scene), lambda f: _gl_format(f)[0])
+            glo = uploads.pending[("orphan",)].result().glo
+            r._gl.glIsTexture.argtypes, r._gl.glIsTexture.restype = [ctypes.c_uint], ctypes.c_ubyte
+            assert r._gl.glIsTexture(glo)
+            uploads.discard()
+            assert not r._gl.glIsTexture(glo) and not uploads.pending

@@ -7,7 +7,8 @@ the tessellation levels and patches per draw, the std140 uniform block. (Draws a
 only the API, side by side with vkd20/renderer.py (the names of the Vulkan calls in the comments):
 
 - VkInstance + VkDevice + validation  ->  one EGL context (moderngl.create_standalone_context)
-- VkImage + staging copy of levels   ->  glTexImage2D per level (the same CPU mip chain)
+- VkImage + staging copy of levels   ->  glTexImage2D per level (the same CPU mip chain), on a shared
+                                           context's worker thread (vkd20/gl/textures.py)
 - VkSampler                            ->  a sampler object (glSamplerParameteri: moderngl has no mirror)
 - descriptor set (set 0, binding N)    ->  texture unit N and uniform-block binding point 0
 - VkPipeline (stages, vertex input,    ->  a program (glCreateShader/glAttachShader/glLinkProgram), a VAO,
@@ -36,11 +37,12 @@ import time
 
 import numpy as np
 
-from vkd20 import derived, frame_uniforms
+from vkd20 import frame_uniforms
 from vkd20.cache import Cache
 from vkd20.errors import RenderError, UserError
-from vkd20.frame import Frame, FramePlanner, clear_color, names_other_version
+from vkd20.frame import Frame, FramePlanner, clear_color
 from vkd20.gl.shaders import to_gl
+from vkd20.gl.textures import GLTextures, declare
 from vkd20.inflight import one_in_flight
 from vkd20.renderer import MAX_SAMPLERS, MAX_TARGETS, MESH_BUDGET, TEXTURE_BUDGET
 from vkd20.result import RenderResult
@@ -57,8 +59,8 @@ GL_CW, GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R = 0x0900, 0x2802,
 GL_TEXTURE_MIN_FILTER, GL_TEXTURE_MAG_FILTER, GL_TEXTURE_MAX_ANISOTROPY = 0x2801, 0x2800, 0x84FE
 GL_TEXTURE_MAX_LOD, GL_TEXTURE_BORDER_COLOR = 0x813B, 0x1004
 GL_NEAREST, GL_LINEAR = 0x2600, 0x2601
-GL_TEXTURE_2D, GL_TEXTURE_CUBE_MAP_POSITIVE_X, GL_UNPACK_ALIGNMENT = 0x0DE1, 0x8515, 0x0CF5
-GL_RED, GL_RGBA, GL_UNSIGNED_BYTE, GL_UNSIGNED_SHORT = 0x1903, 0x1908, 0x1401, 0x1403
+GL_TEXTURE_2D = 0x0DE1
+GL_READ_FRAMEBUFFER, GL_DRAW_FRAMEBUFFER, GL_COLOR_BUFFER_BIT, GL_NEAREST = 0x8CA8, 0x8CA9, 0x4000, 0x2600
 GL_MAX_TESS_GEN_LEVEL, GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS, GL_MAX_TEXTURE_IMAGE_UNITS = 0x8E7E, 0x8B4D, 0x8872
 GL_MAX_TEXTURE_SIZE, GL_MAX_SAMPLES = 0x0D33, 0x8D57
 GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE, GL_ZERO_TO_ONE = 0x8CA1, 0x935E, 0x935F
@@ -90,6 +92,9 @@ def _gl_library():
     gl.glBindTexture.argtypes = [ctypes.c_uint, ctypes.c_uint]
     gl.glClipControl.argtypes = [ctypes.c_uint, ctypes.c_uint]
     gl.glFlush.argtypes = []
+    gl.glBindFramebuffer.argtypes = [ctypes.c_uint, ctypes.c_uint]
+    gl.glBlitFramebuffer.argtypes = [ctypes.c_int] * 8 + [ctypes.c_uint, ctypes.c_uint]
+    declare(gl)
     return gl
 
 
@@ -113,8 +118,6 @@ class GLRenderer:
         self._planner = FramePlanner()      # the same frame description as the Vulkan renderer's
         self._ibo = None
         self._programs: dict = {}
-        self._textures: Cache = Cache("gl textures", max_cost=TEXTURE_BUDGET, cost=lambda v: v[2],
-                                      close=lambda v: v[0].release())
         self._samplers: Cache = Cache("gl samplers", max_items=MAX_SAMPLERS, close=lambda v: v.release())
         self._geometries: Cache = Cache("gl meshes", max_cost=MESH_BUDGET, cost=lambda v: v.size,
                                         close=self._release_geometry)
@@ -125,6 +128,7 @@ class GLRenderer:
         # current); glcontext's EGL exit leaves no context current, so these blocks never nest.
         with self.ctx:
             self._gl.glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS)     # Vulkan's cube sampling is always seamless
+            self._textures = GLTextures(self._gl, lambda f: _gl_format(f)[0], TEXTURE_BUDGET)
             self._max_level = self._get_integer(GL_MAX_TESS_GEN_LEVEL)
             self._ubo = self.ctx.buffer(reserve=frame_uniforms.SIZE)
             self._query = self.ctx.query(primitives=True, time=True)    # one, reused (moderngl cannot free it)
@@ -163,10 +167,11 @@ class GLRenderer:
             raise RenderError("the GL renderer is closed")
 
     def _prepare(self, scene: Scene) -> tuple[Frame, float]:
-        for cache in (self._textures, self._samplers, self._geometries, self._framebuffers, self._vaos):
+        for cache in (self._textures.cache, self._samplers, self._geometries, self._framebuffers, self._vaos):
             cache.begin_frame()
         t0 = time.perf_counter()
-        return self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard), t0
+        return self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard,
+                                     on_plan=self._textures.start), t0
 
     def _issue(self, prepared: tuple[Frame, float], precision: str) -> dict:
         """Upload what the frame needs and issue its draws (flushed: GL runs them while Python goes on)."""
@@ -177,23 +182,29 @@ class GLRenderer:
         mats, reversed_depth = frame.gpu.matrices, plan.reversed_depth
         gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}
         self._ubo.write(frame_uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, float(self._max_level)))
+        new_target = _framebuffer_key(scene, precision, reversed_depth) not in self._framebuffers
         fbo, resolve = self._framebuffer(scene, precision, reversed_depth)
         try:
-            self._bind_textures(frame)
+            # What needs no texture first, while the upload worker writes them (vkd20/gl/textures.py).
             vbo = self._geometry(frame)
             ibo = self._indices(frame.draws.indices) if frame.draws is not None else None
             vao = self._vertex_array(self._program(plan.shaders, plan), frame, vbo, ibo)
             flat = (self._vertex_array(self._program(plan.flat_shaders, plan), frame, vbo, ibo)
                     if plan.flat_shaders else None)
-            fbo.use()
+            background = self._background() if plan.background else None
             srgb_target = precision == "8bit" and scene.view in COLOR_VIEWS
             (self._gl.glEnable if srgb_target else self._gl.glDisable)(GL_FRAMEBUFFER_SRGB)
+            if new_target and resolve is not None:
+                _first_resolve(self._gl, fbo, resolve)
+            self._bind_textures(frame)
+            self._textures.uploads.discard()     # started for a frame that failed before it bound them
+            fbo.use()
             self._gl.glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE if reversed_depth else GL_NEGATIVE_ONE_TO_ONE)
             fbo.clear(*clear_color(scene), depth=0.0 if reversed_depth else 1.0)
             t1 = time.perf_counter()
-            if plan.background:
+            if background is not None:
                 ctx.disable(self._mgl.DEPTH_TEST)
-                self._background().render(self._mgl.TRIANGLES, vertices=3)
+                background.render(self._mgl.TRIANGLES, vertices=3)
             ctx.enable(self._mgl.DEPTH_TEST | self._mgl.CULL_FACE)
             ctx.depth_func = ">=" if reversed_depth else "<="
             ctx.cull_face = "back"
@@ -236,10 +247,10 @@ class GLRenderer:
     def _bind_textures(self, frame: Frame) -> None:
         """Texture unit and sampler N per binding N (Vulkan's descriptor set)."""
         for e in frame.plan.active:
-            tex, mipmapped = self._texture(e, frame)
+            tex = self._textures.get(e, frame)
             settings, cube = e.sampler_settings(frame.scene)
-            tex.use(location=e.binding.binding)
-            self._sampler(settings, cube, mipmapped).use(location=e.binding.binding)
+            tex.use(self._gl, e.binding.binding)
+            self._sampler(settings, cube, tex.mipmapped).use(location=e.binding.binding)
         self._ubo.bind_to_uniform_block(0)
 
     @staticmethod
@@ -251,7 +262,7 @@ class GLRenderer:
     # ---- pieces -------------------------------------------------------------------------------------
     def _framebuffer(self, scene: Scene, precision: str, float_depth: bool):
         """(framebuffer drawn into, single-sample framebuffer resolved into or None), cached by format."""
-        key = (tuple(scene.size), scene.samples, precision, scene.view in COLOR_VIEWS, float_depth)
+        key = _framebuffer_key(scene, precision, float_depth)
         fbo, resolve, _ = self._framebuffers.get(key, lambda: _new_framebuffer(self.ctx, self._gl, scene, precision,
                                                                                 float_depth))
         return fbo, resolve
@@ -282,15 +293,6 @@ class GLRenderer:
         key = (id(prog), vbo, ibo, fmt)      # programs live as long as the renderer
         return self._vaos.get(key, lambda: self.ctx.vertex_array(prog, [(vbo, fmt, *names)], index_buffer=ibo,
                                                                  index_element_size=4, skip_errors=True))
-
-    def _texture(self, effect, frame: Frame):
-        """The effect's texels uploaded once per (effect, files, variant), every level from the CPU."""
-        scene, files, key = frame.gpu.scene, frame.files[effect.name], frame.texture_key(effect)
-        # a file changed on disk: what was made from its old version can never be asked for again
-        for stamp in files if key not in self._textures else ():     # (a new stamp makes a new key)
-            self._textures.discard(lambda k, stamp=stamp: names_other_version(k, stamp))
-        tex, mipmapped, _ = self._textures.get(key, lambda: _upload(self.ctx, self._gl, effect, scene))
-        return tex, mipmapped
 
     def _sampler(self, s, cube: bool, mipmapped: bool):
         """A GL sampler object with the Vulkan sampler's settings (vkd20.gpu.memory.Sampler), cached."""
@@ -326,11 +328,12 @@ class GLRenderer:
             return
         self._closed = True
         with self.ctx:
+            self._textures.close()
             self._release_all()
         self.ctx.release()
 
     def _release_all(self) -> None:
-        for cache in (self._vaos, self._framebuffers, self._geometries, self._samplers, self._textures):
+        for cache in (self._vaos, self._framebuffers, self._geometries, self._samplers):
             cache.close()
         bg = [self._background_vao] if getattr(self, "_background_vao", None) is not None else []
         ibo = [self._ibo] if self._ibo is not None else []
@@ -400,35 +403,17 @@ def _new_framebuffer(ctx, gl, scene: Scene, precision: str, float_depth: bool):
     return fbo, resolve, [fbo, resolve, color, depth, rcolor]
 
 
-def _upload(ctx, gl, effect, scene: Scene):
-    """Every level from the CPU (vkd20/derived.py): glTexImage2D per level instead of glGenerateMipmap,
-    as the Vulkan renderer copies every level instead of blitting."""
-    src = derived.texels(effect, scene)
-    internal, dtype = _gl_format(src.format)
-    layers = src.layers
-    h, w = layers[0].shape[:2]
-    comps = 1 if internal == GL_R16 else 4
-    if src.cube:
-        tex = ctx.texture_cube((w, h), comps, b"".join(layer.tobytes() for layer in layers), dtype=dtype,
-                               internal_format=internal)
-    else:
-        tex = ctx.texture((w, h), comps, layers[0], dtype=dtype, internal_format=internal)
-    if src.mipmaps:
-        tex.use(location=0)
-        for level in range(len(src.chain[0])):
-            for face, chain in enumerate(src.chain):
-                target = GL_TEXTURE_CUBE_MAP_POSITIVE_X + face if src.cube else GL_TEXTURE_2D
-                _tex_image(gl, target, level + 1, internal, chain[level])
-    return tex, src.mipmaps, derived.nbytes(src)
+def _framebuffer_key(scene: Scene, precision: str, float_depth: bool) -> tuple:
+    return (tuple(scene.size), scene.samples, precision, scene.view in COLOR_VIEWS, float_depth)
 
 
-def _tex_image(gl, target: int, level: int, internal: int, texels: np.ndarray) -> None:
-    fmt = GL_RED if texels.ndim == 2 else GL_RGBA
-    kind = GL_UNSIGNED_BYTE if texels.dtype == np.uint8 else GL_UNSIGNED_SHORT
-    h, w = texels.shape[:2]
-    data = np.ascontiguousarray(texels)
-    gl.glPixelStorei(GL_UNPACK_ALIGNMENT, 1)
-    gl.glTexImage2D(target, level, internal, w, h, 0, fmt, kind, data.ctypes.data_as(ctypes.c_void_p))
+def _first_resolve(gl, fbo, resolve) -> None:
+    """One pixel resolved: a process's first resolve costs tens of milliseconds on llvmpipe whatever its
+    size (LLVM's first use, the blit's shader), paid here while the upload worker writes the textures
+    instead of after the frame's draws."""
+    gl.glBindFramebuffer(GL_READ_FRAMEBUFFER, fbo.glo)
+    gl.glBindFramebuffer(GL_DRAW_FRAMEBUFFER, resolve.glo)
+    gl.glBlitFramebuffer(0, 0, 1, 1, 0, 0, 1, 1, GL_COLOR_BUFFER_BIT, GL_NEAREST)
 
 
 def _new_sampler(ctx, gl, s, cube: bool, mipmapped: bool):
