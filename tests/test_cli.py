@@ -332,7 +332,7 @@ def test_profile_breaks_the_process_down(tmp_path, capsys):
     end = next(i for i, line in enumerate(lines) if line.split()[:1] == ["memory"])      # then the memory rows
     rows = dict(line.rsplit(None, 1) for line in lines[1:end])
     for phase in ("interpreter and imports (process start to main)", "textures: decode, filter, upload, mips",
-                  "first frame on the GPU (includes lavapipe's shader compile)", "PNG encode",
+                  "first frame on the GPU (its code built ahead: vkd20/gpu/warmup.py)", "PNG encode",
                   "write image and sidecar", "total"):
         assert phase in rows, phase
     values = {k: float(v) for k, v in rows.items()}

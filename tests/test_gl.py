@@ -175,6 +175,8 @@ def test_textures_uploaded_on_the_shared_context_are_the_inline_ones(monkeypatch
 
     scene = with_overrides(load_scene("full"), size=[96, 96])
     with GLRenderer() as r:
+        r.render(with_overrides(scene, effects=[]))          # no texture: no worker, no second context
+        assert r._textures.uploads.pool is None and r._textures.uploads.shared is None
         shared = r.render(scene, precision="8bit").pixels
         uploads = r._textures.uploads
         assert uploads.pool is not None and uploads.started == 3 and not uploads.pending
@@ -185,7 +187,8 @@ def test_textures_uploaded_on_the_shared_context_are_the_inline_ones(monkeypatch
     monkeypatch.setattr(textures.SharedContext, "__init__", missing)
     with GLRenderer() as r:
         inline = r.render(scene, precision="8bit").pixels
-        assert r._textures.uploads.pool is None and r._textures.uploads.started == 0
+        assert r._textures.uploads.pool is None and not r._textures.uploads.available
+        assert r._textures.uploads.started == 0
     np.testing.assert_array_equal(shared, inline)
 
 

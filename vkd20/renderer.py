@@ -416,7 +416,8 @@ class Renderer:
         vbuf, vcount = dev.vertex_buffer(frame)
         ibuf = dev.indices.write(frame.draws.indices) if frame.draws is not None else None
         ahead, self._texels_ahead = self._texels_ahead, {}
-        textures = {e.binding.binding: dev.uploaded(e, frame, ahead.get(frame.texture_key(e)))
+        # (popped: each texture's texels are let go once it is uploaded, not after the last one)
+        textures = {e.binding.binding: dev.uploaded(e, frame, ahead.pop(frame.texture_key(e), None))
                     for e in frame.plan.active}
         dset = dev.descriptor_set(frame.plan, textures, samplers)
         dev.ubo.write(frame_uniforms.pack(frame.gpu.scene, frame.gpu.matrices, frame.levels,

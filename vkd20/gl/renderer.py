@@ -158,7 +158,7 @@ class GLRenderer:
         are read before the next one draws into the same framebuffer."""
         self._check_open()
         current = functools.partial(_current, self.ctx)     # each GL step with our context current
-        return one_in_flight(scenes, lambda scene: self._prepare(validated(scene)),
+        return one_in_flight(scenes, current(lambda scene: self._prepare(validated(scene))),
                              current(lambda ready: self._issue(ready, precision)), current(self._collect),
                              current(self._abandon))
 

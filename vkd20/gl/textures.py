@@ -146,22 +146,29 @@ class Uploads:
     """Textures being uploaded on the worker thread, by texture key; at most one frame's at a time."""
 
     def __init__(self, gl):
-        """Call with the renderer's context current. Falls back to no worker (start() then does nothing)."""
         self.gl = gl
         self.pending: dict[tuple, concurrent.futures.Future] = {}
         self.started = 0                 # uploads handed to the worker (tests)
-        try:
-            self.shared: SharedContext | None = SharedContext()
-        except OSError:
-            self.shared = None
+        self.shared: SharedContext | None = None
         self.pool = None
-        if self.shared is not None:
+        self.available = True            # until a shared context could not be made
+
+    def _worker(self) -> bool:
+        """The worker and its context, made at the first upload (a scene without textures makes neither),
+        with the renderer's context current; False where that cannot be (then uploads run in line)."""
+        if self.pool is None and self.available:
+            try:
+                self.shared = SharedContext()
+            except OSError:
+                self.available = False
+                return False
             self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="vkd20-gl-upload",
                                                               initializer=self.shared.make_current)
+        return self.pool is not None
 
     def start(self, key: tuple, source: Callable[[], TextureSource], internal: Callable[[int], int]) -> None:
         """Upload source() (read on the worker) as the texture for key; internal(vk format) -> GL format."""
-        if self.pool is None or key in self.pending:
+        if key in self.pending or not self._worker():
             return
 
         def job() -> GLTexture:
@@ -179,8 +186,9 @@ class Uploads:
         future = self.pending.pop(key, None)
         try:
             return None if future is None else future.result()
-        except concurrent.futures.BrokenExecutor:
-            self.pool = None
+        except concurrent.futures.BrokenExecutor:     # the worker could not make its context current
+            self.available = False
+            self.close_worker()
             return None
 
     def discard(self) -> None:
@@ -196,11 +204,19 @@ class Uploads:
     def close(self) -> None:
         """Main context current: pending uploads deleted, the worker ended, its context destroyed."""
         self.discard()
-        if self.pool is not None and self.shared is not None:
-            self.pool.submit(self.shared.release_current).result()
+        self.close_worker()
+
+    def close_worker(self) -> None:
+        if self.pool is not None:
+            try:
+                self.pool.submit(self.shared.release_current).result()
+            except concurrent.futures.BrokenExecutor:
+                pass
             self.pool.shutdown(wait=True)
-            self.shared.destroy()
             self.pool = None
+        if self.shared is not None:
+            self.shared.destroy()
+            self.shared = None
 
 
 class GLTextures:

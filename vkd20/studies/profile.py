@@ -37,7 +37,7 @@ def profile_study(runs: int = 3, scene: str = "full") -> list[dict]:
 
 # Whole processes, alternated run by run so that a slow moment of the machine hits every kind alike.
 PROCESS_COLUMNS = ["process", "api", "disk_cache", "wall_s_median", "wall_s_min", "peak_rss_mb_median",
-                   "over_bare_die", "runs"]
+                   "over_bare_die", "runs"]      # over_bare_die: the median of the ratios within a round
 PROCESSES = (   # (name, api, render flags, disk cache on)
     ("bare die (--effects none)", "vulkan", ["--effects", "none"], True),
     ("default (full)", "vulkan", [], True),
@@ -89,17 +89,21 @@ def process_study(runs: int = 5, with_gl: bool = True) -> list[dict]:
         rows.append({"process": name, "api": api, "disk_cache": "on" if cached else "off",
                      "wall_s_median": round(statistics.median(walls), 3), "wall_s_min": round(min(walls), 3),
                      "peak_rss_mb_median": round(statistics.median(rss), 1), "runs": len(walls)})
-    for r in rows:
-        bare = next(b for b in rows if b["api"] == r["api"] and b["process"].startswith("bare"))
-        r["over_bare_die"] = round(r["wall_s_median"] / bare["wall_s_median"], 2)
+    # The ratio to the bare die of the same API within each round, then its median: a slow moment of this
+    # shared machine (which moves whole processes by +-20 %) slows a round's processes alike.
+    for i, (_, api, _, _) in enumerate(kinds):
+        bare = next(j for j, k in enumerate(kinds) if k[1] == api and k[0].startswith("bare"))
+        rows[i]["over_bare_die"] = round(statistics.median(
+            a[0] / b[0] for a, b in zip(samples[i], samples[bare], strict=True)), 2)
     return rows
 
 
 def run(ctx: StudyRun) -> None:
     rows = profile_study(1 if ctx.quick else 5)
-    procs = process_study(1 if ctx.quick else 7)
+    procs = process_study(1 if ctx.quick else 15)
     write_csv(procs, ctx.out / "processes.csv", PROCESS_COLUMNS)
     ctx.write("profile", rows, COLUMNS, f"`python -m vkd20 render --profile` (the default scene, 800x800) on "
               f"{ctx.device}, Mesa's shader cache and vkd20's disk cache warm (the memory rows are MB).\n\n"
-              + markdown_table(rows, COLUMNS) + "\nWhole `render` processes, alternated round by round:\n\n"
+              + markdown_table(rows, COLUMNS) + "\nWhole `render` processes, alternated round by round "
+              "(over_bare_die: the median of each round's ratio to the bare die of the same API):\n\n"
               + markdown_table(procs, PROCESS_COLUMNS))
