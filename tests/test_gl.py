@@ -200,7 +200,7 @@ def test_an_upload_that_fails_on_the_worker_is_the_frames_error_and_nothing_is_l
     from vkd20 import derived
     from vkd20.effects import registry
     from vkd20.errors import UserError
-    from vkd20.gl.renderer import GLRenderer, _gl_format
+    from vkd20.gl.renderer import GLRenderer
 
     scene = with_overrides(load_scene("lab3-1-texture"), size=[64, 64])
     real = derived.texels
@@ -216,7 +216,7 @@ def test_an_upload_that_fails_on_the_worker_is_the_frames_error_and_nothing_is_l
         assert r.render(scene, precision="8bit").pixels.any()
         with r.ctx:
             uploads = r._textures.uploads
-            uploads.start(("orphan",), lambda: real(registry()["texture"], scene), lambda f: _gl_format(f)[0])
+            uploads.start(("orphan",), lambda: real(registry()["texture"], scene))
             glo = uploads.pending[("orphan",)].result().glo
             r._gl.glIsTexture.argtypes, r._gl.glIsTexture.restype = [ctypes.c_uint], ctypes.c_ubyte
             assert r._gl.glIsTexture(glo)

@@ -155,12 +155,13 @@ class FramePlanner:
 
     def prepare(self, scene: Scene, *, max_level: float, vertex_cap: int | None = None,
                 plan: Plan | None = None, on_stale: Callable[[Callable], None] = lambda stale: None,
-                on_plan: Callable[[Plan, Scene, Scene], None] = lambda plan, scene, gpu_scene: None) -> Frame:
+                on_plan: Callable[[Plan, Scene, Scene, dict], None] = lambda plan, scene, gpu_scene, files: None
+                ) -> Frame:
         """vertex_cap: at most this many evaluated vertices per tessellated draw (lavapipe's limit); plan:
         the scene's, if the caller made it already; on_stale(predicate): a mesh file changed, drop whatever
-        the back end made from its old version; on_plan(plan, scene, gpu scene): the plan and the scenes
-        are final, before the patch info and the per-view prediction (a back end starts what needs only
-        them: vkd20/gpu/warmup.py)."""
+        the back end made from its old version; on_plan(plan, scene, gpu scene, files): the plan, the scenes
+        and the effects' file keys (Frame.files) are final, before the patch info and the per-view
+        prediction (a back end starts what needs only them: vkd20/gpu/warmup.py, vkd20/gl/textures.py)."""
         self.phases = Counter()
         self.meshes.begin_frame()
         plan = plan if plan is not None else make_plan(scene)
@@ -177,7 +178,8 @@ class FramePlanner:
             scene, plan = with_material, make_plan(with_material, plan.features)
         gpu = to_gpu(scene, mesh, warnings)
         plan = respecialized(plan, gpu.scene)      # specialization constants that are lengths, in mesh sizes
-        on_plan(plan, scene, gpu.scene)
+        files = {e.name: file_key(e.source_paths(scene)) for e in plan.active}
+        on_plan(plan, scene, gpu.scene, files)
         builder = next((e for e in plan.active if e.build_mesh is not None), None)
         draws = None
         if builder is not None:                    # a mesh made for this frame's view (a relief mesh)
@@ -185,7 +187,7 @@ class FramePlanner:
                                                        lambda key, create: self.meshes.get(key, self.timed(
                                                            f"{builder.name} mesh", create)))
         frame = Frame(scene, gpu, plan, world_matrices(scene), levels, mesh_key, mesh, owner=owner,
-                      warnings=warnings, files={e.name: file_key(e.source_paths(scene)) for e in plan.active})
+                      warnings=warnings, files=files)
         frame.draws = draws
         if plan.needs_patch_info:
             frame.patch_info_key, frame.patch_info = self._patch_info(frame)

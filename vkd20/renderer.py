@@ -23,7 +23,7 @@ from vkd20.cache import Cache
 from vkd20.drawlists import DrawLists
 from vkd20.effects import STREAM, Effect, TextureSource
 from vkd20.errors import RenderError, UserError
-from vkd20.frame import Frame, FramePlanner, clear_color, file_key, names_other_version, texture_key, timed
+from vkd20.frame import Frame, FramePlanner, clear_color, names_other_version, texture_key, timed
 from vkd20.gpu.context import Context, Instance
 from vkd20.gpu.memory import Buffer, Image, Sampler, format_name, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
@@ -226,7 +226,7 @@ class _Device:
 
         return self.meshes.get(frame.vertex_key, upload)
 
-    def warm_pipelines(self, plan: Plan, scene: Scene, gpu_scene: Scene, target: RenderTarget,
+    def warm_pipelines(self, plan: Plan, scene: Scene, gpu_scene: Scene, files: dict, target: RenderTarget,
                        wireframe: bool) -> dict[tuple, TextureSource]:
         """The frame's pipelines, each new one drawn once as soon as it is made, on stand-ins of the textures
         still to upload (vkd20/gpu/warmup.py), so that lavapipe builds its code while the CPU makes the next
@@ -234,7 +234,7 @@ class _Device:
         shapes, by texture key: the ones the frame uploads."""
         ahead, textures = {}, {}
         for e in plan.active:
-            key = texture_key(e, scene, gpu_scene, file_key(e.source_paths(scene)))
+            key = texture_key(e, scene, gpu_scene, files[e.name])
             if key in self.textures:
                 tex = self.textures.get(key, None).image
             else:
@@ -493,9 +493,11 @@ class Renderer:
             raise UserError(f"size {width}x{height} at {scene.samples}x MSAA ({precision}) needs about "
                             f"{need / 2**30:.1f} GiB of frame memory, above the {FRAME_BUDGET / 2**30:g} GiB budget: "
                             "use a smaller size or 1 sample")
-        fmt = _target_format(scene, precision)
-        if (width, height, scene.samples, fmt) not in dev.targets:      # its first use, while the CPU goes on
-            dev.warm_up(dev.target(width, height, scene.samples, fmt)).target_first_use()
+        key = (width, height, scene.samples, _target_format(scene, precision))
+        new_target = key not in dev.targets
+        target = dev.target(*key)        # (a mesh's material changes none of its size, samples or view)
+        if new_target:                   # its first use, while the CPU goes on
+            dev.warm_up(target).target_first_use()
         cap = LAVAPIPE_TES_VERTICES if self.lavapipe_draw_cap and "llvmpipe" in dev.ctx.device_name.lower() else None
 
         def stale(predicate) -> None:
@@ -505,15 +507,15 @@ class Renderer:
 
         frame = self._planner.prepare(scene, max_level=float(lim.maxTessellationGenerationLevel), vertex_cap=cap,
                                       plan=plan, on_stale=stale,
-                                      on_plan=lambda p, s, g: self._warm_up(dev, p, s, g, wireframe, precision))
+                                      on_plan=lambda p, s, g, files: self._warm_up(dev, p, s, g, files, target,
+                                                                                   wireframe))
         return frame, dev
 
-    def _warm_up(self, dev: _Device, plan: Plan, scene: Scene, gpu_scene: Scene, wireframe: bool,
-                 precision: str) -> None:
+    def _warm_up(self, dev: _Device, plan: Plan, scene: Scene, gpu_scene: Scene, files: dict,
+                 target: RenderTarget, wireframe: bool) -> None:
         """As soon as the plan is final: the frame's pipelines, new ones warmed up (_Device.warm_pipelines);
         the texels read for that are the ones _start uploads."""
-        target = dev.target(*scene.size, scene.samples, _target_format(scene, precision))
-        self._texels_ahead = dev.warm_pipelines(plan, scene, gpu_scene, target, wireframe)
+        self._texels_ahead = dev.warm_pipelines(plan, scene, gpu_scene, files, target, wireframe)
 
     def _passes(self, dev: _Device, plan: Plan, target: RenderTarget, wireframe: bool) -> list[tuple]:
         """(tessellated or whole-die pipeline, flat-patch pipeline or None) for the die and, with wireframe,

@@ -52,15 +52,14 @@ from vkd20.sidecar import frame_part
 GL_PACKAGES = "libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri"
 COLOR_VIEWS = ("shaded", "albedo")
 ATTRIBUTE_NAMES = {0: "Position", 1: "Normal", 2: "TexCoord", 3: "Tangent", 4: "PatchInfo", 5: "JacU", 6: "JacV"}
-# VkFormat of a TextureSource -> (GL internal format, moderngl dtype)
-GL_SRGB8_ALPHA8, GL_RGBA8, GL_R16, GL_RGBA16 = 0x8C43, 0x8058, 0x822A, 0x805B
+GL_SRGB8_ALPHA8, GL_RGBA8 = 0x8C43, 0x8058
 GL_RGBA32F, GL_FRAMEBUFFER_SRGB, GL_TEXTURE_CUBE_MAP_SEAMLESS = 0x8814, 0x8DB9, 0x884F
 GL_CW, GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R = 0x0900, 0x2802, 0x2803, 0x8072
 GL_TEXTURE_MIN_FILTER, GL_TEXTURE_MAG_FILTER, GL_TEXTURE_MAX_ANISOTROPY = 0x2801, 0x2800, 0x84FE
 GL_TEXTURE_MAX_LOD, GL_TEXTURE_BORDER_COLOR = 0x813B, 0x1004
 GL_NEAREST, GL_LINEAR = 0x2600, 0x2601
 GL_TEXTURE_2D = 0x0DE1
-GL_READ_FRAMEBUFFER, GL_DRAW_FRAMEBUFFER, GL_COLOR_BUFFER_BIT, GL_NEAREST = 0x8CA8, 0x8CA9, 0x4000, 0x2600
+GL_READ_FRAMEBUFFER, GL_DRAW_FRAMEBUFFER, GL_COLOR_BUFFER_BIT = 0x8CA8, 0x8CA9, 0x4000
 GL_MAX_TESS_GEN_LEVEL, GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS, GL_MAX_TEXTURE_IMAGE_UNITS = 0x8E7E, 0x8B4D, 0x8872
 GL_MAX_TEXTURE_SIZE, GL_MAX_SAMPLES = 0x0D33, 0x8D57
 GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE, GL_ZERO_TO_ONE = 0x8CA1, 0x935E, 0x935F
@@ -128,7 +127,7 @@ class GLRenderer:
         # current); glcontext's EGL exit leaves no context current, so these blocks never nest.
         with self.ctx:
             self._gl.glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS)     # Vulkan's cube sampling is always seamless
-            self._textures = GLTextures(self._gl, lambda f: _gl_format(f)[0], TEXTURE_BUDGET)
+            self._textures = GLTextures(self._gl, TEXTURE_BUDGET)
             self._max_level = self._get_integer(GL_MAX_TESS_GEN_LEVEL)
             self._ubo = self.ctx.buffer(reserve=frame_uniforms.SIZE)
             self._query = self.ctx.query(primitives=True, time=True)    # one, reused (moderngl cannot free it)
@@ -439,12 +438,3 @@ def _components(vk_format: int) -> int:
 
     return {vk.VK_FORMAT_R32G32_SFLOAT: 2, vk.VK_FORMAT_R32G32B32_SFLOAT: 3,
             vk.VK_FORMAT_R32G32B32A32_SFLOAT: 4}[vk_format]
-
-
-def _gl_format(vk_format: int) -> tuple[int, str]:
-    from vkd20.gpu.vk import vk
-
-    return {vk.VK_FORMAT_R8G8B8A8_SRGB: (GL_SRGB8_ALPHA8, "f1"), vk.VK_FORMAT_R8G8B8A8_UNORM: (GL_RGBA8, "f1"),
-            vk.VK_FORMAT_R16_UNORM: (GL_R16, "nu2"), vk.VK_FORMAT_R16G16B16A16_UNORM: (GL_RGBA16, "nu2")}[vk_format]
-
-

@@ -25,13 +25,14 @@ import numpy as np
 from vkd20 import derived
 from vkd20.cache import Cache
 from vkd20.effects import TextureSource
-from vkd20.frame import file_key, names_other_version, texture_key
+from vkd20.frame import names_other_version, texture_key
 
 GL_TEXTURE_2D, GL_TEXTURE_CUBE_MAP, GL_TEXTURE_CUBE_MAP_POSITIVE_X = 0x0DE1, 0x8513, 0x8515
 GL_TEXTURE0, GL_UNPACK_ALIGNMENT, GL_RED, GL_RGBA = 0x84C0, 0x0CF5, 0x1903, 0x1908
 GL_UNSIGNED_BYTE, GL_UNSIGNED_SHORT = 0x1401, 0x1403
 GL_TEXTURE_BASE_LEVEL, GL_TEXTURE_MAX_LEVEL = 0x813C, 0x813D
 GL_TEXTURE_MIN_FILTER, GL_TEXTURE_MAG_FILTER, GL_LINEAR = 0x2801, 0x2800, 0x2601
+GL_SRGB8_ALPHA8, GL_RGBA8, GL_R16, GL_RGBA16 = 0x8C43, 0x8058, 0x822A, 0x805B
 EGL_OPENGL_API, EGL_CONFIG_ID, EGL_NONE, EGL_EXTENSIONS = 0x30A2, 0x3028, 0x3038, 0x3055
 EGL_CONTEXT_MAJOR_VERSION, EGL_CONTEXT_MINOR_VERSION, EGL_CONTEXT_OPENGL_PROFILE_MASK = 0x3098, 0x30FB, 0x30FD
 EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT = 1
@@ -64,8 +65,17 @@ def declare(gl) -> None:
     gl.glFinish.argtypes = []
 
 
-def upload(gl, src: TextureSource, internal: int) -> GLTexture:
+def internal_format(vk_format: int) -> int:
+    """The GL internal format of a TextureSource's VkFormat."""
+    from vkd20.gpu.vk import vk
+
+    return {vk.VK_FORMAT_R8G8B8A8_SRGB: GL_SRGB8_ALPHA8, vk.VK_FORMAT_R8G8B8A8_UNORM: GL_RGBA8,
+            vk.VK_FORMAT_R16_UNORM: GL_R16, vk.VK_FORMAT_R16G16B16A16_UNORM: GL_RGBA16}[vk_format]
+
+
+def upload(gl, src: TextureSource) -> GLTexture:
     """src's levels and faces into a new texture, in the context current on this thread."""
+    internal = internal_format(src.format)
     name = ctypes.c_uint()
     gl.glGenTextures(1, ctypes.byref(name))
     target = GL_TEXTURE_CUBE_MAP if src.cube else GL_TEXTURE_2D
@@ -81,8 +91,7 @@ def upload(gl, src: TextureSource, internal: int) -> GLTexture:
                          (GL_TEXTURE_MIN_FILTER, GL_LINEAR), (GL_TEXTURE_MAG_FILTER, GL_LINEAR)):
         gl.glTexParameteri(target, pname, value)      # (the sampler object bound beside it overrides these)
     gl.glBindTexture(target, 0)
-    nbytes = sum(a.nbytes for faces in levels for a in faces)
-    return GLTexture(name.value, target, src.mipmaps, nbytes)
+    return GLTexture(name.value, target, src.mipmaps, derived.nbytes(src))
 
 
 def _tex_image(gl, target: int, level: int, internal: int, texels: np.ndarray) -> None:
@@ -166,14 +175,13 @@ class Uploads:
                                                               initializer=self.shared.make_current)
         return self.pool is not None
 
-    def start(self, key: tuple, source: Callable[[], TextureSource], internal: Callable[[int], int]) -> None:
-        """Upload source() (read on the worker) as the texture for key; internal(vk format) -> GL format."""
+    def start(self, key: tuple, source: Callable[[], TextureSource]) -> None:
+        """Upload source() (read on the worker) as the texture for key."""
         if key in self.pending or not self._worker():
             return
 
         def job() -> GLTexture:
-            src = source()
-            tex = upload(self.gl, src, internal(src.format))
+            tex = upload(self.gl, source())
             self.gl.glFinish()           # complete before another context of the group binds it
             return tex
 
@@ -223,18 +231,18 @@ class GLTextures:
     """The renderer's textures: uploaded once per texture key (vkd20/frame.py) into a bounded cache, started
     on the upload worker as soon as a frame's plan is final (start), taken when the frame binds them (get)."""
 
-    def __init__(self, gl, internal: Callable[[int], int], budget: int):
-        """internal(VkFormat) -> GL internal format; budget: bytes of texels kept."""
-        self.gl, self.internal = gl, internal
+    def __init__(self, gl, budget: int):
+        """budget: bytes of texels kept."""
+        self.gl = gl
         self.cache = Cache("gl textures", max_cost=budget, cost=lambda t: t.nbytes, close=lambda t: t.release(gl))
         self.uploads = Uploads(gl)
 
-    def start(self, plan, scene, gpu_scene) -> None:
+    def start(self, plan, scene, gpu_scene, files: dict) -> None:
         """The planner's on_plan: the frame's textures not yet uploaded, on the worker."""
         for e in plan.active:
-            key = texture_key(e, scene, gpu_scene, file_key(e.source_paths(scene)))
+            key = texture_key(e, scene, gpu_scene, files[e.name])
             if key not in self.cache:
-                self.uploads.start(key, lambda e=e: derived.texels(e, gpu_scene), self.internal)
+                self.uploads.start(key, lambda e=e: derived.texels(e, gpu_scene))
 
     def get(self, effect, frame) -> GLTexture:
         """The effect's texture for this frame: cached, taken from the worker, or uploaded here."""
@@ -245,10 +253,7 @@ class GLTextures:
 
         def create() -> GLTexture:
             tex = self.uploads.take(key)
-            if tex is None:
-                src = derived.texels(effect, scene)
-                tex = upload(self.gl, src, self.internal(src.format))
-            return tex
+            return upload(self.gl, derived.texels(effect, scene)) if tex is None else tex
 
         return self.cache.get(key, create)
 

@@ -1,11 +1,11 @@
-"""A first-use draw of new pipelines, submitted before the frame's textures are uploaded.
+"""First uses submitted ahead of a frame: a new target's first render pass, a new pipeline's first draw.
 
 lavapipe builds a pipeline's machine code (its shader "variants", loaded from Mesa's disk cache or
-compiled by LLVM) at its first draw, on its queue thread: 60-90 ms of one process's first frame, one
-thread's work while the CPU waits. Before the frame the CPU did its own work (the prediction, writing 70 MB
-of texels into images) while that thread waited for nothing. So when a frame has new pipelines and
-textures to upload, it first submits this: every pipeline drawn once into the frame's target, on
-textures that stand in for the real ones, while the CPU goes on. The frame is queued behind it.
+compiled by LLVM) at its first draw, on its queue thread, and a process's first render pass pays a fixed
+start-up besides: 60-90 ms of one process's first frame in all, one thread's work while the CPU waited.
+Before the frame the CPU did its own work (the mesh, the prediction, writing 70 MB of texels into images)
+while that thread waited for nothing. So the renderer submits these first, as soon as the target and each
+new pipeline exist; the frame is queued behind them.
 
 A variant is keyed by the pipeline's state and, per texture, its format, view type, whether it has more
 than one level and whether each side is a power of two (llvmpipe's `lp_static_texture_state`), not its
@@ -60,10 +60,10 @@ class WarmUp:
     """First uses submitted ahead of a frame, each with its own command buffer and fence; close() waits
     for them all and frees it all.
 
-    - target_first_use(): a one-pixel render pass on the frame's target (clear and resolve). A process's first one
-      costs 50-80 ms on lavapipe's queue thread whatever is drawn (LLVM's first use, the resolve's blit
-      shader); submitted as soon as the device and the target exist, it overlaps with the mesh and the
-      pipelines' creation (measured: the bare die's first frame on the GPU 85-150 -> 32-40 ms).
+    - target_first_use(): a one-pixel render pass on the frame's target (clear and resolve). A process's
+      first one costs 50-110 ms on lavapipe's queue thread whatever is drawn (LLVM's first use, the
+      resolve's blit shader); submitted as soon as the device and the target exist, it overlaps with the
+      mesh and the pipelines' creation (measured: the bare die's first frame on the GPU 85-150 -> 32-40 ms).
     - bind(), then draw(pipeline): one draw of each new pipeline as soon as it is made, on stand-ins,
       so that the queue thread builds one pipeline's code while the CPU makes the next, predicts the frame
       and uploads its texels.
