@@ -18,7 +18,7 @@ def rows(renderer):
     cfgs = ([Config("default", "default"), Config("sub", "16", (("displacement.subdivide", 16),))]
             + [Config("inner", f"{v}", (*LAB, ("displacement.inner", v))) for v in (8, 24, 64)]
             + [Config("relief", name, ch) for name, ch in RELIEF if name in ("flat (no relief)", "parallax 8-32")])
-    return accuracy_study(renderer, load_scene("full"), cfgs, (96, 96), repeats=1, warmup=0)
+    return accuracy_study(renderer, load_scene("tessellated"), cfgs, (96, 96), repeats=1, warmup=0)
 
 
 def test_error_falls_as_the_tessellation_level_rises(rows):

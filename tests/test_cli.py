@@ -92,7 +92,8 @@ def test_export_mesh_round_trips(tmp_path, capsys):
 
 def test_keys_the_frame_cannot_use_are_warnings(tmp_path, capsys):
     out = tmp_path / "w.png"
-    code, _, err = run_cli(capsys, "render", "--size", "24x24", "--samples", "1", "--set", "displacement.inner=16",
+    code, _, err = run_cli(capsys, "render", "--scene", "tessellated", "--size", "24x24", "--samples", "1",
+                           "--set", "displacement.inner=16",
                            "--set", "material.bumps=in", "-o", str(out))
     assert code == 0, err
     lines = [ln for ln in err.splitlines() if ln.startswith("warning:")]

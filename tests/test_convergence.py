@@ -190,5 +190,6 @@ def test_bad_displacement_values_are_one_line_errors(tmp_path, capsys, line, exp
 def test_a_patch_count_beyond_the_budget_is_refused(tmp_path, capsys):
     obj = tmp_path / "fine.obj"
     write_obj(subdivide(subdivide(subdivide(d20()))), obj)            # 1280 triangles
-    assert_scene_fails(tmp_path, capsys, f'mesh = "{obj}"\n[displacement]\nsubdivide = 8\nlevels = "adaptive"\n',
+    assert_scene_fails(tmp_path, capsys, f'effects = ["displacement"]\nmesh = "{obj}"\n[displacement]\nsubdivide = 8\n'
+                       'levels = "adaptive"\n',
                        "displacement.subdivide = 8 makes 81,920 patches")

@@ -24,9 +24,11 @@ EXPECT = {
                           ["albedo", "environment", "displacement"]),
     "parallax": (["vertex", "fragment"], ["Frame", "albedo_map", "environment", "height_map"],
                  ["albedo", "environment", "height"]),
-    "full": (["vertex", "tessellation_control", "tessellation_evaluation", "fragment"],
-             ["Frame", "albedo_map", "environment", "displacement_map"],
-             ["albedo", "environment", "displacement"]),
+    "tessellated": (["vertex", "tessellation_control", "tessellation_evaluation", "fragment"],
+                    ["Frame", "albedo_map", "environment", "displacement_map"],
+                    ["albedo", "environment", "displacement"]),
+    "full": (["vertex", "fragment"], ["Frame", "albedo_map", "environment", "relief_map"],
+             ["albedo", "environment", "pixel relief"]),
 }
 
 
@@ -127,7 +129,7 @@ def test_a_corrupt_asset_fails_once_an_effect_uses_it(tmp_path, capsys):
 def test_frames_reuse_pipelines_textures_and_devices():
     from vkd20.camera import orbit_eye
 
-    scene = with_overrides(load_scene("full"), size=[48, 48], samples=1)
+    scene = with_overrides(load_scene("tessellated"), size=[48, 48], samples=1)
     with Renderer() as r:
         for i in range(6):
             r.render(with_overrides(scene, **{"camera.eye": orbit_eye(60 * i, 20, 4.0)}))

@@ -132,7 +132,7 @@ def test_no_egl_is_one_line_naming_the_packages(tmp_path):
 
 def test_the_gl_sidecar_holds_the_frame_like_vulkans(gl, renderer):
     """One schema for the frame's facts (sidecar.frame_part): a GL frame can be reproduced from its sidecar."""
-    scene = with_overrides(load_scene("full"), size=[40, 40], samples=1)
+    scene = with_overrides(load_scene("tessellated"), size=[40, 40], samples=1)
     a, b = gl.render(scene, precision="8bit").sidecar, renderer.render(scene, precision="8bit").sidecar
     for key in ("scene", "effects", "view", "size", "samples", "matrices", "stages", "bindings", "warnings",
                 "tessellation"):

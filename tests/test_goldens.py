@@ -19,7 +19,7 @@ from vkd20.scene import load_scene, with_overrides
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 PRESETS = ["lab3-1-texture", "lab3-2-envmap", "lab3-3-normalmap", "lab3-4-displacement", "lab3-4-as-written", "full",
-           "parallax", "meshrelief"]
+           "tessellated", "parallax", "meshrelief", "pixelrelief"]
 
 
 @pytest.mark.parametrize("preset", PRESETS)

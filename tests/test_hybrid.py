@@ -27,7 +27,7 @@ def _lsb_outliers(a: np.ndarray, b: np.ndarray) -> tuple[int, float]:
 @pytest.mark.parametrize("size", [(160, 120), (256, 256), (333, 250)])
 def test_hybrid_frame_equals_the_all_tessellated_frame(renderer, size):
     for pose in CRACK_POSES:
-        scene = with_overrides(load_scene("full"), size=list(size), **{"camera.eye": list(orbit_eye(*pose))})
+        scene = with_overrides(load_scene("tessellated"), size=list(size), **{"camera.eye": list(orbit_eye(*pose))})
         hybrid = renderer.render(scene, precision="8bit")
         every = renderer.render(with_overrides(scene, **TESSELLATED), precision="8bit")
         worst, outliers = _lsb_outliers(hybrid.rgba8, every.rgba8)
@@ -43,7 +43,7 @@ def test_hybrid_frame_equals_the_all_tessellated_frame(renderer, size):
 
 
 def test_default_camera_tessellates_at_most_1280_patches(renderer):
-    res = renderer.render(with_overrides(load_scene("full"), size=[512, 512]), precision="8bit")
+    res = renderer.render(with_overrides(load_scene("tessellated"), size=[512, 512]), precision="8bit")
     st, tess = res.sidecar["pipeline_statistics"], res.sidecar["tessellation"]
     c = tess["classes"]
     assert st["tessellation_control_shader_patches"] == c["relief"]["patches"] <= 1280
@@ -56,7 +56,7 @@ def test_default_camera_tessellates_at_most_1280_patches(renderer):
 
 
 def test_the_scene_key_sends_every_patch_through_the_tessellator(renderer):
-    res = renderer.render(with_overrides(load_scene("full"), size=[128, 128], **TESSELLATED), precision="8bit")
+    res = renderer.render(with_overrides(load_scene("tessellated"), size=[128, 128], **TESSELLATED), precision="8bit")
     c = res.sidecar["tessellation"]["classes"]
     assert c["relief"]["patches"] == 5120 and c["flat"]["patches"] == c["invisible"]["patches"] == 0
     assert res.sidecar["pipeline_statistics"]["tessellation_control_shader_patches"] == 5120
@@ -200,7 +200,7 @@ def test_a_uv_seam_obj_renders_crack_free_and_like_the_tessellated_draw(renderer
     obj, png = tmp_path / "seam.obj", tmp_path / "seam.png"
     write_obj(mesh, obj)
     Image.fromarray(_seam_map()[::-1].copy()).save(png)          # the file's row 0 is v = 1
-    scene = load_scene("full").replace(mesh=str(obj), size=[200, 200], samples=1, background=[0, 0, 0],
+    scene = load_scene("tessellated").replace(mesh=str(obj), size=[200, 200], samples=1, background=[0, 0, 0],
                                        effects=("displacement",), view="albedo")
     scene = with_overrides(scene, **{"textures.displacement": str(png), "displacement.subdivide": 8,
                                      "displacement.pixels_per_segment": 2.0, "material.base_color": [1, 1, 1],

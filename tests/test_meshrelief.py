@@ -200,7 +200,7 @@ def test_only_visible_sub_patches_are_drawn(renderer):
 def test_the_same_surface_as_the_tessellated_displacement(renderer, camera):
     """The depth view of both techniques at the same camera: the same surface within a fraction of the
     engraving's depth on all but the pixels along edges and silhouettes."""
-    base = with_overrides(load_scene("full"), size=[160, 160], samples=1, view="depth",
+    base = with_overrides(load_scene("tessellated"), size=[160, 160], samples=1, view="depth",
                           **({"camera": camera} if camera else {}))
     tess = renderer.render(base).image
     mesh = renderer.render(with_overrides(base, effects=["texture", "envmap", "meshrelief"])).image
@@ -210,7 +210,7 @@ def test_the_same_surface_as_the_tessellated_displacement(renderer, camera):
 
 
 def test_shading_matches_the_tessellated_default(renderer):
-    base = with_overrides(load_scene("full"), size=[160, 160])
+    base = with_overrides(load_scene("tessellated"), size=[160, 160])
     tess = renderer.render(base, precision="8bit").rgba8.astype(int)
     mesh = renderer.render(with_overrides(base, effects=["texture", "envmap", "meshrelief"]), precision="8bit")
     diff = np.abs(mesh.rgba8.astype(int) - tess)[..., :3].mean() / 255

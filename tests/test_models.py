@@ -246,7 +246,8 @@ def test_the_patch_budget_says_how_to_leave_displacement_out(tmp_path):
 
     path = _written(tmp_path, samples.sphere(40, 80))
     with pytest.raises(UserError, match="--effects texture,envmap"):
-        FramePlanner().prepare(scene_from_dict({"mesh": str(path)}), max_level=64.0)
+        FramePlanner().prepare(scene_from_dict({"mesh": str(path), "effects": ["texture", "envmap", "displacement"]}),
+                               max_level=64.0)
 
 
 def test_gl_twin_reads_the_same_gltf(tmp_path):

@@ -76,7 +76,7 @@ def test_wheel_renders_from_an_unrelated_directory(wheel, tmp_path):
     img = np.asarray(Image.open(work / "default.png"))
     assert img.shape == (96, 96, 3) and img.std() > 5          # a die on the room, not a blank frame
     side = json.loads((work / "default.png.json").read_text())
-    assert side["effects"] == ["texture", "envmap", "displacement"]
+    assert side["effects"] == ["texture", "envmap", "pixelrelief"]
     assert all("site-packages" in f for t in side["textures"] for f in t["files"])   # the packaged data
     arr = np.load(work / "preset.npy")
     assert arr.shape == (64, 64, 4) and np.isfinite(arr).all() and arr[..., 3].max() == 1

@@ -144,15 +144,17 @@ def test_concurrent_processes_read_and_write_one_key_safely(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == [diskcache.DiskCache(tmp_path).path(("shared key",)).name]
 
 
-def test_a_cached_render_is_the_same_frame(renderer, tmp_path, monkeypatch):
-    """The full scene from a cold cache, then from its entries (a new renderer, so nothing in memory):
-    the same bits, and the second build reads every texture and the patch info from disk."""
+@pytest.mark.parametrize("preset,patch_info", [("tessellated", 1), ("full", 0)])
+def test_a_cached_render_is_the_same_frame(renderer, tmp_path, monkeypatch, preset, patch_info):
+    """A scene from a cold cache, then from its entries (a new renderer, so nothing in memory): the same bits,
+    and the second build reads every texture (pixelrelief's: the height map and its quadtree) and the patch
+    info (displacement's) from disk."""
     from vkd20.renderer import Renderer
 
     monkeypatch.setenv("VKD20_CACHE_DIR", str(tmp_path))
     diskcache.reset_shared()
     try:
-        scene = load_scene("full")
+        scene = load_scene(preset)
         frames = []
         for _ in range(2):
             with Renderer(validation=True) as r:
@@ -160,7 +162,7 @@ def test_a_cached_render_is_the_same_frame(renderer, tmp_path, monkeypatch):
                 assert not r.validation_messages
         cache = diskcache.shared()
         textures = [e for e in registry().values() if e.name in scene.effects]
-        assert cache.misses == len(textures) + 1 and cache.hits == len(textures) + 1    # + the patch info
+        assert cache.misses == len(textures) + patch_info and cache.hits == len(textures) + patch_info
         assert np.array_equal(frames[0], frames[1])
     finally:
         diskcache.reset_shared()
@@ -330,8 +332,9 @@ def test_render_imports_none_of_the_study_packages(tmp_path):
 
 def test_profile_reports_peak_rss_and_the_bytes_held(tmp_path):
     env = dict(os.environ, VKD20_CACHE_DIR=str(tmp_path / "cache"))
-    p = subprocess.run([sys.executable, "-m", "vkd20", "render", "--size", "96x96", "--profile", "-o",
-                        str(tmp_path / "x.png")], capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
+    p = subprocess.run([sys.executable, "-m", "vkd20", "render", "--scene", "tessellated", "--size", "96x96",
+                        "--profile", "-o", str(tmp_path / "x.png")], capture_output=True, text=True, env=env, cwd=ROOT,
+                       timeout=120)
     assert p.returncode == 0, p.stderr
     lines = p.stderr.splitlines()
     at = next(i for i, line in enumerate(lines) if line.split()[:1] == ["memory"])

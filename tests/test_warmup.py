@@ -65,7 +65,7 @@ def _frames(scene, monkeypatch=None, n: int = 2):
 def test_the_first_frame_warms_up_its_new_pipelines_and_draws_the_same_pixels(monkeypatch):
     """One warm-up (the target's first use and one draw per new pipeline) in the first frame and none in
     the second; its pixels are the second frame's and those of a renderer that warms nothing up."""
-    scene = with_overrides(load_scene("full"), size=[96, 96])
+    scene = with_overrides(load_scene("tessellated"), size=[96, 96])
     frames, counters, problems = _frames(scene)
     assert not problems
     assert counters["warm_ups"] == 1 and counters["warm_up_draws"] == counters["pipelines_created"] == 3

@@ -49,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=None,
                    help="timed frames per configuration, after warm-up (default: 7; --quick 3)")
     p.add_argument("--warmup", type=int, default=2, help="untimed frames first (lavapipe compiles on first draw)")
-    p.add_argument("--scene", default="full", help="scene the accuracy study starts from")
+    p.add_argument("--scene", default="tessellated", help="scene the accuracy study starts from")
     p.add_argument("-o", "--output", default="vkd20-bench",
                    help="folder for CSV, markdown and plots (never the committed docs/ unless named: `make docs`)")
 

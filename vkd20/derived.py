@@ -115,7 +115,12 @@ def texels(effect: Effect, scene: Scene, cache: diskcache.DiskCache | None = Non
 def _build(effect: Effect, scene: Scene) -> TextureSource:
     src = effect.load(scene)       # only now is any file of this effect opened
     layers = tuple(rgba(layer) for layer in src.layers)
-    chain = tuple(tuple(mip_chain(layer, src.format in SRGB_FORMATS)) for layer in layers) if src.mipmaps else ()
+    if not src.mipmaps:
+        chain = ()
+    elif src.chain:            # the effect made its own levels (pixelrelief's min-depth quadtree)
+        chain = src.chain
+    else:
+        chain = tuple(tuple(mip_chain(layer, src.format in SRGB_FORMATS)) for layer in layers)
     return replace(src, layers=layers, chain=chain)
 
 

@@ -26,9 +26,11 @@ SIZE = sum(_SIZES[t] for _, t in FIELDS)
 
 
 def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float],
-         max_level: float = 64.0, raw_depth: bool = False) -> bytes:
+         max_level: float = 64.0, raw_depth: bool = False, clip_z_signed: bool = False) -> bytes:
     """scene and mats in GPU units (vkd20/world.py: the eye at the origin); raw_depth: the depth view
-    writes the eye-space depth itself (Renderer.render(depth=True)) instead of its grey ramp."""
+    writes the eye-space depth itself (Renderer.render(depth=True)) instead of its grey ramp;
+    clip_z_signed: clip z runs over [-1, 1] (the GL twin's standard depth), for a shader that writes
+    gl_FragDepth itself (depth_range.w)."""
     model, view, proj = mats["model"], mats["view"], mats["projection"]
     cam = scene.camera
     # A view ray through an NDC point (x, y): the eye is the origin, so only the rotation and the
@@ -50,7 +52,8 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         # Colours given in the scene are sRGB, like the images: lighting happens in linear space.
         "base_color": (*srgb_decode(m.base_color), 1.0),
         "material": (m.specular, m.shininess, 0.0, 0.0),
-        "depth_range": (cam.near, 0.0, 1.0, 0.0) if np.isinf(cam.far) else (cam.near, cam.far, 0.0, 0.0),
+        "depth_range": (cam.near, 0.0 if np.isinf(cam.far) else cam.far, float(np.isinf(cam.far)),
+                        float(clip_z_signed)),
         "tess": (0.0, 0.0, 0.0, 0.0),
         "disp_kernel": (0.0, 0.0, 0.0, 0.0),
         "viewport": (float(scene.size[0]), float(scene.size[1]), 0.0, max_level),

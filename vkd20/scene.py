@@ -44,7 +44,7 @@ from vkd20.errors import UserError, show
 from vkd20.normals import DEFAULT_CREASE, NORMAL_MODES
 from vkd20.resources import DATA_DIR, PRESET_DIR, record_search
 
-VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent")
+VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent", "steps")
 DEPTH_MODES = ("reversed", "standard")
 DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
 
@@ -146,9 +146,9 @@ class _SceneMethods:
         return _listify(d)
 
 
-# The full preset is the default: the effects marked default_on (the normal map is left out because the
-# displacement's per-pixel normals carry the same relief: with it on top the error against the true
-# surface is several times higher, docs/tessellation.md).
+# The full preset is the default: the effects marked default_on (texture, envmap, pixelrelief; the normal map
+# is left out because the relief's own per-pixel normals carry the same engraving: with it on top the error
+# against the true surface is several times higher, docs/tessellation.md).
 Scene = make_dataclass("Scene", [
     ("effects", tuple[str, ...], field(default=_default_effects())),
     ("size", tuple[int, int], field(default=(800, 800))),

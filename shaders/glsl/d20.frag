@@ -8,6 +8,8 @@
 //                 the displacement map's gradient                                              binding 4
 //   PARALLAX  (beyond the lab) parallax occlusion mapping: the view ray marched through the height
 //             field; texture and normal lookups at the point it hits                          binding 5
+//   PIXELRELIEF (beyond the lab) the view ray cast through a min-depth quadtree of the height field
+//             to the bilinear surface; shading and gl_FragDepth at the hit (pixelrelief.glsl)  binding 6
 // TANGENTS (the tangent attribute) follows from what the effects need (vkd20/effects/__init__.py).
 // (DISPLACEMENT itself lives in d20.tesc/d20.tese and only changes what arrives here.)
 #extension GL_GOOGLE_include_directive : require
@@ -137,8 +139,16 @@ Relief parallax(vec3 n) {
 }
 #endif
 
+#ifdef PIXELRELIEF
+#include "pixelrelief.glsl"
+#endif
+#if defined(PARALLAX) || defined(PIXELRELIEF)
+#define SHIFTED_UV      // texture lookups at a uv the ray moved: the footprint is the face's own
+#endif
+
 #ifdef TEXTURE
 layout(set = 0, binding = 1) uniform sampler2D albedo_map;     // sRGB format: decoded to linear
+layout(constant_id = 11) const int ALBEDO_LOD_FREE = 0;        // no mips, no anisotropy: the footprint decides nothing
 #endif
 #ifdef ENVMAP
 layout(set = 0, binding = 2) uniform samplerCube environment;  // sRGB cube, seamless by definition
@@ -154,6 +164,7 @@ layout(location = 0) out vec4 outColor;
 void main() {
     vec3 n = normalize(fNormal);
     vec2 uv = fTexCoord;
+    vec3 P = fWorldPos;           // the shaded point: the relief's hit where a ray is cast
 #ifdef PIXEL_NORMALS
     n = displaced_normal(n, fTexCoord);
 #endif
@@ -162,18 +173,24 @@ void main() {
     uv = relief.uv;
     n = relief.normal;
 #endif
+#ifdef PIXELRELIEF
+    ReliefHit relief = pixel_relief(n);      // writes gl_FragDepth
+    uv = relief.uv;
+    P = relief.pos;
+    n = relief.normal;
+#endif
     vec3 tangent = vec3(0.0);
 #ifdef NORMALMAP
     // Re-orthonormalise the interpolated frame (Gram-Schmidt), then rotate the sampled normal out of
     // tangent space: TBN in the fragment stage, since the frame is per face and only the fragment stage
     // sees the per-texel normal.
     vec3 nb = n;
-#ifdef PARALLAX
+#ifdef SHIFTED_UV
     nb = normalize(fNormal);      // the map's normal replaces the relief's, read at the shifted uv
 #endif
     vec3 t = normalize(fTangent.xyz - nb * dot(nb, fTangent.xyz));
     vec3 bt = cross(nb, t) * fTangent.w;
-#ifdef PARALLAX
+#ifdef SHIFTED_UV
     vec3 m = textureGrad(normal_map, uv, dFdx(fTexCoord), dFdy(fTexCoord)).xyz * 2.0 - 1.0;
 #else
     vec3 m = texture(normal_map, fTexCoord).xyz * 2.0 - 1.0;
@@ -198,9 +215,11 @@ void main() {
     vec3 albedo = u.base_color.rgb;
     float shininess = u.material.y;
 #ifdef TEXTURE
-#ifdef PARALLAX
+#ifdef SHIFTED_UV
     // the footprint of the unshifted uv: the shifted one jumps between march steps
-    vec4 tex = textureGrad(albedo_map, uv, dFdx(fTexCoord), dFdy(fTexCoord));
+    // (none needed where the sampler has no mips and no anisotropy: vkd20/effects/texture.py)
+    vec4 tex = ALBEDO_LOD_FREE != 0 ? textureLod(albedo_map, uv, 0.0)
+                                    : textureGrad(albedo_map, uv, dFdx(fTexCoord), dFdy(fTexCoord));
 #else
     vec4 tex = texture(albedo_map, fTexCoord);
 #endif
@@ -213,7 +232,7 @@ void main() {
     if (view == 2) { outColor = vec4(n * 0.5 + 0.5, 1.0); return; }
     if (view == 3) { outColor = vec4(uv, 0.0, 1.0); return; }
     if (view == 4) {
-        float z = -(u.view * vec4(fWorldPos, 1.0)).z;
+        float z = -(u.view * vec4(P, 1.0)).z;
         // linear from near (0) to far (1); with an infinite far plane 1 - near / z, 1 at infinity
         float d = u.modes.z != 0 ? z : u.depth_range.z > 0.5 ? 1.0 - u.depth_range.x / z
                 : (z - u.depth_range.x) / (u.depth_range.y - u.depth_range.x);
@@ -221,9 +240,18 @@ void main() {
         return;
     }
     if (view == 5) { outColor = vec4(tangent * 0.5 + 0.5, 1.0); return; }
+    if (view == 6) {          // the relief ray's loop turns over pixelrelief.max_steps (1: it ran out); 0 without
+#ifdef PIXELRELIEF
+        float steps = relief.steps / float(PR_MAX_STEPS);
+#else
+        float steps = 0.0;
+#endif
+        outColor = vec4(steps, steps, steps, 1.0);
+        return;
+    }
 
-    vec3 v = normalize(u.eye.xyz - fWorldPos);
-    vec3 l = normalize(u.light_pos.xyz - fWorldPos);
+    vec3 v = normalize(u.eye.xyz - P);
+    vec3 l = normalize(u.light_pos.xyz - P);
     vec3 lv = v;                  // the normal, light and view vectors the BRDF sees, in one space
     vec3 ln = n;
 #ifdef TBN_VERTEX

@@ -14,11 +14,12 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 ambient;         // linear rgb
     vec4 base_color;      // linear rgb multiplied into the albedo
     vec4 material;        // x specular, y shininess, z reflectivity r, w specular mode (0 blinn-phong, 1 lab)
-    vec4 depth_range;     // x near, y far (for the linear depth view), z 1: infinite far (y unused)
+    vec4 depth_range;     // x near, y far (for the linear depth view), z 1: infinite far (y unused),
+                          // w 1: clip z is [-1, 1] (GL's default), for a shader writing gl_FragDepth
     vec4 tess;            // x inner level, y outer level, z displacement scale, w normal step (edge fraction)
     vec4 disp_kernel;     // x kernel radius, y sigma, z sampling: for the sidecar only; the TES takes them as
                           // specialization constants (see d20.tese)
     vec4 viewport;        // x width, y height (pixels), z pixels per segment (adaptive levels), w max level
-    ivec4 modes;          // x view (0 shaded 1 albedo 2 normal 3 uv 4 depth 5 tangent), y bumps "in",
+    ivec4 modes;          // x view (0 shaded 1 albedo 2 normal 3 uv 4 depth 5 tangent 6 steps), y bumps "in",
                           // z depth view writes the eye-space depth itself (render(depth=True))
 } u;

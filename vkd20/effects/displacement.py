@@ -365,7 +365,7 @@ def describe(scene: Scene, levels: tuple[float, float], patches: int, tris: int,
 
 
 EFFECT = Effect(
-    name="displacement", order=50, default_on=True,
+    name="displacement", order=50,
     binding=BindingSpec(4, "displacement_map", "sampler2D", ("tessellation_evaluation", "fragment")),
     keys={"textures.displacement": ("numberline_df_inv.png", string_check)},
     section=(Displacement, CHECKS), lengths=("scale",),

@@ -43,11 +43,19 @@ def features(scene: Scene) -> frozenset[str]:
 
 MODE = Mode.of({"fragment": ("TEXTURE",)})
 
+def specialization(scene: Scene):
+    """ALBEDO_LOD_FREE: the sampler has no mips and no anisotropy, so the level of detail decides nothing (one
+    filter for minification and magnification): a lookup at a uv that a relief ray moved needs no footprint
+    (textureLod 0 instead of textureGrad, cheaper on llvmpipe)."""
+    s = scene.sampler
+    return (("fragment", ((11, "i", int(s.mipmap == "none" and s.anisotropy <= 1)),)),)
+
+
 EFFECT = Effect(
     name="texture", order=10, default_on=True,
     binding=BindingSpec(1, "albedo_map", "sampler2D", ("fragment",)),
     keys={"textures.albedo": ("numberline_hires.png", string_check),
           "material.specular_mode": ("blinn-phong", choice("blinn-phong", "lab"))},   # lab: 1 + tex.r * 100
     modes=(MODE,), mode=lambda scene: MODE,
-    load=load, source_paths=paths, features=features,
+    load=load, source_paths=paths, features=features, specialization=specialization,
     uniforms={"material.w": lambda scene, frame: 1.0 if scene.material.specular_mode == "lab" else 0.0})

@@ -180,7 +180,8 @@ class GLRenderer:
         plan = frame.plan
         mats, reversed_depth = frame.gpu.matrices, plan.reversed_depth
         gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}
-        self._ubo.write(frame_uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, float(self._max_level)))
+        self._ubo.write(frame_uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, float(self._max_level),
+                                           clip_z_signed=not reversed_depth))
         new_target = _framebuffer_key(scene, precision, reversed_depth) not in self._framebuffers
         fbo, resolve = self._framebuffer(scene, precision, reversed_depth)
         try:

@@ -14,15 +14,16 @@ import numpy as np
 from vkd20.errors import RenderError
 from vkd20.scene import load_scene, with_overrides
 from vkd20.studies.common import (
-    HIGHEST,
     LAB,
     RELIEF,
     StudyRun,
     Timing,
+    converged,
     depth_error,
     depth_reference,
     flip_error,
     markdown_table,
+    moves,
     progress,
     psnr,
     reference,
@@ -137,9 +138,9 @@ def accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], re
 def _accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], repeats: int,
                     warmup: int) -> list[dict]:
     w, h = size
-    best = with_overrides(base, **dict(HIGHEST))
+    best = converged(base)
     ref = reference(renderer, base, size)
-    ref_depth = depth_reference(renderer, best, size) if base.has("displacement") else None
+    ref_depth = depth_reference(renderer, best, size)
     # Configurations that resolve to the same scene (the default reached from several knobs) are measured
     # once, so identical settings report identical numbers.
     scenes = [with_overrides(base, size=[max(1, round(w * c.scale)), max(1, round(h * c.scale))], **dict(c.changes))
@@ -157,7 +158,7 @@ def _accuracy_study(renderer, base, cfgs: list[Config], size: tuple[int, int], r
                "psnr_db": psnr(ref, test), "depth_err_mean": "",
                "triangles": result.sidecar["pipeline_statistics"]["clipping_invocations"],
                "is_default": cfg.knob == "default"}
-        if ref_depth is not None and scene.has("displacement"):
+        if moves(scene):
             row["depth_err_mean"] = depth_error(renderer, scene, ref_depth, size, base.camera.far - base.camera.near)
         rows.append(row)
     _mark_fronts(rows, [i for i, sc in enumerate(scenes) if sc.has("displacement")])

@@ -23,6 +23,7 @@ from vkd20.scene import with_overrides
 
 # The reference: the converged surface (docs/tessellation.md shows it is: its FLIP to a finer setting is
 # 0.0003, a hundredth of the lab's method's error), rendered at twice the size and averaged down.
+# (The relief of the base scene, whichever technique draws it, replaced by displacement: converged().)
 HIGHEST = (("displacement.levels", "adaptive"), ("displacement.subdivide", 16),
            ("displacement.pixels_per_segment", 1.0), ("displacement.normals", "pixel"),
            ("displacement.patches_per_draw", 64), ("sampler.filter", "linear"), ("sampler.mipmap", "linear"),
@@ -37,8 +38,9 @@ RELIEF = (("flat (no relief)", (("effects", ["texture", "envmap"]),)),
           ("parallax 8-32", (("effects", ["texture", "envmap", "parallax"]),)),
           ("parallax 16-64", (("effects", ["texture", "envmap", "parallax"]), ("parallax.min_steps", 16),
                               ("parallax.max_steps", 64), ("parallax.refine", 6))),
-          ("displacement, lab 64/1", LAB),
-          ("displacement (default)", ()),
+          ("displacement, lab 64/1", (("effects", ["texture", "envmap", "displacement"]), *LAB)),
+          ("displacement (default)", (("effects", ["texture", "envmap", "displacement"]),)),
+          ("pixel relief (ray-cast)", (("effects", ["texture", "envmap", "pixelrelief"]),)),
           ("relief mesh (CPU), pixel normals", (("effects", ["texture", "envmap", "meshrelief"]),)),
           ("relief mesh (CPU), vertex normals", (("effects", ["texture", "envmap", "meshrelief"]),
                                                  ("meshrelief.normals", "vertex"))))
@@ -55,7 +57,7 @@ class StudyRun:
     quick: bool
     device: str
     renderer: object                 # the shared vkd20.Renderer (studies that need their own make it)
-    scene: str = "full"
+    scene: str = "tessellated"      # the accuracy study's: displacement's knobs
     knobs: tuple[str, ...] = ()
     levels: tuple[float, ...] = ()
 
@@ -153,9 +155,24 @@ def depth_error(renderer, scene, ref_depth, size: tuple[int, int], span: float) 
     return float(np.mean(np.abs(dimg[..., 0] - ref_depth[0])[both]) * span)
 
 
+RELIEF_EFFECTS = ("displacement", "meshrelief", "parallax", "pixelrelief", "normalmap")
+
+
+def converged(base):
+    """The converged surface of a scene: its relief (whichever technique draws it, or none) as displacement at
+    HIGHEST, its other effects as they are."""
+    effects = [e for e in base.effects if e not in RELIEF_EFFECTS] + ["displacement"]
+    return with_overrides(base, effects=effects, **dict(HIGHEST))
+
+
+def moves(scene) -> bool:
+    """Whether a scene's relief moves what the depth buffer sees (the others' depth is the flat die's)."""
+    return scene.has("displacement") or scene.has("meshrelief") or scene.has("pixelrelief")
+
+
 def reference(renderer, base, size: tuple[int, int]) -> np.ndarray:
-    """The converged reference of a scene: HIGHEST, supersampled (2x2)."""
-    return supersampled(renderer, base, size, **dict(HIGHEST))
+    """The converged reference of a scene: converged(base), supersampled (2x2)."""
+    return supersampled(renderer, converged(base), size)
 
 
 def flip_error(reference_srgb: np.ndarray, test_srgb: np.ndarray) -> float:

@@ -25,6 +25,7 @@ LAB = {"displacement.levels": "fixed", "displacement.subdivide": 1, "displacemen
 CONVERGED = {"displacement.levels": "adaptive", "displacement.subdivide": 16, "displacement.normals": "pixel",
              "displacement.pixels_per_segment": 1.0, "displacement.patches_per_draw": 64}
 MESH_EFFECTS = ["texture", "envmap", "meshrelief"]     # the meshrelief preset's: the relief displaced on the CPU
+PIXEL_EFFECTS = ["texture", "envmap", "pixelrelief"]    # the full preset's: the relief ray-cast per pixel
 FINER = {**CONVERGED, "displacement.subdivide": 32, "displacement.pixels_per_segment": 0.7}
 
 
@@ -46,7 +47,7 @@ def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], lis
     rows, facts = [], {}
     with reference_budget():      # the references alone need more triangles
         with Renderer() as r:
-            for preset in ("full", "lab3-4-displacement"):
+            for preset in ("tessellated", "lab3-4-displacement"):
                 base = with_overrides(load_scene(preset), size=list(size))
                 truth = {"effects": [e for e in base.effects if e != "normalmap"]}
                 ref = supersampled(r, base, size, **truth, **CONVERGED)
@@ -54,7 +55,7 @@ def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], lis
                 facts[f"{preset}: converged vs finer FLIP"] = flip_error(ref, finer)
                 cases = {"lab's method (fixed 64/1, TES normals, one patch per face)": with_overrides(base, **LAB),
                          "default": base}
-                if preset == "full":
+                if preset == "tessellated":
                     # What `make render` drew before this round: the 8-bit raised normal map on the lab's engraving.
                     cases["before this round (lab's method + raised 8-bit normal map)"] = with_overrides(
                         base, effects=["texture", "envmap", "normalmap", "displacement"],
@@ -62,6 +63,7 @@ def convergence_study(size=(800, 800), rounds: int = 5) -> tuple[list[dict], lis
                     cases["default + normal map (doubled relief)"] = with_overrides(
                         base, effects=["texture", "envmap", "normalmap", "displacement"])
                     cases["relief mesh (preset meshrelief)"] = with_overrides(base, effects=MESH_EFFECTS)
+                    cases["pixel relief (preset full)"] = with_overrides(base, effects=PIXEL_EFFECTS)
                 for s in cases.values():
                     r.render(s, precision="8bit")
                 times = {k: [] for k in cases}
@@ -86,7 +88,8 @@ def _grazing_rows(r, size) -> list[dict]:
                           **{f"camera.{k}": v for k, v in close_up_camera(80.0, 1.2).items()})
     ref_depth = r.render(with_overrides(base, view="depth", **CONVERGED)).image
     ref_normal = r.render(with_overrides(base, view="normal", **CONVERGED)).image
-    for name, extra in (("lab's method", LAB), ("default", {}), ("relief mesh", {"effects": MESH_EFFECTS})):
+    for name, extra in (("lab's method", LAB), ("default", {}), ("relief mesh", {"effects": MESH_EFFECTS}),
+                        ("pixel relief", {"effects": PIXEL_EFFECTS})):
         s = with_overrides(base, **extra)
         dep = r.render(with_overrides(s, view="depth")).image
         nrm = r.render(with_overrides(s, view="normal")).image
@@ -107,7 +110,7 @@ def _camera_rows(r, size) -> list[dict]:
     """Triangles follow the view: the default scene on an orbit of growing distance."""
     cameras = []
     for dist in (1.8, 2.5, 4.0, 6.0, 10.0):
-        s = with_overrides(load_scene("full"), size=list(size), **{"camera.eye": list(orbit_eye(25, 20, dist))})
+        s = with_overrides(load_scene("tessellated"), size=list(size), **{"camera.eye": list(orbit_eye(25, 20, dist))})
         st = r.render(s).sidecar
         cameras.append({"distance": dist, "triangles": st["pipeline_statistics"]["clipping_invocations"],
                         "patches_drawn": st["pipeline_statistics"]["tessellation_control_shader_patches"],

@@ -18,7 +18,8 @@ TEXEL_BYTES = {"R8G8B8A8_SRGB": 4, "R8G8B8A8_UNORM": 4, "R16_UNORM": 2, "R16G16B
 
 def effects_study(renderer, size, repeats, warmup) -> list[dict]:
     cases = [(name, load_scene(name)) for name in ("lab3-1-texture", "lab3-2-envmap", "lab3-3-normalmap",
-                                                   "parallax", "lab3-4-displacement", "full", "meshrelief")]
+                                                   "parallax", "lab3-4-displacement", "full", "tessellated",
+                                                   "meshrelief", "pixelrelief")]
     tex = load_scene("lab3-1-texture")
     cases += [("texture + envmap", with_overrides(tex, effects=["texture", "envmap"])),
               ("texture + normalmap", with_overrides(tex, effects=["texture", "normalmap"])),
@@ -27,6 +28,7 @@ def effects_study(renderer, size, repeats, warmup) -> list[dict]:
               ("texture + parallax", with_overrides(tex, effects=["texture", "parallax"])),
               ("texture + displacement", with_overrides(tex, effects=["texture", "displacement"])),
               ("texture + meshrelief", with_overrides(tex, effects=["texture", "meshrelief"])),
+              ("texture + pixelrelief", with_overrides(tex, effects=["texture", "pixelrelief"])),
               ("none (base colour)", with_overrides(tex, effects=[]))]
     rows = []
     for name, scene in progress(cases, "effects"):

@@ -24,7 +24,7 @@ from vkd20.studies.common import StudyRun, flip_error, markdown_table, progress,
 COLUMNS = ["preset", "vulkan_call_ms", "gl_call_ms", "vulkan_over_gl", "vulkan_gpu_ms", "gl_time_elapsed_ms",
            "vulkan_process_s", "gl_process_s", "process_vulkan_over_gl", "primitives", "primitives_equal", "flip"]
 PRESETS = ("lab3-1-texture", "lab3-2-envmap", "lab3-3-normalmap", "parallax", "lab3-4-displacement",
-           "lab3-4-as-written", "full")
+           "lab3-4-as-written", "tessellated", "full")
 
 
 LIMIT_COLUMNS = ["question", "opengl_name", "opengl", "vulkan_name", "vulkan"]

@@ -31,7 +31,7 @@ LEVERS = (("full, subdivide 24", {"displacement.subdivide": 24}),
 
 
 def cases(size: tuple[int, int], workdir: Path, levers: bool = True) -> list[tuple[str, object]]:
-    full = with_overrides(load_scene("full"), size=list(size))
+    full = with_overrides(load_scene("tessellated"), size=list(size))
     bare = with_overrides(full, effects=["texture", "envmap"])
     out = [("full (hybrid draw)", full),
            ("full, every patch tessellated", with_overrides(full, **{"displacement.draw": "tessellated"})),
@@ -69,7 +69,7 @@ def estimates(size: tuple[int, int]) -> list[dict]:
     from vkd20.frame import FramePlanner
     from vkd20.tessellator import counts
 
-    scene = with_overrides(load_scene("full"), size=list(size))
+    scene = with_overrides(load_scene("tessellated"), size=list(size))
     f = FramePlanner().prepare(scene, max_level=64.0)
     inner, outer = adaptive_levels(f.gpu.scene, f.mesh, f.patch_info, f.gpu.matrices, 64.0)
     p = f.mesh.positions.reshape(-1, 3, 3)

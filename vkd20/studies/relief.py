@@ -1,6 +1,7 @@
 """`bench --study relief`: the lab's question "when is displacement better than normal mapping, and vice
 versa?" answered by measurement. Each relief technique (none, the normal map, parallax occlusion mapping,
-the lab's displacement, the converged default, the relief mesh displaced on the CPU) renders the full scene
+the lab's displacement, the converged default, the relief mesh displaced on the CPU, the relief ray-cast
+per pixel) renders the full scene
 at the default camera and at close-ups of the "20" from 0, 60 and 80 degrees off its normal; each is compared
 by FLIP with the converged displaced surface at that camera (studies.common.HIGHEST, 2x2 supersampled) and,
 where it moves the geometry, by its mean depth error, and timed on the 8-bit path (GPU timestamps, medians
@@ -15,13 +16,14 @@ import time
 from vkd20.renderer import Renderer
 from vkd20.scene import load_scene, with_overrides
 from vkd20.studies.common import (
-    HIGHEST,
     RELIEF,
     StudyRun,
+    converged,
     depth_error,
     depth_reference,
     flip_error,
     markdown_table,
+    moves,
     progress,
     reference,
     reference_budget,
@@ -30,11 +32,6 @@ from vkd20.studies.convergence import close_up_camera
 
 COLUMNS = ["camera", "technique", "gpu_ms", "wall_ms", "flip", "depth_err", "triangles"]
 CAMERAS = (("default", None), ("close-up 0 deg", 0.0), ("close-up 60 deg", 60.0), ("close-up 80 deg", 80.0))
-
-
-def moves(scene) -> bool:
-    """Whether a technique moves the geometry (the others' depth is the flat die's)."""
-    return scene.has("displacement") or scene.has("meshrelief")
 
 
 def relief_study(size=(800, 800), rounds: int = 5, warmup: int = 2) -> list[dict]:
@@ -46,7 +43,7 @@ def relief_study(size=(800, 800), rounds: int = 5, warmup: int = 2) -> list[dict
                 if angle is not None:
                     base = with_overrides(base, camera=close_up_camera(angle, 1.2))
                 ref = reference(r, base, size)
-                ref_depth = depth_reference(r, with_overrides(base, **dict(HIGHEST)), size)
+                ref_depth = depth_reference(r, converged(base), size)
                 scenes = [(name, with_overrides(base, **dict(ch))) for name, ch in RELIEF]
                 for _ in range(warmup):
                     for _, s in scenes:

@@ -1,0 +1,144 @@
+// Relief ray-cast per pixel (vkd20/effects/pixelrelief.py), included by d20.frag under PIXELRELIEF.
+//
+// The surface is S(u, v) = P(u, v) + s h(u, v) N, as displaced in d20.tese, h the bilinear interpolation of
+// the filtered 16-bit map. Along the view ray, d in [0, 1] is the depth below the relief's top plane in units
+// of |s|; the surface's depth is D = h for an engraving (s < 0), 1 - h for bumps, and the ray meets the
+// surface where D(uv(d)) = d. Cell space: X = uv * size - 0.5, so texel centres are integers and cell c spans
+// [c, c + 1]; cells -1 and size - 1 reach to infinity, where the clamped sampler repeats the edge texels.
+//
+// Written for llvmpipe, where an `if` does not branch (every lane pays for both sides) and a loop ends once
+// all 16 lanes of a 4x4 block are done: one loop whose every iteration does the same work, the exact test in
+// the ray's current cell and one node of the quadtree, and no work outside it that only some pixels need.
+
+// RGBA16_UNORM with a mip chain made on the CPU: level 0 r height, g b its gradient (as displacement's map,
+// so the same per-pixel normals), a the least depth of the cell's bilinear patch; level k > 0, a: the least
+// depth of the node's children (conservative: every node bounds the cells it spans).
+layout(set = 0, binding = 6) uniform sampler2D relief_map;
+layout(constant_id = 20) const float PR_SCALE = -0.1;     // s, world units (GPU units here; negative: engraved)
+layout(constant_id = 21) const int PR_START_LEVEL = 3;    // the level a ray starts at
+layout(constant_id = 22) const int PR_MAX_STEPS = 96;     // loop iterations at most
+
+#if defined(RELIEF_DEPTH_LESS)
+layout(depth_less) out float gl_FragDepth;
+#elif defined(RELIEF_DEPTH_GREATER)
+layout(depth_greater) out float gl_FragDepth;
+#endif
+
+struct ReliefHit { vec2 uv; vec3 pos; vec3 normal; float steps; };
+
+const float PR_FAR = 1e30;
+
+// Where the ray X0 + dX d leaves the box [lo, lo + extent) of a node (a cell: extent 1) ahead of it, on
+// each axis: inv = 1 / dX; `end` marks an axis whose side ahead is unbounded (the first or last node of a
+// row or column, or no motion along it).
+float pr_exit(vec2 X0, vec2 inv, vec2 ahead, vec2 lo, float extent, bvec2 end) {
+    vec2 t = (lo + ahead * extent - X0) * inv;
+    return min(end.x ? PR_FAR : t.x, end.y ? PR_FAR : t.y);
+}
+
+// The first t in [0, tmax] where f(t) = a t^2 + b t + c <= 0, given c > 0; tmax + 1 if none.
+float pr_first_root(float a, float b, float c, float tmax) {
+    float t = tmax + 1.0;
+    float disc = b * b - 4.0 * a * c;
+    if (abs(a) < 1e-12) {
+        t = b < 0.0 ? -c / b : t;
+    } else if (disc >= 0.0) {
+        float q = -0.5 * (b + (b >= 0.0 ? 1.0 : -1.0) * sqrt(disc));    // the stable pair of roots
+        float r1 = q / a, r2 = q != 0.0 ? c / q : r1;
+        float lo = min(r1, r2), hi = max(r1, r2);
+        t = lo >= 0.0 ? lo : hi >= 0.0 ? hi : t;
+    }
+    float ft = (a * tmax + b) * tmax + c;
+    return ft <= 0.0 ? min(t, tmax) : t;      // the ray is below at the cell's end: a root, whatever rounding says
+}
+
+ReliefHit pixel_relief(vec3 n) {
+    ReliefHit r = ReliefHit(fTexCoord, fWorldPos, n, 0.0);
+    vec3 dpx = dFdx(fWorldPos), dpy = dFdy(fWorldPos);
+    vec2 dux = dFdx(fTexCoord), duy = dFdy(fTexCoord);
+    float det = dux.x * duy.y - dux.y * duy.x;
+    vec3 pu = vec3(0.0), pv = vec3(0.0);
+    if (abs(det) > 1e-20) {
+        pu = (dpx * duy.y - dpy * dux.y) / det;       // [Pu Pv] [dux duy] = [dpx dpy], exact on a flat face
+        pv = (dpy * dux.x - dpx * duy.x) / det;
+    }
+    vec3 v = normalize(fWorldPos - u.eye.xyz);
+    float vn = min(dot(v, n), -1e-4);                 // edge-on or from behind: the steepest ray there is
+    float g11 = dot(pu, pu), g12 = dot(pu, pv), g22 = dot(pv, pv);
+    float gdet = g11 * g22 - g12 * g12;
+    vec3 vt = v - dot(v, n) * n;
+    vec2 rhs = vec2(dot(vt, pu), dot(vt, pv));
+    // uv per unit of z (the offset along N): the ray moves (a, b) z / vn in uv
+    vec2 duv_dz = gdet > 0.0 ? vec2(g22 * rhs.x - g12 * rhs.y, g11 * rhs.y - g12 * rhs.x) / (gdet * vn) : vec2(0.0);
+    float top = max(PR_SCALE, 0.0), height = abs(PR_SCALE);
+    // z(d) = top - height d, uv(d) = uv + duv_dz z(d): in cell space X(d) = X0 + dX d
+    vec2 size = vec2(textureSize(relief_map, 0));
+    vec2 X0 = (fTexCoord + duv_dz * top) * size - 0.5;
+    vec2 dX = -duv_dz * height * size;
+    vec2 nudge = sign(dX) * (1.0 / 512.0);            // a point on a cell's border belongs to the cell ahead
+    vec2 ahead = step(0.0, dX);                       // 1 where the ray moves towards +X
+    vec2 inv = 1.0 / mix(vec2(1.0), dX, notEqual(dX, vec2(0.0)));
+    bvec2 still = equal(dX, vec2(0.0));
+    int top_level = textureQueryLevels(relief_map) - 1;
+    int level = min(PR_START_LEVEL, top_level);
+    float d = 0.0, hit = 1.0;
+    bool done = height == 0.0, flat_hit = done;
+    int i = 0;
+    for (; i < PR_MAX_STEPS && !done; ++i) {
+        vec2 X = X0 + dX * d;
+        vec2 cell = clamp(floor(X + nudge), vec2(-1.0), size - 1.0);
+        // the exact test: the bilinear patch over this cell, along the ray from d to where it leaves the cell
+        bvec2 cell_end = bvec2(uvec2(still) | (uvec2(greaterThanEqual(cell, size - 1.0)) & uvec2(ahead))
+                               | (uvec2(lessThanEqual(cell, vec2(-1.0))) & uvec2(1.0 - ahead)));
+        float exit0 = pr_exit(X0, inv, ahead, cell, 1.0, cell_end);
+        vec4 g = textureGather(relief_map, (cell + 1.0) / size, 0);   // x (c, c+1), y (c+1, c+1), z (c+1, c), w c
+        vec4 D = PR_SCALE < 0.0 ? g : 1.0 - g;
+        vec2 x0 = X - cell;
+        float k1 = D.z - D.w, k2 = D.x - D.w, k3 = D.w - D.z - D.x + D.y;
+        float c0 = D.w + k1 * x0.x + k2 * x0.y + k3 * x0.x * x0.y - d;
+        float c1 = k1 * dX.x + k2 * dX.y + k3 * (x0.x * dX.y + x0.y * dX.x) - 1.0;
+        float c2 = k3 * dX.x * dX.y;
+        float tmax = min(exit0, 1.0) - d;
+        float t = c0 <= 0.0 ? 0.0 : pr_first_root(c2, c1, c0, tmax);
+        bool found = t <= tmax;
+        hit = found ? d + t : hit;
+        flat_hit = found && all(equal(g, vec4(0.0)));
+        // The quadtree: a node whose least depth the ray stays above is passed whole. Done by every ray, also
+        // one that just met the surface: a loop of 0 or 1 turns around it, which blocks whose rays all hit
+        // could skip, measured slower.
+        float scale = exp2(float(level));
+        vec2 lsize = max(floor(size / scale), vec2(1.0));            // the level's size, as a mip chain's
+        vec2 node = clamp(floor(max(cell, vec2(0.0)) / scale), vec2(0.0), lsize - 1.0);
+        float dmin = texelFetch(relief_map, ivec2(node), level).a;
+        bvec2 node_end = bvec2(uvec2(still) | (uvec2(greaterThanEqual(node, lsize - 1.0)) & uvec2(ahead))
+                               | (uvec2(lessThanEqual(node, vec2(0.0))) & uvec2(1.0 - ahead)));
+        float exitL = pr_exit(X0, inv, ahead, node * scale, scale, node_end);
+        bool above = d < dmin;
+        float next = max(exit0, above ? min(dmin, exitL) : d);
+        // met the node's floor inside it: finer; passed over all of it: coarser
+        level = clamp(above && dmin >= exitL ? level + 1 : level - 1, 0, top_level);
+        done = found || next >= 1.0;
+        hit = found ? hit : next >= 1.0 ? 1.0 : hit;
+        d = next;
+    }
+    if (!done) hit = d;                                 // out of steps: where the walk got to
+    r.steps = float(i);
+    float z = top - height * clamp(hit, 0.0, 1.0);
+    r.uv = fTexCoord + duv_dz * z;
+    r.pos = fWorldPos + v * (z / vn);
+    // the surface normal at the hit, from the map's gradient, as displacement's per-pixel normals
+    vec2 grad = (textureLod(relief_map, r.uv, 0.0).gb - 0.5) * 0.25 * size;     // dh per unit of u and v
+    vec3 m = cross(pu + PR_SCALE * grad.x * n, pv + PR_SCALE * grad.y * n);
+    float len2 = dot(m, m);
+    m = len2 > 0.0 ? m * inversesqrt(len2) : n;
+    m = dot(m, n) < 0.0 ? -m : m;                       // a mirrored UV map flips the cross product
+    // the depth buffer sees the hit: Vulkan's clip z is [0, 1]; the GL twin's standard depth [-1, 1]
+    vec4 clip = u.proj * (u.view * vec4(r.pos, 1.0));
+    float ndc = clip.z / clip.w;
+    // Where the ray met a cell whose four heights are 0 (the face itself, most of the die), the fragment is
+    // the hit: the flat frame's normal and depth exactly (a select: llvmpipe's `if`s do not branch, and a
+    // loop of 0 or 1 turns around the work above measured slower than doing it everywhere).
+    r.normal = flat_hit ? n : m;
+    gl_FragDepth = flat_hit ? gl_FragCoord.z : u.depth_range.w > 0.5 ? 0.5 * ndc + 0.5 : ndc;
+    return r;
+}
