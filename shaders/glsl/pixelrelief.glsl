@@ -28,17 +28,9 @@ struct ReliefHit { vec2 uv; vec3 pos; vec3 normal; float steps; };
 
 const float PR_FAR = 1e30;
 
-// Where the ray X0 + dX d leaves the box [lo, lo + extent) of a node (a cell: extent 1) ahead of it, on
-// each axis: inv = 1 / dX; `end` marks an axis whose side ahead is unbounded (the first or last node of a
-// row or column, or no motion along it).
-float pr_exit(vec2 X0, vec2 inv, vec2 ahead, vec2 lo, float extent, bvec2 end) {
-    vec2 t = (lo + ahead * extent - X0) * inv;
-    return min(end.x ? PR_FAR : t.x, end.y ? PR_FAR : t.y);
-}
-
-// The first t in [0, tmax] where f(t) = a t^2 + b t + c <= 0, given c > 0; tmax + 1 if none.
+// The first t in [0, tmax] where f(t) = a t^2 + b t + c <= 0, given c > 0 and that there is one.
 float pr_first_root(float a, float b, float c, float tmax) {
-    float t = tmax + 1.0;
+    float t = tmax;
     float disc = b * b - 4.0 * a * c;
     if (abs(a) < 1e-12) {
         t = b < 0.0 ? -c / b : t;
@@ -48,8 +40,7 @@ float pr_first_root(float a, float b, float c, float tmax) {
         float lo = min(r1, r2), hi = max(r1, r2);
         t = lo >= 0.0 ? lo : hi >= 0.0 ? hi : t;
     }
-    float ft = (a * tmax + b) * tmax + c;
-    return ft <= 0.0 ? min(t, tmax) : t;      // the ray is below at the cell's end: a root, whatever rounding says
+    return clamp(t, 0.0, tmax);      // a root there is, whatever rounding says
 }
 
 ReliefHit pixel_relief(vec3 n) {
@@ -77,31 +68,35 @@ ReliefHit pixel_relief(vec3 n) {
     vec2 dX = -duv_dz * height * size;
     vec2 nudge = sign(dX) * (1.0 / 512.0);            // a point on a cell's border belongs to the cell ahead
     vec2 ahead = step(0.0, dX);                       // 1 where the ray moves towards +X
-    vec2 inv = 1.0 / mix(vec2(1.0), dX, notEqual(dX, vec2(0.0)));
-    bvec2 still = equal(dX, vec2(0.0));
+    vec2 inv = mix(vec2(PR_FAR), 1.0 / dX, notEqual(dX, vec2(0.0)));
     int top_level = textureQueryLevels(relief_map) - 1;
     int level = min(PR_START_LEVEL, top_level);
     float d = 0.0, hit = 1.0;
     bool done = height == 0.0, flat_hit = done;
+    vec4 quad = vec4(1.0, 0.0, 0.0, 0.0);             // the hit cell's f(t) = z t^2 + y t + x over [0, w]
     int i = 0;
     for (; i < PR_MAX_STEPS && !done; ++i) {
         vec2 X = X0 + dX * d;
-        vec2 cell = clamp(floor(X + nudge), vec2(-1.0), size - 1.0);
-        // the exact test: the bilinear patch over this cell, along the ray from d to where it leaves the cell
-        bvec2 cell_end = bvec2(uvec2(still) | (uvec2(greaterThanEqual(cell, size - 1.0)) & uvec2(ahead))
-                               | (uvec2(lessThanEqual(cell, vec2(-1.0))) & uvec2(1.0 - ahead)));
-        float exit0 = pr_exit(X0, inv, ahead, cell, 1.0, cell_end);
-        vec4 g = textureGather(relief_map, (cell + 1.0) / size, 0);   // x (c, c+1), y (c+1, c+1), z (c+1, c), w c
+        // The ray's cell, and where it leaves it. Beyond the map's last texel centres the cells go on, one
+        // texel each, over the clamped sampler's constant edge.
+        vec2 cell = floor(X + nudge);
+        float exit0 = min((cell.x + ahead.x - X0.x) * inv.x, (cell.y + ahead.y - X0.y) * inv.y);
+        vec2 c = clamp(cell, vec2(-1.0), size - 1.0);
+        // the exact test: the bilinear patch over the cell, along the ray from d to where it leaves the cell
+        vec4 g = textureGather(relief_map, (c + 1.0) / size, 0);   // x (c, c+1), y (c+1, c+1), z (c+1, c), w c
         vec4 D = PR_SCALE < 0.0 ? g : 1.0 - g;
-        vec2 x0 = X - cell;
+        vec2 x0 = X - c;
         float k1 = D.z - D.w, k2 = D.x - D.w, k3 = D.w - D.z - D.x + D.y;
         float c0 = D.w + k1 * x0.x + k2 * x0.y + k3 * x0.x * x0.y - d;
         float c1 = k1 * dX.x + k2 * dX.y + k3 * (x0.x * dX.y + x0.y * dX.x) - 1.0;
         float c2 = k3 * dX.x * dX.y;
         float tmax = min(exit0, 1.0) - d;
-        float t = c0 <= 0.0 ? 0.0 : pr_first_root(c2, c1, c0, tmax);
-        bool found = t <= tmax;
-        hit = found ? d + t : hit;
+        // Below the surface at the cell's entry or exit, or at the ray's lowest point over the patch: it
+        // meets the patch in this cell (the root itself is solved once, after the loop).
+        float tm = c2 > 0.0 ? clamp(-c1 / (2.0 * c2), 0.0, tmax) : 0.0;
+        bool found = c0 <= 0.0 || (c2 * tmax + c1) * tmax + c0 <= 0.0 || (c2 * tm + c1) * tm + c0 <= 0.0;
+        quad = found ? vec4(c0, c1, c2, tmax) : quad;
+        hit = found ? d : hit;
         flat_hit = found && all(equal(g, vec4(0.0)));
         // The quadtree: a node whose least depth the ray stays above is passed whole. Done by every ray, also
         // one that just met the surface: a loop of 0 or 1 turns around it, which blocks whose rays all hit
@@ -110,9 +105,9 @@ ReliefHit pixel_relief(vec3 n) {
         vec2 lsize = max(floor(size / scale), vec2(1.0));            // the level's size, as a mip chain's
         vec2 node = clamp(floor(max(cell, vec2(0.0)) / scale), vec2(0.0), lsize - 1.0);
         float dmin = texelFetch(relief_map, ivec2(node), level).a;
-        bvec2 node_end = bvec2(uvec2(still) | (uvec2(greaterThanEqual(node, lsize - 1.0)) & uvec2(ahead))
-                               | (uvec2(lessThanEqual(node, vec2(0.0))) & uvec2(1.0 - ahead)));
-        float exitL = pr_exit(X0, inv, ahead, node * scale, scale, node_end);
+        // where the ray leaves the node; the first and last nodes of a row reach beyond (conservative: the
+        // walk then goes on cell by cell)
+        float exitL = min(((node.x + ahead.x) * scale - X0.x) * inv.x, ((node.y + ahead.y) * scale - X0.y) * inv.y);
         bool above = d < dmin;
         float next = max(exit0, above ? min(dmin, exitL) : d);
         // met the node's floor inside it: finer; passed over all of it: coarser
@@ -122,11 +117,13 @@ ReliefHit pixel_relief(vec3 n) {
         d = next;
     }
     if (!done) hit = d;                                 // out of steps: where the walk got to
+    else if (quad.x > 0.0) hit += pr_first_root(quad.z, quad.y, quad.x, quad.w);
     r.steps = float(i);
     float z = top - height * clamp(hit, 0.0, 1.0);
     r.uv = fTexCoord + duv_dz * z;
     r.pos = fWorldPos + v * (z / vn);
     // the surface normal at the hit, from the map's gradient, as displacement's per-pixel normals
+    // (the bilinear patch's own gradient, at no fetch, was measured: facets, 1.5x the FLIP close up)
     vec2 grad = (textureLod(relief_map, r.uv, 0.0).gb - 0.5) * 0.25 * size;     // dh per unit of u and v
     vec3 m = cross(pu + PR_SCALE * grad.x * n, pv + PR_SCALE * grad.y * n);
     float len2 = dot(m, m);
