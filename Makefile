@@ -6,7 +6,7 @@ APT_PKGS := mesa-vulkan-drivers libvulkan1 glslang-tools spirv-tools vulkan-vali
             libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
 SUDO     := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: deps venv spv spv-if-stale render test lint assets bench figures tess-sheet docs clean
+.PHONY: deps venv spv spv-if-stale render test lint mutate assets bench figures tess-sheet docs clean
 
 deps:  ## the apt packages, installing only the missing ones
 	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -33,11 +33,14 @@ render: $(STAMP) spv-if-stale  ## the default scene -> d20.png
 
 test: $(STAMP)  ## the committed SPIR-V must be current (no silent rebuild): `make spv` if this fails
 	$(PY) -m vkd20.spirv --check
-	$(PY) -m ruff check vkd20 tests
+	$(PY) -m ruff check vkd20 tests tools
 	$(PY) -m pytest -q
 
 lint: $(STAMP)
-	$(PY) -m ruff check vkd20 tests
+	$(PY) -m ruff check vkd20 tests tools
+
+mutate: $(STAMP) spv-if-stale  ## mutation testing of the geometry, loaders and writers: lists the surviving mutants (about 30 min)
+	$(PY) tools/mutate.py $(MUTATE_ARGS)
 
 assets: $(STAMP)
 	$(PY) -m vkd20 assets

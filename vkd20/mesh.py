@@ -7,6 +7,7 @@ Opposite faces carry numbers that sum to 21, as on a real die.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import warnings
@@ -315,7 +316,7 @@ def read_obj(path: Path) -> Mesh:
     parsed = _read_obj_fast(raw)
     if parsed is None:
         parsed = _read_obj_lines(path, raw.decode("latin-1"))
-    p, uv, names, file_normals = parsed
+    p, uv, names, file_normals, notes = parsed
     if len(p) == 0:
         raise UserError(f"{path}: no faces in OBJ file")
     for what, arr, limit in (("vertex position", p, MAX_COORDINATE), ("texture coordinate", uv, MAX_TEXCOORD)):
@@ -330,7 +331,13 @@ def read_obj(path: Path) -> Mesh:
         length = np.linalg.norm(file_normals, axis=2, keepdims=True)
         if np.isfinite(file_normals).all() and (length > 0).all():
             normals = (file_normals / length).reshape(-1, 3)
-    return placed(p, uv, names, origin, unit, normals, read_obj_material(path, raw))
+    material = read_obj_material(path, raw)
+    if notes:          # said with the frame's warnings, as an MTL's are
+        from vkd20.materials import MeshMaterial
+
+        m = material or MeshMaterial(path.name)
+        material = dataclasses.replace(m, warnings=(*m.warnings, *notes))
+    return placed(p, uv, names, origin, unit, normals, material)
 
 
 def placed(p: np.ndarray, uv: np.ndarray, names: list[str], origin: np.ndarray, unit: float,
@@ -430,7 +437,7 @@ def _read_obj_fast(raw: bytes):
             return None
         normals = vns[idx[:, 2::3] - 1]
     names = _group_names(lines)
-    return vs[idx[:, 0::per_corner] - 1], vts[idx[:, 1::per_corner] - 1], names, normals
+    return vs[idx[:, 0::per_corner] - 1], vts[idx[:, 1::per_corner] - 1], names, normals, []
 
 
 def _group_names(lines: _Lines) -> list[str]:
@@ -448,12 +455,43 @@ def _group_names(lines: _Lines) -> list[str]:
     return names
 
 
+def _face_corner(corner: str, counts: tuple[int, int, int], present: tuple[bool, bool], dangling: dict[str, int],
+                 lineno: int) -> tuple[int, int | None, int | None]:
+    """One `v/vt[/vn]` corner of an f line as 0-based indices; a vt or vn index into a file without any such
+    line becomes None and is noted in `dangling` (the kind -> the first line naming one)."""
+    idx = corner.split("/")
+    if len(idx) < 2 or not idx[1]:
+        raise ValueError("face corner without a vt index")
+    nv, nt, nn = counts
+    vi, ti = int(idx[0]), int(idx[1])
+    vi = vi - 1 if vi > 0 else nv + vi
+    ti = ti - 1 if ti > 0 else nt + ti
+    ni = int(idx[2]) if len(idx) > 2 and idx[2] else None
+    ni = None if ni is None else ni - 1 if ni > 0 else nn + ni
+    if ni is not None and not present[1]:
+        dangling.setdefault("vn", lineno)
+        ni = None
+    if not present[0]:
+        dangling.setdefault("vt", lineno)
+        ti = None
+    if not (0 <= vi < nv and (ti is None or 0 <= ti < nt) and (ni is None or 0 <= ni < nn)):
+        raise ValueError("index out of range")
+    return vi, ti, ni
+
+
 def _read_obj_lines(path: Path, text: str):
-    """The general reader: any polygon, relative indices; errors name the line."""
+    """The general reader: any polygon, relative indices; errors name the line. Faces that name vn (or vt)
+    indices in a file without any vn (vt) line, as some exporters write them, get computed normals (texture
+    coordinates 0) and one warning naming the first such line; an index beyond lines the file does have
+    stays an error."""
     vs, vts, vns = [], [], []
     pos, uv, nrm, names = [], [], [], []
     group = "g0"
-    for lineno, line in enumerate(text.splitlines(), 1):
+    lines = text.splitlines()
+    has_vt = any(line.lstrip().startswith("vt") and line.lstrip()[2:3] in (" ", "\t") for line in lines)
+    has_vn = any(line.lstrip().startswith("vn") and line.lstrip()[2:3] in (" ", "\t") for line in lines)
+    dangling: dict[str, int] = {}              # "vn" / "vt" -> the first line naming one the file lacks
+    for lineno, line in enumerate(lines, 1):
         parts = line.split("#", 1)[0].split()
         if not parts:
             continue
@@ -473,30 +511,22 @@ def _read_obj_lines(path: Path, text: str):
             elif parts[0] == "g":
                 group = parts[1] if len(parts) > 1 else group
             elif parts[0] == "f":
-                corners = []
-                for c in parts[1:]:
-                    idx = c.split("/")
-                    if len(idx) < 2 or not idx[1]:
-                        raise ValueError("face corner without a vt index")
-                    vi, ti = int(idx[0]), int(idx[1])
-                    vi = vi - 1 if vi > 0 else len(vs) + vi
-                    ti = ti - 1 if ti > 0 else len(vts) + ti
-                    ni = int(idx[2]) if len(idx) > 2 and idx[2] else None
-                    ni = None if ni is None else ni - 1 if ni > 0 else len(vns) + ni
-                    if not (0 <= vi < len(vs) and 0 <= ti < len(vts) and (ni is None or 0 <= ni < len(vns))):
-                        raise ValueError("index out of range")
-                    corners.append((vi, ti, ni))
+                corners = [_face_corner(c, (len(vs), len(vts), len(vns)), (has_vt, has_vn), dangling, lineno)
+                           for c in parts[1:]]
                 if len(corners) < 3:
                     raise ValueError("face with fewer than 3 corners")
                 for k in range(1, len(corners) - 1):
                     tri = [corners[0], corners[k], corners[k + 1]]
                     pos.append([vs[i] for i, _, _ in tri])
-                    uv.append([vts[t] for _, t, _ in tri])
+                    uv.append([vts[t] if t is not None else [0.0, 0.0] for _, t, _ in tri])
                     nrm.append([vns[n] if n is not None else [np.nan] * 3 for _, _, n in tri])
                     names.append(group)
         except ValueError as exc:
             raise UserError(f"{path}:{lineno}: bad OBJ line {line.strip()!r}: {exc}") from exc
     normals = np.array(nrm, dtype=np.float64).reshape(-1, 3, 3)
+    what = {"vn": "normals are computed", "vt": "texture coordinates are 0"}
+    notes = [f"{path}:{line}: faces name {kind} indices but the file has no {kind} lines: {what[kind]}"
+             for kind, line in dangling.items()]
     # the file's normals only where every corner has one (a file that gives some is treated as giving none)
     return (np.array(pos, dtype=np.float64).reshape(-1, 3, 3), np.array(uv, dtype=np.float64).reshape(-1, 3, 2),
-            names, normals if len(normals) and not np.isnan(normals).any() else None)
+            names, normals if len(normals) and not np.isnan(normals).any() else None, notes)

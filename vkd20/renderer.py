@@ -313,9 +313,10 @@ class _IndexBuffer:
 
 
 class Renderer:
-    def __init__(self, *, validation: bool = False, device: str | None = None, lavapipe_draw_cap: bool = True):
-        """lavapipe_draw_cap: split tessellated draws so none evaluates more than LAVAPIPE_TES_VERTICES
-        vertices (Mesa 22.3's lavapipe renders garbage beyond that; only the draw benchmark turns it off)."""
+    def __init__(self, *, validation: bool | str = False, device: str | None = None, lavapipe_draw_cap: bool = True):
+        """validation: True for the Khronos layer, "sync" with synchronization validation; lavapipe_draw_cap:
+        split tessellated draws so none evaluates more than LAVAPIPE_TES_VERTICES vertices (Mesa 22.3's
+        lavapipe renders garbage beyond that; only the draw benchmark turns it off)."""
         self.validation = validation
         self.lavapipe_draw_cap = lavapipe_draw_cap
         self.counters: Counter = Counter()
@@ -335,7 +336,6 @@ class Renderer:
         if self._closed:   # its Vulkan handles are gone: using them would crash the interpreter
             raise RenderError("this Renderer is closed; create a new one")
 
-    # ---- public -----------------------------------------------------------------------------------
     @property
     def validation_messages(self):
         return self._instance.log.problems()

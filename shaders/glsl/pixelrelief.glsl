@@ -4,11 +4,11 @@
 // the filtered 16-bit map. Along the view ray, d in [0, 1] is the depth below the relief's top plane in units
 // of |s|; the surface's depth is D = h for an engraving (s < 0), 1 - h for bumps, and the ray meets the
 // surface where D(uv(d)) = d. Cell space: X = uv * size - 0.5, so texel centres are integers and cell c spans
-// [c, c + 1]; cells -1 and size - 1 reach to infinity, where the clamped sampler repeats the edge texels.
+// [c, c + 1]; beyond the outermost centres the cells go on, one texel each, over the clamped edge texels.
 //
 // Written for llvmpipe, where an `if` does not branch (every lane pays for both sides) and a loop ends once
-// all 16 lanes of a 4x4 block are done: one loop whose every iteration does the same work, the exact test in
-// the ray's current cell and one node of the quadtree, and no work outside it that only some pixels need.
+// all 16 lanes of a 4x4 block are done: one loop whose every turn does the same work, the test in the ray's
+// current cell and one node of the quadtree; the root of the hit cell's quadratic once, after it.
 
 // RGBA16_UNORM with a mip chain made on the CPU: level 0 r height, g b its gradient (as displacement's map,
 // so the same per-pixel normals), a the least depth of the cell's bilinear patch; level k > 0, a: the least
@@ -16,7 +16,7 @@
 layout(set = 0, binding = 6) uniform sampler2D relief_map;
 layout(constant_id = 20) const float PR_SCALE = -0.1;     // s, world units (GPU units here; negative: engraved)
 layout(constant_id = 21) const int PR_START_LEVEL = 3;    // the level a ray starts at
-layout(constant_id = 22) const int PR_MAX_STEPS = 96;     // loop iterations at most
+layout(constant_id = 22) const int PR_MAX_STEPS = 96;     // loop turns at most
 
 #if defined(RELIEF_DEPTH_LESS)
 layout(depth_less) out float gl_FragDepth;

@@ -13,8 +13,9 @@ only the API, side by side with vkd20/renderer.py (the names of the Vulkan calls
 - descriptor set (set 0, binding N)    ->  texture unit N and uniform-block binding point 0
 - VkPipeline (stages, vertex input,    ->  a program (glCreateShader/glAttachShader/glLinkProgram), a VAO,
   rasterisation, depth, blend state)       glEnable/glDepthFunc/glFrontFace set before the draw
-- render pass + command buffer +       ->  a framebuffer, draws issued directly, glFinish; readback by
-  fence + copy to a buffer                 glReadPixels (multisampling resolved by glBlitFramebuffer)
+- render pass + command buffer +       ->  a framebuffer, draws issued directly and glFlush'ed (the frame
+  fence + copy to a buffer                 runs while Python goes on); readback by glReadPixels, which waits
+                                           for it (multisampling resolved by glBlitFramebuffer)
 - pipeline statistics query            ->  GL_PRIMITIVES_GENERATED (the primitives the last geometry stage
                                            emits: Vulkan's clipping invocations)
 

@@ -9,8 +9,10 @@ Every difference between the two dialects that our shaders meet, in the order `t
 3. `layout(constant_id = N) const T NAME = D;` (a specialization constant, set at pipeline creation
    through VkSpecializationInfo) becomes a plain constant with the scene's value: GL compiles the
    program again instead.
-4. `gl_VertexIndex` is `gl_VertexID` in GL (Vulkan's counts from the draw's first vertex, GL's too
-   for glDrawArrays; they differ for indexed draws with a vertex offset).
+4. `gl_VertexIndex` is `gl_VertexID` in GL: both include the draw's first vertex and an indexed draw's
+   base vertex (GL 4.6 / ARB_shader_draw_parameters' gl_BaseVertex is what tells them apart from the
+   index). The pair that differs is gl_InstanceIndex (includes firstInstance) and gl_InstanceID (does not);
+   our shaders read neither.
 5. The tessellation evaluation stage's winding: Vulkan's tessellation domain has its origin in the
    upper left, GL's in the lower left, so the same triangles are `cw` in Vulkan and `ccw` in GL.
 6. The defines of each variant (`glslangValidator -DNAME`) become `#define` lines after `#version`.

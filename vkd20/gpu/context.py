@@ -67,7 +67,9 @@ class Instance:
     One per process is enough: devices with different feature sets are made from it.
     """
 
-    def __init__(self, *, validation: bool = False, device_name: str | None = None):
+    def __init__(self, *, validation: bool | str = False, device_name: str | None = None):
+        """validation: the Khronos layer through a debug-utils messenger; "sync" adds its synchronization
+        validation (VK_VALIDATION_FEATURE_ENABLE_SYNCHRONIZATION_VALIDATION_EXT: hazards between commands)."""
         self.validation = validation
         self.log = ValidationLog()
         self.instance = None
@@ -100,9 +102,14 @@ class Instance:
                              | vk.VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT
                              | vk.VK_DEBUG_UTILS_MESSAGE_TYPE_PERFORMANCE_BIT_EXT),
                 pfnUserCallback=_on_message)
+        chain = messenger_info
+        if self.validation == "sync":         # kept in a named variable: the struct points into it
+            features = vk.VkValidationFeaturesEXT(
+                pEnabledValidationFeatures=[vk.VK_VALIDATION_FEATURE_ENABLE_SYNCHRONIZATION_VALIDATION_EXT],
+                pNext=messenger_info)
+            chain = features
         info = vk.VkInstanceCreateInfo(pApplicationInfo=app, ppEnabledLayerNames=layers or None,
-                                       ppEnabledExtensionNames=extensions or None,
-                                       pNext=messenger_info)
+                                       ppEnabledExtensionNames=extensions or None, pNext=chain)
         try:
             self.instance = vk.vkCreateInstance(info, None)
         except (vk.VkErrorIncompatibleDriver, vk.VkErrorInitializationFailed) as exc:

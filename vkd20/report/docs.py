@@ -88,8 +88,15 @@ def namespace(bench: Path) -> dict:
                 out.append(item)
         return out
 
-    return {**tables, "table": table, "rows": rows, "distinct": distinct, "min": min, "max": max, "len": len,
-            "sum": sum, "sorted": sorted, "str": str, "abs": abs, "round": round}
+    def paired(name: str, by: tuple[str, ...], column: str, a: str, b: str) -> list[tuple]:
+        """(key, row where column == a, row where column == b) for each key of the `by` columns that has both."""
+        got: dict[tuple, dict[str, SimpleNamespace]] = {}
+        for r in rows(name):
+            got.setdefault(tuple(getattr(r, c) for c in by), {})[getattr(r, column)] = r
+        return [(k, v[a], v[b]) for k, v in got.items() if a in v and b in v]
+
+    return {**tables, "table": table, "rows": rows, "distinct": distinct, "paired": paired, "min": min, "max": max,
+            "len": len, "sum": sum, "sorted": sorted, "str": str, "abs": abs, "round": round}
 
 
 def render(text: str, bench: Path, source: str = "template") -> str:

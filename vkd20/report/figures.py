@@ -55,7 +55,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 15    # the save() calls below, the turntable and the depth plot, for the progress report
+FIGURE_COUNT = 17    # the save() calls below, the turntable and the depth plot, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
@@ -111,6 +111,7 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         _lab_figures(shot, save, tmpdir)
         _views_and_wraps(r, shot, save, tmpdir)
         _comparisons(r, shot, save)
+        _porting_gallery(r, save)
         save("models.png", own_models(r, tmpdir))
         written.append(relief_turntable(r, out / "relief-turntable.webp"))
         progress.step("relief-turntable.webp")
@@ -123,12 +124,14 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
 RELIEF_TECHNIQUES = (("no relief", {"effects": ["texture", "envmap"]}),
                      ("normal map", {"effects": ["texture", "envmap", "normalmap"]}),
                      ("parallax occlusion", {"effects": ["texture", "envmap", "parallax"]}),
-                     ("displacement", {}))
+                     ("ray-cast relief", {"effects": ["texture", "envmap", "pixelrelief"]}),
+                     ("displacement", {"effects": ["texture", "envmap", "displacement"]}))
 
 
 def relief_turntable(r, path: Path, size: int = 160, frames: int = 24) -> Path:
-    """The four relief techniques side by side on one turntable (the same cameras): a normal map never
-    changes the silhouette, parallax flattens at grazing angles, displacement cuts the profile."""
+    """The relief techniques side by side on one turntable (the same cameras): a normal map never changes
+    the silhouette, parallax flattens at grazing angles, the ray-cast relief keeps the flat silhouette with
+    the engraving inside it, displacement cuts the profile."""
     from vkd20.animation import turntable
     from vkd20.animation_io import AnimationWriter
 
@@ -138,7 +141,7 @@ def relief_turntable(r, path: Path, size: int = 160, frames: int = 24) -> Path:
         for i in range(frames):
             panels = [(label, r.render(row[i], precision="8bit").rgba8[..., :3])
                       for (label, _), row in zip(RELIEF_TECHNIQUES, rows, strict=True)]
-            w.add_pixels(_labelled(panels, 4))
+            w.add_pixels(_labelled(panels, 5))
         w.finish(None)
     return path
 
@@ -230,7 +233,18 @@ def _comparisons(r, shot, save) -> None:
         (label, shot(full, size=[384, 384], **cams, **dict(changes)))
         for label, changes in (("normal map", {"effects": ["texture", "envmap", "normalmap"]}),
                                ("parallax occlusion", {"effects": ["texture", "envmap", "parallax"]}),
-                               ("displacement (default)", {}))], 3))
+                               ("ray-cast relief (default)", {"effects": ["texture", "envmap", "pixelrelief"]}),
+                               ("displacement", {"effects": ["texture", "envmap", "displacement"]}))], 4))
+
+
+def _porting_gallery(r, save) -> None:
+    """docs/porting.md: three porting mistakes made on purpose, and the two APIs' difference image."""
+    from vkd20.gl.renderer import GLRenderer
+    from vkd20.report.mistakes import difference, gallery
+
+    panels = [(label, _u8(img)) for label, img in gallery(r, GLRenderer)]
+    save("porting-mistakes.png", _labelled(panels, 5))
+    save("gl-vs-vulkan.png", _labelled(difference(r, GLRenderer), 3))
 
 
 def depth_resolution(distance: np.ndarray, near: float, far: float, convention: str) -> np.ndarray:

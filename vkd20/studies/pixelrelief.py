@@ -21,12 +21,14 @@ from vkd20.studies.common import (
     converged,
     depth_error,
     depth_reference,
+    downsample,
     flip_error,
     markdown_table,
     moves,
     progress,
     reference,
     reference_budget,
+    srgb,
 )
 from vkd20.studies.convergence import close_up_camera
 from vkd20.studies.relief import CAMERAS
@@ -34,6 +36,7 @@ from vkd20.studies.relief import CAMERAS
 COLUMNS = ["camera", "size", "config", "gpu_ms", "over_flat", "fragments_over_flat", "flip", "depth_err",
            "steps_mean", "steps_p99", "block_steps_mean"]
 PIXEL = ["texture", "envmap", "pixelrelief"]
+SUPERSAMPLED = "pixelrelief, 2x2 supersampled"
 
 
 def configs(quick: bool) -> list[tuple[str, dict]]:
@@ -45,7 +48,10 @@ def configs(quick: bool) -> list[tuple[str, dict]]:
     for steps in (16,) if quick else (8, 16, 32, 256):
         out.append((f"pixelrelief max_steps {steps}", {"effects": PIXEL, "pixelrelief.max_steps": steps}))
     out += [("relief mesh (CPU)", {"effects": ["texture", "envmap", "meshrelief"]}),
-            ("displacement (tessellated)", {"effects": ["texture", "envmap", "displacement"]})]
+            ("displacement (tessellated)", {"effects": ["texture", "envmap", "displacement"]}),
+            # every pixel's ray and shading at 2 x 2 points (rendered at twice the size, averaged down): what
+            # extra rays at the samples of every pixel, walls included, would gain at most, and cost at least
+            (SUPERSAMPLED, {"effects": PIXEL})]
     return out
 
 
@@ -66,7 +72,9 @@ def _camera_rows(renderer, base, cam_name: str, cfgs, rounds: int, warmup: int) 
     size = tuple(base.size)
     ref = reference(renderer, base, size)
     ref_depth = depth_reference(renderer, converged(base), size)
-    scenes = [(name, with_overrides(base, **ch)) for name, ch in cfgs]
+    big = [2 * size[0], 2 * size[1]]
+    scenes = [(name, with_overrides(base, **ch, **({"size": big} if name == SUPERSAMPLED else {})))
+              for name, ch in cfgs]
     for _ in range(warmup):
         for _, s in scenes:
             renderer.render(s, precision="8bit")
@@ -86,14 +94,16 @@ def _camera_rows(renderer, base, cam_name: str, cfgs, rounds: int, warmup: int) 
     rows = []
     for name, s in scenes:
         res = last[name]
+        ss = name == SUPERSAMPLED
+        test = srgb(downsample(renderer.render(s).image, 2)) if ss else res.rgba8[..., :3].astype("float32") / 255.0
         row = {"camera": cam_name, "size": f"{size[0]}x{size[1]}", "config": name,
                "gpu_ms": statistics.median(gpu[name]), "over_flat": statistics.median(ratio[name]),
                "fragments_over_flat": res.sidecar["pipeline_statistics"]["fragment_shader_invocations"] / frags_flat,
-               "flip": flip_error(ref, res.rgba8[..., :3].astype("float32") / 255.0),
+               "flip": flip_error(ref, test),
                "depth_err": (depth_error(renderer, s, ref_depth, size, base.camera.far - base.camera.near)
                              if moves(s) else ""),
                "steps_mean": "", "steps_p99": "", "block_steps_mean": ""}
-        if s.has("pixelrelief"):
+        if s.has("pixelrelief") and not ss:
             row |= loop_turns(renderer, s)
         rows.append(row)
     return rows

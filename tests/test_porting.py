@@ -1,0 +1,152 @@
+"""docs/porting.md as a student who did the lab in GL reads it: the map first, every GL call the lab names in a
+table beside its Vulkan counterpart and a vkd20 location, the first-compile errors exactly as glslangValidator
+prints them, and no quote that leaves out a call its prose names."""
+
+from __future__ import annotations
+
+import io
+import re
+import shutil
+import subprocess
+import tokenize
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PORTING = (ROOT / "docs" / "porting.md").read_text()
+LAB_TEXT = ROOT.parent / "shared" / "seeds" / "000_1bdb1a1b6f01b558.txt"
+
+# The GL calls the lab text names (`gl` + a capital), as they are spelled there (glGenerateMipMap is its
+# misspelling, erratum 1; glTexParameter its `glTexParameter*`). Kept here because the lab text is not part of
+# the repository; where it is at hand, test_the_lab_names_exactly_these_calls checks the list against it.
+LAB_GL_CALLS = ("glActiveTexture", "glAttachShader", "glBindTexture", "glCompileShader", "glCreateShader",
+                "glGenTextures", "glGenerateMipMap", "glGetUniformLocation", "glShaderSource", "glTexImage2D",
+                "glTexParameter", "glTexParameteri", "glUniform1i")
+
+
+def _table_rows(text: str) -> list[str]:
+    return [line for line in text.splitlines() if line.startswith("|") and not set(line) <= set("|-: ")]
+
+
+@pytest.mark.skipif(not LAB_TEXT.exists(), reason="the lab text is not beside this checkout")
+def test_the_lab_names_exactly_these_calls():
+    assert sorted(set(re.findall(r"\bgl[A-Z]\w*", LAB_TEXT.read_text()))) == sorted(LAB_GL_CALLS)
+
+
+@pytest.mark.parametrize("call", LAB_GL_CALLS)
+def test_every_gl_call_of_the_lab_has_a_row_with_its_vulkan_counterpart_and_a_vkd20_location(call):
+    rows = [r for r in _table_rows(PORTING) if call in r]
+    good = [r for r in rows if re.search(r"\bvk[A-Z]\w*|\bVk[A-Z]\w*|\bVK_\w+|nothing", r)
+            and re.search(r"\w+\.(py|glsl|frag|vert|tesc|tese)\b", r)]
+    assert good, f"no table row of porting.md maps {call} to Vulkan and a vkd20 file"
+
+
+def test_the_map_and_the_3_1_table_come_within_the_first_80_lines():
+    head = PORTING.splitlines()[:80]
+    assert any(line.startswith("## The map") for line in head)
+    at = next(i for i, line in enumerate(head) if line.startswith("### 3.1"))
+    assert any("glTexImage2D" in line for line in head[at:]), "the 3.1 table does not start within 80 lines"
+
+
+# (the lab's line, as a whole shader around it) -> the error glslangValidator prints for it
+FIRST_COMPILE = {
+    "in vec2 uv_coords;": "#version 450\nin vec2 uv_coords;\nlayout(location = 0) out vec4 c;\n"
+                          "void main() { c = vec4(uv_coords, 0.0, 1.0); }\n",
+    "uniform sampler2D tex_sampler;": "#version 450\nlayout(location = 0) out vec4 c;\n"
+                                      "uniform sampler2D tex_sampler;\n"
+                                      "void main() { c = texture(tex_sampler, vec2(0.5)); }\n",
+    "uniform float shininess;": "#version 450\nlayout(location = 0) out vec4 c;\nuniform float shininess;\n"
+                                "void main() { c = vec4(shininess); }\n",
+    "gl_VertexID": "#version 450\nvoid main() { gl_Position = vec4(float(gl_VertexID)); }\n",
+    "texture2D(tex_sampler, uv)": "#version 450\nlayout(location = 0) out vec4 c;\n"
+                                  "layout(binding = 0) uniform sampler2D tex_sampler;\n"
+                                  "void main() { c = texture2D(tex_sampler, vec2(0.5)); }\n",
+}
+
+
+@pytest.mark.parametrize("line", sorted(FIRST_COMPILE))
+def test_the_first_compile_box_shows_glslangs_own_errors(tmp_path, line):
+    glslang = shutil.which("glslangValidator")
+    assert glslang, "glslangValidator is missing: apt install glslang-tools"
+    stage = "vert" if "gl_VertexID" in line else "frag"
+    src = tmp_path / f"lab.{stage}"
+    src.write_text(FIRST_COMPILE[line])
+    p = subprocess.run([glslang, "-V", str(src), "-o", str(tmp_path / "lab.spv")], capture_output=True, text=True)
+    assert p.returncode != 0
+    errors = [m.group(1).strip() for m in re.finditer(r"ERROR: [^:]+:\d+: (.+)", p.stdout)
+              if "compilation terminated" not in m.group(1)]
+    assert errors, p.stdout
+    rows = [r for r in _table_rows(PORTING) if f"`{line}" in r or line in r]
+    assert any(f"`{errors[0]}`" in r for r in rows), f"porting.md does not show glslang's error {errors[0]!r}"
+
+
+QUOTE = re.compile(r"<!-- quote: (\S+) -->\n```\w*\n(.*?)\n```", re.DOTALL)
+CALL = re.compile(r"`((?:vk|gl)[A-Z]\w*)")
+
+
+def _code_only(path: Path) -> str:
+    """A source without its comments and strings (Python) or comments (GLSL): the calls it makes."""
+    text = path.read_text()
+    if path.suffix != ".py":
+        return re.sub(r"//[^\n]*|/\*.*?\*/", "", text, flags=re.DOTALL)
+    keep = [t.string for t in tokenize.generate_tokens(io.StringIO(text).readline)
+            if t.type not in (tokenize.COMMENT, tokenize.STRING)]
+    return " ".join(keep)
+
+
+def test_a_quote_does_not_leave_out_a_call_its_prose_names():
+    """The paragraph just before a quote names API calls in backticks; each that the quoted file has must be
+    in the quote (a quote of the frame loop may not elide the bind its prose talks about)."""
+    missing = []
+    for doc in sorted((ROOT / "docs").glob("*.md")):
+        text = doc.read_text()
+        for m in QUOTE.finditer(text):
+            before = text[:m.start()].rstrip("\n")
+            prose = before[before.rfind("\n\n") + 2:] if "\n\n" in before else before
+            if prose.lstrip().startswith(("```", "<!--")):
+                continue                         # a quote right after a quote: its prose is the first's
+            source = _code_only(ROOT / m.group(1))
+            for call in set(CALL.findall(prose)):
+                if re.search(rf"\b{call}\b", source) and not re.search(rf"\b{call}\b", m.group(2)):
+                    missing.append(f"{doc.name}: the prose before the quote of {m.group(1)} names {call}")
+    assert not missing, "\n".join(missing)
+
+
+def test_the_mistakes_gallery_shows_each_mistake(renderer):
+    """docs/img/porting-mistakes.png's claims, at 96x96: the unflipped projection mirrors the silhouette
+    vertically; the twin with Vulkan's `cw` TES loses the die's front; GL's default MIN_FILTER on one level
+    samples black."""
+    from vkd20.gl.renderer import GLRenderer
+    from vkd20.report.mistakes import gallery
+
+    panels = dict(gallery(renderer, GLRenderer, size=96))
+    for img in panels.values():
+        assert np.isfinite(img).all()
+    right, unflipped = panels["right (Vulkan)"], panels["projection without the y flip"]
+    background = right[0, 0, :3]
+    mask = lambda img: np.abs(img[..., :3] - background).sum(-1) > 1e-3      # noqa: E731
+    assert (mask(unflipped) != np.flipud(mask(right))).mean() < 0.01
+    assert np.abs(unflipped - right).mean() > 0.02
+    ccw, cw = panels["GL: the lab's ccw TES"], panels["GL: Vulkan's cw TES kept"]
+    assert np.abs(ccw - cw).mean() > 0.05
+    black = panels["GL: default MIN_FILTER, 1 level"]
+    die = mask(right)
+    assert np.median(black[die][:, :3]) < 0.02 < 0.3 < np.median(right[die][:, :3])
+
+
+def test_the_errors_the_review_found_stay_fixed():
+    """Issue 38's four: the sampler is not "immutable" (Vulkan's word for one baked into the set layout), the
+    windowed port's present semaphore belongs to the swapchain image, its pipelines are rebuilt for the
+    swapchain's format, and the twin's docstrings say what its code does."""
+    for m in re.finditer(r"immutable", PORTING, re.IGNORECASE):
+        assert "pImmutableSamplers" in PORTING[m.start() - 300:m.end() + 300]
+    window = PORTING[PORTING.index("## What a windowed port adds"):]
+    window = window[:window.index("\n## ", 10)]
+    assert "one per image" in window and re.search(r"not\s+compatible", window)
+    shaders_doc = (ROOT / "vkd20" / "gl" / "shaders.py").read_text().split('"""')[1]
+    assert re.search(r"`gl_VertexIndex` is `gl_VertexID` in GL: both include", shaders_doc)
+    renderer_code = (ROOT / "vkd20" / "gl" / "renderer.py").read_text()
+    doc, code = renderer_code.split('"""')[1], _code_only(ROOT / "vkd20" / "gl" / "renderer.py")
+    assert ("glFlush" in doc) == ("glFlush" in code) and ("glFinish" in doc) == ("glFinish" in code)
