@@ -75,6 +75,12 @@ def choice_check(key: str, v: Any, choices) -> str:
     return v
 
 
+def bool_check(key: str, v: Any) -> bool:
+    if not isinstance(v, bool):         # 1 == True in Python; a TOML `fit = 1` is a mistake
+        raise UserError(f"{key}: expected true or false, got {show(v)}")
+    return v
+
+
 def six_paths_check(key: str, v: Any) -> tuple[str, ...]:
     if not isinstance(v, list | tuple) or len(v) != 6:
         raise UserError(f"{key}: expected a prefix, a folder, or a list of 6 face images (+X -X +Y -Y +Z -Z), "

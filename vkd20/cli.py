@@ -70,7 +70,15 @@ def scene_from_args(args: argparse.Namespace):
     from vkd20.camera import orbit_eye
     from vkd20.scene import VIEWS, load_scene, parse_background, parse_effects, parse_size, with_overrides
 
-    scene = load_scene(args.scene)
+    changes = _parse_set(getattr(args, "set", None) or [])
+    model = getattr(args, "model", None)
+    if model is not None:
+        if "mesh" in changes:
+            raise UserError(f"render {model}: the model is named twice (also --set mesh={changes['mesh']})")
+        changes = {"mesh": model, **changes}
+    # A model of the user's own gets its own scene, unless a scene is named (vkd20/framing.py).
+    own = changes.get("mesh", "d20") != "d20"
+    scene = load_scene(args.scene or ("model" if own else "full"))
     flags = {
         "size": ("--size", parse_size),
         "samples": ("--samples", lambda k, v: int(v)),
@@ -86,12 +94,16 @@ def scene_from_args(args: argparse.Namespace):
         az, el, dist = _parse_camera(args.camera)
         scene = with_overrides(scene, origin="--camera", camera_eye=orbit_eye(az, el, dist),
                                camera_target=(0.0, 0.0, 0.0), camera_up=_orbit_up(az, el))
-    changes = _parse_set(getattr(args, "set", None) or [])
     return with_overrides(scene, origin="--set", **changes) if changes else scene
 
 
 def _bad(flag: str, value, expected: str):
     raise UserError(f"{flag}: expected {expected}, got {value!r}")
+
+
+def _output(args: argparse.Namespace) -> Path:
+    """-o, else d20.png, or MODEL-stem.png for `render MODEL`."""
+    return Path(args.output or (Path(args.model).stem + ".png" if getattr(args, "model", None) else "d20.png"))
 
 
 def cmd_render(args: argparse.Namespace) -> int:
@@ -104,12 +116,13 @@ def cmd_render(args: argparse.Namespace) -> int:
     t_scene = time.perf_counter()
     if args.turntable is not None or args.path is not None:
         return _render_animation(args)
-    out = Path(args.output or "d20.png")
+    out = _output(args)
     kind = output_kind(out)
     scene = scene_from_args(args)
-    inputs = [p for e in scene.effects for p in registry()[e].source_paths(scene)]
-    refuse_inputs_as_output(out, inputs + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
-    derived.prefetch([registry()[e] for e in scene.effects], scene)     # beside the instance and device
+    effects = [registry()[e] for e in scene.effects if e in registry()]      # ("auto": resolved with the mesh)
+    refuse_inputs_as_output(out, [p for e in effects for p in e.source_paths(scene)]
+                            + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
+    derived.prefetch(effects, scene)     # beside the instance and device
     if args.api == "gl":
         return _render_gl(args, scene, out, kind)
     t_instance = time.perf_counter()
@@ -129,8 +142,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         t = result.sidecar["timings"]
         render_ms = (t_close - t_render) * 1e3
         built = {k: v for k, v in t.items() if k.endswith(" mesh_ms")}     # an effect's mesh (the relief mesh)
-        one_time = sum(t.get(k, 0.0) for k in ("device_ms", "mesh_ms", "upload_ms", "pipelines_ms")) + sum(
-            built.values())
+        one_time = sum(t.get(k, 0.0) for k in ("device_ms", "mesh_ms", "upload_ms", "pipelines_ms", *built))
         startup_ms = _since_process_start_ms() - (time.perf_counter() - _IMPORTED_AT) * 1e3
         rows = [("interpreter and imports (process start to main)", max(0.0, startup_ms)),
                 ("scene: file, flags, checks", (t_instance - t_scene) * 1e3),
@@ -165,7 +177,7 @@ def _render_animation(args: argparse.Namespace) -> int:
     out = Path(args.output or DEFAULT_OUTPUT)
     animation_kind(out)                          # the output's error before the scene's
     scene = scene_from_args(args)
-    inputs = [p for e in scene.effects for p in registry()[e].source_paths(scene)]
+    inputs = [p for e in scene.effects if e in registry() for p in registry()[e].source_paths(scene)]
     refuse_inputs_as_output(out, inputs + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
     return render_animation(args, scene)
 
@@ -371,7 +383,11 @@ def _add_render(sub) -> None:
     r = sub.add_parser("render", help="render a scene to PNG (8-bit sRGB) or NPY (float32 linear RGBA)",
                        description="Render a scene to OUT.png (8-bit sRGB RGB) or OUT.npy (float32 linear RGBA), "
                                    "each with its JSON sidecar OUT.png.json / OUT.npy.json.")
-    r.add_argument("--scene", default="full", help="TOML scene file or preset name")
+    r.add_argument("model", nargs="?", metavar="MODEL",
+                   help="your own .glb, .gltf or .obj in its own scene (the `model` preset: its materials, framed; "
+                        "output MODEL-stem.png)")
+    r.add_argument("--scene", default=None,
+                   help="TOML scene file or preset name (default: full, the die; model for your own mesh)")
     r.add_argument("-o", "--output", default=None,
                    help="OUT.png or OUT.npy; the sidecar is written beside it as OUT.png.json (or OUT.npy.json) "
                         "(default: d20.png)")
@@ -384,7 +400,8 @@ def _add_render(sub) -> None:
     r.add_argument("--size", metavar="WxH", help=f"image size in pixels {SCENE}")
     r.add_argument("--samples", choices=["1", "4"], help=f"MSAA samples {SCENE}")
     r.add_argument("--camera", metavar="AZ,EL,DIST",
-                   help=f"orbit the origin: azimuth and elevation in degrees, distance; +Y up {SCENE}")
+                   help=f"orbit the target (a fitted model's centre): azimuth and elevation in degrees, distance "
+                        f"(in the model's radii when camera.fit); +Y up {SCENE}")
     r.add_argument("--effects", help=f"comma list of effects (`vkd20 info --keys` lists them), or none {SCENE}")
     r.add_argument("--view", help=f"shaded|albedo|normal|uv|depth|tangent {SCENE}")
     r.add_argument("--background", metavar="R,G,B|environment", help=f"sRGB colour in 0..1, or environment {SCENE}")

@@ -29,12 +29,13 @@ from vkd20.colour import srgb_decode
 from vkd20.drawlists import DrawLists
 from vkd20.effects import Effect, unused_keys
 from vkd20.errors import UserError
+from vkd20.framing import model_scene
 from vkd20.loaders import read_mesh
 from vkd20.materials import applied
 from vkd20.mesh import Mesh, d20, refine
 from vkd20.normals import shading_normals
 from vkd20.plan import Plan, make_plan, respecialized
-from vkd20.scene import Scene
+from vkd20.scene import AUTO_EFFECTS, Scene
 from vkd20.world import GpuWorld, to_gpu, world_matrices
 
 # A frame's tessellated triangles (4 M take about 10 s on lavapipe at 2 cores) and patches after
@@ -195,19 +196,29 @@ class FramePlanner:
             self._draw_lists(frame, max_level, vertex_cap)
         return frame
 
-    def _mesh(self, scene: Scene, owner: Effect | None, on_stale) -> tuple[tuple, Mesh]:
+    def own_scene(self, scene: Scene, on_stale: Callable[[Callable], None] = lambda stale: None) -> Scene:
+        """A model's scene with its `effects = "auto"` and `camera.fit` resolved from its mesh (vkd20/framing.py),
+        before anything is planned from it; other scenes as they are. on_stale as for prepare()."""
+        if scene.effects != (AUTO_EFFECTS,) and not scene.camera.fit:
+            return scene
+        return model_scene(scene, self._file_mesh(scene, on_stale)[1])
+
+    def _file_mesh(self, scene: Scene, on_stale) -> tuple[tuple, Mesh]:
+        """The scene's mesh as its file has it (parsed, not refined or re-normalled), cached by the file's stamp."""
         if scene.mesh == "d20":
-            key, mesh = ("d20",), self.meshes.get(("d20",), self.timed("mesh", d20))
-        else:
-            path = scene.resolve(scene.mesh)
-            key = file_key([path])
-            # The file changed on disk: whatever was made from its old version (parsed, refined, patch
-            # info, vertex buffers) can never be asked for again.
-            if key not in self.meshes:           # a new stamp makes a new key
-                stale = lambda k: names_other_version(k, key[0])  # noqa: E731
-                self.meshes.discard(stale)
-                on_stale(stale)
-            mesh = self.meshes.get(key, self.timed("mesh", lambda: read_mesh(path)))
+            return ("d20",), self.meshes.get(("d20",), self.timed("mesh", d20))
+        path = scene.resolve(scene.mesh)
+        key = file_key([path])
+        # The file changed on disk: whatever was made from its old version (parsed, refined, patch
+        # info, vertex buffers) can never be asked for again.
+        if key not in self.meshes:           # a new stamp makes a new key
+            stale = lambda k: names_other_version(k, key[0])  # noqa: E731
+            self.meshes.discard(stale)
+            on_stale(stale)
+        return key, self.meshes.get(key, self.timed("mesh", lambda: read_mesh(path)))
+
+    def _mesh(self, scene: Scene, owner: Effect | None, on_stale) -> tuple[tuple, Mesh]:
+        key, mesh = self._file_mesh(scene, on_stale)
         # The d20 is flat at the default crease (its faces meet at 41.8 degrees): nothing to compute.
         if not (scene.mesh == "d20" and scene.normals in ("auto", "flat")):
             base, key = mesh, (*key, "normals", scene.normals, scene.crease_angle)

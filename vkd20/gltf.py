@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import atexit
 import base64
+import dataclasses
 import hashlib
 import shutil
 import tempfile
@@ -72,8 +73,7 @@ def read_gltf(path: Path) -> Mesh:
         mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
     if notes:
         m = mesh.material or MeshMaterial(path.name)
-        mesh.material = MeshMaterial(m.name, m.albedo, m.normal, m.base_color, m.sampler, (*m.warnings, *notes),
-                                     m.normal_scale)
+        mesh.material = dataclasses.replace(m, warnings=(*m.warnings, *notes))
     return mesh
 
 
@@ -225,12 +225,14 @@ class _Reader:
         pbr = mat.pbrMetallicRoughness
         albedo = sampler = None
         base = None
+        metallic = roughness = 1.0                     # glTF's defaults, with or without the pbr table
         if pbr is not None:
             if pbr.baseColorFactor is not None:
                 base = linear_to_srgb(pbr.baseColorFactor[:3])
             if pbr.baseColorTexture is not None:
                 albedo, sampler = self._texture(pbr.baseColorTexture, "baseColorTexture", notes)
-            metallic = 1.0 if pbr.metallicFactor is None else pbr.metallicFactor        # glTF's default: metal
+            metallic = 1.0 if pbr.metallicFactor is None else float(pbr.metallicFactor)
+            roughness = 1.0 if pbr.roughnessFactor is None else float(pbr.roughnessFactor)
             if pbr.metallicRoughnessTexture is not None or metallic > 0:
                 notes.append(f"{self.path}: metal-roughness shading is not supported: vkd20 lights with Blinn-Phong")
         normal, normal_scale = None, None
@@ -242,7 +244,8 @@ class _Reader:
                 notes.append(f"{self.path}: {what} is not supported: ignored")
         if mat.alphaMode not in (None, "OPAQUE"):
             notes.append(f"{self.path}: alphaMode {mat.alphaMode} is not supported: drawn opaque")
-        return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale)
+        return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
+                            roughness=roughness)
 
     def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:
         if (info.texCoord or 0) != 0:

@@ -34,6 +34,8 @@ class MeshMaterial:
     sampler: dict = field(default_factory=dict)               # filter / mipmap / wrap (glTF)
     warnings: tuple[str, ...] = ()
     normal_scale: float | None = None                        # glTF normalTexture.scale
+    metallic: float | None = None                            # glTF metallicFactor (its default: 1)
+    roughness: float | None = None                           # glTF roughnessFactor (its default: 1)
 
 
 def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
@@ -79,10 +81,11 @@ def _parse_mtl(path: Path, text: str, uses: list[str]) -> MeshMaterial:
     def texture(*names: str) -> Path | None:
         for key in names:
             if keys.get(key):
-                file = path.parent / keys[key][-1]         # the file is the last word (options come first)
-                if file.is_file():
+                name = map_file(keys[key])
+                file = path.parent / name
+                if name and file.is_file():
                     return file
-                notes.append(f"{path}: {key} {keys[key][-1]} is missing: the scene's texture is used")
+                notes.append(f"{path}: {key} {name!r} is missing: the scene's texture is used")
                 return None
         return None
 
@@ -94,6 +97,30 @@ def _parse_mtl(path: Path, text: str, uses: list[str]) -> MeshMaterial:
             notes.append(f"{path}: Kd {' '.join(keys['kd'])} is not three numbers: ignored")
     return MeshMaterial(name, texture("map_kd"), texture("map_bump", "bump", "norm"), kd,  # type: ignore[arg-type]
                         warnings=tuple(notes))
+
+
+# MTL map options and how many arguments each takes (Wavefront's MTL spec; -o/-s/-t take 1 to 3 numbers)
+_MAP_OPTIONS = {"-blendu": 1, "-blendv": 1, "-boost": 1, "-mm": 2, "-texres": 1, "-clamp": 1, "-bm": 1,
+                "-imfchan": 1, "-type": 1, "-cc": 1, "-o": 3, "-s": 3, "-t": 3}
+
+
+def map_file(words: list[str]) -> str:
+    """The file name of an MTL map statement's words: its -options skipped, the rest (which may hold
+    spaces, as in `map_Kd fuze uv.jpg`) joined."""
+    i = 0
+    while i < len(words) and words[i].lower() in _MAP_OPTIONS:
+        n = _MAP_OPTIONS[words[i].lower()]
+        i += 1
+        if n == 3:                        # 1 to 3 numbers
+            for _ in range(3):
+                try:
+                    float(words[i])
+                except (IndexError, ValueError):
+                    break
+                i += 1
+        else:
+            i += n
+    return " ".join(words[i:])
 
 
 def linear_to_srgb(rgb) -> tuple[float, float, float]:

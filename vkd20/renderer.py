@@ -476,10 +476,16 @@ class Renderer:
         return RenderResult(pixels=pixels, sidecar=sidecar, srgb=srgb)
 
     def _prepare(self, scene: Scene, wireframe: bool, precision: str) -> tuple[Frame, _Device]:
-        """The API-independent frame (vkd20/frame.py) and the device that draws it, after the checks of the
-        frame's size (the device's limits and the memory budget): both come before any tessellation work
-        is predicted."""
+        """The API-independent frame (vkd20/frame.py) and the device that draws it, after the checks of the frame's
+        size (the device's limits and the memory budget), which come before any tessellation work is predicted."""
         self._phase.clear()              # one-time work this frame pays for (ms): see _timed
+
+        def stale(predicate) -> None:
+            for d in self._devices.values():
+                d.ctx.wait()                 # a frame in flight may still read the buffers that go
+                d.meshes.discard(predicate)
+
+        scene = self._planner.own_scene(scene, stale)     # a model's effects and framing (vkd20/framing.py)
         plan = make_plan(scene, _extra_features(wireframe))
         dev = self._device(plan)
         dev.begin_frame()
@@ -499,12 +505,6 @@ class Renderer:
         if new_target:                   # its first use, while the CPU goes on
             dev.warm_up(target).target_first_use()
         cap = LAVAPIPE_TES_VERTICES if self.lavapipe_draw_cap and "llvmpipe" in dev.ctx.device_name.lower() else None
-
-        def stale(predicate) -> None:
-            for d in self._devices.values():
-                d.ctx.wait()                 # a frame in flight may still read the buffers that go
-                d.meshes.discard(predicate)
-
         frame = self._planner.prepare(scene, max_level=float(lim.maxTessellationGenerationLevel), vertex_cap=cap,
                                       plan=plan, on_stale=stale,
                                       on_plan=lambda p, s, g, files: self._warm_up(dev, p, s, g, files, target,

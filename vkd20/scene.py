@@ -3,13 +3,14 @@
 A scene file is TOML; every key is optional and defaults to the dataclass defaults below, which are the
 `full` preset (a test keeps `Scene()` and `load_scene("full")` equal). The scene's own keys:
 
-    effects = [...]            # the effects marked default_on; the known ones are vkd20/effects/*.py
+    effects = [...]            # the effects marked default_on; the known ones are vkd20/effects/*.py, or
+                               # "auto": the ones a model's materials call for (the `model` preset)
     size = [800, 800]          samples = 4          view = "shaded"
     background = ...           # an effect's named background (envmap: "environment"), else [0.1, 0.1, 0.12]
     mesh = "d20"               # or a path to an OBJ file with vt, or a glTF 2.0 file (.gltf, .glb)
     normals = "auto"           # the file's, else smooth; "file", "smooth" (angle-weighted) or "flat"
     crease_angle = 30.0        # degrees: faces meeting at more stay sharp (the d20's meet at 41.8)
-    [camera]   eye, target, up, fov_y, near, far, depth
+    [camera]   eye, target, up, fov_y, near, far, depth, fit
     [light]    position, color, intensity, ambient
     [material] base_color, specular, shininess (+ keys effects declare)
     [sampler]  filter, mipmap, wrap, anisotropy
@@ -32,6 +33,7 @@ from vkd20.checks import (
     MAX_DEPTH_RATIO,
     MIN_FOV,
     Vec3,
+    bool_check,
     choice_check,
     length_check,
     point_check,
@@ -60,6 +62,10 @@ class Camera:
     # "reversed": 1 at the near plane, 0 at the far one, in a float depth buffer (nearly uniform relative
     # precision); "standard": 0 at near, 1 at far, as GL and most tutorials do (vkd20/camera.py).
     depth: str = "reversed"
+    # true: eye, target, near and far (and the light's position) are measured from the centre of the
+    # mesh's bounding sphere in units of its radius, so a model of any size and place is framed alike
+    # (the `model` preset; vkd20/framing.py)
+    fit: bool = False
 
 
 @dataclass(frozen=True)
@@ -183,7 +189,7 @@ _CHECKS = {
                "fov_y": lambda k, v: range_check(k, v, MIN_FOV, 179),
                "near": lambda k, v: length_check(k, v, positive=True),
                "far": lambda k, v: length_check(k, v, positive=True, infinite=True),
-               "depth": lambda k, v: choice_check(k, v, DEPTH_MODES)},
+               "depth": lambda k, v: choice_check(k, v, DEPTH_MODES), "fit": bool_check},
     "light": {"position": point_check, "color": lambda k, v: vec3_check(k, v, 0),
               "intensity": lambda k, v: range_check(k, v, 0), "ambient": lambda k, v: vec3_check(k, v, 0)},
     "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
@@ -201,14 +207,22 @@ _SECTIONS = {"camera": Camera, "light": Light, "material": Material, "sampler": 
              "textures": Textures, **{name: cls for name, (cls, _) in EFFECT_SECTIONS.items()}}
 
 
+AUTO_EFFECTS = "auto"     # the effects a model's own materials call for (vkd20/framing.py)
+
+
 def parse_effects(key: str, v: Any) -> tuple[str, ...]:
     if isinstance(v, str):
         v = [] if v.strip() in ("", "none") else [s.strip() for s in v.split(",")]
     if not isinstance(v, list | tuple):
         raise UserError(f"{key}: expected a list of effects, got {show(v)}")
+    if AUTO_EFFECTS in v:
+        if len(v) > 1:
+            raise UserError(f"{key}: {AUTO_EFFECTS!r} (the effects the model's materials call for) stands alone, "
+                            f"got {show(list(v))}")
+        return (AUTO_EFFECTS,)
     for e in v:
         if e not in EFFECTS:
-            raise UserError(f"{key}: unknown effect {show(e)} (known: {', '.join(EFFECTS)}, or none)")
+            raise UserError(f"{key}: unknown effect {show(e)} (known: {', '.join(EFFECTS)}, or none, or auto)")
     return tuple(e for e in EFFECTS if e in v)     # canonical order, duplicates dropped
 
 

@@ -170,6 +170,7 @@ class GLRenderer:
         for cache in (self._textures.cache, self._samplers, self._geometries, self._framebuffers, self._vaos):
             cache.begin_frame()
         t0 = time.perf_counter()
+        scene = self._planner.own_scene(scene, self._geometries.discard)     # a model's (vkd20/framing.py)
         return self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard,
                                      on_plan=self._textures.start), t0
 

@@ -55,7 +55,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 17    # the save() calls below, the turntable and the depth plot, for the progress report
+FIGURE_COUNT = 18    # the save() calls below, the turntable and the depth plot, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
@@ -113,6 +113,7 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         _comparisons(r, shot, save)
         _porting_gallery(r, save)
         save("models.png", own_models(r, tmpdir))
+        save("real-models.png", real_models(r))
         written.append(relief_turntable(r, out / "relief-turntable.webp"))
         progress.step("relief-turntable.webp")
     written.append(depth_precision(out / "depth-precision.png"))
@@ -296,6 +297,18 @@ def depth_precision(path: Path) -> Path:
     ax.grid(True, which="major", alpha=0.3)
     save(fig, ax, path, "Depth precision over distance: standard against reversed depth")
     return path
+
+
+REAL_MODELS = Path(__file__).resolve().parents[2] / "tests" / "models"     # vendored, with their licences
+
+
+def real_models(r, size: int = 256) -> np.ndarray:
+    """docs/models.md: public glTF sample models as `vkd20 render MODEL` draws them (the `model` preset)."""
+    panels = []
+    for name in ("BoxTextured.glb", "CesiumMilkTruck.glb"):
+        scene = with_overrides(load_scene("model"), mesh=str(REAL_MODELS / name), size=[size, size])
+        panels.append((name, _u8(r.render(scene).image)))
+    return _labelled(panels, len(panels))
 
 
 def own_models(r, tmp: Path, size: int = 224) -> np.ndarray:

@@ -1,0 +1,179 @@
+"""Issue 35: a user's model gets its own scene (vkd20/framing.py): the effects its materials call for, nothing
+of the die's, and a camera that frames it wherever it is and whatever its size."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from vkd20.cli import main
+from vkd20.framing import auto_effects
+from vkd20.loaders import read_mesh
+from vkd20.materials import MeshMaterial, map_file, read_obj_material
+from vkd20.mesh import Mesh, write_obj
+from vkd20.scene import load_scene, with_overrides
+
+MODELS = Path(__file__).resolve().parent / "models"
+
+
+def _render_cli(capsys, *argv: str) -> tuple[int, str]:
+    code = main(list(argv))
+    _, err = capsys.readouterr()
+    return code, err
+
+
+def _coverage(img: np.ndarray, background) -> np.ndarray:
+    return np.abs(img[..., :3].astype(np.float64) - np.asarray(background, np.float64)[:3]).sum(-1) > 3
+
+
+def _fill(mask: np.ndarray) -> float:
+    """The model's extent over the image's shorter side (the larger of its width and height)."""
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    return max(rows[-1] - rows[0] + 1, cols[-1] - cols[0] + 1) / min(mask.shape)
+
+
+@pytest.mark.parametrize("name", ["BoxTextured.glb", "CesiumMilkTruck.glb"])
+def test_render_model_frames_it_in_its_own_scene(tmp_path, capsys, name):
+    out = tmp_path / "m.png"
+    code, err = _render_cli(capsys, "render", str(MODELS / name), "--size", "128x128", "-o", str(out))
+    assert code == 0, err
+    img = np.asarray(Image.open(out).convert("RGB"))
+    side = json.loads(Path(f"{out}.json").read_text())
+    scene = side["scene"]
+    assert "pixelrelief" not in scene["effects"] and "displacement" not in scene["effects"]
+    assert scene["effects"] == ["texture"]                 # both base colours are textures, none is metallic
+    assert "numberline" not in scene["textures"]["albedo"]     # the model's own texture, not the die's atlas
+    bg = np.round(np.asarray(load_scene("model").background) * 255)     # (sRGB, as the scene says it)
+    mask = _coverage(img, img[0, 0])
+    assert np.abs(img[0, 0].astype(float) - bg).max() <= 1
+    assert 0.40 <= _fill(mask) <= 0.95, _fill(mask)
+
+
+def test_render_model_names_its_output_after_the_model(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, err = _render_cli(capsys, "render", str(MODELS / "BoxTextured.glb"), "--size", "32x32")
+    assert code == 0, err
+    assert (tmp_path / "BoxTextured.png").exists() and (tmp_path / "BoxTextured.png.json").exists()
+
+
+def test_set_mesh_without_a_scene_is_the_models_scene_and_a_named_scene_is_kept(tmp_path, capsys):
+    for argv, effects in ((["--set", f"mesh={MODELS / 'BoxTextured.glb'}"], ["texture"]),
+                          (["--scene", "full", "--set", f"mesh={MODELS / 'BoxTextured.glb'}"], None)):
+        out = tmp_path / "o.png"
+        code, err = _render_cli(capsys, "render", *argv, "--size", "32x32", "-o", str(out))
+        if effects is None:        # the die's scene, asked for by name: its relief on the box, as before
+            side = json.loads(Path(f"{out}.json").read_text())
+            assert "pixelrelief" in side["scene"]["effects"]
+        else:
+            assert code == 0, err
+            assert json.loads(Path(f"{out}.json").read_text())["scene"]["effects"] == effects
+
+
+def test_the_die_keeps_its_scene(tmp_path, capsys):
+    out = tmp_path / "d.png"
+    code, err = _render_cli(capsys, "render", "--size", "32x32", "-o", str(out))
+    assert code == 0, err
+    assert json.loads(Path(f"{out}.json").read_text())["scene"]["effects"] == list(load_scene("full").effects)
+
+
+def _moved(mesh: Mesh, scale: float, offset) -> Mesh:
+    p = mesh.world_positions() * scale + np.asarray(offset, np.float64)
+    return Mesh(p, mesh.normals, mesh.uvs, mesh.face_names)
+
+
+def test_the_fitted_frame_does_not_depend_on_where_the_model_is_or_its_size(renderer, tmp_path):
+    """The same asymmetric model at its place, 1000x larger far from the origin, and 1e-3x smaller: the
+    fitted camera sees the same pixels (an orbit and a turntable frame too)."""
+    box = read_mesh(MODELS / "CesiumMilkTruck.glb")
+    images = {}
+    for label, scale, offset in (("as is", 1.0, (0, 0, 0)), ("big, far", 1000.0, (5e4, -2e4, 3e4)),
+                                 ("small", 1e-3, (0.2, 0.1, -0.3))):
+        path = tmp_path / f"{label.replace(', ', '-')}.obj"
+        write_obj(_moved(box, scale, offset), path)
+        scene = with_overrides(load_scene("model"), mesh=str(path), size=[96, 96])
+        for cam in ("fitted", "orbit"):
+            s = scene if cam == "fitted" else with_overrides(scene, camera_eye=(2.0, 1.0, -3.0))
+            img = renderer.render(s).image
+            assert np.isfinite(img).all()
+            images[label, cam] = img
+    for cam in ("fitted", "orbit"):
+        ref = images["as is", cam]
+        for label in ("big, far", "small"):
+            diff = np.abs(images[label, cam][..., :3] - ref[..., :3])
+            assert (diff > 2 / 255).mean() < 0.002, (label, cam, float(diff.max()))
+    assert np.abs(images["as is", "orbit"] - images["as is", "fitted"]).mean() > 0.01
+
+
+def test_a_turntable_orbits_the_models_centre(renderer, tmp_path):
+    from vkd20.animation import turntable
+
+    path = tmp_path / "far.obj"
+    write_obj(_moved(read_mesh(MODELS / "BoxTextured.glb"), 40.0, (300.0, 50.0, -80.0)), path)
+    scene = with_overrides(load_scene("model"), mesh=str(path), size=[64, 64])
+    for frame in turntable(scene, 4):
+        img = renderer.render(frame).image
+        mask = _coverage(np.round(img * 255), np.round(img[0, 0] * 255))
+        rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+        centre = ((rows[0] + rows[-1]) / 2, (cols[0] + cols[-1]) / 2)
+        assert abs(centre[0] - 31.5) < 8 and abs(centre[1] - 31.5) < 8, centre
+        assert 0.4 <= _fill(mask) <= 0.95
+
+
+def test_a_model_without_a_material_is_drawn_in_its_colour_without_the_dies_textures(renderer, tmp_path):
+    path = tmp_path / "plain.obj"
+    write_obj(read_mesh(MODELS / "BoxTextured.glb"), path)
+    result = renderer.render(with_overrides(load_scene("model"), mesh=str(path), size=[64, 64], view="albedo",
+                                             samples=1))
+    assert result.sidecar["scene"]["effects"] == []
+    img = result.image[..., :3]
+    mask = _coverage(np.round(img * 255), np.round(img[0, 0] * 255))
+    assert np.allclose(img[mask], 1.0, atol=1e-3)             # the default base colour, white as glTF's
+
+
+@pytest.mark.parametrize("metallic,roughness,envmap,mirror", [
+    (0.0, 0.5, False, 0.0), (1.0, 1.0, False, 0.0), (1.0, 0.0, True, 1.0), (1.0, 0.5, True, 0.25),
+    (0.5, 0.0, True, 0.5), (None, None, False, 0.0)])
+def test_only_a_metallic_material_reflects_the_room(metallic, roughness, envmap, mirror):
+    got = auto_effects(MeshMaterial("m", metallic=metallic, roughness=roughness))
+    assert ("envmap" in got["effects"]) == envmap
+    assert got.get("material_reflectivity", 0.0) == pytest.approx(mirror)
+
+
+def test_material_textures_choose_the_effects(tmp_path):
+    a, n = tmp_path / "a.png", tmp_path / "n.png"
+    assert auto_effects(MeshMaterial("m", albedo=a, normal=n, metallic=0.0))["effects"] == ("texture", "normalmap")
+    assert auto_effects(None)["effects"] == ()
+
+
+@pytest.mark.parametrize("words,name", [
+    (["fuze", "uv.jpg"], "fuze uv.jpg"), (["-o", "0.5", "0.5", "my", "map.png"], "my map.png"),
+    (["-s", "2", "-clamp", "on", "tex.png"], "tex.png"), (["-bm", "0.3", "-o", "1", "bump.png"], "bump.png"),
+    (["-mm", "0", "1", "-blendu", "off", "a", "b", "c.png"], "a b c.png")])
+def test_mtl_map_names_may_hold_spaces_and_follow_options(words, name):
+    assert map_file(words) == name
+
+
+def test_an_obj_whose_map_kd_names_a_file_with_spaces_gets_it(tmp_path):
+    Image.new("RGB", (4, 4), (200, 10, 10)).save(tmp_path / "fuze uv.png")
+    (tmp_path / "m.mtl").write_text("newmtl skin\nKd 1 1 1\nmap_Kd -o 0 0 fuze uv.png\n")
+    obj = tmp_path / "m.obj"
+    obj.write_bytes(b"mtllib m.mtl\nusemtl skin\n")
+    material = read_obj_material(obj, obj.read_bytes())
+    assert material.albedo == tmp_path / "fuze uv.png" and not material.warnings
+
+
+def test_the_gl_twin_draws_a_model_in_its_own_scene_alike(renderer):
+    from vkd20.gl.renderer import GLRenderer
+
+    scene = with_overrides(load_scene("model"), mesh=str(MODELS / "CesiumMilkTruck.glb"), size=[96, 96])
+    vk_img = renderer.render(scene, precision="8bit").rgba8[..., :3].astype(int)
+    with GLRenderer() as gl:
+        result = gl.render(scene, precision="8bit")
+    gl_img = result.rgba8[..., :3].astype(int)
+    assert result.sidecar["scene"]["effects"] == ["texture"]
+    diff = np.abs(vk_img - gl_img)
+    assert (diff > 3).mean() < 0.005, float((diff > 3).mean())
