@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
 PORTING = (ROOT / "docs" / "porting.md").read_text()
@@ -150,3 +151,65 @@ def test_the_errors_the_review_found_stay_fixed():
     renderer_code = (ROOT / "vkd20" / "gl" / "renderer.py").read_text()
     doc, code = renderer_code.split('"""')[1], _code_only(ROOT / "vkd20" / "gl" / "renderer.py")
     assert ("glFlush" in doc) == ("glFlush" in code) and ("glFinish" in doc) == ("glFinish" in code)
+
+
+def _bits(vk, prefix: str, name: str) -> int:
+    return 0 if name == "0" else getattr(vk, f"VK_{prefix}_{name}_BIT")
+
+
+def test_the_frame_sync_figure_is_what_a_frame_records(monkeypatch):
+    """docs/img/frame-sync.png (vkd20.report.diagrams.FRAME_SYNC): every barrier it draws is recorded by a real
+    frame, the render pass's final layout and dependency included, on the in-place and the copied upload."""
+    from vkd20.gpu import memory
+    from vkd20.gpu.vk import vk
+    from vkd20.renderer import Renderer
+    from vkd20.report.diagrams import FRAME_SYNC
+    from vkd20.scene import load_scene, with_overrides
+
+    recorded, passes = [], []
+    barrier, create_pass = vk.vkCmdPipelineBarrier, vk.vkCreateRenderPass
+
+    def record_barrier(cb, src, dst, flags, nm, mem, nb, bufs, ni, imgs):
+        for b in bufs or []:
+            recorded.append((None, None, src, b.srcAccessMask, dst, b.dstAccessMask))
+        for b in imgs or []:
+            recorded.append((b.oldLayout, b.newLayout, src, b.srcAccessMask, dst, b.dstAccessMask))
+        return barrier(cb, src, dst, flags, nm, mem, nb, bufs, ni, imgs)
+
+    def record_pass(device, info, alloc):
+        attachments = [info.pAttachments[i] for i in range(info.attachmentCount)]
+        deps = [info.pDependencies[i] for i in range(info.dependencyCount)]
+        passes.append(([a.finalLayout for a in attachments],
+                       [(d.srcStageMask, d.srcAccessMask, d.dstStageMask, d.dstAccessMask) for d in deps]))
+        return create_pass(device, info, alloc)
+
+    monkeypatch.setattr(vk, "vkCmdPipelineBarrier", record_barrier)
+    monkeypatch.setattr(vk, "vkCreateRenderPass", record_pass)
+    scene = with_overrides(load_scene("lab3-1-texture"), size=[16, 16])
+    for in_place in (True, False):
+        if not in_place:
+            monkeypatch.setattr(memory, "_writable_in_place", lambda ctx, spec: False)
+        with Renderer(validation=True) as r:
+            r.render(scene)
+            assert not r.validation_messages
+    for b in FRAME_SYNC:
+        want = (b.src[0] and _bits(vk, "PIPELINE_STAGE", b.src[0]), _bits(vk, "ACCESS", b.src[1]),
+                _bits(vk, "PIPELINE_STAGE", b.dst[0]), _bits(vk, "ACCESS", b.dst[1]))
+        if b.when == "render pass ends":
+            assert any(getattr(vk, f"VK_IMAGE_LAYOUT_{b.new}") in finals and want in deps for finals, deps in passes)
+            continue
+        layouts = ((None, None) if b.old is None else
+                   (getattr(vk, f"VK_IMAGE_LAYOUT_{b.old}"), getattr(vk, f"VK_IMAGE_LAYOUT_{b.new}")))
+        assert (*layouts, want[0], want[1], want[2], want[3]) in recorded, b
+
+
+def test_the_diagrams_are_current(tmp_path):
+    """Each diagram of vkd20/report/diagrams.py, drawn again, is the committed one (matplotlib's Agg output,
+    compared by pixels with a tolerance, not by bytes): `vkd20 figures -o docs/img` if this fails."""
+    from vkd20.report.diagrams import DIAGRAMS
+
+    for name, make in DIAGRAMS.items():
+        fresh = np.asarray(Image.open(make(tmp_path / name)).convert("RGB"), np.int16)
+        committed = np.asarray(Image.open(ROOT / "docs" / "img" / name).convert("RGB"), np.int16)
+        assert fresh.shape == committed.shape, f"{name} is out of date: run vkd20 figures -o docs/img"
+        assert (np.abs(fresh - committed) > 3).any(-1).mean() < 0.01, f"{name} is out of date: run vkd20 figures"

@@ -55,7 +55,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 18    # the save() calls below, the turntable and the depth plot, for the progress report
+FIGURE_COUNT = 23    # the save() calls below, the turntable and the depth plot, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
@@ -118,6 +118,11 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         progress.step("relief-turntable.webp")
     written.append(depth_precision(out / "depth-precision.png"))
     progress.step("depth-precision.png")
+    from vkd20.report.diagrams import DIAGRAMS
+
+    for name, make in DIAGRAMS.items():
+        written.append(make(out / name))
+        progress.step(name)
     progress.close()
     return written
 

@@ -16,6 +16,29 @@ def figure(width: float, height: float):
     return plt.subplots(figsize=(width, height), dpi=100)
 
 
+def grid(width: float, height: float, rows: int, cols: int):
+    """(fig, axes as a rows x cols array, squeezed like matplotlib's) on the Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(rows, cols, figsize=(width, height), dpi=100, squeeze=False)
+
+
+def save_figure(fig, path: Path) -> None:
+    """Tight layout, the PNG written atomically, the figure closed (a diagram: no legend, no title)."""
+    import matplotlib.pyplot as plt
+
+    from vkd20.output import atomic_write_bytes
+
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
 def save(fig, ax, path: Path, title: str) -> None:
     """Title, legend, tight layout, then the PNG written atomically; the figure is closed."""
     import matplotlib.pyplot as plt
