@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -156,6 +157,7 @@ def test_animated_files_loop_forever_at_the_frame_rate(tmp_path, capsys, suffix)
                            "--size", "24x24", "--samples", "1", "-o", str(out))
     assert code == 0, err
     with Image.open(out) as im:
+        assert im.format == {".gif": "GIF", ".png": "PNG"}[suffix]     # by its content, not only its name
         assert getattr(im, "n_frames", 1) == 3
         assert im.info.get("loop") == 0                    # 0: for ever
         durations = []
@@ -239,3 +241,279 @@ def test_an_index_beyond_lines_the_file_has_stays_an_error(tmp_path, extra, face
     _triangle_obj(obj, extra, face)
     with pytest.raises(UserError, match=rf"{obj.name}:{len(extra) + 4}: bad OBJ line .*index out of range"):
         read_mesh(obj)
+
+
+# ---- survivors of `make mutate` (tools/mutate.py), each a test that kills it ---------------------------
+
+def test_displaced_normals_on_a_ramp_are_the_analytic_normal():
+    """reliefmesh.displaced_normals (the relief mesh's vertex normals): on a linear ramp h = u the surface
+    P + s h N over a unit square has the normal (-s, 0, 1) / |.|, at every point, whatever the normal's length
+    before normalising (a slope of 0.3 or 3)."""
+    from vkd20.reliefmesh import displaced_normals
+
+    n = 64
+    ramp = np.round(np.tile(np.linspace(0, 1, n), (n, 1)) * 65535).astype(np.uint16)   # h = u, rows along v
+    rng = np.random.default_rng(3)
+    uvs = rng.uniform(0.1, 0.9, (50, 2))
+    base = np.tile([0.0, 0.0, 1.0], (50, 1))
+    pu, pv = np.tile([1.0, 0.0, 0.0], (50, 1)), np.tile([0.0, 1.0, 0.0], (50, 1))
+    for s in (0.3, 3.0, -0.5):
+        for k in (0.25, 1.0, 4.0):           # the face k units a side: the unnormalised normal is short or long
+            # the map's h per texel rises 1 / (n - 1) across n columns of the unit square: slope n / (n - 1)
+            slope = s * n / (n - 1) / k
+            want = np.array([-slope, 0.0, 1.0]) / np.hypot(slope, 1.0)
+            got = displaced_normals(ramp, uvs, base, k * pu, k * pv, s)
+            np.testing.assert_allclose(got, np.tile(want, (50, 1)), atol=2e-3)
+
+
+def test_relief_mesh_vertex_normals_are_the_displaced_surfaces_normals():
+    """ReliefPatches.build(vertex_normals=True): each vertex's normal is displaced_normals at its uv with its
+    face's base frame; where the map is flat that is the face's own normal, and somewhere it is not."""
+    from vkd20.effects.meshrelief import height_texels
+    from vkd20.reliefmesh import ReliefPatches, displaced_normals, jacobians
+    from vkd20.scene import load_scene
+
+    texels = height_texels(load_scene("meshrelief"))
+    base = d20()
+    patches = ReliefPatches(base, texels, 4)
+    mesh = patches.build(texels, -0.1, patches.uniform(4), vertex_normals=True)
+    face = {name: i for i, name in enumerate(base.face_names)}
+    idx = np.array([face[n] for n in mesh.face_names])
+    jac = jacobians(base)[idx]                                   # (T, 2, 3): dP/du, dP/dv of each face
+    n0 = base.normals[3 * idx]
+    want = displaced_normals(texels, mesh.uvs, np.repeat(n0, 3, axis=0), np.repeat(jac[:, 0], 3, axis=0),
+                             np.repeat(jac[:, 1], 3, axis=0), -0.1)
+    np.testing.assert_allclose(mesh.normals, want, atol=1e-3)       # (the mesh holds float32 grid points)
+    tilted = np.einsum("ij,ij->i", mesh.normals, np.repeat(n0, 3, axis=0)) < 0.999
+    assert 0.01 < tilted.mean() < 0.9
+
+
+def test_any_perpendicular_is_perpendicular_for_every_axis():
+    from vkd20.normals import _any_perpendicular
+
+    n = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [-1.0, 0, 0], [0.6, 0.8, 0], [0.95, 0.0, 0.312]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    p = _any_perpendicular(n)
+    np.testing.assert_allclose(np.linalg.norm(p, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", p, n), 0.0, atol=1e-12)
+
+
+def test_orthonormal_basis_is_orthonormal_and_right_handed_for_random_normals():
+    from vkd20.frames import orthonormal_basis
+
+    rng = np.random.default_rng(7)
+    for n in [*rng.normal(size=(200, 3)), [0, 0, -1.0], [0, 0, 1.0], [1.0, 0, 0], [0, -1.0, 1e-12]]:
+        n = np.asarray(n, float) / np.linalg.norm(n)
+        b1, b2 = orthonormal_basis(n)
+        m = np.array([b1, b2, n])
+        np.testing.assert_allclose(m @ m.T, np.eye(3), atol=1e-12)
+        np.testing.assert_allclose(np.cross(b1, b2), n, atol=1e-12)
+
+
+def test_the_shared_grid_layout_is_read_only():
+    from vkd20.mesh import grid_layout
+
+    for a in grid_layout(4):
+        with pytest.raises(ValueError):
+            a[0] = a[0]
+
+
+def test_placement_is_the_bounding_box_centre_and_the_farthest_vertex():
+    from vkd20.mesh import placement
+
+    p = np.array([[1.0, 2.0, 3.0], [5.0, -2.0, 3.0], [1.0, 0.0, 7.0]])
+    origin, unit = placement(Path("x"), p)
+    np.testing.assert_array_equal(origin, [3.0, 0.0, 5.0])
+    assert unit == pytest.approx(np.sqrt(4 + 4 + 4))
+
+
+def test_an_obj_with_line_continuations_reads_like_the_joined_lines(tmp_path):
+    from vkd20.mesh import read_obj
+
+    plain = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n"
+    continued = "v 0 0 0\nv 1 \\\n 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 \\\n2/2 3/3\n"
+    a, b = tmp_path / "a.obj", tmp_path / "b.obj"
+    a.write_text(plain)
+    b.write_text(continued)
+    ma, mb = read_obj(a), read_obj(b)
+    np.testing.assert_array_equal(ma.world_positions(), mb.world_positions())
+    np.testing.assert_array_equal(ma.uvs, mb.uvs)
+
+
+def test_obj_groups_name_the_faces_that_follow_them(tmp_path):
+    from vkd20.mesh import read_obj
+
+    v = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvt 1 1\n"
+    text = v + "f 1/1 2/2 3/3\ng top\nf 2/2 4/4 3/3\nf 1/1 2/2 4/4\ng bottom\nf 1/1 4/4 3/3\n"
+    path = tmp_path / "g.obj"
+    path.write_text(text)
+    assert list(read_obj(path).face_names) == ["g0", "top", "top", "bottom"]
+
+
+def test_normalized_integer_texture_coordinates_are_scaled_to_0_1(tmp_path):
+    """glTF accessors with normalized = true: an UNSIGNED_SHORT TEXCOORD_0 reads value / 65535."""
+    import pygltflib
+
+    from vkd20.gltf import read_gltf
+
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    uv = np.array([[0, 0], [65535, 0], [0, 32768]], np.uint16)
+    blob = pos.tobytes() + uv.tobytes()
+    g = pygltflib.GLTF2(
+        scene=0, scenes=[pygltflib.Scene(nodes=[0])], nodes=[pygltflib.Node(mesh=0)],
+        meshes=[pygltflib.Mesh(primitives=[pygltflib.Primitive(attributes=pygltflib.Attributes(POSITION=0,
+                                                                                                TEXCOORD_0=1))])],
+        accessors=[pygltflib.Accessor(bufferView=0, componentType=pygltflib.FLOAT, count=3, type="VEC3",
+                                      min=[0, 0, 0], max=[1, 1, 0]),
+                   pygltflib.Accessor(bufferView=1, componentType=pygltflib.UNSIGNED_SHORT, count=3, type="VEC2",
+                                      normalized=True)],
+        bufferViews=[pygltflib.BufferView(buffer=0, byteOffset=0, byteLength=pos.nbytes),
+                     pygltflib.BufferView(buffer=0, byteOffset=pos.nbytes, byteLength=uv.nbytes)],
+        buffers=[pygltflib.Buffer(byteLength=len(blob))])
+    g.set_binary_blob(blob)
+    path = tmp_path / "n.glb"
+    g.save_binary(str(path))
+    mesh = read_gltf(path)
+    # glTF's v runs down the image: vkd20's v = 1 - v
+    np.testing.assert_allclose(sorted(map(tuple, mesh.uvs.round(6))), sorted([(0, 1), (1, 1), (0, 1 - 32768 / 65535)]),
+                               atol=1e-6)
+
+
+@pytest.mark.parametrize("metallic,roughness", [(0.0, 1.0), (1.0, 0.25), (None, None)])
+def test_a_gltf_materials_metallic_and_roughness_are_read(tmp_path, metallic, roughness):
+    import pygltflib
+
+    from vkd20.assets import samples
+
+    path = tmp_path / "m.gltf"
+    write_gltf(samples.sphere(4, 8), path)
+    g = pygltflib.GLTF2().load(str(path))
+    pbr = g.materials[0].pbrMetallicRoughness
+    pbr.metallicFactor, pbr.roughnessFactor = metallic, roughness
+    g.save(str(path))
+    m = read_gltf(path).material
+    assert m.metallic == (1.0 if metallic is None else metallic)     # glTF's defaults: 1 and 1
+    assert m.roughness == (1.0 if roughness is None else roughness)
+
+
+def test_an_animation_folder_must_be_new_or_empty(tmp_path):
+    from vkd20.animation_io import animation_kind
+    from vkd20.errors import UserError
+
+    assert animation_kind(tmp_path / "frames/") == "folder"
+    (tmp_path / "empty").mkdir()
+    assert animation_kind(tmp_path / "empty") == "folder"
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x.png").write_bytes(b"")
+    (tmp_path / "plainfile").write_bytes(b"")
+    for taken in ("full", "plainfile"):
+        with pytest.raises(UserError, match="not an empty folder"):
+            animation_kind(tmp_path / taken)
+
+
+def test_held_animations_are_refused_beyond_the_budget_before_any_frame():
+    from vkd20.animation_io import MAX_HELD_BYTES, check_size
+    from vkd20.errors import UserError
+
+    side = 1024
+    fits = MAX_HELD_BYTES // (side * side * 3)
+    check_size("gif", fits, side, side)                       # exactly at the budget: accepted
+    with pytest.raises(UserError, match="held at once"):
+        check_size("gif", fits + 1, side, side)
+    with pytest.raises(UserError, match="held at once"):
+        check_size("npy", fits // 5 + 1, side, side)          # 16 bytes a pixel
+    check_size("webp", 10 * fits, side, side)                 # streamed: no budget
+
+
+def test_a_failed_sidecar_rename_leaves_no_new_image(tmp_path, monkeypatch, renderer):
+    """commit_files without old files to put back: the image already renamed into place is removed again."""
+    from vkd20 import image_io
+    from vkd20.errors import RenderError
+    from vkd20.scene import load_scene, with_overrides
+
+    result = renderer.render(with_overrides(load_scene("lab3-1-texture"), size=[8, 8]), precision="8bit")
+    real_replace = image_io.os.replace
+
+    def replace(src, dst):
+        if str(dst).endswith(".json"):
+            raise OSError(28, "No space left on device")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(image_io.os, "replace", replace)
+    with pytest.raises(RenderError, match="No space left"):
+        image_io.write_render(tmp_path / "new.png", result)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_write_timings_are_the_encode_and_the_write(tmp_path, renderer):
+    import time
+
+    from vkd20 import image_io
+    from vkd20.scene import load_scene, with_overrides
+
+    result = renderer.render(with_overrides(load_scene("lab3-1-texture"), size=[256, 256]), precision="8bit")
+    timings: dict = {}
+    t0 = time.perf_counter()
+    image_io.write_render(tmp_path / "t.png", result, timings=timings)
+    wall_ms = (time.perf_counter() - t0) * 1e3
+    assert set(timings) == {"encode_ms", "write_ms"}
+    assert 0 < timings["encode_ms"] and 0 < timings["write_ms"]
+    assert timings["encode_ms"] + timings["write_ms"] <= wall_ms
+    assert timings["encode_ms"] > 0.01 * wall_ms            # a 256x256 PNG's deflate is a real part of it
+
+
+def test_an_odd_level_is_the_bilinear_sample_at_each_new_texel_centre():
+    """mipmaps.mip_chain on odd sides (7x5 -> 3x2 -> 1x1): each texel is the source sampled bilinearly at its
+    centre, edges clamped, as a linear blit does; UNORM data (srgb=False), a ramp in x and y."""
+    from vkd20.mipmaps import mip_chain
+
+    h, w = 5, 7
+    y, x = np.mgrid[0:h, 0:w]
+    level0 = np.stack([x * 30, y * 50, (x + y) * 20, np.full_like(x, 255)], -1).astype(np.uint8)
+    level1 = mip_chain(level0, srgb=False)[0]
+    assert level1.shape[:2] == (2, 3)
+
+    def bilinear(img, sx, sy):
+        x0, y0 = int(np.floor(sx)), int(np.floor(sy))
+        fx, fy = sx - x0, sy - y0
+        px = lambda xx, yy: img[min(max(yy, 0), img.shape[0] - 1), min(max(xx, 0), img.shape[1] - 1)]  # noqa: E731
+        top = px(x0, y0) * (1 - fx) + px(x0 + 1, y0) * fx
+        bottom = px(x0, y0 + 1) * (1 - fx) + px(x0 + 1, y0 + 1) * fx
+        return top * (1 - fy) + bottom * fy
+
+    src = level0.astype(np.float64)
+    for j in range(2):
+        for i in range(3):
+            want = bilinear(src, (i + 0.5) * w / 3 - 0.5, (j + 0.5) * h / 2 - 0.5)
+            np.testing.assert_allclose(level1[j, i].astype(float), want, atol=0.51)
+
+
+def test_exported_gltf_materials_are_dielectric_and_rough_and_read_without_a_metal_warning(tmp_path):
+    """write_gltf's material: metallic 0, roughness 1 (a matte die in any viewer), and reading it back says
+    nothing about metal-roughness shading."""
+    import pygltflib
+
+    path = tmp_path / "d20.gltf"
+    write_gltf(d20(), path)
+    pbr = pygltflib.GLTF2().load(str(path)).materials[0].pbrMetallicRoughness
+    assert (pbr.metallicFactor, pbr.roughnessFactor) == (0.0, 1.0)
+    mesh = read_gltf(path)
+    assert not [w for w in mesh.material.warnings if "metal-roughness" in w]
+
+
+def test_sidecar_json_keeps_finite_numbers_and_spells_the_others():
+    import json
+
+    from vkd20.output import json_text
+
+    back = json.loads(json_text({"a": 1.5, "b": [float("inf"), -float("inf"), float("nan"), 0.0, -2.0], "c": 3}))
+    assert back == {"a": 1.5, "b": ["inf", "-inf", "nan", 0.0, -2.0], "c": 3}
+
+
+def test_remove_quietly_ignores_a_missing_file(tmp_path):
+    from vkd20.output import remove_quietly
+
+    remove_quietly(tmp_path / "never-was")          # no error
+    (tmp_path / "f").write_bytes(b"x")
+    remove_quietly(tmp_path / "f")
+    assert not (tmp_path / "f").exists()

@@ -19,6 +19,7 @@ import argparse
 import ast
 import os
 import random
+import re
 import shutil
 import subprocess
 import sys
@@ -33,14 +34,14 @@ ROOT = Path(__file__).resolve().parent.parent
 TARGETS: dict[str, list[str]] = {
     "vkd20/reliefmesh.py": ["tests/test_meshrelief.py", "tests/test_mutants.py"],
     "vkd20/normals.py": ["tests/test_frames.py", "tests/test_mutants.py", "tests/test_models.py"],
-    "vkd20/frames.py": ["tests/test_frames.py"],
-    "vkd20/mesh.py": ["tests/test_models.py", "tests/test_mutants.py"],
+    "vkd20/frames.py": ["tests/test_frames.py", "tests/test_mutants.py"],
+    "vkd20/mesh.py": ["tests/test_models.py", "tests/test_mutants.py", "tests/test_own_models.py"],
     "vkd20/gltf.py": ["tests/test_models.py", "tests/test_mutants.py"],
     "vkd20/tessellator.py": ["tests/test_displacement.py"],
-    "vkd20/mipmaps.py": ["tests/test_assets.py", "tests/test_envmap.py"],
+    "vkd20/mipmaps.py": ["tests/test_startup.py", "tests/test_mutants.py"],     # (the CPU chain vs the GPU's)
     "vkd20/animation_io.py": ["tests/test_animation.py", "tests/test_mutants.py"],
-    "vkd20/output.py": ["tests/test_cli.py"],
-    "vkd20/image_io.py": ["tests/test_hard_cases.py", "tests/test_assets.py"],
+    "vkd20/output.py": ["tests/test_cli.py", "tests/test_mutants.py"],
+    "vkd20/image_io.py": ["tests/test_hard_cases.py", "tests/test_mutants.py"],
 }
 
 _COMPARE = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq,
@@ -179,6 +180,36 @@ def _run_tests(tree: Path, tests: list[str], timeout: float) -> tuple[str, float
     return ("survived" if proc.returncode == 0 else "killed"), time.perf_counter() - t0
 
 
+def _sample(modules: list[str], sample: int, seed: int) -> dict[str, list[Mutant]]:
+    rng = random.Random(seed)
+    chosen: dict[str, list[Mutant]] = {}
+    for name in modules:
+        every = mutants(name)
+        chosen[name] = every if sample <= 0 or sample >= len(every) else sorted(
+            rng.sample(every, sample), key=lambda m: m.start)
+        print(f"{name}: {len(chosen[name])} of {len(every)} mutants", flush=True)
+    return chosen
+
+
+_LOGGED = re.compile(r"survived\s+[\d.]+ s  (\S+?):(\d+): (.+) -> (.+)$")
+
+
+def _survivors(log: Path) -> dict[str, list[Mutant]]:
+    chosen: dict[str, list[Mutant]] = {}
+    for line in log.read_text().splitlines():
+        m = _LOGGED.search(line)
+        if not m:
+            continue
+        module, at, original, mutated = m.group(1), int(m.group(2)), ast.literal_eval(m.group(3)), \
+            ast.literal_eval(m.group(4))
+        same = [c for c in mutants(module) if c.original == original and c.mutated == mutated]
+        if same:
+            chosen.setdefault(module, []).append(min(same, key=lambda c: abs(c.line - at)))
+        else:
+            print(f"  gone      {module}:{at}: {original!r} (the code changed)")
+    return chosen
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--module", action="append", help="a module of TARGETS (default: all)")
@@ -186,19 +217,15 @@ def main(argv: list[str] | None = None) -> int:
                     "(0: all of them)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--list", action="store_true", help="print the mutants and exit")
+    ap.add_argument("--rerun", metavar="LOG", help="run again the survivors a previous run printed (matched by "
+                    "module and text, the nearest line: the source may have moved)")
     args = ap.parse_args(argv)
     modules = args.module or list(TARGETS)
     for name in modules:
         if name not in TARGETS:
             print(f"error: {name} is not one of {', '.join(TARGETS)}", file=sys.stderr)
             return 2
-    rng = random.Random(args.seed)
-    chosen: dict[str, list[Mutant]] = {}
-    for name in modules:
-        every = mutants(name)
-        chosen[name] = every if args.sample <= 0 or args.sample >= len(every) else sorted(
-            rng.sample(every, args.sample), key=lambda m: m.start)
-        print(f"{name}: {len(chosen[name])} of {len(every)} mutants", flush=True)
+    chosen = _survivors(Path(args.rerun)) if args.rerun else _sample(modules, args.sample, args.seed)
     if args.list:
         for ms in chosen.values():
             for m in ms:

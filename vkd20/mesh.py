@@ -455,6 +455,24 @@ def _group_names(lines: _Lines) -> list[str]:
     return names
 
 
+def _joined(lines: list[str]) -> list[tuple[int, str]]:
+    """(line number, text) with OBJ's line continuations (a trailing backslash) joined to the next line; the
+    number is the first line's."""
+    out: list[tuple[int, str]] = []
+    pending: tuple[int, str] | None = None
+    for lineno, line in enumerate(lines, 1):
+        if pending is not None:
+            lineno, line = pending[0], pending[1] + " " + line
+            pending = None
+        if line.rstrip().endswith("\\"):
+            pending = (lineno, line.rstrip()[:-1])
+            continue
+        out.append((lineno, line))
+    if pending is not None:
+        out.append(pending)
+    return out
+
+
 def _face_corner(corner: str, counts: tuple[int, int, int], present: tuple[bool, bool], dangling: dict[str, int],
                  lineno: int) -> tuple[int, int | None, int | None]:
     """One `v/vt[/vn]` corner of an f line as 0-based indices; a vt or vn index into a file without any such
@@ -487,11 +505,11 @@ def _read_obj_lines(path: Path, text: str):
     vs, vts, vns = [], [], []
     pos, uv, nrm, names = [], [], [], []
     group = "g0"
-    lines = text.splitlines()
-    has_vt = any(line.lstrip().startswith("vt") and line.lstrip()[2:3] in (" ", "\t") for line in lines)
-    has_vn = any(line.lstrip().startswith("vn") and line.lstrip()[2:3] in (" ", "\t") for line in lines)
+    lines = _joined(text.splitlines())
+    has_vt = any(line.lstrip().startswith("vt") and line.lstrip()[2:3] in (" ", "\t") for _, line in lines)
+    has_vn = any(line.lstrip().startswith("vn") and line.lstrip()[2:3] in (" ", "\t") for _, line in lines)
     dangling: dict[str, int] = {}              # "vn" / "vt" -> the first line naming one the file lacks
-    for lineno, line in enumerate(lines, 1):
+    for lineno, line in lines:
         parts = line.split("#", 1)[0].split()
         if not parts:
             continue
