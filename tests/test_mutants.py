@@ -497,8 +497,11 @@ def test_exported_gltf_materials_are_dielectric_and_rough_and_read_without_a_met
     write_gltf(d20(), path)
     pbr = pygltflib.GLTF2().load(str(path)).materials[0].pbrMetallicRoughness
     assert (pbr.metallicFactor, pbr.roughnessFactor) == (0.0, 1.0)
+    assert pbr.baseColorFactor == [1.0, 1.0, 1.0, 1.0]       # no base colour given: white, glTF's default
     mesh = read_gltf(path)
     assert not [w for w in mesh.material.warnings if "metal-roughness" in w]
+    write_gltf(d20(), path, base_color=(0.5, 0.25, 1.0))
+    assert pygltflib.GLTF2().load(str(path)).materials[0].pbrMetallicRoughness.baseColorFactor == [0.5, 0.25, 1.0, 1.0]
 
 
 def test_sidecar_json_keeps_finite_numbers_and_spells_the_others():

@@ -14,6 +14,7 @@ Studies (--study):
 - mesh: a 1.3 M-triangle OBJ through the CLI, texture-only, and the full scene refused up front.
 - convergence: the displacement defaults and the lab's method against the converged surface.
 - overhead: a render() call's time against its GPU time, on the 8-bit and the float path.
+- pushconstants: the MVP from push constants against the frame's uniform block (same pixels).
 - search: a joint grid over the knobs that matter, run twice; the best configuration per time budget.
 - profile: the phases of a whole `render --profile` process of the default scene, medians of 5 runs, and
   whole processes (bare die, default, default without the disk cache, both APIs) alternated, 7 rounds.

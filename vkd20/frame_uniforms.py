@@ -82,3 +82,13 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
             data = v.astype(np.float32).tobytes()
         raw[OFFSETS[name]:OFFSETS[name] + len(data)] = data
     return bytes(raw)
+
+
+PUSH_MVP_BYTES = 128        # d20.vert's Push block under PUSH_MVP: mat4 model, mat4 view_proj
+
+
+def pack_push_mvp(mats: dict[str, np.ndarray]) -> bytes:
+    """The push constants of d20.vert's PUSH_MVP variant (the same matrices as the block's, in GPU units):
+    the model, and projection times view multiplied once here in float64 instead of per vertex."""
+    model, clip = mats["model"], mats["projection"] @ mats["view"]
+    return model.T.astype(np.float32).tobytes() + clip.T.astype(np.float32).tobytes()

@@ -29,7 +29,7 @@ from vkd20.gpu.memory import Buffer, Image, Sampler, format_name, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
 from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
-from vkd20.gpu.vk import vk
+from vkd20.gpu.vk import ffi, vk
 from vkd20.gpu.warmup import WarmUp
 from vkd20.inflight import one_in_flight
 from vkd20.plan import Plan, make_plan
@@ -37,7 +37,7 @@ from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated, with_overrides
 from vkd20.sidecar import FrameFacts
 from vkd20.sidecar import build as build_sidecar
-from vkd20.spirv import ShaderLibrary
+from vkd20.spirv import PUSH_MVP, ShaderLibrary
 
 STREAM_DEFINES = frozenset(name for name, _ in STREAM.values())
 # Mesa 22.3's lavapipe corrupts a tessellated draw whose evaluation stage emits more than 2^16 vertices
@@ -70,6 +70,7 @@ TEXTURE_BUDGET = 256 << 20        # bytes of uploaded texels (the albedo with mi
 MESH_BUDGET = 256 << 20           # bytes of vertex data (a million-triangle OBJ with tangents is 144 MiB)
 MAX_TARGETS = 4                   # render targets (output size x samples x format)
 MAX_PIPELINES = 32
+MVP_SOURCES = ("uniform", "push")     # Renderer(mvp=...)
 MAX_SAMPLERS = 16
 MAX_SETS = 32
 
@@ -78,9 +79,11 @@ class _Device:
     """One logical device and everything cached on it; close() releases in reverse order of creation."""
 
     def __init__(self, instance: Instance, features: frozenset[str], shaders: ShaderLibrary, counters: Counter,
-                 phases: Counter):
-        """shaders: the SPIR-V; counters, phases: the Renderer's (objects created, one-time ms per frame)."""
+                 phases: Counter, push_mvp: bool = False):
+        """shaders: the SPIR-V; counters, phases: the Renderer's (objects created, one-time ms per frame);
+        push_mvp: the die's pipelines read the model and view-projection from push constants."""
         self.ctx = Context(instance, features)
+        self.push_mvp = push_mvp
         self.shaders, self.counters, self.phases = shaders, counters, phases
         self._owned: list = []          # everything below, in order of creation; close() pops it
         self.warming: WarmUp | None = None     # first uses submitted, not yet waited for (settle_warm_ups)
@@ -190,10 +193,13 @@ class _Device:
             for stage, src, defs in stages:
                 if wireframe and stage == "fragment":     # same inputs as d20.frag: the stream defines
                     src, defs = "wire.frag", tuple(d for d in defs if d[0] in STREAM_DEFINES)
+                if self.push_mvp and stage == "vertex":
+                    defs = (*defs, (PUSH_MVP, "1"))
                 shaders.append((stage, self.shaders.get(src, dict(defs))))
             spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated and not flat else 0,
                                 wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
-                                specialization=plan.specialization, reversed_depth=plan.reversed_depth)
+                                specialization=plan.specialization, reversed_depth=plan.reversed_depth,
+                                push_constant_bytes=frame_uniforms.PUSH_MVP_BYTES if self.push_mvp else 0)
             self.counters["pipelines_created"] += 1
             return GraphicsPipeline(self.ctx, spec, self.set_layout(plan).layout, target.render_pass,
                                     target.samples)
@@ -313,10 +319,13 @@ class _IndexBuffer:
 
 
 class Renderer:
-    def __init__(self, *, validation: bool | str = False, device: str | None = None, lavapipe_draw_cap: bool = True):
+    def __init__(self, *, validation: bool | str = False, device: str | None = None, lavapipe_draw_cap: bool = True,
+                 mvp: str = "uniform"):
         """validation: True for the Khronos layer, "sync" with synchronization validation; lavapipe_draw_cap:
         split tessellated draws so none evaluates more than LAVAPIPE_TES_VERTICES vertices (Mesa 22.3's
-        lavapipe renders garbage beyond that; only the draw benchmark turns it off)."""
+        lavapipe renders garbage beyond that; only the draw benchmark turns it off); mvp: the vertex stage's
+        matrices from the "uniform" block or "push" constants (bench --study pushconstants)."""
+        self.mvp = _checked_mvp(mvp)
         self.validation = validation
         self.lavapipe_draw_cap = lavapipe_draw_cap
         self.counters: Counter = Counter()
@@ -346,12 +355,7 @@ class Renderer:
         patch info) kept for the next frame."""
         textures = sum(dev.textures.total_cost for dev in self._devices.values())
         vertices = sum(dev.meshes.total_cost + dev.indices.size for dev in self._devices.values())
-        targets = 0
-        for dev in self._devices.values():
-            for key in dev.targets.keys():
-                w, h, samples, fmt = key
-                targets += frame_bytes(w, h, samples, "float" if fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
-                                       else "8bit")
+        targets = sum(_targets_bytes(dev) for dev in self._devices.values())
         cpu = self._planner.meshes.total_cost
         return {"textures": textures, "vertex buffers": vertices, "render targets": targets, "CPU meshes": cpu}
 
@@ -422,6 +426,7 @@ class Renderer:
         dset = dev.descriptor_set(frame.plan, textures, samplers)
         dev.ubo.write(frame_uniforms.pack(frame.gpu.scene, frame.gpu.matrices, frame.levels,
                                           float(ctx.limits.maxTessellationGenerationLevel), raw_depth))
+        push = (ffi.from_buffer(frame_uniforms.pack_push_mvp(frame.gpu.matrices)) if dev.push_mvp else None)
         setup_ms = (time.perf_counter() - t0) * 1e3
 
         t1 = time.perf_counter()
@@ -436,7 +441,7 @@ class Renderer:
                 _bind(cb, background, dset)
                 vk.vkCmdDraw(cb, 3, 1, 0, 0)
             q.begin_statistics(cb)
-            _record_die(cb, passes, dset, vbuf, ibuf, vcount, frame.draws)
+            _record_die(cb, passes, dset, vbuf, ibuf, vcount, frame.draws, push)
             q.end_statistics(cb)
             target.end_and_copy(cb)
             q.stamp(cb, 1)
@@ -558,7 +563,8 @@ class Renderer:
 
     def _device(self, plan: Plan) -> _Device:
         if plan.features not in self._devices:
-            make = lambda: _Device(self._instance, plan.features, self.shaders, self.counters, self._phase)  # noqa: E731
+            push = self.mvp == "push"
+            make = lambda: _Device(self._instance, plan.features, self.shaders, self.counters, self._phase, push)  # noqa: E731
             self._devices[plan.features] = self._timed("device", make)()
             self.counters["devices_created"] += 1
         return self._devices[plan.features]
@@ -578,6 +584,12 @@ class _InFlight:
     textures: list
     shaders: list
     passes: int
+
+
+def _checked_mvp(mvp: str) -> str:
+    if mvp not in MVP_SOURCES:
+        raise ValueError(f"mvp must be one of {', '.join(MVP_SOURCES)}, not {mvp!r}")
+    return mvp
 
 
 def _check_precision(precision: str) -> None:
@@ -608,17 +620,20 @@ def _extra_features(wireframe: bool) -> frozenset[str]:
     return frozenset({"fillModeNonSolid"}) if wireframe else frozenset()
 
 
-def _bind(cb, pipe: GraphicsPipeline, dset: DescriptorSet) -> None:
+def _bind(cb, pipe: GraphicsPipeline, dset: DescriptorSet, push=None) -> None:
     vk.vkCmdBindPipeline(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.pipeline)
     vk.vkCmdBindDescriptorSets(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.layout, 0, 1, [dset.set], 0, None)
+    if pipe.spec.push_constant_bytes:      # recorded into the command buffer: no buffer, no descriptor
+        vk.vkCmdPushConstants(cb, pipe.layout, vk.VK_SHADER_STAGE_VERTEX_BIT, 0, pipe.spec.push_constant_bytes,
+                              push)
 
 
 def _record_die(cb, passes: list[tuple], dset: DescriptorSet, vbuf: Buffer, ibuf: Buffer | None, vcount: int,
-                draws: DrawLists | None) -> None:
+                draws: DrawLists | None, push=None) -> None:
     """The die's draws: the whole stream in one plain draw, or the frame's draw lists (vkd20/drawlists.py):
     the relief patches through the tessellated pipeline, the flat ones through the plain one."""
     for die, flat in passes:
-        _bind(cb, die, dset)
+        _bind(cb, die, dset, push)
         vk.vkCmdBindVertexBuffers(cb, 0, 1, [vbuf.buffer], [0])
         if draws is None:
             vk.vkCmdDraw(cb, vcount, 1, 0, 0)
@@ -628,8 +643,13 @@ def _record_die(cb, passes: list[tuple], dset: DescriptorSet, vbuf: Buffer, ibuf
             vk.vkCmdDrawIndexed(cb, count, 1, first, 0, 0)
         if draws.flat is not None:
             if flat is not None:        # (a plan without tessellation draws its list with its one pipeline)
-                _bind(cb, flat, dset)
+                _bind(cb, flat, dset, push)
             vk.vkCmdDrawIndexed(cb, draws.flat[1], 1, draws.flat[0], 0, 0)
+
+
+def _targets_bytes(dev: _Device) -> int:
+    return sum(frame_bytes(w, h, samples, "float" if fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT else "8bit")
+               for w, h, samples, fmt in dev.targets.keys())
 
 
 def frame_bytes(width: int, height: int, samples: int, precision: str) -> int:

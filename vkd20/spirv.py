@@ -20,11 +20,13 @@ from vkd20.errors import UserError
 from vkd20.resources import GLSL_DIR, INSTALLED, SPV_DIR, SPV_FIX
 
 MANIFEST = SPV_DIR / "manifest.json"
+PUSH_MVP = "PUSH_MVP"       # d20.vert's define: model and view-projection from push constants
 
 def variants() -> list[tuple[str, dict[str, str]]]:
     """Every (source, defines) pair the renderer can ask for: derived from the effects' declared modes
     (vkd20.effects.all_combinations), plus the wireframe overlay (the fragment stage's vertex-stream
-    defines only: it shares d20.frag's inputs) and the environment background."""
+    defines only: it shares d20.frag's inputs), each vertex stage with the MVP in push constants, and the
+    environment background."""
     from vkd20.effects import SOURCES, STREAM, all_combinations
 
     stream = {name for name, _ in STREAM.values()}
@@ -33,6 +35,9 @@ def variants() -> list[tuple[str, dict[str, str]]]:
         for stage in stages:
             seen[(SOURCES[stage], defines[stage])] = None
         seen[("wire.frag", tuple(d for d in defines["fragment"] if d[0] in stream))] = None
+    for src, defines in list(seen):      # the MVP in push constants (Renderer(mvp="push"))
+        if src == SOURCES["vertex"]:
+            seen[(src, tuple(sorted((*defines, (PUSH_MVP, "1")))))] = None
     seen[("background.vert", ())] = None
     seen[("background.frag", ())] = None
     return [(src, dict(d)) for src, d in seen]

@@ -59,13 +59,24 @@ layout(location = 5) out vec3 fJacV;
 layout(location = 6) out vec3 fTanLight;
 layout(location = 7) out vec3 fTanView;
 #endif
+#ifdef PUSH_MVP
+// The model and view-projection matrices from the command buffer (vkCmdPushConstants) instead of the
+// uniform block: the porting study's alternative, measured by `bench --study pushconstants`. 128 bytes,
+// the least every Vulkan device offers (maxPushConstantsSize); the rest still comes from the block.
+layout(push_constant) uniform Push { mat4 model; mat4 view_proj; } pc;
+#define MODEL pc.model
+#define CLIP_FROM_WORLD pc.view_proj
+#else
+#define MODEL u.model
+#define CLIP_FROM_WORLD (u.proj * u.view)
+#endif
 void main() {
-    vec4 world = u.model * vec4(Position, 1.0);
+    vec4 world = MODEL * vec4(Position, 1.0);
     fWorldPos = world.xyz;
     fNormal = mat3(u.normal_matrix) * Normal;
     fTexCoord = TexCoord;
 #ifdef TANGENTS
-    fTangent = vec4(mat3(u.model) * Tangent.xyz, Tangent.w);
+    fTangent = vec4(mat3(MODEL) * Tangent.xyz, Tangent.w);
 #endif
 #ifdef TBN_VERTEX
     vec3 nw = normalize(fNormal);
@@ -75,9 +86,9 @@ void main() {
     fTanView = transpose(tbn) * (u.eye.xyz - world.xyz);
 #endif
 #ifdef MESH_JACOBIAN
-    fJacU = mat3(u.model) * JacU.xyz;
-    fJacV = mat3(u.model) * JacV.xyz;
+    fJacU = mat3(MODEL) * JacU.xyz;
+    fJacV = mat3(MODEL) * JacV.xyz;
 #endif
-    gl_Position = u.proj * u.view * world;
+    gl_Position = CLIP_FROM_WORLD * world;
 }
 #endif

@@ -108,6 +108,8 @@ class PipelineSpec:
     # Specialization constants per stage: (stage, ((constant_id, "i" | "f", value), ...)). Values that steer
     # loops and branches belong here, not in the uniform block (see vkd20/plan.py for why on lavapipe).
     specialization: tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...] = ()
+    # Bytes of push constants the vertex stage reads (0: none; the layout gets one range of that size).
+    push_constant_bytes: int = 0
 
 
 def _specialization_info(constants: tuple[tuple[int, str, float], ...], keep: list):
@@ -146,8 +148,10 @@ class GraphicsPipeline:
             keep.append(info)
             stages.append(vk.VkPipelineShaderStageCreateInfo(stage=STAGE_BITS[stage], module=module,
                                                              pName="main", pSpecializationInfo=info))
+        ranges = ([vk.VkPushConstantRange(stageFlags=vk.VK_SHADER_STAGE_VERTEX_BIT, offset=0,
+                                          size=spec.push_constant_bytes)] if spec.push_constant_bytes else [])
         self.layout = vk.vkCreatePipelineLayout(ctx.device, vk.VkPipelineLayoutCreateInfo(
-            pSetLayouts=[set_layout]), None)
+            pSetLayouts=[set_layout], pPushConstantRanges=ranges), None)
         vl = spec.vertex_layout
         if vl is not None:
             vb = vk.VkVertexInputBindingDescription(binding=0, stride=vl.stride,

@@ -27,7 +27,7 @@ from vkd20.gpu.context import Context, wait_for_fence
 from vkd20.gpu.memory import Buffer, Image, Sampler, mip_count, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline
 from vkd20.gpu.target import RenderTarget
-from vkd20.gpu.vk import vk
+from vkd20.gpu.vk import ffi, vk
 
 VERTICES = 3      # one triangle, or one patch of three control points
 
@@ -107,11 +107,14 @@ class WarmUp:
 
     def draw(self, pipe: GraphicsPipeline) -> None:
         """Submit one draw of pipe (after bind()); nothing waits for it but close()."""
+        zeros = ffi.new("char[]", max(pipe.spec.push_constant_bytes, 1))
         def record(cb):
             vk.vkCmdBindVertexBuffers(cb, 0, 1, [self.vertices.buffer], [0])
             vk.vkCmdBindPipeline(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.pipeline)
             vk.vkCmdBindDescriptorSets(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.layout, 0, 1, [self.dset.set],
                                        0, None)
+            if n := pipe.spec.push_constant_bytes:    # undefined until set (VUID-vkCmdDraw-maintenance4-06425)
+                vk.vkCmdPushConstants(cb, pipe.layout, vk.VK_SHADER_STAGE_VERTEX_BIT, 0, n, zeros)
             vk.vkCmdDraw(cb, VERTICES, 1, 0, 0)
 
         self._submit(record)
