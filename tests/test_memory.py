@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import shutil
 
-from vkd20 import renderer as renderer_module
+from vkd20 import limits
 from vkd20.renderer import Renderer
 from vkd20.resources import DATA_DIR
 from vkd20.scene import load_scene
@@ -35,7 +35,7 @@ def test_displacement_frames_do_not_grow_native_memory():
 
 def test_a_new_albedo_file_per_frame_stays_within_the_texture_budget(tmp_path, monkeypatch):
     budget = 64 << 20                      # two albedo atlases with their mips (28 MiB each)
-    monkeypatch.setattr(renderer_module, "TEXTURE_BUDGET", budget)
+    monkeypatch.setattr(limits, "TEXTURE_BUDGET", budget)
     scene = load_scene("lab3-1-texture").replace(size=(16, 16), samples=1)
     with Renderer() as r:
         for i in range(6):
@@ -65,11 +65,11 @@ def test_rewriting_a_texture_file_drops_its_old_upload(renderer, tmp_path):
 
 def test_a_new_output_size_per_frame_keeps_a_bounded_number_of_targets(renderer):
     scene = load_scene("lab3-1-texture").replace(samples=1)
-    for i in range(renderer_module.MAX_TARGETS + 4):
+    for i in range(limits.MAX_TARGETS + 4):
         res = renderer.render(scene.replace(size=(20 + i, 16)))
         assert res.image.shape == (16, 20 + i, 4)
     for dev in renderer._devices.values():
-        assert len(dev.targets) <= renderer_module.MAX_TARGETS
+        assert len(dev.targets) <= limits.MAX_TARGETS
 
 
 def test_a_refined_obj_is_parsed_refined_and_uploaded_once(renderer, tmp_path):

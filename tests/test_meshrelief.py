@@ -226,9 +226,9 @@ def test_it_cannot_be_on_with_displacement_or_parallax():
 def test_a_moving_camera_holds_the_cpu_meshes_within_their_budget(monkeypatch):
     """Every view of a moving camera builds its own relief mesh (tens of MB close up): the planner's CPU
     meshes stay within their byte budget, the least recently used going first."""
-    import vkd20.frame as frame_module
+    from vkd20 import limits
 
-    monkeypatch.setattr(frame_module, "CPU_MESH_BUDGET", 24 << 20)
+    monkeypatch.setattr(limits, "CPU_MESH_BUDGET", 24 << 20)
     planner = FramePlanner()
     base = with_overrides(load_scene("meshrelief"), size=[400, 400])
     held = []

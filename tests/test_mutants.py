@@ -193,7 +193,9 @@ def test_two_texture_variants_are_two_cache_entries_in_one_fresh_cache(tmp_path)
 
     cache = diskcache.DiskCache(tmp_path)
     effect = registry()["pixelrelief"]
-    a = load_scene("full")
+    # (sigmas no other test renders: a texture prefetched by an earlier in-process CLI run is taken
+    # without the cache, vkd20/derived.py::prefetch)
+    a = with_overrides(load_scene("full"), pixelrelief={"sigma": 1.5})
     b = with_overrides(a, pixelrelief={"sigma": 2.0})
     ta = derived.texels(effect, a, cache)
     tb = derived.texels(effect, b, cache)
@@ -511,6 +513,9 @@ def test_sidecar_json_keeps_finite_numbers_and_spells_the_others():
 
     back = json.loads(json_text({"a": 1.5, "b": [float("inf"), -float("inf"), float("nan"), 0.0, -2.0], "c": 3}))
     assert back == {"a": 1.5, "b": ["inf", "-inf", "nan", 0.0, -2.0], "c": 3}
+    # a sidecar reads top-down in the order it was built (what was asked, what ran, what it cost), two
+    # spaces per level, one trailing newline
+    assert json_text({"scene": {"z": 1}, "a": 2}) == '{\n  "scene": {\n    "z": 1\n  },\n  "a": 2\n}\n'
 
 
 def test_remove_quietly_ignores_a_missing_file(tmp_path):

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vkd20 import derived, drawlists
+from vkd20 import derived, drawlists, limits
 from vkd20.adaptive import PatchGeometry
 from vkd20.cache import Cache
 from vkd20.camera import effective_up
@@ -38,12 +38,6 @@ from vkd20.plan import Plan, make_plan, respecialized
 from vkd20.scene import AUTO_EFFECTS, Scene
 from vkd20.world import GpuWorld, to_gpu, world_matrices
 
-# A frame's tessellated triangles (4 M take about 10 s on lavapipe at 2 cores) and patches after
-# subdivision (displacement.subdivide; vertex data about 6 MiB): refused before any work.
-MAX_TESS_TRIANGLES = 4_000_000
-MAX_PATCHES = 65_536
-MAX_CPU_MESHES = 8          # parsed, refined, patch info and patch geometry: two scenes' worth
-CPU_MESH_BUDGET = 256 << 20  # bytes of them (a relief mesh per view of a moving camera is tens of MB)
 DEFAULT_SCENE = Scene()     # what a scene key left alone is: a mesh's material fills those (vkd20/materials.py)
 
 
@@ -147,8 +141,8 @@ class FramePlanner:
     """Scene -> Frame, with the CPU meshes (parsed, refined, patch info) kept for the next frame."""
 
     def __init__(self):
-        self.meshes: Cache = Cache("CPU meshes", max_items=MAX_CPU_MESHES, max_cost=CPU_MESH_BUDGET, cost=cpu_bytes,
-                                   close=lambda m: None)
+        self.meshes: Cache = Cache("CPU meshes", max_items=limits.MAX_CPU_MESHES, max_cost=limits.CPU_MESH_BUDGET,
+                                   cost=cpu_bytes, close=lambda m: None)
         self.phases: Counter = Counter()      # one-time work (ms) the last frame paid for: see timed()
 
     def timed(self, phase: str, create: Callable):
@@ -226,9 +220,9 @@ class FramePlanner:
                                                                                    scene.crease_angle)))
         k = owner.tessellation.subdivide(scene) if owner else 1
         if k > 1:
-            if mesh.face_count * k * k > MAX_PATCHES:
+            if mesh.face_count * k * k > limits.MAX_PATCHES:
                 raise UserError(f"{owner.name}.subdivide = {k} makes {mesh.face_count * k * k:,} patches of "
-                                f"{mesh.face_count:,} triangles, above the budget of {MAX_PATCHES:,}: lower it"
+                                f"{mesh.face_count:,} triangles, above the budget of {limits.MAX_PATCHES:,}: lower it"
                                 + ("" if scene.mesh == "d20" else
                                    f" (the default {owner.name} engraves the d20's numbers; for your own model "
                                    f"leave it out: --effects texture,envmap, or set {owner.name}.subdivide = 1)"))
@@ -248,7 +242,7 @@ class FramePlanner:
         geometry = (self.meshes.get(("geometry", frame.mesh_key), self.timed("mesh", lambda: PatchGeometry(
             frame.mesh.positions, frame.mesh.normals))) if frame.patch_info is not None else None)
         frame.work = tess.work(scene, frame.mesh, frame.levels, frame.patch_info, frame.gpu.matrices, max_level,
-                               MAX_TESS_TRIANGLES, geometry)
+                               limits.MAX_TESS_TRIANGLES, geometry)
         tris, verts = frame.work
         hybrid = frame.plan.flat_shaders is not None
         cls = drawlists.classify(frame.patch_info, tris, hybrid,

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vkd20 import derived, frame_uniforms
+from vkd20 import derived, frame_uniforms, limits
 from vkd20.cache import Cache
 from vkd20.drawlists import DrawLists
 from vkd20.effects import STREAM, Effect, TextureSource
@@ -64,15 +64,7 @@ class _Uploaded:
                 "upload": "in place" if s.linear else "staging"}
 
 
-# What a long-lived Renderer keeps per device, least recently used first out (vkd20/cache.py). A new
-# texture file, output size or mesh per frame therefore holds memory flat instead of growing.
-TEXTURE_BUDGET = 256 << 20        # bytes of uploaded texels (the albedo with mips is 28 MiB)
-MESH_BUDGET = 256 << 20           # bytes of vertex data (a million-triangle OBJ with tangents is 144 MiB)
-MAX_TARGETS = 4                   # render targets (output size x samples x format)
-MAX_PIPELINES = 32
 MVP_SOURCES = ("uniform", "push")     # Renderer(mvp=...)
-MAX_SAMPLERS = 16
-MAX_SETS = 32
 
 
 class _Device:
@@ -91,16 +83,16 @@ class _Device:
         # Cached objects depend only on caches created before theirs: a descriptor set names a layout,
         # images and samplers (and goes when either goes), a pipeline names a layout.
         self.layouts: Cache[DescriptorLayout] = own(Cache("set layouts", max_items=None))
-        self.pipelines: Cache[GraphicsPipeline] = own(Cache("pipelines", max_items=MAX_PIPELINES))
+        self.pipelines: Cache[GraphicsPipeline] = own(Cache("pipelines", max_items=limits.MAX_PIPELINES))
         self.textures: Cache[_Uploaded] = own(Cache(
-            "textures", max_cost=TEXTURE_BUDGET, cost=lambda up: up.nbytes,
+            "textures", max_cost=limits.TEXTURE_BUDGET, cost=lambda up: up.nbytes,
             close=lambda up: up.image.close(), on_evict=self._drop_sets_naming))
-        self.samplers: Cache[Sampler] = own(Cache("samplers", max_items=MAX_SAMPLERS,
+        self.samplers: Cache[Sampler] = own(Cache("samplers", max_items=limits.MAX_SAMPLERS,
                                                   on_evict=self._drop_sets_naming))
-        self.sets: Cache[DescriptorSet] = own(Cache("descriptor sets", max_items=MAX_SETS))
-        self.meshes: Cache[tuple[Buffer, int]] = own(Cache("meshes", max_cost=MESH_BUDGET,
+        self.sets: Cache[DescriptorSet] = own(Cache("descriptor sets", max_items=limits.MAX_SETS))
+        self.meshes: Cache[tuple[Buffer, int]] = own(Cache("meshes", max_cost=limits.MESH_BUDGET,
                                                            cost=lambda m: m[0].size, close=lambda m: m[0].close()))
-        self.targets: Cache[RenderTarget] = own(Cache("targets", max_items=MAX_TARGETS))
+        self.targets: Cache[RenderTarget] = own(Cache("targets", max_items=limits.MAX_TARGETS))
         self.caches = tuple(self._owned)
         try:
             self.ubo = own(Buffer(self.ctx, frame_uniforms.SIZE, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT))

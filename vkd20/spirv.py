@@ -13,10 +13,10 @@ import os
 import re
 import subprocess
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 from vkd20.errors import UserError
+from vkd20.gpu.spec import ShaderCode
 from vkd20.resources import GLSL_DIR, INSTALLED, SPV_DIR, SPV_FIX
 
 MANIFEST = SPV_DIR / "manifest.json"
@@ -71,12 +71,6 @@ def source_digest(source: str) -> str:
 
 def _file_digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-@dataclass(frozen=True)
-class ShaderCode:
-    name: str
-    code: bytes
 
 
 class ShaderLibrary:

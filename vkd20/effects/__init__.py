@@ -35,11 +35,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vkd20.gpu.spec import BindingSpec
+from vkd20.gpu.spec import BindingSpec, TextureSource
 
 if TYPE_CHECKING:
-    import numpy as np
-
     from vkd20.scene import Scene
 
 STAGES = ("vertex", "tessellation_control", "tessellation_evaluation", "fragment")
@@ -76,19 +74,6 @@ class Mode:
 
     def stage(self, stage: str) -> Defines:
         return dict(self.defines).get(stage, ())
-
-
-@dataclass(frozen=True)
-class TextureSource:
-    """Decoded texels ready to upload (row 0 first in memory), plus what the sidecar reports."""
-
-    name: str
-    paths: tuple[Path, ...]
-    layers: tuple[np.ndarray, ...] = field(compare=False)
-    format: int
-    cube: bool = False
-    mipmaps: bool = True
-    chain: tuple[tuple[np.ndarray, ...], ...] = field(default=(), compare=False)   # levels 1.. per layer
 
 
 Check = Callable[[str, Any], Any]

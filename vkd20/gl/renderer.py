@@ -38,14 +38,13 @@ import time
 
 import numpy as np
 
-from vkd20 import frame_uniforms
+from vkd20 import frame_uniforms, limits
 from vkd20.cache import Cache
 from vkd20.errors import RenderError, UserError
 from vkd20.frame import Frame, FramePlanner, clear_color
 from vkd20.gl.shaders import to_gl
 from vkd20.gl.textures import GLTextures, declare
 from vkd20.inflight import one_in_flight
-from vkd20.renderer import MAX_SAMPLERS, MAX_TARGETS, MESH_BUDGET, TEXTURE_BUDGET
 from vkd20.result import RenderResult
 from vkd20.scene import Scene, validated
 from vkd20.sidecar import frame_part
@@ -118,17 +117,17 @@ class GLRenderer:
         self._planner = FramePlanner()      # the same frame description as the Vulkan renderer's
         self._ibo = None
         self._programs: dict = {}
-        self._samplers: Cache = Cache("gl samplers", max_items=MAX_SAMPLERS, close=lambda v: v.release())
-        self._geometries: Cache = Cache("gl meshes", max_cost=MESH_BUDGET, cost=lambda v: v.size,
+        self._samplers: Cache = Cache("gl samplers", max_items=limits.MAX_SAMPLERS, close=lambda v: v.release())
+        self._geometries: Cache = Cache("gl meshes", max_cost=limits.MESH_BUDGET, cost=lambda v: v.size,
                                         close=self._release_geometry)
-        self._framebuffers: Cache = Cache("gl targets", max_items=MAX_TARGETS,
+        self._framebuffers: Cache = Cache("gl targets", max_items=limits.MAX_TARGETS,
                                           close=lambda v: [o.release() for o in v[2]])
         self._vaos: Cache = Cache("gl vertex arrays", max_items=8, close=lambda v: v.release())
         # Every GL call runs inside `with self.ctx` (current for this renderer: another may have made its own
         # current); glcontext's EGL exit leaves no context current, so these blocks never nest.
         with self.ctx:
             self._gl.glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS)     # Vulkan's cube sampling is always seamless
-            self._textures = GLTextures(self._gl, TEXTURE_BUDGET)
+            self._textures = GLTextures(self._gl, limits.TEXTURE_BUDGET)
             self._max_level = self._get_integer(GL_MAX_TESS_GEN_LEVEL)
             self._ubo = self.ctx.buffer(reserve=frame_uniforms.SIZE)
             self._query = self.ctx.query(primitives=True, time=True)    # one, reused (moderngl cannot free it)

@@ -6,9 +6,8 @@ import struct
 from dataclasses import dataclass
 
 from vkd20.gpu.context import Context, destroy
-from vkd20.gpu.spec import BindingSpec
+from vkd20.gpu.spec import BindingSpec, ShaderCode
 from vkd20.gpu.vk import ffi, vk
-from vkd20.spirv import ShaderCode
 
 STAGE_BITS = {
     "vertex": vk.VK_SHADER_STAGE_VERTEX_BIT,

@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from vkd20.effects import TextureSource
 from vkd20.gpu.context import Context, wait_for_fence
 from vkd20.gpu.memory import Buffer, Image, Sampler, mip_count, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline
+from vkd20.gpu.spec import TextureSource
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import ffi, vk
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-import vkd20.frame as frame_module
+from vkd20 import limits
 from vkd20.colour import srgb_encode
 from vkd20.output import atomic_write_text
 from vkd20.progress import iterate
@@ -191,12 +191,12 @@ def psnr(reference_srgb: np.ndarray, test_srgb: np.ndarray) -> float:
 @contextlib.contextmanager
 def reference_budget(triangles: int = 30_000_000):
     """Raise the frame's triangle budget (vkd20/frame.py) while a study renders its converged references."""
-    budget = frame_module.MAX_TESS_TRIANGLES
-    frame_module.MAX_TESS_TRIANGLES = triangles
+    budget = limits.MAX_TESS_TRIANGLES
+    limits.MAX_TESS_TRIANGLES = triangles
     try:
         yield
     finally:
-        frame_module.MAX_TESS_TRIANGLES = budget
+        limits.MAX_TESS_TRIANGLES = budget
 
 
 def write_csv(rows: list[dict], path: Path, columns: list[str]) -> None:
