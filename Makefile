@@ -23,16 +23,16 @@ $(STAMP): pyproject.toml | deps
 venv: $(STAMP)
 
 spv: $(STAMP)  ## compile every GLSL variant (derived from vkd20/effects/) with glslangValidator -V, spirv-val each, write the manifest
-	$(PY) -m vkd20.spirv
+	$(PY) -m vkd20.frame.spirv
 
 spv-if-stale: $(STAMP)
-	$(PY) -m vkd20.spirv --if-stale
+	$(PY) -m vkd20.frame.spirv --if-stale
 
 render: $(STAMP) spv-if-stale  ## the default scene -> d20.png
 	$(PY) -m vkd20 render
 
 test: $(STAMP)  ## the committed SPIR-V must be current (no silent rebuild): `make spv` if this fails
-	$(PY) -m vkd20.spirv --check
+	$(PY) -m vkd20.frame.spirv --check
 	$(PY) -m ruff check vkd20 tests tools
 	$(PY) -m pytest -q
 

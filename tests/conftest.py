@@ -13,12 +13,12 @@ import pytest
 from PIL import Image
 
 from vkd20.renderer import Renderer
-from vkd20.scene import load_scene, scene_from_dict, with_overrides
+from vkd20.scene.schema import load_scene, scene_from_dict, with_overrides
 
 ROOT = Path(__file__).resolve().parent.parent
 FAILURES = ROOT / "tests" / "failures"
 
-# The disk cache of derived data (vkd20/diskcache.py) lives in a folder of the test session's own, shared by
+# The disk cache of derived data (vkd20/textures/diskcache.py) lives in a folder of the test session's own, shared by
 # the CLI processes the tests start, and removed at the end: tests never read or fill the user's cache.
 _CACHE_DIR = tempfile.mkdtemp(prefix="vkd20-test-cache-")
 os.environ["VKD20_CACHE_DIR"] = _CACHE_DIR

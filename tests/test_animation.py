@@ -13,10 +13,10 @@ from PIL import Image
 
 import vkd20.renderer as renderer_module
 from tests.test_cli import assert_one_line_error, run_cli
-from vkd20.animation import MAX_FRAMES, turntable
-from vkd20.animation_io import AnimationWriter
 from vkd20.errors import UserError
-from vkd20.scene import load_scene, with_overrides
+from vkd20.output.animations import AnimationWriter
+from vkd20.scene.motion import MAX_FRAMES, turntable
+from vkd20.scene.schema import load_scene, with_overrides
 
 SMALL = ["--size", "48x48", "--samples", "1"]
 
@@ -234,9 +234,9 @@ def test_an_abandoned_or_failing_render_many_leaves_the_renderer_usable(renderer
 
 
 def test_one_in_flight_prepares_the_next_frame_before_finishing_this_one():
-    """The order of the steps (vkd20/inflight.py): frame i+1 prepared while frame i is in flight, started
+    """The order of the steps (vkd20/frame/inflight.py): frame i+1 prepared while frame i is in flight, started
     before frame i is handed out; a loop stopped early or failing abandons the frame in flight, once."""
-    from vkd20.inflight import one_in_flight
+    from vkd20.frame.inflight import one_in_flight
 
     log = []
 

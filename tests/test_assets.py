@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from tests.test_cli import run_cli
-from vkd20.assets import layout
 from vkd20.assets.generate import check_all
 from vkd20.assets.images import read_rgba8
-from vkd20.scene import DATA_DIR
+from vkd20.model import layout
+from vkd20.scene.schema import DATA_DIR
 
 
 def test_committed_assets_match_the_generators(capsys):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tests.test_cli import assert_one_line_error, run_cli
-from vkd20.scene import load_scene
+from vkd20.scene.schema import load_scene
 from vkd20.studies.accuracy import COLUMNS, Config, accuracy_study, pareto_front
 from vkd20.studies.common import LAB, RELIEF, flip_error, psnr
 

@@ -13,8 +13,8 @@ import pytest
 from PIL import Image
 
 from vkd20.cli import main
-from vkd20.mesh import d20, read_obj
-from vkd20.spirv import SPV_DIR, stale_variants
+from vkd20.frame.spirv import SPV_DIR, stale_variants
+from vkd20.model.mesh import d20, read_obj
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -106,7 +106,7 @@ def test_keys_the_frame_cannot_use_are_warnings(tmp_path, capsys):
 
 def test_presets_set_no_key_they_cannot_use():
     from vkd20.effects import unused_keys
-    from vkd20.scene import load_scene, preset_names
+    from vkd20.scene.schema import load_scene, preset_names
 
     assert {p: unused_keys(load_scene(p)) for p in preset_names()} == {p: () for p in preset_names()}
 
@@ -177,7 +177,7 @@ def test_committed_spirv_is_current():
 @pytest.mark.skipif(shutil.which("glslangValidator") is None, reason="glslang-tools not installed")
 def test_make_spv_reproduces_the_committed_spirv(tmp_path, capsys):
     """Compiling (and spirv-val'ing) every variant again gives the committed bytes exactly."""
-    from vkd20.spirv import build
+    from vkd20.frame.spirv import build
 
     assert build(out_dir=tmp_path) == 0
     capsys.readouterr()
@@ -247,9 +247,9 @@ from vkd20.gpu.context import Context, Instance
 from vkd20.gpu.pipeline import BindingSpec, DescriptorLayout, GraphicsPipeline, PipelineSpec
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import vk
-from vkd20.plan import make_plan
-from vkd20.scene import load_scene
-from vkd20.spirv import ShaderLibrary
+from vkd20.frame.plan import make_plan
+from vkd20.scene.schema import load_scene
+from vkd20.frame.spirv import ShaderLibrary
 
 class Echo(list):   # print each message as it arrives: the invalid call may crash the driver afterwards
     def append(self, m):
@@ -290,7 +290,7 @@ def test_a_binding_the_layout_does_not_declare_is_a_validation_error():
 
 def test_written_files_are_the_rendered_pixels(renderer, tmp_path, capsys):
     """PNG and NPY on disk against the in-memory frame, pixel for pixel: catches a flip or a channel swap."""
-    from vkd20.scene import load_scene
+    from vkd20.scene.schema import load_scene
 
     toml = tmp_path / "s.toml"
     toml.write_text('effects = ["texture"]\nsize = [72, 40]\nsamples = 1\n[camera]\ntarget = [0.7, -0.5, 0]\n'
@@ -348,9 +348,9 @@ from vkd20.gpu.memory import Buffer, Image, ImageSpec
 from vkd20.gpu.pipeline import BindingSpec, DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import vk
-from vkd20.plan import make_plan
-from vkd20.scene import load_scene
-from vkd20.spirv import ShaderLibrary
+from vkd20.frame.plan import make_plan
+from vkd20.scene.schema import load_scene
+from vkd20.frame.spirv import ShaderLibrary
 
 inst = Instance(validation=True)
 ctx = Context(inst)

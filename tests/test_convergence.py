@@ -9,10 +9,10 @@ import pytest
 from tests.heightfield import Face, bilinear_height
 from tests.oracle import convex_hull, interior, pixel_rays, polygon_mask, project, raycast
 from tests.test_cli import assert_scene_fails
-from vkd20.camera import orbit_eye
 from vkd20.effects.displacement import gaussian_filtered, height_texels
-from vkd20.mesh import d20, icosahedron_vertices, refine, subdivide, write_obj
-from vkd20.scene import load_scene
+from vkd20.model.mesh import d20, icosahedron_vertices, refine, subdivide, write_obj
+from vkd20.scene.camera import orbit_eye
+from vkd20.scene.schema import load_scene
 from vkd20.studies.convergence import close_up_camera
 
 ADAPTIVE = {"levels": "adaptive", "normals": "pixel", "patches_per_draw": 64}
@@ -92,7 +92,7 @@ def test_adaptive_counts_match_the_pipeline_statistics(render, subdivide):
         st, tess = res.sidecar["pipeline_statistics"], res.sidecar["tessellation"]
         classes = {name: c["patches"] for name, c in tess["classes"].items()}
         assert sum(classes.values()) == 20 * subdivide ** 2
-        # the hybrid draw (vkd20/drawlists.py): only relief patches reach the TCS, flat ones are plain triangles
+        # the hybrid draw (vkd20/relief/drawlists.py): only relief patches reach the TCS, flat ones are plain triangles
         assert st["tessellation_control_shader_patches"] == classes["relief"], pose
         assert st["input_assembly_primitives"] == classes["relief"] + classes["flat"], pose
         assert st["clipping_invocations"] == tess["predicted_triangles"], pose

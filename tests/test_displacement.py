@@ -9,10 +9,10 @@ from tests.oracle import convex_hull, interior, pixel_rays, polygon_mask, projec
 from tests.test_cli import assert_scene_fails, run_cli
 from tests.test_normalmap import bilinear, face_on
 from vkd20.assets.images import read_gray16
-from vkd20.camera import orbit_eye
-from vkd20.mesh import d20, icosahedron_vertices
-from vkd20.scene import DATA_DIR
-from vkd20.tessellator import triangle_count, vertex_count
+from vkd20.model.mesh import d20, icosahedron_vertices
+from vkd20.relief.tessellator import triangle_count, vertex_count
+from vkd20.scene.camera import orbit_eye
+from vkd20.scene.schema import DATA_DIR
 
 DISP = read_gray16(DATA_DIR / "numberline_df_inv.png").astype(np.float64)[..., None] / 65535
 
@@ -198,7 +198,7 @@ def test_sidecar_reports_tessellation(render):
 
 def test_big_tessellated_draws_are_split_below_lavapipes_limit(render, tmp_path):
     """80 patches at level 64 in one draw would be 253 520 TES vertices: lavapipe garbles that."""
-    from vkd20.mesh import subdivide, write_obj
+    from vkd20.model.mesh import subdivide, write_obj
 
     obj = tmp_path / "split.obj"
     write_obj(subdivide(d20()), obj)
@@ -213,7 +213,7 @@ def test_big_tessellated_draws_are_split_below_lavapipes_limit(render, tmp_path)
 
 @pytest.mark.parametrize("spacing", ["equal", "fractional_even", "fractional_odd"])
 def test_closed_form_counts_equal_the_tessellator(spacing):
-    from vkd20.tessellator import counts
+    from vkd20.relief.tessellator import counts
 
     rng = np.random.default_rng(11)
     inner = np.concatenate([rng.uniform(0.5, 70, 400), [1, 1, 1, 64, 2, 3]])

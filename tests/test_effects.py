@@ -7,10 +7,10 @@ import pytest
 from PIL import Image
 
 from tests.test_cli import assert_one_line_error, assert_scene_fails, run_cli
-from vkd20 import diskcache
+from vkd20.frame.spirv import SPV_DIR
 from vkd20.renderer import Renderer
-from vkd20.scene import DATA_DIR, load_scene, preset_names, with_overrides
-from vkd20.spirv import SPV_DIR
+from vkd20.scene.schema import DATA_DIR, load_scene, preset_names, with_overrides
+from vkd20.textures import diskcache
 
 EXPECT = {
     "lab3-1-texture": (["vertex", "fragment"], ["Frame", "albedo_map"], ["albedo"]),
@@ -127,7 +127,7 @@ def test_a_corrupt_asset_fails_once_an_effect_uses_it(tmp_path, capsys):
 
 
 def test_frames_reuse_pipelines_textures_and_devices():
-    from vkd20.camera import orbit_eye
+    from vkd20.scene.camera import orbit_eye
 
     scene = with_overrides(load_scene("tessellated"), size=[48, 48], samples=1)
     with Renderer() as r:
@@ -196,7 +196,7 @@ def _dialects(m) -> dict[str, str]:
 
 @pytest.mark.parametrize("dialect", ["v/vt", "v/vt/vn", "crlf+comments", "inline-comment", "relative", "vt-uvw"])
 def test_obj_dialects_read_the_same(tmp_path, dialect):
-    from vkd20.mesh import d20, read_obj
+    from vkd20.model.mesh import d20, read_obj
 
     m = d20()
     path = tmp_path / "m.obj"
@@ -207,7 +207,7 @@ def test_obj_dialects_read_the_same(tmp_path, dialect):
 
 
 def test_obj_groups_name_the_faces(tmp_path):
-    from vkd20.mesh import d20, read_obj, write_obj
+    from vkd20.model.mesh import d20, read_obj, write_obj
 
     path = tmp_path / "d20.obj"
     write_obj(d20(), path)
@@ -231,7 +231,7 @@ def test_no_effect_is_named_outside_its_module():
     names = set(registry())
     assert {"texture", "envmap", "normalmap", "parallax", "displacement"} <= names
     root = Path(vkd20.__file__).parent
-    for module in ("scene.py", "plan.py", "spirv.py", "renderer.py"):
+    for module in ("scene/schema.py", "frame/plan.py", "frame/spirv.py", "renderer.py"):
         found = []
         for tok in tokenize.generate_tokens(io.StringIO((root / module).read_text()).readline):
             if tok.type == tokenize.NAME and tok.string in names:
@@ -245,7 +245,7 @@ def test_no_effect_is_named_outside_its_module():
 
 def test_every_declared_key_is_a_scene_key_with_its_check(tmp_path, capsys):
     from vkd20.effects import registry
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
     s = Scene()
     for effect in registry().values():

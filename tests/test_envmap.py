@@ -9,9 +9,9 @@ from PIL import Image
 from tests.oracle import cube_direction, cube_select, interior, pixel_rays, raycast, srgb_encode
 from tests.test_cli import assert_scene_fails
 from vkd20.assets.cubes import FACES, TEST_COLORS, direction, select_face
-from vkd20.camera import orbit_eye
-from vkd20.mesh import d20
-from vkd20.scene import DATA_DIR
+from vkd20.model.mesh import d20
+from vkd20.scene.camera import orbit_eye
+from vkd20.scene.schema import DATA_DIR
 
 N = 64   # face size of the coded cube
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vkd20.frames import orthonormal_basis, tangent_frame
+from vkd20.model.tangents import orthonormal_basis, tangent_frame
 
 REGULAR_P = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, np.sqrt(3) / 2, 0]])
 REGULAR_UV = np.array([[0.0, 0], [1, 0], [0.5, np.sqrt(3) / 2]])
@@ -53,7 +53,7 @@ def _labs_tangents(p, uv):
 def test_the_unnormalised_frame_rebuilds_the_edges_and_the_labs_does_not(formula):
     # [e1 e2] = [t b] [[du1 du2], [dv1 dv2]]: the tangents are the UV Jacobian, lengths included. Only an
     # unnormalised comparison tells the lab's formula (off by det^2) from the right one.
-    from vkd20.frames import uv_jacobian
+    from vkd20.model.tangents import uv_jacobian
 
     uv = REGULAR_UV * [3.0, 0.25] + [0.2, 0.7]
     t, b = (uv_jacobian if formula == "ours" else _labs_tangents)(REGULAR_P, uv)
@@ -114,7 +114,7 @@ def test_tangent_parallel_to_the_given_normal_falls_back():
 
 
 def test_d20_frames_are_orthonormal_and_right_handed():
-    from vkd20.mesh import d20
+    from vkd20.model.mesh import d20
 
     m = d20()
     tg = m.tangents()
@@ -125,7 +125,7 @@ def test_d20_frames_are_orthonormal_and_right_handed():
 
 def test_vectorised_frames_equal_the_one_triangle_version():
     """Mesh.tangents uses tangent_frames; it must take the same branch as tangent_frame everywhere."""
-    from vkd20.frames import tangent_frames
+    from vkd20.model.tangents import tangent_frames
 
     rng = np.random.default_rng(7)
     cases = []

@@ -14,7 +14,7 @@ from tests.test_cli import assert_one_line_error, run_cli
 from tests.test_goldens import PRESETS
 from vkd20.gl.renderer import GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS, GL_MAX_TEXTURE_IMAGE_UNITS, GL_PACKAGES
 from vkd20.gl.shaders import to_gl
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import flip_error
 
 
@@ -145,7 +145,7 @@ def test_gl_reversed_depth_tells_close_surfaces_apart_too(gl, tmp_path, depth):
     """glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE) and a 32-bit float depth buffer: the twin passes the
     z-fighting case of tests/test_world.py with reversed depth; with GL's defaults (-1..1, 24-bit) it fails."""
     from tests.test_world import _quads
-    from vkd20.scene import scene_from_dict
+    from vkd20.scene.schema import scene_from_dict
 
     path = tmp_path / "quads.obj"
     _quads(path, 100.0)
@@ -197,10 +197,10 @@ def test_an_upload_that_fails_on_the_worker_is_the_frames_error_and_nothing_is_l
     draws; an upload started and never taken is deleted (glIsTexture in the renderer's context)."""
     import ctypes
 
-    from vkd20 import derived
     from vkd20.effects import registry
     from vkd20.errors import UserError
     from vkd20.gl.renderer import GLRenderer
+    from vkd20.textures import derived
 
     scene = with_overrides(load_scene("lab3-1-texture"), size=[64, 64])
     real = derived.texels

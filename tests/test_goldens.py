@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 
 from tests.conftest import assert_images_close
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 PRESETS = ["lab3-1-texture", "lab3-2-envmap", "lab3-3-normalmap", "lab3-4-displacement", "lab3-4-as-written", "full",

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vkd20.mesh import d20, subdivide
+from vkd20.model.mesh import d20, subdivide
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -203,12 +203,12 @@ def test_write_failures_leave_the_old_files_and_no_temporaries(tmp_path, capsys,
     import errno
 
     from tests.test_cli import run_cli
-    from vkd20 import image_io
+    from vkd20.output import images
 
     out = tmp_path / "o.png"
     out.write_bytes(b"old image")
     (tmp_path / "o.png.json").write_text("old sidecar")
-    real_write, real_replace = image_io.write_file, image_io.os.replace
+    real_write, real_replace = images.write_file, images.os.replace
     err = OSError(getattr(errno, errno_name), os.strerror(getattr(errno, errno_name)))
 
     def write(path, data):
@@ -223,8 +223,8 @@ def test_write_failures_leave_the_old_files_and_no_temporaries(tmp_path, capsys,
             raise err
         real_replace(src, dst)
 
-    monkeypatch.setattr(image_io, "write_file", write)
-    monkeypatch.setattr(image_io.os, "replace", replace)
+    monkeypatch.setattr(images, "write_file", write)
+    monkeypatch.setattr(images.os, "replace", replace)
     code, _, stderr = run_cli(capsys, "render", "--scene", "lab3-1-texture", "--size", "16x16", "-o", str(out))
     assert code == 1 and stderr.strip() == f"error: cannot write {out}: {os.strerror(err.errno)}"
     assert sorted(os.listdir(tmp_path)) == ["o.png", "o.png.json"]        # no temporaries, no backups
@@ -233,15 +233,15 @@ def test_write_failures_leave_the_old_files_and_no_temporaries(tmp_path, capsys,
 
 def test_sigterm_during_the_write_leaves_no_temporary(tmp_path, capsys, monkeypatch):
     from tests.test_cli import run_cli
-    from vkd20 import image_io
+    from vkd20.output import images
 
-    real_write = image_io.write_file
+    real_write = images.write_file
 
     def write(path, data):
         real_write(path, data[:10])
         os.kill(os.getpid(), signal.SIGTERM)     # arrives mid-write; the handler raises in this thread
 
-    monkeypatch.setattr(image_io, "write_file", write)
+    monkeypatch.setattr(images, "write_file", write)
     code, _, stderr = run_cli(capsys, "render", "--scene", "lab3-1-texture", "--size", "16x16",
                               "-o", str(tmp_path / "o.npy"))
     assert code == 143 and stderr.strip() == "terminated"

@@ -1,5 +1,5 @@
 """Issue 24: the hybrid draw -- invisible patches not drawn, flat ones through a plain pipeline, only relief
-tessellated (vkd20/drawlists.py) -- draws the all-tessellated frame's pixels, crack-free, and its patch
+tessellated (vkd20/relief/drawlists.py) -- draws the all-tessellated frame's pixels, crack-free, and its patch
 flags are conservative wherever the TES's bilinear reads can see relief (tests that fail for the two
 plausible bugs the d20 alone hides: unshared edge flags, and flags from the undilated mask)."""
 
@@ -11,10 +11,10 @@ from PIL import Image
 
 from tests.conftest import save_failure
 from tests.test_convergence import CRACK_POSES, _holes
-from vkd20 import adaptive, drawlists
-from vkd20.camera import orbit_eye
-from vkd20.mesh import Mesh, write_obj
-from vkd20.scene import load_scene, with_overrides
+from vkd20.model.mesh import Mesh, write_obj
+from vkd20.relief import adaptive, drawlists
+from vkd20.scene.camera import orbit_eye
+from vkd20.scene.schema import load_scene, with_overrides
 
 TESSELLATED = {"displacement.draw": "tessellated"}
 
@@ -135,10 +135,10 @@ def test_levels_from_the_cached_flags_equal_a_fresh_geometry_and_follow_a_new_pa
     """levels() keeps the flagged patches per (mesh, patch info) (adaptive.Flagged): the same bits as a fresh
     PatchGeometry at several cameras (flat and smooth patches, engraved and raised), and another info array
     is never served the last one's flags."""
-    from vkd20.camera import matrices
-    from vkd20.mesh import d20, refine, subdivide
-    from vkd20.normals import shading_normals
-    from vkd20.scene import Camera
+    from vkd20.model.mesh import d20, refine, subdivide
+    from vkd20.model.normals import shading_normals
+    from vkd20.scene.camera import matrices
+    from vkd20.scene.schema import Camera
 
     rng = np.random.default_rng(7)
     smooth = shading_normals(subdivide(d20()), "smooth", 60.0)       # 60 > 41.8 degrees: no crease left

@@ -1,4 +1,4 @@
-"""Issue 22: relief as a mesh, displaced once on the CPU (vkd20/reliefmesh.py) and drawn as plain triangles:
+"""Issue 22: relief as a mesh, displaced once on the CPU (vkd20/relief/displaced.py) and drawn as plain triangles:
 no tessellation stages, the same surface and per-pixel normals as the tessellated displacement, crack-free,
 its level of detail following the view, only the visible sub-patches drawn."""
 
@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from tests.test_convergence import CRACK_POSES, _holes
-from vkd20.adaptive import EDGES, levels, patch_info
-from vkd20.camera import orbit_eye
 from vkd20.effects.meshrelief import height_texels
 from vkd20.errors import UserError
-from vkd20.frame import FramePlanner
-from vkd20.mesh import d20
-from vkd20.plan import make_plan
-from vkd20.reliefmesh import Levels, ReliefPatches, bilinear, jacobians
-from vkd20.scene import load_scene, scene_from_dict, with_overrides
+from vkd20.frame.description import FramePlanner
+from vkd20.frame.plan import make_plan
+from vkd20.model.mesh import d20
+from vkd20.relief.adaptive import EDGES, levels, patch_info
+from vkd20.relief.displaced import Levels, ReliefPatches, bilinear, jacobians
+from vkd20.scene.camera import orbit_eye
+from vkd20.scene.schema import load_scene, scene_from_dict, with_overrides
 from vkd20.studies.convergence import close_up_camera
 
 

@@ -13,13 +13,13 @@ import pytest
 from tests.oracle import interior, pixel_rays, raycast
 from vkd20.assets import samples
 from vkd20.errors import UserError
-from vkd20.frames import tangent_frames
-from vkd20.gltf import read_gltf, write_gltf
-from vkd20.loaders import read_mesh
-from vkd20.mesh import Mesh, d20, read_obj, refine, write_obj
-from vkd20.normals import shading_normals, smooth_normals, vertex_tangents
+from vkd20.model.gltf import read_gltf, write_gltf
+from vkd20.model.loaders import read_mesh
+from vkd20.model.mesh import Mesh, d20, read_obj, refine, write_obj
+from vkd20.model.normals import shading_normals, smooth_normals, vertex_tangents
+from vkd20.model.tangents import tangent_frames
 from vkd20.resources import DATA_DIR
-from vkd20.scene import load_scene, scene_from_dict, with_overrides
+from vkd20.scene.schema import load_scene, scene_from_dict, with_overrides
 
 SMALL = {"size": [96, 96], "samples": 1}
 
@@ -242,7 +242,7 @@ def test_bad_gltf_files_are_one_line_errors(tmp_path, content, message):
 
 
 def test_the_patch_budget_says_how_to_leave_displacement_out(tmp_path):
-    from vkd20.frame import FramePlanner
+    from vkd20.frame.description import FramePlanner
 
     path = _written(tmp_path, samples.sphere(40, 80))
     with pytest.raises(UserError, match="--effects texture,envmap"):

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from vkd20.gltf import MIN_FILTER, read_gltf, write_gltf
-from vkd20.loaders import read_mesh
-from vkd20.mesh import d20, grid, grid_layout
-from vkd20.normals import face_normals, smooth_normals, vertex_tangents
-from vkd20.reliefmesh import bilinear
+from vkd20.model.gltf import MIN_FILTER, read_gltf, write_gltf
+from vkd20.model.loaders import read_mesh
+from vkd20.model.mesh import d20, grid, grid_layout
+from vkd20.model.normals import face_normals, smooth_normals, vertex_tangents
+from vkd20.relief.displaced import bilinear
 
 # ---- 1. the relief mesh's edge points: the nearest point of the edge's level, not the one below ---------
 
@@ -187,14 +187,14 @@ def test_the_bilinear_taps_are_exact_at_texel_centres_and_midpoints():
 # ---- 9. two texture variants are two disk-cache entries -----------------------------------------------
 
 def test_two_texture_variants_are_two_cache_entries_in_one_fresh_cache(tmp_path):
-    from vkd20 import derived, diskcache
     from vkd20.effects import registry
-    from vkd20.scene import load_scene, with_overrides
+    from vkd20.scene.schema import load_scene, with_overrides
+    from vkd20.textures import derived, diskcache
 
     cache = diskcache.DiskCache(tmp_path)
     effect = registry()["pixelrelief"]
     # (sigmas no other test renders: a texture prefetched by an earlier in-process CLI run is taken
-    # without the cache, vkd20/derived.py::prefetch)
+    # without the cache, vkd20/textures/derived.py::prefetch)
     a = with_overrides(load_scene("full"), pixelrelief={"sigma": 1.5})
     b = with_overrides(a, pixelrelief={"sigma": 2.0})
     ta = derived.texels(effect, a, cache)
@@ -251,7 +251,7 @@ def test_displaced_normals_on_a_ramp_are_the_analytic_normal():
     """reliefmesh.displaced_normals (the relief mesh's vertex normals): on a linear ramp h = u the surface
     P + s h N over a unit square has the normal (-s, 0, 1) / |.|, at every point, whatever the normal's length
     before normalising (a slope of 0.3 or 3)."""
-    from vkd20.reliefmesh import displaced_normals
+    from vkd20.relief.displaced import displaced_normals
 
     n = 64
     ramp = np.round(np.tile(np.linspace(0, 1, n), (n, 1)) * 65535).astype(np.uint16)   # h = u, rows along v
@@ -272,8 +272,8 @@ def test_relief_mesh_vertex_normals_are_the_displaced_surfaces_normals():
     """ReliefPatches.build(vertex_normals=True): each vertex's normal is displaced_normals at its uv with its
     face's base frame; where the map is flat that is the face's own normal, and somewhere it is not."""
     from vkd20.effects.meshrelief import height_texels
-    from vkd20.reliefmesh import ReliefPatches, displaced_normals, jacobians
-    from vkd20.scene import load_scene
+    from vkd20.relief.displaced import ReliefPatches, displaced_normals, jacobians
+    from vkd20.scene.schema import load_scene
 
     texels = height_texels(load_scene("meshrelief"))
     base = d20()
@@ -291,7 +291,7 @@ def test_relief_mesh_vertex_normals_are_the_displaced_surfaces_normals():
 
 
 def test_any_perpendicular_is_perpendicular_for_every_axis():
-    from vkd20.normals import _any_perpendicular
+    from vkd20.model.normals import _any_perpendicular
 
     n = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [-1.0, 0, 0], [0.6, 0.8, 0], [0.95, 0.0, 0.312]])
     n /= np.linalg.norm(n, axis=1, keepdims=True)
@@ -301,7 +301,7 @@ def test_any_perpendicular_is_perpendicular_for_every_axis():
 
 
 def test_orthonormal_basis_is_orthonormal_and_right_handed_for_random_normals():
-    from vkd20.frames import orthonormal_basis
+    from vkd20.model.tangents import orthonormal_basis
 
     rng = np.random.default_rng(7)
     for n in [*rng.normal(size=(200, 3)), [0, 0, -1.0], [0, 0, 1.0], [1.0, 0, 0], [0, -1.0, 1e-12]]:
@@ -313,7 +313,7 @@ def test_orthonormal_basis_is_orthonormal_and_right_handed_for_random_normals():
 
 
 def test_the_shared_grid_layout_is_read_only():
-    from vkd20.mesh import grid_layout
+    from vkd20.model.mesh import grid_layout
 
     for a in grid_layout(4):
         with pytest.raises(ValueError):
@@ -321,7 +321,7 @@ def test_the_shared_grid_layout_is_read_only():
 
 
 def test_placement_is_the_bounding_box_centre_and_the_farthest_vertex():
-    from vkd20.mesh import placement
+    from vkd20.model.mesh import placement
 
     p = np.array([[1.0, 2.0, 3.0], [5.0, -2.0, 3.0], [1.0, 0.0, 7.0]])
     origin, unit = placement(Path("x"), p)
@@ -330,7 +330,7 @@ def test_placement_is_the_bounding_box_centre_and_the_farthest_vertex():
 
 
 def test_an_obj_with_line_continuations_reads_like_the_joined_lines(tmp_path):
-    from vkd20.mesh import read_obj
+    from vkd20.model.mesh import read_obj
 
     plain = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n"
     continued = "v 0 0 0\nv 1 \\\n 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 \\\n2/2 3/3\n"
@@ -343,7 +343,7 @@ def test_an_obj_with_line_continuations_reads_like_the_joined_lines(tmp_path):
 
 
 def test_obj_groups_name_the_faces_that_follow_them(tmp_path):
-    from vkd20.mesh import read_obj
+    from vkd20.model.mesh import read_obj
 
     v = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvt 1 1\n"
     text = v + "f 1/1 2/2 3/3\ng top\nf 2/2 4/4 3/3\nf 1/1 2/2 4/4\ng bottom\nf 1/1 4/4 3/3\n"
@@ -356,7 +356,7 @@ def test_normalized_integer_texture_coordinates_are_scaled_to_0_1(tmp_path):
     """glTF accessors with normalized = true: an UNSIGNED_SHORT TEXCOORD_0 reads value / 65535."""
     import pygltflib
 
-    from vkd20.gltf import read_gltf
+    from vkd20.model.gltf import read_gltf
 
     pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
     uv = np.array([[0, 0], [65535, 0], [0, 32768]], np.uint16)
@@ -399,8 +399,8 @@ def test_a_gltf_materials_metallic_and_roughness_are_read(tmp_path, metallic, ro
 
 
 def test_an_animation_folder_must_be_new_or_empty(tmp_path):
-    from vkd20.animation_io import animation_kind
     from vkd20.errors import UserError
+    from vkd20.output.animations import animation_kind
 
     assert animation_kind(tmp_path / "frames/") == "folder"
     (tmp_path / "empty").mkdir()
@@ -414,8 +414,8 @@ def test_an_animation_folder_must_be_new_or_empty(tmp_path):
 
 
 def test_held_animations_are_refused_beyond_the_budget_before_any_frame():
-    from vkd20.animation_io import MAX_HELD_BYTES, check_size
     from vkd20.errors import UserError
+    from vkd20.output.animations import MAX_HELD_BYTES, check_size
 
     side = 1024
     fits = MAX_HELD_BYTES // (side * side * 3)
@@ -429,45 +429,46 @@ def test_held_animations_are_refused_beyond_the_budget_before_any_frame():
 
 def test_a_failed_sidecar_rename_leaves_no_new_image(tmp_path, monkeypatch, renderer):
     """commit_files without old files to put back: the image already renamed into place is removed again."""
-    from vkd20 import image_io
     from vkd20.errors import RenderError
-    from vkd20.scene import load_scene, with_overrides
+    from vkd20.output import images
+    from vkd20.scene.schema import load_scene, with_overrides
 
     result = renderer.render(with_overrides(load_scene("lab3-1-texture"), size=[8, 8]), precision="8bit")
-    real_replace = image_io.os.replace
+    real_replace = images.os.replace
 
     def replace(src, dst):
         if str(dst).endswith(".json"):
             raise OSError(28, "No space left on device")
         real_replace(src, dst)
 
-    monkeypatch.setattr(image_io.os, "replace", replace)
+    monkeypatch.setattr(images.os, "replace", replace)
     with pytest.raises(RenderError, match="No space left"):
-        image_io.write_render(tmp_path / "new.png", result)
+        images.write_render(tmp_path / "new.png", result)
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
 def test_write_timings_are_the_encode_and_the_write(tmp_path, renderer):
     import time
 
-    from vkd20 import image_io
-    from vkd20.scene import load_scene, with_overrides
+    from vkd20.output import images
+    from vkd20.scene.schema import load_scene, with_overrides
 
     result = renderer.render(with_overrides(load_scene("lab3-1-texture"), size=[256, 256]), precision="8bit")
     timings: dict = {}
     t0 = time.perf_counter()
-    image_io.write_render(tmp_path / "t.png", result, timings=timings)
+    images.write_render(tmp_path / "t.png", result, timings=timings)
     wall_ms = (time.perf_counter() - t0) * 1e3
     assert set(timings) == {"encode_ms", "write_ms"}
     assert 0 < timings["encode_ms"] and 0 < timings["write_ms"]
     assert timings["encode_ms"] + timings["write_ms"] <= wall_ms
     assert timings["encode_ms"] > 0.01 * wall_ms            # a 256x256 PNG's deflate is a real part of it
+    assert timings["write_ms"] > 1e-3                       # milliseconds: a file written and renamed takes > 1 us
 
 
 def test_an_odd_level_is_the_bilinear_sample_at_each_new_texel_centre():
     """mipmaps.mip_chain on odd sides (7x5 -> 3x2 -> 1x1): each texel is the source sampled bilinearly at its
     centre, edges clamped, as a linear blit does; UNORM data (srgb=False), a ramp in x and y."""
-    from vkd20.mipmaps import mip_chain
+    from vkd20.textures.mipmaps import mip_chain
 
     h, w = 5, 7
     y, x = np.mgrid[0:h, 0:w]
@@ -509,7 +510,7 @@ def test_exported_gltf_materials_are_dielectric_and_rough_and_read_without_a_met
 def test_sidecar_json_keeps_finite_numbers_and_spells_the_others():
     import json
 
-    from vkd20.output import json_text
+    from vkd20.atomic import json_text
 
     back = json.loads(json_text({"a": 1.5, "b": [float("inf"), -float("inf"), float("nan"), 0.0, -2.0], "c": 3}))
     assert back == {"a": 1.5, "b": ["inf", "-inf", "nan", 0.0, -2.0], "c": 3}
@@ -519,9 +520,16 @@ def test_sidecar_json_keeps_finite_numbers_and_spells_the_others():
 
 
 def test_remove_quietly_ignores_a_missing_file(tmp_path):
-    from vkd20.output import remove_quietly
+    from vkd20.atomic import remove_quietly
 
     remove_quietly(tmp_path / "never-was")          # no error
     (tmp_path / "f").write_bytes(b"x")
     remove_quietly(tmp_path / "f")
     assert not (tmp_path / "f").exists()
+
+
+def test_output_kind_names_the_format_by_suffix_in_any_case(tmp_path):
+    from vkd20.output.images import output_kind
+
+    assert output_kind(tmp_path / "d20.png") == "png" and output_kind(tmp_path / "D20.PNG") == "png"
+    assert output_kind(tmp_path / "d20.npy") == "npy"

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from tests.oracle import interior, pixel_rays, raycast
-from vkd20.assets import atlas, layout
+from vkd20.assets import atlas
 from vkd20.assets.images import read_rgba8
-from vkd20.mesh import Mesh, d20, write_obj
-from vkd20.scene import DATA_DIR
+from vkd20.model import layout
+from vkd20.model.mesh import Mesh, d20, write_obj
+from vkd20.scene.schema import DATA_DIR
 
 NMAP = read_rgba8(DATA_DIR / "numberline_nmap_hires.png")[..., :3].astype(np.float64) / 255
 
@@ -223,7 +224,7 @@ def test_derived_normal_map_is_the_displacement_relief_at_16_bits():
     groove wall takes far more distinct values than the 256 levels of an 8-bit map."""
     from vkd20.effects.displacement import height_texels
     from vkd20.effects.normalmap import _d20_texels_per_unit, derived_normals
-    from vkd20.scene import load_scene
+    from vkd20.scene.schema import load_scene
 
     scene = load_scene("lab3-3-normalmap")
     height = height_texels(scene)
@@ -248,7 +249,7 @@ def test_vertex_stage_tbn_matches_the_fragment_stage_on_flat_faces(render, effec
     """Lab 3.3's alternative: light and view moved to tangent space per vertex. On the d20 every face is
     flat with one frame, so the tangent-space vectors are linear across it and interpolate exactly:
     the image is the fragment-stage TBN's within rounding (docs/porting.md measures the cost)."""
-    from vkd20.scene import load_scene, with_overrides
+    from vkd20.scene.schema import load_scene, with_overrides
 
     base = with_overrides(load_scene("lab3-3-normalmap"), size=[128, 128], effects=effects)
     a = render(base, precision="8bit").pixels.astype(int)

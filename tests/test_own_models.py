@@ -1,4 +1,4 @@
-"""Issue 35: a user's model gets its own scene (vkd20/framing.py): the effects its materials call for, nothing
+"""Issue 35: a user's model gets its own scene (vkd20/scene/framing.py): the effects its materials call for, nothing
 of the die's, and a camera that frames it wherever it is and whatever its size."""
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ import pytest
 from PIL import Image
 
 from vkd20.cli import main
-from vkd20.framing import auto_effects
-from vkd20.loaders import read_mesh
-from vkd20.materials import MeshMaterial, map_file, read_obj_material
-from vkd20.mesh import Mesh, write_obj
-from vkd20.scene import load_scene, with_overrides
+from vkd20.model.loaders import read_mesh
+from vkd20.model.materials import MeshMaterial, map_file, read_obj_material
+from vkd20.model.mesh import Mesh, write_obj
+from vkd20.scene.framing import auto_effects
+from vkd20.scene.schema import load_scene, with_overrides
 
 MODELS = Path(__file__).resolve().parent / "models"
 
@@ -109,7 +109,7 @@ def test_the_fitted_frame_does_not_depend_on_where_the_model_is_or_its_size(rend
 
 
 def test_a_turntable_orbits_the_models_centre(renderer, tmp_path):
-    from vkd20.animation import turntable
+    from vkd20.scene.motion import turntable
 
     path = tmp_path / "far.obj"
     write_obj(_moved(read_mesh(MODELS / "BoxTextured.glb"), 40.0, (300.0, 50.0, -80.0)), path)

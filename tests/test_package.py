@@ -22,7 +22,7 @@ from vkd20.cli import build_parser
 from vkd20.colour import srgb_decode
 from vkd20.errors import RenderError, UserError
 from vkd20.renderer import Renderer
-from vkd20.scene import Camera, Scene, load_scene, with_overrides
+from vkd20.scene.schema import Camera, Scene, load_scene, with_overrides
 
 ROOT = Path(__file__).resolve().parent.parent
 PYGLM_LOWER_BOUND = "2.8.0"
@@ -190,7 +190,7 @@ def test_every_option_has_help():
 
 
 def test_set_reaches_top_level_keys(tmp_path, capsys):
-    from vkd20.mesh import d20, write_obj
+    from vkd20.model.mesh import d20, write_obj
 
     obj = tmp_path / "die.obj"
     write_obj(d20(), obj)
@@ -220,7 +220,7 @@ def test_progress_lines_when_not_a_terminal(capsys):
 
 
 def test_a_scene_built_in_python_is_checked_like_a_file(renderer):
-    from vkd20.scene import Camera
+    from vkd20.scene.schema import Camera
 
     with pytest.raises(UserError, match=r"camera.eye\[2\]: must lie within"):
         renderer.render(Scene(camera=Camera(eye=(0.0, 0.0, 1e151))))

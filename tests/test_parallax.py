@@ -10,8 +10,8 @@ from tests.heightfield import Face
 from tests.oracle import interior, pixel_rays, raycast
 from tests.test_cli import assert_scene_fails
 from vkd20.effects.parallax import height_texels
-from vkd20.mesh import d20
-from vkd20.scene import load_scene
+from vkd20.model.mesh import d20
+from vkd20.scene.schema import load_scene
 from vkd20.studies.convergence import close_up_camera
 
 FACE = 19

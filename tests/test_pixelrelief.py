@@ -14,10 +14,10 @@ from tests.oracle import interior, pixel_rays, raycast
 from tests.test_cli import assert_scene_fails
 from vkd20.effects.pixelrelief import EFFECT, cell_min, hierarchy, mode, relief_texels
 from vkd20.effects.pixelrelief import height_texels as relief_height
-from vkd20.loaders import read_mesh
-from vkd20.mesh import d20
-from vkd20.plan import make_plan
-from vkd20.scene import load_scene, scene_from_dict, with_overrides
+from vkd20.frame.plan import make_plan
+from vkd20.model.loaders import read_mesh
+from vkd20.model.mesh import d20
+from vkd20.scene.schema import load_scene, scene_from_dict, with_overrides
 from vkd20.studies.convergence import close_up_camera
 
 FACE = 19
@@ -67,7 +67,7 @@ def test_a_cell_bounds_its_bilinear_patch_from_below():
 
 
 def test_the_uploaded_texture_keeps_displacement_s_map_and_the_quadtree_in_alpha():
-    from vkd20.effects.displacement import with_gradient
+    from vkd20.relief.heightfield import with_gradient
 
     rng = np.random.default_rng(5)
     height = rng.integers(0, 65536, (24, 40), dtype=np.uint16)

@@ -164,7 +164,7 @@ def test_the_frame_sync_figure_is_what_a_frame_records(monkeypatch):
     from vkd20.gpu.vk import vk
     from vkd20.renderer import Renderer
     from vkd20.report.diagrams import FRAME_SYNC
-    from vkd20.scene import load_scene, with_overrides
+    from vkd20.scene.schema import load_scene, with_overrides
 
     recorded, passes = [], []
     barrier, create_pass = vk.vkCmdPipelineBarrier, vk.vkCreateRenderPass

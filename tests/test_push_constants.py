@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import assert_images_close
-from vkd20.frame_uniforms import PUSH_MVP_BYTES, pack_push_mvp
+from vkd20.frame.uniforms import PUSH_MVP_BYTES, pack_push_mvp
 from vkd20.renderer import Renderer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,7 +25,7 @@ CHILD = r"""
 import json, sys
 import numpy as np
 from vkd20 import Renderer, load_scene
-from vkd20.scene import with_overrides
+from vkd20.scene.schema import with_overrides
 out, arrays = {}, {}
 with Renderer(validation=True, mvp="push") as push, Renderer(mvp="uniform") as block:
     for preset in sys.argv[2].split(","):

@@ -1,7 +1,8 @@
-"""Issue 26: the README as a newcomer runs it. Every shell command and Python block runs as written in a
-scratch folder (a block marked `<!-- readme-test: skip: reason -->` is excluded, with its reason), the
-command synopsis names only sub-commands and options the parser has, and the scene block is the default
-scene."""
+"""Issue 26: the README as a newcomer runs it, and (issue 37) docs/usage.md, the reference it links to. Every
+shell command and Python block of both runs as written in a scratch folder (a block marked
+`<!-- readme-test: skip: reason -->` is excluded, with its reason), the command synopsis names only
+sub-commands and options the parser has, the scene block is the default scene, and the README stays a first
+screen."""
 
 from __future__ import annotations
 
@@ -15,12 +16,14 @@ from pathlib import Path
 import pytest
 
 from vkd20.cli import build_parser
-from vkd20.scene import Scene, load_scene
+from vkd20.scene.schema import Scene, load_scene
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
+USAGE = (ROOT / "docs" / "usage.md").read_text()
+MAX_README_LINES = 120          # the first screen; the reference lives in docs/usage.md
 BLOCK = re.compile(r"(<!-- readme-test: skip: (?P<reason>[^>]+?) -->\n)?```(?P<lang>\w*)\n(?P<body>.*?)\n```", re.S)
-BLOCKS = [(m["lang"], m["body"], m["reason"]) for m in BLOCK.finditer(README)]
+BLOCKS = [(m["lang"], m["body"], m["reason"]) for text in (README, USAGE) for m in BLOCK.finditer(text)]
 
 
 def _commands(body: str) -> list[str]:
@@ -76,3 +79,15 @@ def test_the_scene_block_is_the_default_scene(tmp_path):
     tomllib.loads(body)                                        # valid TOML as shown
     (tmp_path / "s.toml").write_text(body)
     assert load_scene(str(tmp_path / "s.toml")).as_dict() == Scene().as_dict()
+
+
+def test_the_readme_is_a_first_screen_that_links_the_reference():
+    assert len(README.splitlines()) <= MAX_README_LINES
+    for link in ("docs/usage.md", "docs/architecture.md", "docs/porting.md", "docs/models.md"):
+        assert f"]({link})" in README, link
+    (first,) = [b for lang, b, reason in BLOCKS if lang == "sh" and "make render" in b]
+    assert "make test" in first
+    nexts = [b for lang, b, reason in BLOCKS if lang == "sh" and reason is None and b in README]
+    (body,) = nexts                    # the next commands: a preset, a camera, a turntable, a model, the GL twin
+    for flag in ("--scene", "--camera", "--turntable", "export-mesh", "--api gl"):
+        assert flag in body, flag

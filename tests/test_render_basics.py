@@ -7,12 +7,12 @@ import pytest
 
 from tests.conftest import assert_images_close
 from tests.oracle import convex_hull, interior, pixel_rays, polygon_mask, project, raycast
-from vkd20.assets import layout
 from vkd20.assets.images import read_rgba8
-from vkd20.camera import orbit_eye
 from vkd20.colour import srgb_encode
-from vkd20.mesh import d20, icosahedron_vertices
-from vkd20.scene import DATA_DIR
+from vkd20.model import layout
+from vkd20.model.mesh import d20, icosahedron_vertices
+from vkd20.scene.camera import orbit_eye
+from vkd20.scene.schema import DATA_DIR
 
 POSES = [(25, 20, 4.0), (0, 0, 3.2), (140, -35, 5.0), (-70, 60, 3.0), (200, 10, 2.4)]
 SIZES = [(160, 160), (240, 120), (100, 180)]

@@ -9,10 +9,10 @@ import subprocess
 
 import pytest
 
-from vkd20 import frame_uniforms
 from vkd20.effects import registry
+from vkd20.frame import uniforms
+from vkd20.frame.spirv import GLSL_DIR, variants
 from vkd20.gpu.pipeline import STAGE_BITS
-from vkd20.spirv import GLSL_DIR, variants
 
 _LINE = re.compile(r"^(?P<name>[\w.]+): offset (?P<offset>-?\d+), type \w+, size \d+, index -?\d+, "
                    r"binding (?P<binding>-?\d+), stages (?P<stages>\d+)")
@@ -43,11 +43,11 @@ def test_every_frame_member_sits_where_the_packing_puts_it(reflection):
     members = [r for r in reflection if r[2] == "Uniform reflection" and r[3].startswith("Frame.")]
     assert len({r[3] for r in members}) >= 12
     for source, defines, _, name, offset, _, _, _ in members:
-        assert frame_uniforms.OFFSETS[name.split(".", 1)[1]] == offset, (source, defines, name)
+        assert uniforms.OFFSETS[name.split(".", 1)[1]] == offset, (source, defines, name)
     blocks = [r for r in reflection if r[2] == "Uniform block reflection" and r[3] == "Frame"]
     assert blocks and all(r[5] == 0 for r in blocks)
     sizes = {int(re.search(r"size (\d+)", r[7]).group(1)) for r in blocks}
-    assert sizes == {frame_uniforms.SIZE}
+    assert sizes == {uniforms.SIZE}
 
 
 def test_every_sampler_is_declared_by_its_effect(reflection):
@@ -72,7 +72,7 @@ def test_every_sampler_is_declared_by_its_effect(reflection):
 
 def test_every_effect_fills_members_the_block_declares():
     from vkd20.effects import registry
-    from vkd20.frame_uniforms import FIELDS
+    from vkd20.frame.uniforms import FIELDS
 
     kinds = dict(FIELDS)
     owned: dict[str, str] = {}

@@ -13,13 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vkd20 import adaptive, derived, diskcache
-from vkd20.cache import Cache
 from vkd20.colour import srgb_decode, srgb_encode
 from vkd20.effects import registry
 from vkd20.effects.displacement import gaussian_filtered
-from vkd20.mipmaps import encode_srgb8, mip_chain
-from vkd20.scene import load_scene, with_overrides
+from vkd20.frame.cache import Cache
+from vkd20.relief import adaptive
+from vkd20.scene.schema import load_scene, with_overrides
+from vkd20.textures import derived, diskcache
+from vkd20.textures.mipmaps import encode_srgb8, mip_chain
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -219,10 +220,10 @@ def test_the_cpu_chain_matches_lavapipes_blits(renderer, shape, fmt, srgb):
     and on level 1 within 0.6 on average. lavapipe's 8-bit UNORM blit rounds up where the exact mean rounds
     to nearest (mean signed difference +0.47 on level 1), and its chain drifts up from level to level by
     that much; the exact chain is test_even_levels_are_the_exact_mean_of_four's."""
+    from vkd20.frame.plan import make_plan
     from vkd20.gpu.memory import read_level, upload_texture
     from vkd20.gpu.vk import vk
-    from vkd20.plan import make_plan
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
     ctx = renderer._device(make_plan(Scene(effects=()))).ctx
     dtype = np.uint16 if "16" in fmt else np.uint8

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CHILD = r"""
 import json, sys
 from vkd20 import Renderer, load_scene, turntable
-from vkd20.scene import with_overrides
+from vkd20.scene.schema import with_overrides
 if sys.argv[1] == "careless":       # every image barrier made to wait for nothing
     from vkd20.gpu import memory
     from vkd20.gpu.vk import vk

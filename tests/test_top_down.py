@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from tests.test_cli import run_cli
-from vkd20.camera import effective_up
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.camera import effective_up
+from vkd20.scene.schema import load_scene, with_overrides
 
 
 def _screen(side: dict, point) -> np.ndarray:

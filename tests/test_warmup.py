@@ -8,14 +8,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vkd20 import derived
 from vkd20.effects import registry
 from vkd20.errors import RenderError
 from vkd20.gpu.memory import mip_count, read_level, upload_texture
 from vkd20.gpu.vk import vk
 from vkd20.gpu.warmup import WarmUp, stand_in_layers, stand_in_side
 from vkd20.renderer import Renderer
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
+from vkd20.textures import derived
 
 
 def _pot(n: int) -> bool:

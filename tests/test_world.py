@@ -1,5 +1,5 @@
 """Issue 23: numerically stable at any scale. The GPU sees the world relative to the eye and in units of
-the mesh's size (vkd20/world.py), and depth is reversed (vkd20/camera.py): a uniformly scaled or
+the mesh's size (vkd20/scene/world.py), and depth is reversed (vkd20/scene/camera.py): a uniformly scaled or
 translated world renders the same image, near/far ranges far beyond a standard depth buffer's resolve the
 die's faces, and two close surfaces far away do not z-fight."""
 
@@ -13,11 +13,11 @@ import pytest
 
 from tests.conftest import save_failure
 from tests.oracle import interior, pixel_rays, raycast
-from vkd20.camera import depth_of, projection_matrix
 from vkd20.errors import UserError
-from vkd20.frame import FramePlanner
-from vkd20.mesh import Mesh, d20, read_obj, write_obj
-from vkd20.scene import Camera, load_scene, scene_from_dict, with_overrides
+from vkd20.frame.description import FramePlanner
+from vkd20.model.mesh import Mesh, d20, read_obj, write_obj
+from vkd20.scene.camera import depth_of, projection_matrix
+from vkd20.scene.schema import Camera, load_scene, scene_from_dict, with_overrides
 
 SIZE = [72, 72]
 # One scene per technique the issue names, each on alone (the relief depths are world lengths, scaled).
@@ -259,7 +259,7 @@ def test_the_depth_mapping_changes_nothing_in_front_of_the_camera(renderer, came
 
 
 def test_a_camera_path_keeps_an_infinite_far_plane_and_the_depth_mode(tmp_path):
-    from vkd20.animation import camera_path
+    from vkd20.scene.motion import camera_path
 
     path = tmp_path / "cams.toml"
     path.write_text('frames_between = 2\n[[camera]]\neye = [0, 0, 4]\nfar = inf\ndepth = "standard"\nnear = 1\n'

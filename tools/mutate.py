@@ -32,16 +32,16 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # module -> the tests that are meant to catch its bugs (a module's own tests, and the files tests that read it).
 TARGETS: dict[str, list[str]] = {
-    "vkd20/reliefmesh.py": ["tests/test_meshrelief.py", "tests/test_mutants.py"],
-    "vkd20/normals.py": ["tests/test_frames.py", "tests/test_mutants.py", "tests/test_models.py"],
-    "vkd20/frames.py": ["tests/test_frames.py", "tests/test_mutants.py"],
-    "vkd20/mesh.py": ["tests/test_models.py", "tests/test_mutants.py", "tests/test_own_models.py"],
-    "vkd20/gltf.py": ["tests/test_models.py", "tests/test_mutants.py"],
-    "vkd20/tessellator.py": ["tests/test_displacement.py"],
-    "vkd20/mipmaps.py": ["tests/test_startup.py", "tests/test_mutants.py"],     # (the CPU chain vs the GPU's)
-    "vkd20/animation_io.py": ["tests/test_animation.py", "tests/test_mutants.py"],
-    "vkd20/output.py": ["tests/test_cli.py", "tests/test_mutants.py"],
-    "vkd20/image_io.py": ["tests/test_hard_cases.py", "tests/test_mutants.py"],
+    "vkd20/relief/displaced.py": ["tests/test_meshrelief.py", "tests/test_mutants.py"],
+    "vkd20/model/normals.py": ["tests/test_frames.py", "tests/test_mutants.py", "tests/test_models.py"],
+    "vkd20/model/tangents.py": ["tests/test_frames.py", "tests/test_mutants.py"],
+    "vkd20/model/mesh.py": ["tests/test_models.py", "tests/test_mutants.py", "tests/test_own_models.py"],
+    "vkd20/model/gltf.py": ["tests/test_models.py", "tests/test_mutants.py"],
+    "vkd20/relief/tessellator.py": ["tests/test_displacement.py"],
+    "vkd20/textures/mipmaps.py": ["tests/test_startup.py", "tests/test_mutants.py"],     # (the CPU chain vs the GPU's)
+    "vkd20/output/animations.py": ["tests/test_animation.py", "tests/test_mutants.py"],
+    "vkd20/atomic.py": ["tests/test_cli.py", "tests/test_mutants.py"],
+    "vkd20/output/images.py": ["tests/test_hard_cases.py", "tests/test_mutants.py"],
 }
 
 _COMPARE = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq,

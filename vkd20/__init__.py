@@ -10,7 +10,7 @@
     with vkd20.Renderer() as r:             # many frames: one device, one set of caches
         frames = [f.rgba8 for f in r.render_many(vkd20.turntable(scene, 24), precision="8bit")]
 
-Heavy modules (the Vulkan binding, numpy) load on first use, so `python -m vkd20.spirv` needs neither.
+Heavy modules (the Vulkan binding, numpy) load on first use, so `python -m vkd20.frame.spirv` needs neither.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from __future__ import annotations
 __version__ = "0.2.0"
 
 _LAZY = {
-    "Renderer": "vkd20.renderer", "RenderResult": "vkd20.result",
-    "Scene": "vkd20.scene", "load_scene": "vkd20.scene", "with_overrides": "vkd20.scene",
-    "preset_names": "vkd20.scene", "orbit_eye": "vkd20.camera", "turntable": "vkd20.animation",
+    "Renderer": "vkd20.renderer", "RenderResult": "vkd20.output.result",
+    "Scene": "vkd20.scene.schema", "load_scene": "vkd20.scene.schema", "with_overrides": "vkd20.scene.schema",
+    "preset_names": "vkd20.scene.schema", "orbit_eye": "vkd20.scene.camera", "turntable": "vkd20.scene.motion",
     "UserError": "vkd20.errors", "RenderError": "vkd20.errors",
 }
 __all__ = ["__version__", *_LAZY]

@@ -92,7 +92,7 @@ def _parse_list(text: str | None, known: tuple[str, ...], what: str) -> tuple[st
 
 def run_bench(args: argparse.Namespace) -> int:
     from vkd20.renderer import Renderer  # here, not at the top: building the command line stays light
-    from vkd20.scene import parse_size
+    from vkd20.scene.schema import parse_size
     from vkd20.studies.common import StudyRun
 
     names = STUDIES if args.study == "all" else _parse_list(args.study, STUDIES, "study")

@@ -14,12 +14,12 @@ Vec3 = tuple[float, float, float]
 # Numbers that reach the shaders as they are (intensities, exponents, levels) lie within +-MAX_VALUE:
 # beyond it float32 products of them overflow. Lengths and points (the camera, the light, the relief's
 # depth) are different: they stay float64 on the CPU and reach the GPU relative to the eye and divided by
-# the mesh's size (vkd20/world.py), so they may take any value whose square float64 still holds.
+# the mesh's size (vkd20/scene/world.py), so they may take any value whose square float64 still holds.
 MAX_VALUE = 1e6
 MAX_LENGTH = 1e150        # 1e150^2 = 1e300 < 1.8e308: squared distances stay finite in float64
 MIN_FOV = 1e-3            # degrees: the projection's 1/tan(fov/2) = 1.1e5, a frame 2e-5 rad across
 MAX_DEPTH_RATIO = 1e7     # far / near with standard depth: beyond it a 32-bit float depth buffer cannot
-                          # tell the die's faces apart (reversed depth has no such limit: vkd20/camera.py)
+                          # tell the die's faces apart (reversed depth has no such limit: vkd20/scene/camera.py)
 MIN_SIGMA = 0.05          # texels; below it the Gaussian's exp(-d^2 / 2 sigma^2) is 0/0 at the centre
 
 

@@ -67,8 +67,8 @@ def _parse_set(items: list[str]) -> dict:
 
 def scene_from_args(args: argparse.Namespace):
     """The scene file (or preset), then the flags, then --set; each flag's error names the flag."""
-    from vkd20.camera import orbit_eye
-    from vkd20.scene import VIEWS, load_scene, parse_background, parse_effects, parse_size, with_overrides
+    from vkd20.scene.camera import orbit_eye
+    from vkd20.scene.schema import VIEWS, load_scene, parse_background, parse_effects, parse_size, with_overrides
 
     changes = _parse_set(getattr(args, "set", None) or [])
     model = getattr(args, "model", None)
@@ -76,7 +76,7 @@ def scene_from_args(args: argparse.Namespace):
         if "mesh" in changes:
             raise UserError(f"render {model}: the model is named twice (also --set mesh={changes['mesh']})")
         changes = {"mesh": model, **changes}
-    # A model of the user's own gets its own scene, unless a scene is named (vkd20/framing.py).
+    # A model of the user's own gets its own scene, unless a scene is named (vkd20/scene/framing.py).
     own = changes.get("mesh", "d20") != "d20"
     scene = load_scene(args.scene or ("model" if own else "full"))
     flags = {
@@ -107,11 +107,11 @@ def _output(args: argparse.Namespace) -> Path:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from vkd20 import derived
-    from vkd20.console import report
     from vkd20.effects import registry
-    from vkd20.image_io import output_kind, refuse_inputs_as_output, write_render
+    from vkd20.output.console import report
+    from vkd20.output.images import output_kind, refuse_inputs_as_output, write_render
     from vkd20.renderer import Renderer
+    from vkd20.textures import derived
 
     t_scene = time.perf_counter()
     if args.turntable is not None or args.path is not None:
@@ -169,17 +169,30 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def _render_animation(args: argparse.Namespace) -> int:
-    from vkd20.animate import DEFAULT_OUTPUT, render_animation
-    from vkd20.animation_io import animation_kind
     from vkd20.effects import registry
-    from vkd20.image_io import refuse_inputs_as_output
+    from vkd20.output.animations import animation_kind
+    from vkd20.output.images import refuse_inputs_as_output
+    from vkd20.output.recording import DEFAULT_OUTPUT, render_animation
 
     out = Path(args.output or DEFAULT_OUTPUT)
     animation_kind(out)                          # the output's error before the scene's
     scene = scene_from_args(args)
     inputs = [p for e in scene.effects if e in registry() for p in registry()[e].source_paths(scene)]
     refuse_inputs_as_output(out, inputs + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
-    return render_animation(args, scene)
+    return render_animation(args, scene, lambda: _animation_renderer(args))
+
+
+def _animation_renderer(args: argparse.Namespace):
+    if args.api == "gl":
+        from vkd20.gl.renderer import GLRenderer
+
+        for flag, on in (("--validate", args.validate), ("--device", args.device)):
+            if on:
+                raise UserError(f"{flag} is for --api vulkan: the GL twin has no validation layer or device choice")
+        return GLRenderer()
+    from vkd20.renderer import Renderer
+
+    return Renderer(validation=args.validate, device=args.device)
 
 
 def _print_memory(held: dict[str, int]) -> None:
@@ -196,7 +209,7 @@ def _print_memory(held: dict[str, int]) -> None:
 def _render_gl(args: argparse.Namespace, scene, out: Path, kind: str) -> int:
     """The same scene through the OpenGL twin (vkd20/gl): the porting study's other side."""
     from vkd20.gl.renderer import GLRenderer
-    from vkd20.image_io import write_render
+    from vkd20.output.images import write_render
 
     for flag, on in (("--validate", args.validate), ("--device", args.device)):
         if on:
@@ -214,7 +227,7 @@ def _render_gl(args: argparse.Namespace, scene, out: Path, kind: str) -> int:
 
 
 def cmd_export_mesh(args: argparse.Namespace) -> int:
-    from vkd20.mesh import d20, write_obj
+    from vkd20.model.mesh import d20, write_obj
 
     out = Path(args.output)
     if not out.parent.is_dir():
@@ -223,9 +236,9 @@ def cmd_export_mesh(args: argparse.Namespace) -> int:
     if suffix in (".gltf", ".glb"):      # the number atlas copied beside it, as its baseColorTexture
         import shutil
 
-        from vkd20.gltf import write_gltf
+        from vkd20.model.gltf import write_gltf
         from vkd20.resources import DATA_DIR
-        from vkd20.scene import Scene
+        from vkd20.scene.schema import Scene
 
         atlas = out.parent / Scene().textures.albedo
         if not atlas.exists():
@@ -243,7 +256,7 @@ def print_keys() -> None:
     """The scene's own keys, then every effect and the keys it declares, with defaults (what a scene file
     or --set may set)."""
     from vkd20.effects import registry
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
     defaults = Scene().as_dict()
     effect_keys = {k for e in registry().values() for k in e.scene_keys}
@@ -395,7 +408,7 @@ def _add_render(sub) -> None:
                    help="N frames orbiting the camera's target through 360 degrees at its distance and elevation; "
                         "-o then names .webp (default d20.webp), .png (APNG), .gif, .npy or a folder DIR/")
     r.add_argument("--path", metavar="CAMERAS.toml", help="frames from a list of [[camera]] tables (see "
-                   "vkd20/animation.py; frames_between = K interpolates)")
+                   "vkd20/scene/motion.py; frames_between = K interpolates)")
     r.add_argument("--fps", type=float, default=24.0, help="frames per second of an animated file")
     r.add_argument("--size", metavar="WxH", help=f"image size in pixels {SCENE}")
     r.add_argument("--samples", choices=["1", "4"], help=f"MSAA samples {SCENE}")

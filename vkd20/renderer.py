@@ -18,12 +18,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vkd20 import derived, frame_uniforms, limits
-from vkd20.cache import Cache
-from vkd20.drawlists import DrawLists
+from vkd20 import limits
 from vkd20.effects import STREAM, Effect, TextureSource
 from vkd20.errors import RenderError, UserError
-from vkd20.frame import Frame, FramePlanner, clear_color, names_other_version, texture_key, timed
+from vkd20.frame import uniforms
+from vkd20.frame.cache import Cache
+from vkd20.frame.description import Frame, FramePlanner, clear_color, names_other_version, texture_key, timed
+from vkd20.frame.inflight import one_in_flight
+from vkd20.frame.plan import Plan, make_plan
+from vkd20.frame.spirv import PUSH_MVP, ShaderLibrary
 from vkd20.gpu.context import Context, Instance
 from vkd20.gpu.memory import Buffer, Image, Sampler, format_name, upload_texture
 from vkd20.gpu.pipeline import DescriptorLayout, DescriptorSet, GraphicsPipeline, PipelineSpec
@@ -31,20 +34,19 @@ from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import ffi, vk
 from vkd20.gpu.warmup import WarmUp
-from vkd20.inflight import one_in_flight
-from vkd20.plan import Plan, make_plan
-from vkd20.result import RenderResult
-from vkd20.scene import Scene, validated, with_overrides
-from vkd20.sidecar import FrameFacts
-from vkd20.sidecar import build as build_sidecar
-from vkd20.spirv import PUSH_MVP, ShaderLibrary
+from vkd20.output.result import RenderResult
+from vkd20.output.sidecar import FrameFacts
+from vkd20.output.sidecar import build as build_sidecar
+from vkd20.relief.drawlists import DrawLists
+from vkd20.scene.schema import Scene, validated, with_overrides
+from vkd20.textures import derived
 
 STREAM_DEFINES = frozenset(name for name, _ in STREAM.values())
 # Mesa 22.3's lavapipe corrupts a tessellated draw whose evaluation stage emits more than 2^16 vertices
 # (measured: 20 patches at level 64 = 63380 vertices draw right, 21 patches = 66549 draw garbage).
 LAVAPIPE_TES_VERTICES = 65535
 # Stated limit, checked before any work: a frame's memory (colour and depth per sample, resolve, readback
-# and its host copy). The tessellation budgets are the frame description's (vkd20/frame.py).
+# and its host copy). The tessellation budgets are the frame description's (vkd20/frame/description.py).
 FRAME_BUDGET = 2 << 30
 COLOR_VIEWS = ("shaded", "albedo")   # everything else is data: written raw, never sRGB-encoded
 PRECISIONS = ("float", "8bit")
@@ -95,7 +97,7 @@ class _Device:
         self.targets: Cache[RenderTarget] = own(Cache("targets", max_items=limits.MAX_TARGETS))
         self.caches = tuple(self._owned)
         try:
-            self.ubo = own(Buffer(self.ctx, frame_uniforms.SIZE, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT))
+            self.ubo = own(Buffer(self.ctx, uniforms.SIZE, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT))
             self.queries = own(FrameQueries(self.ctx))
             self.indices = own(_IndexBuffer(self.ctx))
         except BaseException:
@@ -191,7 +193,7 @@ class _Device:
             spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated and not flat else 0,
                                 wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
                                 specialization=plan.specialization, reversed_depth=plan.reversed_depth,
-                                push_constant_bytes=frame_uniforms.PUSH_MVP_BYTES if self.push_mvp else 0)
+                                push_constant_bytes=uniforms.PUSH_MVP_BYTES if self.push_mvp else 0)
             self.counters["pipelines_created"] += 1
             return GraphicsPipeline(self.ctx, spec, self.set_layout(plan).layout, target.render_pass,
                                     target.samples)
@@ -285,7 +287,7 @@ class _Device:
 
 
 class _IndexBuffer:
-    """The frame's index buffer (vkd20/drawlists.py): rewritten every frame (a frame waits for the one
+    """The frame's index buffer (vkd20/relief/drawlists.py): rewritten every frame (a frame waits for the one
     before it), grown by doubling, so a long run holds one buffer of the largest frame's size."""
 
     def __init__(self, ctx: Context):
@@ -371,8 +373,8 @@ class Renderer:
 
     def render_many(self, scenes, *, precision: str = "float") -> Iterator[RenderResult]:
         """render() of each scene in turn, on this renderer's one device and caches (a turntable:
-        vkd20.animation.turntable). A generator: each result is made when it is asked for. One frame is in
-        flight while the next is prepared (vkd20/inflight.py); the images are render()'s."""
+        vkd20.scene.motion.turntable). A generator: each result is made when it is asked for. One frame is in
+        flight while the next is prepared (vkd20/frame/inflight.py); the images are render()'s."""
         self._check_open()
         _check_precision(precision)
 
@@ -416,9 +418,9 @@ class Renderer:
         textures = {e.binding.binding: dev.uploaded(e, frame, ahead.pop(frame.texture_key(e), None))
                     for e in frame.plan.active}
         dset = dev.descriptor_set(frame.plan, textures, samplers)
-        dev.ubo.write(frame_uniforms.pack(frame.gpu.scene, frame.gpu.matrices, frame.levels,
+        dev.ubo.write(uniforms.pack(frame.gpu.scene, frame.gpu.matrices, frame.levels,
                                           float(ctx.limits.maxTessellationGenerationLevel), raw_depth))
-        push = (ffi.from_buffer(frame_uniforms.pack_push_mvp(frame.gpu.matrices)) if dev.push_mvp else None)
+        push = (ffi.from_buffer(uniforms.pack_push_mvp(frame.gpu.matrices)) if dev.push_mvp else None)
         setup_ms = (time.perf_counter() - t0) * 1e3
 
         t1 = time.perf_counter()
@@ -473,8 +475,8 @@ class Renderer:
         return RenderResult(pixels=pixels, sidecar=sidecar, srgb=srgb)
 
     def _prepare(self, scene: Scene, wireframe: bool, precision: str) -> tuple[Frame, _Device]:
-        """The API-independent frame (vkd20/frame.py) and the device that draws it, after the checks of the frame's
-        size (the device's limits and the memory budget), which come before any tessellation work is predicted."""
+        """The API-independent frame (vkd20/frame/description.py) and the device that draws it, after the frame
+        size's checks (device limits, memory budget), which come before any tessellation work is predicted."""
         self._phase.clear()              # one-time work this frame pays for (ms): see _timed
 
         def stale(predicate) -> None:
@@ -482,7 +484,7 @@ class Renderer:
                 d.ctx.wait()                 # a frame in flight may still read the buffers that go
                 d.meshes.discard(predicate)
 
-        scene = self._planner.own_scene(scene, stale)     # a model's effects and framing (vkd20/framing.py)
+        scene = self._planner.own_scene(scene, stale)     # a model's effects and framing (vkd20/scene/framing.py)
         plan = make_plan(scene, _extra_features(wireframe))
         dev = self._device(plan)
         dev.begin_frame()
@@ -528,7 +530,7 @@ class Renderer:
         covered."""
         res, frame = self._render(with_overrides(scene, view="depth", samples=1, background=[0.0, 0.0, 0.0]),
                                   "float", False, raw_depth=True)
-        img, unit = res.image, frame.gpu.unit     # the GPU's lengths are in the mesh's size (vkd20/world.py)
+        img, unit = res.image, frame.gpu.unit     # the GPU's lengths are in the mesh's size (vkd20/scene/world.py)
         return np.where(img[..., 3] > 0.5, img[..., 0].astype(np.float64) * unit, np.inf).astype(np.float32)
 
     def close(self) -> None:
@@ -622,7 +624,7 @@ def _bind(cb, pipe: GraphicsPipeline, dset: DescriptorSet, push=None) -> None:
 
 def _record_die(cb, passes: list[tuple], dset: DescriptorSet, vbuf: Buffer, ibuf: Buffer | None, vcount: int,
                 draws: DrawLists | None, push=None) -> None:
-    """The die's draws: the whole stream in one plain draw, or the frame's draw lists (vkd20/drawlists.py):
+    """The die's draws: the whole stream in one plain draw, or the frame's draw lists (vkd20/relief/drawlists.py):
     the relief patches through the tessellated pipeline, the flat ones through the plain one."""
     for die, flat in passes:
         _bind(cb, die, dset, push)

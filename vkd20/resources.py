@@ -3,7 +3,7 @@
 In a checkout (or an editable install) the files are the repository's own top-level `data/` and `shaders/`.
 A wheel carries the same trees as package data (`vkd20/_data`, `vkd20/_shaders`, mapped in at build time by
 pyproject.toml's force-include), so `python -m vkd20 render` works from any directory.
-Standard library only: `python3 -m vkd20.spirv` imports this before any virtual environment exists.
+Standard library only: `python3 -m vkd20.frame.spirv` imports this before any virtual environment exists.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ PRESET_DIR = DATA_DIR / "scenes"
 SPV_FIX = "reinstall vkd20 (the installed SPIR-V does not match its shipped GLSL)" if INSTALLED else "run `make spv`"
 
 
-# Where relative input paths were looked for and not found (vkd20.scene.Scene.resolve), so that a
+# Where relative input paths were looked for and not found (vkd20.scene.schema.Scene.resolve), so that a
 # "not found" error can list every place tried. Bounded: the last few misses only.
 _SEARCHED: dict[str, tuple[str, ...]] = {}
 _MAX_SEARCHED = 64

@@ -38,7 +38,7 @@ layout(set = 0, binding = 4) uniform sampler2D displacement_map;
 // its normal, per pixel, from the map's gradient (central differences one texel apart, bilinearly read).
 vec3 displaced_normal(vec3 n, vec2 uv) {
 #ifdef JACOBIAN_DERIVATIVES
-    // A flat patch, drawn without tessellation (vkd20/drawlists.py): its face is affine in (u, v), so the
+    // A flat patch, drawn without tessellation (vkd20/relief/drawlists.py): its face is affine in (u, v), so the
     // screen derivatives give the Jacobian the TES computes from the patch's edges ([Pu Pv] [dux duy] =
     // [dpx dpy]), up to float rounding.
     vec3 dpx = dFdx(fWorldPos), dpy = dFdy(fWorldPos);

@@ -50,7 +50,7 @@ float screen_level(vec3 a, vec3 b) {
 
 bool invisible() {
     // Engraved relief lies below the surface: hidden where the surface faces away (a flat patch: its
-    // normal at one corner; a smooth one: at all three). vkd20/adaptive.py mirrors this test.
+    // normal at one corner; a smooth one: at all three). vkd20/relief/adaptive.py mirrors this test.
     vec3 eye = (inverse(u.model) * vec4(u.eye.xyz, 1.0)).xyz;
     bool flat_patch = vNormal[0] == vNormal[1] && vNormal[0] == vNormal[2];
     bool away = dot(normalize(vNormal[0]), eye - vPosition[0]) < 0.0;

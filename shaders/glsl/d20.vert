@@ -15,7 +15,7 @@ layout(location = 3) in vec4 Tangent;   // xyz tangent, w handedness of the UV m
 layout(location = 4) in vec4 PatchInfo; // per patch: where the displacement map is non-zero (d20.tesc)
 #endif
 #ifdef MESH_JACOBIAN
-// The relief mesh (vkd20/reliefmesh.py): displaced on the CPU, so the base surface's UV Jacobian, which
+// The relief mesh (vkd20/relief/displaced.py): displaced on the CPU, so the base surface's UV Jacobian, which
 // the TES computes for per-pixel normals, comes with each vertex (xyz; w unused).
 layout(location = 5) in vec4 JacU;
 layout(location = 6) in vec4 JacV;

@@ -1,5 +1,5 @@
 // The one uniform block every stage reads (std140, set 0, binding 0).
-// vkd20/frame_uniforms.py FIELDS packs it; tests/test_shader_interface.py checks every offset against
+// vkd20/frame/uniforms.py FIELDS packs it; tests/test_shader_interface.py checks every offset against
 // glslang's reflection of the compiled variants.
 layout(std140, set = 0, binding = 0) uniform Frame {
     mat4 model;
@@ -7,7 +7,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     mat4 proj;
     mat4 normal_matrix;   // inverse-transpose of model (upper 3x3 used)
     mat4 ndc_to_ray;      // (ndc x, y, 0, 1) -> the world-space view ray, for the environment background
-    vec4 eye;             // world-space camera position: the origin (vkd20/world.py: relative to the eye,
+    vec4 eye;             // world-space camera position: the origin (vkd20/scene/world.py: relative to the eye,
                           // in units of the mesh's size)
     vec4 light_pos;       // world-space point light
     vec4 light_color;     // linear rgb * intensity

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vkd20.assets import layout
 from vkd20.assets.glyphs import distance_to_segments, text_segments
+from vkd20.model import layout
 
 GLYPH_HEIGHT = 0.25          # digit height, fraction of the cell
 GLYPH_DROP = 0.035           # glyph centre below the incentre: the triangle is wider further down

@@ -9,7 +9,7 @@ import numpy as np
 from PIL import Image
 
 from vkd20.assets import atlas, cubes
-from vkd20.output import atomic_write_bytes, png_bytes
+from vkd20.atomic import atomic_write_bytes, png_bytes
 from vkd20.progress import Progress
 from vkd20.resources import DATA_DIR
 

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from vkd20.mesh import Mesh
-from vkd20.normals import face_normals
-from vkd20.output import atomic_write_bytes, png_bytes
+from vkd20.atomic import atomic_write_bytes, png_bytes
+from vkd20.model.mesh import Mesh
+from vkd20.model.normals import face_normals
 
 
 def _mesh(p: np.ndarray, uv: np.ndarray, name: str) -> Mesh:

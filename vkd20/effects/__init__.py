@@ -1,6 +1,6 @@
 """One module per technique. Each declares, in its `EFFECT`, everything the technique adds to a frame, and
-the rest of the renderer is derived from these declarations (no effect is named in scene.py, plan.py,
-spirv.py or renderer.py):
+the rest of the renderer is derived from these declarations (no effect is named in scene/schema.py, frame/plan.py,
+frame/spirv.py or renderer.py):
 
 - scene keys: `keys` (shared tables, e.g. "textures.albedo" or "material.reflectivity", with default and
   check) and `section` (a table of its own, named after the effect, e.g. [displacement]);
@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 from vkd20.gpu.spec import BindingSpec, TextureSource
 
 if TYPE_CHECKING:
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
 STAGES = ("vertex", "tessellation_control", "tessellation_evaluation", "fragment")
 SOURCES = {"vertex": "d20.vert", "tessellation_control": "d20.tesc", "tessellation_evaluation": "d20.tese",
@@ -56,7 +56,7 @@ class Mode:
     """One way an effect compiles: defines per stage, what it needs in the vertex stream, and whether it
     brings the two tessellation stages. A mode that tessellates may name a `flat` mode: how the patches
     that need no tessellation are drawn instead, by a plain vertex + fragment pipeline over the same
-    vertex stream (vkd20/drawlists.py)."""
+    vertex stream (vkd20/relief/drawlists.py)."""
 
     defines: tuple[tuple[str, Defines], ...] = ()
     needs: frozenset[str] = frozenset()
@@ -104,7 +104,7 @@ class Effect:
     keys: dict[str, tuple[Any, Check]] = field(default_factory=dict)     # "table.key": (default, check)
     section: tuple[type, dict[str, Check]] | None = None                 # its own table: dataclass, checks
     # Keys of its own table that are lengths in world units: divided by the mesh's size before they reach
-    # the GPU, the mesh's own units (vkd20/world.py).
+    # the GPU, the mesh's own units (vkd20/scene/world.py).
     lengths: tuple[str, ...] = ()
     excludes: tuple[str, ...] = ()           # effects that cannot be on with it (no variants compiled)
     # Builds the frame's mesh from the scene's, per frame (a relief mesh displaced on the CPU, its level of
@@ -123,7 +123,7 @@ class Effect:
     check: Callable[[Scene, str], None] | None = None   # rules across its own keys: raise UserError
     unused: Callable[[Scene], list[str]] | None = None  # keys set that its current mode ignores (warnings)
     # Members (or one component, "material.z") of the Frame uniform block this effect fills:
-    # (scene, frame facts {"tess_levels", "max_level"}) -> value (vkd20/frame_uniforms.py)
+    # (scene, frame facts {"tess_levels", "max_level"}) -> value (vkd20/frame/uniforms.py)
     uniforms: dict[str, Callable[[Scene, dict], Any]] = field(default_factory=dict)
 
     def sampler_settings(self, scene: Scene) -> tuple:

@@ -8,8 +8,8 @@ displacement map is binding 4 (R16_UNORM: 8 bits would terrace the engraving), r
 per-pixel normals, in the fragment stage.
 
 Beyond the lab (docs/tessellation.md): `subdivide` splits each triangle into k x k patches on the CPU
-(vkd20.mesh.refine), since one patch stops at level 64; `levels = "adaptive"` sets each edge's level from
-its size on screen and the map's content (vkd20.adaptive, d20.tesc); `normals = "pixel"` shades with the
+(vkd20.model.mesh.refine), since one patch stops at level 64; `levels = "adaptive"` sets each edge's level from
+its size on screen and the map's content (vkd20.relief.adaptive, d20.tesc); `normals = "pixel"` shades with the
 displaced surface's normal per pixel (d20.frag) instead of the lab's per-vertex finite differences; the
 Gaussian of `sampling = "gaussian"` is applied to the map once at load, so the TES takes one bilinear tap.
 Scene keys: textures.displacement, [displacement]. Shaders: d20.tesc, d20.tese, DISPLACEMENT in d20.vert.
@@ -27,9 +27,10 @@ import numpy as np
 from vkd20.checks import MIN_SIGMA, choice, in_range, length_check, range_check, string_check
 from vkd20.effects import Effect, Mode, Tessellation, TextureSource, file_stamp
 from vkd20.gpu.spec import BindingSpec
+from vkd20.relief.heightfield import with_gradient
 
 if TYPE_CHECKING:
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
 SPACINGS = {"equal": "equal_spacing", "fractional_even": "fractional_even_spacing",
             "fractional_odd": "fractional_odd_spacing"}
@@ -58,7 +59,7 @@ class Displacement:
     normals: str = "pixel"               # from the map per pixel, or "vertex" (the lab's TES differences)
     # With adaptive levels: "hybrid" draws only the patches with relief through the tessellation stages,
     # the flat ones (map zero along every edge and inside) through a plain pipeline, and the invisible ones
-    # not at all (vkd20/drawlists.py); "tessellated" sends every patch through the TCS, as the lab does.
+    # not at all (vkd20/relief/drawlists.py); "tessellated" sends every patch through the TCS, as the lab does.
     draw: str = "hybrid"
 
 
@@ -168,50 +169,6 @@ def decoded_height(path: str, stamp, gaussian: bool, radius: int, sigma: float) 
     return out
 
 
-# Per-pixel normals read the map's gradient, precomputed at load beside the height (one tap per fragment
-# instead of four): G and B hold 0.5 + GRADIENT_GAIN * dh per texel (central differences), A is unused.
-GRADIENT_GAIN = 4.0
-
-
-def height_gradient(height: np.ndarray, dtype=np.float64, at=None) -> tuple[np.ndarray, np.ndarray]:
-    """dh/dx and dh/dy per texel of a uint16 map (h in [0, 1]): central differences, edges clamped.
-    Rows run along +v (the map as uploaded). Shared by the pixel normals and the derived normal map.
-    at: (rows, columns) index arrays: the same values at those texels only, without the whole map's."""
-    if at is not None:
-        yy, xx = at
-        last_y, last_x = height.shape[0] - 1, height.shape[1] - 1
-
-        def h_at(y, x):
-            return height[y, x].astype(dtype) * dtype(1 / 65535)
-
-        half = dtype(0.5)
-        return ((h_at(yy, np.minimum(xx + 1, last_x)) - h_at(yy, np.maximum(xx - 1, 0))) * half,
-                (h_at(np.minimum(yy + 1, last_y), xx) - h_at(np.maximum(yy - 1, 0), xx)) * half)
-    h = height.astype(dtype) * dtype(1 / 65535)
-    p = np.pad(h, 1, mode="edge")
-    half = dtype(0.5)
-    return (p[1:-1, 2:] - p[1:-1, :-2]) * half, (p[2:, 1:-1] - p[:-2, 1:-1]) * half
-
-
-def with_gradient(height: np.ndarray) -> np.ndarray:
-    """uint16 heights (H, W) -> RGBA16: height, encoded d/dx and d/dy in texel units, 0xffff.
-
-    (0.5 + GRADIENT_GAIN * dh) * 65535 with dh = (h[x+1] - h[x-1]) / (2 * 65535) is 32767.5 + 2 (h[x+1] -
-    h[x-1]) for GAIN 4: exact in int32 arithmetic, halves rounded up, clamped to the 16 bits.
-    """
-    assert GRADIENT_GAIN == 4.0        # the integer form below is that gain's
-    out = np.empty(height.shape + (4,), np.uint16)
-    out[..., 0] = height
-    out[..., 3] = 65535
-    p = np.pad(height, 1, mode="edge").astype(np.int32)        # edges clamped, as in height_gradient
-    for c, d in ((1, p[1:-1, 2:] - p[1:-1, :-2]), (2, p[2:, 1:-1] - p[:-2, 1:-1])):
-        d *= 2
-        d += 32768
-        np.clip(d, 0, 65535, out=d)
-        out[..., c] = d
-    return out
-
-
 def load(scene: Scene) -> TextureSource:
     from vkd20.gpu.vk import vk
 
@@ -271,8 +228,8 @@ def sampler(scene: Scene):
 
 
 def patch_info(scene: Scene, mesh) -> np.ndarray:
-    """Per-patch flags for adaptive levels (vkd20/adaptive.py), from the map as uploaded."""
-    from vkd20.adaptive import patch_info as flags
+    """Per-patch flags for adaptive levels (vkd20/relief/adaptive.py), from the map as uploaded."""
+    from vkd20.relief.adaptive import patch_info as flags
 
     return flags(mesh.positions, mesh.uvs, height_texels(scene))
 
@@ -295,8 +252,8 @@ def tess_levels(scene: Scene, top: float, warnings: list[str]) -> tuple[float, f
 
 
 def adaptive_levels(scene: Scene, mesh, info, mats: dict, top: float, geometry=None):
-    """(inner (F,), outer (F, 3)) of every patch as d20.tesc sets them for this scene (vkd20.adaptive)."""
-    from vkd20.adaptive import levels
+    """(inner (F,), outer (F, 3)) of every patch as d20.tesc sets them for this scene (vkd20.relief.adaptive)."""
+    from vkd20.relief.adaptive import levels
 
     d = scene.displacement
     return levels(mesh.positions, mesh.normals, info, mats, scene.size, d.pixels_per_segment, top,
@@ -306,10 +263,10 @@ def adaptive_levels(scene: Scene, mesh, info, mats: dict, top: float, geometry=N
 def work(scene: Scene, mesh, levels: tuple[float, float], info, mats: dict, top: float,
          budget: int, geometry=None) -> tuple[np.ndarray, np.ndarray]:
     """Triangles and TES vertices per patch, predicted from the tessellator's counts (adaptive levels
-    mirrored from d20.tesc; geometry: the mesh's cached vkd20.adaptive.PatchGeometry); refuses a frame
+    mirrored from d20.tesc; geometry: the mesh's cached vkd20.relief.adaptive.PatchGeometry); refuses a frame
     above the budget before anything is drawn."""
     from vkd20.errors import UserError
-    from vkd20.tessellator import triangle_count, vertex_count
+    from vkd20.relief.tessellator import triangle_count, vertex_count
 
     d = scene.displacement
     if info is None:
@@ -332,7 +289,7 @@ def work(scene: Scene, mesh, levels: tuple[float, float], info, mats: dict, top:
 @functools.cache
 def _unit_counts(spacing: str) -> tuple[int, int]:
     """Triangles and TES vertices of one patch at levels 1/1 (fractional_even spacing makes that 2/2)."""
-    from vkd20.adaptive import counts
+    from vkd20.relief.adaptive import counts
 
     t, v = counts(np.ones(1, np.float32), np.ones((1, 3), np.float32), spacing)
     return int(t[0]), int(v[0])
@@ -341,7 +298,7 @@ def _unit_counts(spacing: str) -> tuple[int, int]:
 def _counts(inner: np.ndarray, outer: np.ndarray, spacing: str) -> tuple[np.ndarray, np.ndarray]:
     """The tessellator's counts per patch, evaluated once for all the patches at levels 1/1 (most visible
     ones) and not at all for the discarded ones (0)."""
-    from vkd20.adaptive import counts
+    from vkd20.relief.adaptive import counts
 
     tris = np.zeros(len(inner), np.int64)
     verts = np.zeros(len(inner), np.int64)

@@ -17,7 +17,7 @@ from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.gpu.spec import BindingSpec
 
 if TYPE_CHECKING:
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
 
 def paths(scene: Scene):

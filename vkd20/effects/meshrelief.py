@@ -1,6 +1,6 @@
 """Relief as a mesh (beyond the lab): the displaced surface built once on the CPU from the same filtered height
 map as displacement, drawn as plain triangles by a vertex + fragment pipeline, shaded with the same
-per-pixel normals (vkd20/reliefmesh.py).
+per-pixel normals (vkd20/relief/displaced.py).
 
 Why: lavapipe runs the tessellation stages in software, and a tessellated triangle costs about twice a plain
 one, plus about 3.4 us per patch (docs/tessellation.md). A user who knows that displaces the mesh once and
@@ -22,7 +22,7 @@ from vkd20.effects import Effect, Mode, TextureSource, file_stamp
 from vkd20.gpu.spec import BindingSpec
 
 if TYPE_CHECKING:
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
 
 @dataclass(frozen=True)
@@ -59,8 +59,8 @@ def height_texels(scene: Scene):
 
 
 def load(scene: Scene) -> TextureSource:
-    from vkd20.effects.displacement import with_gradient
     from vkd20.gpu.vk import vk
+    from vkd20.relief.heightfield import with_gradient
 
     return TextureSource("relief mesh height", paths(scene), (with_gradient(height_texels(scene)),),
                          vk.VK_FORMAT_R16G16B16A16_UNORM, mipmaps=False)
@@ -77,9 +77,9 @@ def build_mesh(scene: Scene, mesh, mesh_key: tuple, mats: dict, get):
     once per distinct set of levels (a still camera reuses it; a moving one builds its view's)."""
     import numpy as np
 
-    from vkd20 import derived
-    from vkd20.drawlists import DrawLists
-    from vkd20.reliefmesh import ReliefPatches
+    from vkd20.relief.displaced import ReliefPatches
+    from vkd20.relief.drawlists import DrawLists
+    from vkd20.textures import derived
 
     m = scene.meshrelief
     texels = height_texels(scene)
@@ -102,9 +102,9 @@ def build_mesh(scene: Scene, mesh, mesh_key: tuple, mats: dict, get):
 
 
 def patch_info(scene: Scene, mesh):
-    """The refined mesh's per-patch flags from the filtered map (vkd20.adaptive.patch_info): what the relief
+    """The refined mesh's per-patch flags from the filtered map (vkd20.relief.adaptive.patch_info): what the relief
     mesh is built from, cached on disk like displacement's."""
-    from vkd20.adaptive import patch_info as flags
+    from vkd20.relief.adaptive import patch_info as flags
 
     return flags(mesh.positions, mesh.uvs, height_texels(scene))
 

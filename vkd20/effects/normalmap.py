@@ -5,7 +5,7 @@ the highlight), or read from an 8-bit image such as the lab-style numberline_nma
 GL -> Vulkan: the lab's `glUniform1i(normalSampler, *)` names a texture unit; here the normal map is
 binding 3 of set 0 (the star becomes a binding number fixed in the shader and in this module). The
 image is R8G8B8A8_UNORM, never sRGB: it stores vectors, not colours. Tangent frames come from the UV
-deltas per face (vkd20/frames.py, with the erratum of eqs. (5)-(7) fixed) as a 4th vertex attribute.
+deltas per face (vkd20/model/tangents.py, with the erratum of eqs. (5)-(7) fixed) as a 4th vertex attribute.
 Scene keys: textures.normal, material.bumps (declared below), sampler.*. Shader: NORMALMAP in d20.frag; the
 tangent attribute (TANGENTS in every stage) follows from the mode's needs.
 """
@@ -24,7 +24,7 @@ from vkd20.errors import UserError
 from vkd20.gpu.spec import BindingSpec
 
 if TYPE_CHECKING:
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
 DERIVED = "from-displacement"   # textures.normal: derive the map from the displacement's height field
 
@@ -44,7 +44,7 @@ def derived_normals(height: np.ndarray, scale: float, texels_per_unit: tuple[flo
     v on the mesh. The slope along the tangent is s dh/du / |dP/du| (x = +u, y = +v, z = out), from
     central differences: the normal map describes the same relief as the displacement, at 16 bits.
     """
-    from vkd20.effects.displacement import height_gradient
+    from vkd20.relief.heightfield import height_gradient
 
     gx, gy = height_gradient(height)
     gx, gy = gx * texels_per_unit[0], gy * texels_per_unit[1]       # dh per world unit along +u, +v
@@ -58,7 +58,7 @@ def derived_normals(height: np.ndarray, scale: float, texels_per_unit: tuple[flo
 
 def _d20_texels_per_unit(shape: tuple[int, int]) -> tuple[float, float]:
     """Map texels per world unit along u and v on the d20 (all its faces map alike)."""
-    from vkd20.mesh import d20
+    from vkd20.model.mesh import d20
 
     m = d20()
     p, uv = m.positions[:3], m.uvs[:3]

@@ -25,7 +25,7 @@ from vkd20.errors import UserError
 from vkd20.gpu.spec import BindingSpec
 
 if TYPE_CHECKING:
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
 MAX_STEPS = 256
 

@@ -32,7 +32,7 @@ from vkd20.effects import Effect, Mode, TextureSource, file_stamp
 from vkd20.gpu.spec import BindingSpec
 
 if TYPE_CHECKING:
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
 MAX_STEPS = 1024
 
@@ -108,9 +108,9 @@ def hierarchy(depth: np.ndarray) -> list[np.ndarray]:
 
 def relief_texels(height: np.ndarray, engraved: bool) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     """(level 0, levels 1..) as RGBA16: level 0 holds the height and its encoded gradient as displacement's
-    map (vkd20.effects.displacement.with_gradient: the same per-pixel normals) and, in alpha, the cell's
+    map (vkd20.relief.heightfield.with_gradient: the same per-pixel normals) and, in alpha, the cell's
     least depth; each coarser level its node's least depth in alpha (the other channels unused, 0)."""
-    from vkd20.effects.displacement import with_gradient
+    from vkd20.relief.heightfield import with_gradient
 
     levels = hierarchy(depth_of(height, engraved))
     base = with_gradient(height)

@@ -2,7 +2,7 @@
 
 GL -> Vulkan: glGenTextures/glBindTexture/glTexImage2D become a VkImage (R8G8B8A8_SRGB, so the
 sampler decodes sRGB to linear) filled through a staging buffer; glGenerateMipmap becomes a chain of
-vkCmdBlitImage, or, as here, levels made on the CPU and copied with level 0 (vkd20/mipmaps.py: lavapipe
+vkCmdBlitImage, or, as here, levels made on the CPU and copied with level 0 (vkd20/textures/mipmaps.py: lavapipe
 compiles a blit shader in every process); glTexParameteri becomes a VkSampler (scene [sampler]); "texture unit 0" plus
 glUniform1i becomes binding 1 of descriptor set 0, a combined image sampler.
 Scene keys: textures.albedo, sampler.*, material.specular_mode. Shader: TEXTURE in d20.frag.
@@ -20,7 +20,7 @@ from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.gpu.spec import BindingSpec
 
 if TYPE_CHECKING:
-    from vkd20.scene import Scene
+    from vkd20.scene.schema import Scene
 
 
 def paths(scene: Scene):

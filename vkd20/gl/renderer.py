@@ -20,7 +20,7 @@ only the API, side by side with vkd20/renderer.py (the names of the Vulkan calls
                                            emits: Vulkan's clipping invocations)
 
 Clip space: Vulkan's depth is [0, 1] and GL's [-1, 1] by default. With reversed depth (the default,
-vkd20/camera.py) the twin asks GL for Vulkan's convention, glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE),
+vkd20/scene/camera.py) the twin asks GL for Vulkan's convention, glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE),
 a 32-bit float depth buffer (GL_DEPTH_COMPONENT32F), glDepthFunc(GL_GEQUAL) and a depth clear of 0: the
 same projection matrix and the same depth numbers as Vulkan. With standard depth it keeps GL's defaults,
 as a GL program would: the projection is premultiplied by a matrix that maps z to 2z - w, and moderngl's
@@ -38,16 +38,17 @@ import time
 
 import numpy as np
 
-from vkd20 import frame_uniforms, limits
-from vkd20.cache import Cache
+from vkd20 import limits
 from vkd20.errors import RenderError, UserError
-from vkd20.frame import Frame, FramePlanner, clear_color
+from vkd20.frame import uniforms
+from vkd20.frame.cache import Cache
+from vkd20.frame.description import Frame, FramePlanner, clear_color
+from vkd20.frame.inflight import one_in_flight
 from vkd20.gl.shaders import to_gl
 from vkd20.gl.textures import GLTextures, declare
-from vkd20.inflight import one_in_flight
-from vkd20.result import RenderResult
-from vkd20.scene import Scene, validated
-from vkd20.sidecar import frame_part
+from vkd20.output.result import RenderResult
+from vkd20.output.sidecar import frame_part
+from vkd20.scene.schema import Scene, validated
 
 GL_PACKAGES = "libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri"
 COLOR_VIEWS = ("shaded", "albedo")
@@ -129,7 +130,7 @@ class GLRenderer:
             self._gl.glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS)     # Vulkan's cube sampling is always seamless
             self._textures = GLTextures(self._gl, limits.TEXTURE_BUDGET)
             self._max_level = self._get_integer(GL_MAX_TESS_GEN_LEVEL)
-            self._ubo = self.ctx.buffer(reserve=frame_uniforms.SIZE)
+            self._ubo = self.ctx.buffer(reserve=uniforms.SIZE)
             self._query = self.ctx.query(primitives=True, time=True)    # one, reused (moderngl cannot free it)
             self._names = (self.ctx.info["GL_RENDERER"], self.ctx.info["GL_VERSION"])
         self._closed = False
@@ -152,7 +153,7 @@ class GLRenderer:
             return self._collect(self._issue(self._prepare(scene), precision))
 
     def render_many(self, scenes, *, precision: str = "float"):
-        """render() of each scene in turn, as vkd20.Renderer.render_many (vkd20/inflight.py): frame i+1's
+        """render() of each scene in turn, as vkd20.Renderer.render_many (vkd20/frame/inflight.py): frame i+1's
         description is made while GL draws frame i (issued and flushed, not waited for); each frame's pixels
         are read before the next one draws into the same framebuffer."""
         self._check_open()
@@ -169,7 +170,7 @@ class GLRenderer:
         for cache in (self._textures.cache, self._samplers, self._geometries, self._framebuffers, self._vaos):
             cache.begin_frame()
         t0 = time.perf_counter()
-        scene = self._planner.own_scene(scene, self._geometries.discard)     # a model's (vkd20/framing.py)
+        scene = self._planner.own_scene(scene, self._geometries.discard)     # a model's (vkd20/scene/framing.py)
         return self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard,
                                      on_plan=self._textures.start), t0
 
@@ -181,7 +182,7 @@ class GLRenderer:
         plan = frame.plan
         mats, reversed_depth = frame.gpu.matrices, plan.reversed_depth
         gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}
-        self._ubo.write(frame_uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, float(self._max_level),
+        self._ubo.write(uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, float(self._max_level),
                                            clip_z_signed=not reversed_depth))
         new_target = _framebuffer_key(scene, precision, reversed_depth) not in self._framebuffers
         fbo, resolve = self._framebuffer(scene, precision, reversed_depth)
@@ -233,7 +234,7 @@ class GLRenderer:
         self.ctx.finish()
 
     def _draw_die(self, vao, flat, frame: Frame) -> None:
-        """The die's draws: the whole stream, or the frame's draw lists (vkd20/drawlists.py) -- relief
+        """The die's draws: the whole stream, or the frame's draw lists (vkd20/relief/drawlists.py) -- relief
         patches through the tessellating program (GL_PATCHES), flat ones through the plain one."""
         if frame.draws is None:
             vao.render(self._mgl.TRIANGLES)

@@ -1,4 +1,4 @@
-"""The GL twin's textures: every level from the CPU (vkd20/derived.py), glTexImage2D per level and face,
+"""The GL twin's textures: every level from the CPU (vkd20/textures/derived.py), glTexImage2D per level and face,
 uploaded on a second GL context that shares objects with the renderer's and is current on a worker thread.
 
 Why a second context: in GL a call runs on the thread whose context is current, so a frame's uploads
@@ -22,10 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vkd20 import derived
-from vkd20.cache import Cache
 from vkd20.effects import TextureSource
-from vkd20.frame import names_other_version, texture_key
+from vkd20.frame.cache import Cache
+from vkd20.frame.description import names_other_version, texture_key
+from vkd20.textures import derived
 
 GL_TEXTURE_2D, GL_TEXTURE_CUBE_MAP, GL_TEXTURE_CUBE_MAP_POSITIVE_X = 0x0DE1, 0x8513, 0x8515
 GL_TEXTURE0, GL_UNPACK_ALIGNMENT, GL_RED, GL_RGBA = 0x84C0, 0x0CF5, 0x1903, 0x1908
@@ -228,7 +228,7 @@ class Uploads:
 
 
 class GLTextures:
-    """The renderer's textures: uploaded once per texture key (vkd20/frame.py) into a bounded cache, started
+    """The renderer's textures: uploaded once per texture key (vkd20/frame/description.py) into a bounded cache, started
     on the upload worker as soon as a frame's plan is final (start), taken when the frame binds them (get)."""
 
     def __init__(self, gl, budget: int):

@@ -198,7 +198,7 @@ def upload_texture(ctx: Context, layers: list[np.ndarray], fmt: int, *, mipmaps:
     """Upload every level of every layer through one staging buffer and one copy command.
 
     layers: H x W x C arrays (uint8 or uint16) already in the texel layout of `fmt`, row 0 first in memory.
-    chain: with mipmaps, levels 1.. per layer (vkd20.mipmaps, made on the CPU and kept in the disk cache);
+    chain: with mipmaps, levels 1.. per layer (vkd20.textures.mipmaps, made on the CPU and kept in the disk cache);
     None builds them on the GPU by linear blits instead, as glGenerateMipmap does (the porting study's
     one-to-one form, and the reference tests/test_startup.py checks the CPU chain against).
     """

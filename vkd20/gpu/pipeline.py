@@ -102,10 +102,10 @@ class PipelineSpec:
     wireframe: bool = False
     depth_bias: bool = False
     # Reversed depth (1 near, 0 far): the test passes for greater-or-equal depth and the wireframe's bias
-    # pulls towards larger values. Standard: less-or-equal (vkd20/camera.py).
+    # pulls towards larger values. Standard: less-or-equal (vkd20/scene/camera.py).
     reversed_depth: bool = True
     # Specialization constants per stage: (stage, ((constant_id, "i" | "f", value), ...)). Values that steer
-    # loops and branches belong here, not in the uniform block (see vkd20/plan.py for why on lavapipe).
+    # loops and branches belong here, not in the uniform block (see vkd20/frame/plan.py for why on lavapipe).
     specialization: tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...] = ()
     # Bytes of push constants the vertex stage reads (0: none; the layout gets one range of that size).
     push_constant_bytes: int = 0

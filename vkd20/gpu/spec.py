@@ -36,7 +36,7 @@ class TextureSource:
 
 @dataclass(frozen=True)
 class ShaderCode:
-    """One compiled variant (vkd20/spirv.py's ShaderLibrary reads them)."""
+    """One compiled variant (vkd20/frame/spirv.py's ShaderLibrary reads them)."""
 
     name: str
     code: bytes

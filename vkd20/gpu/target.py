@@ -84,7 +84,7 @@ class RenderTarget:
 
     def begin(self, cb, clear_rgba: tuple[float, float, float, float], clear_depth: float = 1.0,
               area: tuple[int, int] | None = None) -> None:
-        """clear_depth: the farthest depth, 0 with reversed depth (vkd20/camera.py); area: (w, h) of the
+        """clear_depth: the farthest depth, 0 with reversed depth (vkd20/scene/camera.py); area: (w, h) of the
         render area and scissor at the top left (the viewport is the whole target all the same), else all."""
         clears = [vk.VkClearValue(color=vk.VkClearColorValue(float32=list(clear_rgba))),
                   vk.VkClearValue(depthStencil=vk.VkClearDepthStencilValue(depth=clear_depth, stencil=0))]

@@ -1,11 +1,12 @@
 """docs/porting.md's diagrams, drawn with matplotlib by `vkd20 figures`.
 
 - coordinate-spaces.png: an asymmetric glyph through clip space, the framebuffer and the rows in memory for
-  GL, Vulkan with GL's matrix, Vulkan with vkd20's (row 1 negated, vkd20/camera.py) and the GL twin, computed
+  GL, Vulkan with GL's matrix, Vulkan with vkd20's (row 1 negated, vkd20/scene/camera.py) and the GL twin, computed
   with vkd20's projection and each API's conventions (`screen_and_memory`), not drawn by hand;
 - frame-sync.png: the layouts and barriers of one frame (`FRAME_SYNC`, which tests/test_porting.py checks
   against the barriers a real frame records);
-- descriptors-vs-units.png, tess-domain-origin.png, one-in-flight.png: the three pictures the prose needed.
+- descriptors-vs-units.png, tess-domain-origin.png, one-in-flight.png: the three pictures the prose needed;
+- architecture.png (docs/architecture.md): the package's stages and their imports, vkd20/report/architecture.py.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from vkd20.report.architecture import architecture
 
 # ---- coordinate spaces ----------------------------------------------------------------------------------
 
@@ -45,8 +48,8 @@ PATHS = (Path2("GL (the lab)", False, "gl"), Path2("Vulkan, GL's matrix", False,
 
 def _glyph_ndc(flip: bool) -> np.ndarray:
     """The glyph through a view at z = 3 and vkd20's projection (camera.projection_matrix), flipped or not."""
-    from vkd20.camera import projection_matrix
-    from vkd20.scene import Camera
+    from vkd20.scene.camera import projection_matrix
+    from vkd20.scene.schema import Camera
 
     p = projection_matrix(Camera(eye=(0.0, 0.0, 3.0)), 1.0)
     if not flip:
@@ -62,7 +65,7 @@ def _glyph_ndc(flip: bool) -> np.ndarray:
 
 
 def coordinate_spaces(path: Path) -> Path:
-    from vkd20.report.plots import grid, save_figure
+    from vkd20.studies.plots import grid, save_figure
 
     fig, axes = grid(9.0, 9.6, len(PATHS), 3)
     h = 8
@@ -115,7 +118,7 @@ FRAME_SYNC = (
 
 
 def frame_sync(path: Path) -> Path:
-    from vkd20.report.plots import grid, save_figure
+    from vkd20.studies.plots import grid, save_figure
 
     fig, ((ax,),) = grid(10.0, 3.6, 1, 1)
     objects = list(dict.fromkeys(b.obj for b in FRAME_SYNC))
@@ -152,7 +155,7 @@ def _arrow(ax, a, b, text=""):
 
 
 def descriptors_vs_units(path: Path) -> Path:
-    from vkd20.report.plots import grid, save_figure
+    from vkd20.studies.plots import grid, save_figure
 
     fig, ((gl, vk),) = grid(10.0, 4.2, 1, 2)
     for i, name in enumerate(("atlas", "room cube", "normal map")):
@@ -185,7 +188,7 @@ def descriptors_vs_units(path: Path) -> Path:
 # ---- the tessellation domain's origin ---------------------------------------------------------------
 
 def tess_domain_origin(path: Path) -> Path:
-    from vkd20.report.plots import grid, save_figure
+    from vkd20.studies.plots import grid, save_figure
 
     fig, (axes,) = grid(8.0, 3.6, 1, 2)
     # gl_TessCoord (u, v, w) corners of the triangle domain; GL's origin lower left, Vulkan's upper left:
@@ -217,8 +220,8 @@ def tess_domain_origin(path: Path) -> Path:
 # ---- one frame in flight -------------------------------------------------------------------------------
 
 def one_in_flight(path: Path, frames: int = 4) -> Path:
-    """vkd20/inflight.py's loop: prepare k+1 on the CPU while the GPU draws k, then finish k and hand it out."""
-    from vkd20.report.plots import grid, save_figure
+    """vkd20/frame/inflight.py's loop: prepare k+1 on the CPU while the GPU draws k, then finish k and hand it out."""
+    from vkd20.studies.plots import grid, save_figure
 
     fig, ((ax,),) = grid(10.0, 2.4, 1, 1)
     prep, start, gpu, finish, write = 1.0, 0.2, 2.0, 0.3, 0.8
@@ -254,7 +257,7 @@ def one_in_flight(path: Path, frames: int = 4) -> Path:
 
 DIAGRAMS = {"coordinate-spaces.png": coordinate_spaces, "frame-sync.png": frame_sync,
             "descriptors-vs-units.png": descriptors_vs_units, "tess-domain-origin.png": tess_domain_origin,
-            "one-in-flight.png": one_in_flight}
+            "one-in-flight.png": one_in_flight, "architecture.png": architecture}
 
 
 def make_diagrams(out: Path) -> list[Path]:

@@ -126,7 +126,7 @@ def generate(docs: Path = DOCS) -> dict[Path, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from vkd20.output import atomic_write_text
+    from vkd20.atomic import atomic_write_text
 
     check = "--check" in (argv if argv is not None else sys.argv[1:])
     stale = []

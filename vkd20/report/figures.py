@@ -9,11 +9,11 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from vkd20.assets.images import read_gray16
+from vkd20.atomic import atomic_write_bytes, png_bytes
 from vkd20.colour import srgb_encode
-from vkd20.output import atomic_write_bytes, png_bytes
 from vkd20.report.tessellation import closeup
 from vkd20.resources import DATA_DIR
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 
 
 def _u8(img: np.ndarray) -> np.ndarray:
@@ -42,7 +42,7 @@ def coarse_displacement_map(path: Path) -> Path:
 
 def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
     """A camera that sees one face at angle_deg from its normal (90 = edge-on)."""
-    from vkd20.mesh import d20
+    from vkd20.model.mesh import d20
 
     m = d20()
     c = m.positions[3 * face:3 * face + 3]
@@ -55,13 +55,13 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 23    # the save() calls below, the turntable and the depth plot, for the progress report
+FIGURE_COUNT = 24    # the save() calls below, the turntable and the depth plot, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
 def wrap_quad(path: Path, lo: float = -1.0, hi: float = 2.0) -> Path:
     """A unit square facing +Z with UVs from lo to hi: the lab's "texels outside [0, 1]"."""
-    from vkd20.mesh import Mesh, write_obj
+    from vkd20.model.mesh import Mesh, write_obj
 
     p = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float64)
     uv = (p[:, :2] + 1) / 2 * (hi - lo) + lo
@@ -138,8 +138,8 @@ def relief_turntable(r, path: Path, size: int = 160, frames: int = 24) -> Path:
     """The relief techniques side by side on one turntable (the same cameras): a normal map never changes
     the silhouette, parallax flattens at grazing angles, the ray-cast relief keeps the flat silhouette with
     the engraving inside it, displacement cuts the profile."""
-    from vkd20.animation import turntable
-    from vkd20.animation_io import AnimationWriter
+    from vkd20.output.animations import AnimationWriter
+    from vkd20.scene.motion import turntable
 
     base = with_overrides(load_scene("full"), size=[size, size])
     rows = [turntable(with_overrides(base, **changes), frames) for _, changes in RELIEF_TECHNIQUES]
@@ -261,8 +261,8 @@ def depth_resolution(distance: np.ndarray, near: float, far: float, convention: 
     (the same into a float32 buffer), "standard" (0 near, 1 far, float32: Vulkan's clip space),
     "reversed" (1 near, 0 far, float32), "reversed-gl" (reversed, but through GL's -1..1 NDC, i.e.
     without glClipControl)."""
-    from vkd20.camera import depth_of
-    from vkd20.scene import Camera
+    from vkd20.scene.camera import depth_of
+    from vkd20.scene.schema import Camera
 
     cam = Camera(near=near, far=far, depth="standard" if convention in ("gl", "gl-float", "standard") else "reversed")
     d = np.asarray(distance, np.float64)
@@ -282,7 +282,7 @@ def depth_resolution(distance: np.ndarray, near: float, far: float, convention: 
 def depth_precision(path: Path) -> Path:
     """docs/porting.md's figure: relative depth resolution over distance for GL's and Vulkan's standard
     depth and for reversed depth, near = 0.1, far = 1e6 (an infinite far plane for reversed 0..1)."""
-    from vkd20.report.plots import figure, save
+    from vkd20.studies.plots import figure, save
 
     near, far = 0.1, 1e6
     d = np.geomspace(near * 1.0001, far * 0.99, 2000)
@@ -320,9 +320,9 @@ def own_models(r, tmp: Path, size: int = 224) -> np.ndarray:
     """docs/models.md's sheet: the sample models of vkd20/assets/samples.py as vkd20 renders them, each
     beside what it is meant to show."""
     from vkd20.assets import samples
-    from vkd20.gltf import write_gltf
-    from vkd20.mesh import d20, write_obj
-    from vkd20.scene import scene_from_dict
+    from vkd20.model.gltf import write_gltf
+    from vkd20.model.mesh import d20, write_obj
+    from vkd20.scene.schema import scene_from_dict
 
     write_obj(samples.sphere(16, 32), tmp / "sphere.obj", normals=False)
     samples.dome_normal_map(tmp / "dome.png")

@@ -19,7 +19,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from vkd20.scene import Scene, load_scene, with_overrides
+from vkd20.scene.schema import Scene, load_scene, with_overrides
 
 GL_NEAREST_MIPMAP_LINEAR = 0x2702
 GL_TEXTURE_MIN_FILTER = 0x2801
@@ -29,7 +29,7 @@ GL_MAX_LEVEL_DEFAULT = 1000
 
 @contextlib.contextmanager
 def no_y_flip() -> Iterator[None]:
-    from vkd20 import camera
+    from vkd20.scene import camera
 
     original = camera.projection_matrix
 

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vkd20.mesh import d20
-from vkd20.output import atomic_write_bytes
-from vkd20.tessellator import triangle_count
+from vkd20.atomic import atomic_write_bytes
+from vkd20.model.mesh import d20
+from vkd20.relief.tessellator import triangle_count
 
 LEVELS = (1, 4, 16, 64)
 QUICK_LEVELS = (1, 8)
@@ -39,7 +39,7 @@ def contact_sheet(output: Path, quick: bool = False, spacing: str = "equal", siz
 
     from vkd20.colour import srgb_encode
     from vkd20.renderer import Renderer
-    from vkd20.scene import scene_from_dict
+    from vkd20.scene.schema import scene_from_dict
 
     levels = QUICK_LEVELS if quick else LEVELS
     output = Path(output)

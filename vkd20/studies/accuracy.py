@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from vkd20.errors import RenderError
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import (
     LAB,
     RELIEF,
@@ -205,7 +205,7 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     front, placed so that no two labels overlap)."""
     import matplotlib
 
-    from vkd20.report.plots import figure, label_points, save
+    from vkd20.studies.plots import figure, label_points, save
 
     fig, ax = figure(9, 6)
     colours = matplotlib.colormaps["tab20"]

@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from vkd20 import limits
+from vkd20.atomic import atomic_write_text
 from vkd20.colour import srgb_encode
-from vkd20.output import atomic_write_text
 from vkd20.progress import iterate
-from vkd20.scene import with_overrides
+from vkd20.scene.schema import with_overrides
 
 # The reference: the converged surface (docs/tessellation.md shows it is: its FLIP to a finer setting is
 # 0.0003, a hundredth of the lab's method's error), rendered at twice the size and averaged down.
@@ -190,7 +190,7 @@ def psnr(reference_srgb: np.ndarray, test_srgb: np.ndarray) -> float:
 
 @contextlib.contextmanager
 def reference_budget(triangles: int = 30_000_000):
-    """Raise the frame's triangle budget (vkd20/frame.py) while a study renders its converged references."""
+    """Raise the frame's triangle budget (vkd20/frame/description.py) while a study renders its converged references."""
     budget = limits.MAX_TESS_TRIANGLES
     limits.MAX_TESS_TRIANGLES = triangles
     try:

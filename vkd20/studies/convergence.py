@@ -12,10 +12,10 @@ import statistics
 
 import numpy as np
 
-from vkd20.camera import orbit_eye
-from vkd20.mesh import d20
+from vkd20.model.mesh import d20
 from vkd20.renderer import Renderer
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.camera import orbit_eye
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, flip_error, markdown_table, reference_budget, srgb, supersampled
 
 COLUMNS = ["preset", "config", "flip_vs_converged", "gpu_ms_median", "triangles", "depth_err_p95", "normal_err_p95_deg"]

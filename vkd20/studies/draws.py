@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vkd20.mesh import d20, subdivide, write_obj
+from vkd20.model.mesh import d20, subdivide, write_obj
 from vkd20.renderer import Renderer
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table, measure, progress
 
 DRAW_COLUMNS = ["patches", "patches_per_draw", "draws", "triangles", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75",

@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 
 from vkd20.renderer import Renderer
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table, measure, progress
 
 EFFECT_COLUMNS = ["scene", "effects", "gpu_ms_median", "gpu_ms_p25", "gpu_ms_p75", "wall_ms_median",

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from vkd20.gl import renderer as glr
 from vkd20.renderer import Renderer
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, flip_error, markdown_table, progress, write_csv
 
 COLUMNS = ["preset", "vulkan_call_ms", "gl_call_ms", "vulkan_over_gl", "vulkan_gpu_ms", "gl_time_elapsed_ms",

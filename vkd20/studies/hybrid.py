@@ -2,7 +2,7 @@
 
 One Renderer, every case once per round (interleaved, so drift hits all alike), the 8-bit path at 4x MSAA,
 medians and minima of the GPU time after warm-up, and the frame's CPU set-up (`setup_ms`: scene to
-recorded command buffer). Per size: the default scene drawn hybrid (vkd20/drawlists.py), the same with
+recorded command buffer). Per size: the default scene drawn hybrid (vkd20/relief/drawlists.py), the same with
 every patch tessellated (displacement.draw = "tessellated"), the same without displacement, and the levers
 tried for fewer relief triangles (finer sub-patches, coarser segments: their accuracy is in the accuracy
 and search studies); at 800x800 also the converged preset against the lab's method.
@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from vkd20.mesh import d20, refine, write_obj
-from vkd20.scene import load_scene, with_overrides
+from vkd20.model.mesh import d20, refine, write_obj
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table, progress
 
 COLUMNS = ["case", "size", "gpu_ms_median", "gpu_ms_min", "over_no_displacement", "setup_ms_median", "tcs_patches",
@@ -64,10 +64,10 @@ def estimates(size: tuple[int, int]) -> list[dict]:
     the TCS mirror): levels scaled by sqrt(sin theta) of the view angle (the screen error of a displacement
     along the normal scales with sin theta), and levels capped by the map's curvature per patch (linear
     interpolation's error M L^2 / 8 within 0.3 pixels, M the largest second difference in the patch)."""
-    from vkd20.adaptive import flagged_patches
     from vkd20.effects.displacement import adaptive_levels
-    from vkd20.frame import FramePlanner
-    from vkd20.tessellator import counts
+    from vkd20.frame.description import FramePlanner
+    from vkd20.relief.adaptive import flagged_patches
+    from vkd20.relief.tessellator import counts
 
     scene = with_overrides(load_scene("tessellated"), size=list(size))
     f = FramePlanner().prepare(scene, max_level=64.0)
@@ -92,8 +92,8 @@ def estimates(size: tuple[int, int]) -> list[dict]:
 def _curvature_capped(frame, inner, outer, error_px: float):
     """Levels no finer than the map's largest second difference in each patch's UV box needs for an
     interpolation error of error_px pixels (M L^2 / 8 per segment of length L)."""
-    from vkd20.adaptive import EDGES
     from vkd20.effects.displacement import height_texels
+    from vkd20.relief.adaptive import EDGES
 
     h = height_texels(frame.scene).astype(np.float64) / 65535
     p = np.pad(h, 1, mode="edge")

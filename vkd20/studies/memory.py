@@ -9,8 +9,8 @@ from pathlib import Path
 
 import vkd20
 from vkd20.progress import Progress
-from vkd20.report.plots import figure, save
 from vkd20.studies.common import StudyRun, markdown_table
+from vkd20.studies.plots import figure, save
 
 MEMORY_COLUMNS = ["frame", "rss_mb", "growth_mb"]
 

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from vkd20.mesh import d20, subdivide
+from vkd20.model.mesh import d20, subdivide
 from vkd20.studies.common import StudyRun, markdown_table, write_indexed_obj
 
 MESH_COLUMNS = ["case", "triangles", "file_mb", "exit_code", "process_s_median", "process_s_min", "runs",

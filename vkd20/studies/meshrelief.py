@@ -1,4 +1,4 @@
-"""`bench --study meshrelief`: what the relief mesh (vkd20/reliefmesh.py) costs to build and hold, per
+"""`bench --study meshrelief`: what the relief mesh (vkd20/relief/displaced.py) costs to build and hold, per
 sub-patch grid and level, for the default map: the sub-patches and their flags once per mesh and map, then
 a mesh per view (here every sub-patch drawn, every relief one at one level: the most a view at that level
 can cost; a view's own mesh holds only its visible sub-patches, each at its own level). Bytes are the CPU
@@ -9,10 +9,10 @@ from __future__ import annotations
 import time
 
 from vkd20.effects.meshrelief import height_texels
-from vkd20.frame import FramePlanner, cpu_bytes
-from vkd20.mesh import d20
-from vkd20.reliefmesh import ReliefPatches
-from vkd20.scene import load_scene, with_overrides
+from vkd20.frame.description import FramePlanner, cpu_bytes
+from vkd20.model.mesh import d20
+from vkd20.relief.displaced import ReliefPatches
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table
 
 COLUMNS = ["case", "map", "subdivide", "lod", "triangles", "build_ms", "mb", "patches_ms"]

@@ -14,8 +14,8 @@ import time
 from pathlib import Path
 
 from vkd20.assets.samples import sphere
-from vkd20.gltf import write_gltf
-from vkd20.normals import shading_normals
+from vkd20.model.gltf import write_gltf
+from vkd20.model.normals import shading_normals
 from vkd20.studies.common import StudyRun, markdown_table, write_indexed_obj
 
 COLUMNS = ["case", "triangles", "file_mb", "process_s_median", "mesh_ms_median", "runs"]

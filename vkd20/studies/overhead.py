@@ -12,7 +12,7 @@ import statistics
 import time
 
 from vkd20.renderer import Renderer
-from vkd20.scene import load_scene
+from vkd20.scene.schema import load_scene
 from vkd20.studies.common import StudyRun, markdown_table
 
 COLUMNS = ["scene", "size", "precision", "gpu_ms", "submit_to_pixels_ms", "call_ms", "call_over_gpu",

@@ -15,7 +15,7 @@ import statistics
 
 import numpy as np
 
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import (
     StudyRun,
     converged,

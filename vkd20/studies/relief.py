@@ -14,7 +14,7 @@ import statistics
 import time
 
 from vkd20.renderer import Renderer
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import (
     RELIEF,
     StudyRun,

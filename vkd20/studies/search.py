@@ -18,7 +18,7 @@ import statistics
 import time
 
 from vkd20.renderer import Renderer
-from vkd20.scene import load_scene, with_overrides
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, flip_error, markdown_table, reference, reference_budget, srgb
 
 COLUMNS = ["config", "gpu_ms", "call_ms", "gpu_ms_float", "flip", "triangles", "pareto_run1", "pareto_run2",
@@ -133,7 +133,7 @@ def _markdown(rows: list[dict], size) -> str:
 
 def plot(rows: list[dict], path, title: str) -> None:
     """All configurations grey, the front in colour and labelled (only the front: no overprinting)."""
-    from vkd20.report.plots import figure, label_points, save
+    from vkd20.studies.plots import figure, label_points, save
 
     fig, ax = figure(9, 5.5)
     ax.scatter([r["gpu_ms"] for r in rows], [r["flip"] for r in rows], s=14, color="0.7", label="configuration")

@@ -17,9 +17,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from vkd20.animation import turntable
-from vkd20.animation_io import AnimationWriter
-from vkd20.scene import load_scene, with_overrides
+from vkd20.output.animations import AnimationWriter
+from vkd20.scene.motion import turntable
+from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table, progress
 
 COLUMNS = ["preset", "size", "frames", "turntable_fps", "steady_fps", "turntable_over_steady"]

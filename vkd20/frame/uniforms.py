@@ -1,0 +1,94 @@
+"""The std140 `Frame` uniform block of shaders/glsl/frame.glsl, packed from a scene and its matrices.
+
+FIELDS is the block's one declaration on the Python side: names, types and order. The offsets follow
+from std140 (every member here is a mat4 or a 16-byte vector), and a test compares them with glslang's
+reflection of the compiled shaders, member by member, so the GLSL block and this packing cannot drift.
+The values are the scene's core (camera, light, material, view); what belongs to one technique is
+declared by its effect (`Effect.uniforms`, e.g. displacement's "tess" or envmap's "material.z").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vkd20.colour import srgb_decode
+from vkd20.effects import registry
+from vkd20.scene.schema import VIEWS, Scene
+
+FIELDS = (("model", "mat4"), ("view", "mat4"), ("proj", "mat4"), ("normal_matrix", "mat4"),
+          ("ndc_to_ray", "mat4"), ("eye", "vec4"), ("light_pos", "vec4"), ("light_color", "vec4"),
+          ("ambient", "vec4"), ("base_color", "vec4"), ("material", "vec4"), ("depth_range", "vec4"),
+          ("tess", "vec4"), ("disp_kernel", "vec4"), ("viewport", "vec4"), ("modes", "ivec4"))
+_SIZES = {"mat4": 64, "vec4": 16, "ivec4": 16}
+OFFSETS = dict(zip((n for n, _ in FIELDS), np.cumsum([0] + [_SIZES[t] for _, t in FIELDS[:-1]]).tolist(),
+                   strict=True))
+SIZE = sum(_SIZES[t] for _, t in FIELDS)
+
+
+def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float],
+         max_level: float = 64.0, raw_depth: bool = False, clip_z_signed: bool = False) -> bytes:
+    """scene and mats in GPU units (vkd20/scene/world.py: the eye at the origin); raw_depth: the depth view
+    writes the eye-space depth itself (Renderer.render(depth=True)) instead of its grey ramp;
+    clip_z_signed: clip z runs over [-1, 1] (the GL twin's standard depth), for a shader that writes
+    gl_FragDepth itself (depth_range.w)."""
+    model, view, proj = mats["model"], mats["view"], mats["projection"]
+    cam = scene.camera
+    # A view ray through an NDC point (x, y): the eye is the origin, so only the rotation and the
+    # projection's x/y scales matter, whatever the depth mapping (an infinite far plane has no inverse
+    # depth to unproject to).
+    ray = np.zeros((4, 4))
+    ray[:3, :3] = view[:3, :3].T @ np.diag([1 / proj[0, 0], 1 / proj[1, 1], 0.0])
+    ray[:3, 3] = view[:3, :3].T @ [0.0, 0.0, -1.0]
+    normal = np.eye(4)
+    normal[:3, :3] = np.linalg.inv(model[:3, :3]).T
+    m, light = scene.material, scene.light
+    values: dict = {
+        "model": model, "view": view, "proj": proj, "normal_matrix": normal,
+        "ndc_to_ray": ray,
+        "eye": (*cam.eye, 1.0),
+        "light_pos": (*light.position, 1.0),
+        "light_color": (*(np.asarray(light.color) * light.intensity), 0.0),
+        "ambient": (*light.ambient, 0.0),
+        # Colours given in the scene are sRGB, like the images: lighting happens in linear space.
+        "base_color": (*srgb_decode(m.base_color), 1.0),
+        "material": (m.specular, m.shininess, 0.0, 0.0),
+        "depth_range": (cam.near, 0.0 if np.isinf(cam.far) else cam.far, float(np.isinf(cam.far)),
+                        float(clip_z_signed)),
+        "tess": (0.0, 0.0, 0.0, 0.0),
+        "disp_kernel": (0.0, 0.0, 0.0, 0.0),
+        "viewport": (float(scene.size[0]), float(scene.size[1]), 0.0, max_level),
+        "modes": (VIEWS.index(scene.view), 0, int(raw_depth), 0),
+    }
+    frame = {"tess_levels": tess_levels, "max_level": max_level}
+    # Every effect's members, on or off: one block for all variants; the effects that are on come last, so
+    # where two fill the same member (displacement's and the relief mesh's depth) the one drawing wins.
+    for effect in sorted(registry().values(), key=lambda e: scene.has(e.name)):
+        for key, value in effect.uniforms.items():
+            name, _, comp = key.partition(".")
+            if comp:
+                v = list(values[name])
+                v["xyzw".index(comp)] = value(scene, frame)
+                values[name] = tuple(v)
+            else:
+                values[name] = value(scene, frame)
+    raw = bytearray(SIZE)
+    for name, kind in FIELDS:
+        v = np.asarray(values[name], dtype=np.float64)
+        if kind == "mat4":
+            data = v.T.astype(np.float32).tobytes()          # std140 mat4: column-major
+        elif kind == "ivec4":
+            data = v.astype(np.int32).tobytes()
+        else:
+            data = v.astype(np.float32).tobytes()
+        raw[OFFSETS[name]:OFFSETS[name] + len(data)] = data
+    return bytes(raw)
+
+
+PUSH_MVP_BYTES = 128        # d20.vert's Push block under PUSH_MVP: mat4 model, mat4 view_proj
+
+
+def pack_push_mvp(mats: dict[str, np.ndarray]) -> bytes:
+    """The push constants of d20.vert's PUSH_MVP variant (the same matrices as the block's, in GPU units):
+    the model, and projection times view multiplied once here in float64 instead of per vertex."""
+    model, clip = mats["model"], mats["projection"] @ mats["view"]
+    return model.T.astype(np.float32).tobytes() + clip.T.astype(np.float32).tobytes()

@@ -1,0 +1,374 @@
+"""glTF 2.0 meshes (.gltf with external or embedded buffers, .glb) through pygltflib.
+
+Every triangle primitive of the default scene (or of scene 0, or of every root node without scenes), with
+its node transforms composed in float64; POSITION, NORMAL, TANGENT, TEXCOORD_0 and the indices. glTF's
+texture coordinates start at the image's top left and ours at its bottom left (v up), so v becomes 1 - v.
+A mirroring transform (negative determinant) flips the winding back to counter-clockwise and the
+tangents' handedness with it. The material (vkd20/model/materials.py): baseColorTexture and baseColorFactor
+become albedo and base colour, normalTexture the normal map, the base colour texture's sampler the
+scene's sampler. What the renderer does not draw (skins, morph targets, other texture coordinate sets,
+metal-roughness and the other PBR maps, alpha modes, extensions) is said once, in one warning each.
+Embedded images (data URIs, buffer views) are written to a folder of this process's, removed at exit.
+"""
+
+from __future__ import annotations
+
+import atexit
+import base64
+import dataclasses
+import hashlib
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from pyglm import glm
+
+from vkd20.errors import UserError
+from vkd20.model.materials import MeshMaterial, linear_to_srgb
+from vkd20.model.mesh import MAX_COORDINATE, Mesh, placed, placement
+
+COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+WRAP = {10497: "repeat", 33648: "mirror", 33071: "clamp"}
+MIN_FILTER = {9728: ("nearest", "none"), 9729: ("linear", "none"), 9984: ("nearest", "nearest"),
+              9985: ("linear", "nearest"), 9986: ("nearest", "linear"), 9987: ("linear", "linear")}
+_IMAGES: list[Path] = []
+
+
+def read_gltf(path: Path) -> Mesh:
+    try:
+        from pygltflib import GLTF2
+    except ImportError:
+        raise UserError("glTF meshes need pygltflib: pip install pygltflib") from None
+    try:
+        g = GLTF2().load(str(path))
+    except OSError as exc:
+        raise UserError(f"cannot read mesh {path}: {exc.strerror or exc}") from None
+    except Exception as exc:                # pygltflib raises what json and dataclasses raise
+        raise UserError(f"{path}: not a glTF 2.0 file ({type(exc).__name__}: {str(exc)[:120]})") from None
+    if g is None:
+        raise UserError(f"{path}: not a glTF 2.0 file")
+    reader = _Reader(g, path)
+    notes: list[str] = []
+    parts = reader.triangles(notes)
+    if not parts:
+        raise UserError(f"{path}: no triangle primitives in the glTF's scene")
+    p = np.concatenate([x["p"] for x in parts])
+    uv = np.concatenate([x["uv"] for x in parts])
+    names = [n for x in parts for n in [x["name"]] * len(x["p"])]
+    if not np.isfinite(p).all():
+        raise UserError(f"{path}: non-finite vertex position (nan or inf)")
+    if np.abs(p).max() > MAX_COORDINATE:
+        raise UserError(f"{path}: vertex position {np.abs(p).max():.3g} is beyond the supported range "
+                        f"+-{MAX_COORDINATE:g}")
+    normals = None
+    if all(x["n"] is not None for x in parts):
+        normals = np.concatenate([x["n"] for x in parts]).reshape(-1, 3)
+    elif any(x["n"] is not None for x in parts):
+        notes.append(f"{path}: some primitives have no NORMAL: normals computed for the whole mesh")
+    origin, unit = placement(path, p.reshape(-1, 3))
+    mesh = placed(p, uv, names, origin, unit, normals, reader.material(parts, notes))
+    if normals is not None and all(x["t"] is not None for x in parts):
+        mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
+    if notes:
+        m = mesh.material or MeshMaterial(path.name)
+        mesh.material = dataclasses.replace(m, warnings=(*m.warnings, *notes))
+    return mesh
+
+
+class _Reader:
+    def __init__(self, g, path: Path):
+        self.g, self.path = g, path
+        self._buffers: dict[int, bytes] = {}
+
+    # ---- data ------------------------------------------------------------------------------------
+    def buffer(self, index: int) -> bytes:
+        if index not in self._buffers:
+            b = self.g.buffers[index]
+            if b.uri is None:
+                data = self.g.binary_blob()
+                if data is None:
+                    raise UserError(f"{self.path}: buffer {index} has no data (a .glb without its BIN chunk)")
+            elif b.uri.startswith("data:"):
+                data = base64.b64decode(b.uri.split(",", 1)[1])
+            else:
+                file = self.path.parent / b.uri
+                try:
+                    data = file.read_bytes()
+                except OSError as exc:
+                    raise UserError(f"{self.path}: buffer {b.uri}: {exc.strerror}") from None
+            self._buffers[index] = data
+        return self._buffers[index]
+
+    def view(self, index: int) -> tuple[bytes, int, int | None]:
+        v = self.g.bufferViews[index]
+        return self.buffer(v.buffer), v.byteOffset or 0, v.byteStride
+
+    def accessor(self, index: int) -> np.ndarray:
+        a = self.g.accessors[index]
+        dtype, width = np.dtype(COMPONENTS[a.componentType]), WIDTH[a.type]
+        if a.sparse is not None:
+            raise UserError(f"{self.path}: accessor {index} is sparse, which vkd20 does not read")
+        if a.bufferView is None:
+            return np.zeros((a.count, width))
+        data, offset, stride = self.view(a.bufferView)
+        start = offset + (a.byteOffset or 0)
+        stride = stride or dtype.itemsize * width
+        need = start + stride * (a.count - 1) + dtype.itemsize * width
+        if a.count and need > len(data):
+            raise UserError(f"{self.path}: accessor {index} reads past the end of its buffer")
+        rows = np.ndarray((a.count, width), dtype, buffer=data, offset=start, strides=(stride, dtype.itemsize))
+        out = rows.astype(np.float64)
+        if a.normalized and dtype.kind in "iu":
+            info = np.iinfo(dtype)
+            out = np.maximum(out / info.max, -1.0)
+        return out
+
+    # ---- geometry ---------------------------------------------------------------------------------
+    def nodes(self):
+        """(node, world matrix float64) of every node of the scene, depth first."""
+        g = self.g
+        if g.scenes:
+            roots = g.scenes[g.scene if g.scene is not None else 0].nodes or []
+        else:
+            children = {c for n in g.nodes for c in (n.children or [])}
+            roots = [i for i in range(len(g.nodes)) if i not in children]
+        stack = [(i, np.eye(4)) for i in reversed(roots)]
+        seen = 0
+        while stack:
+            i, parent = stack.pop()
+            seen += 1
+            if seen > 100_000:
+                raise UserError(f"{self.path}: the node hierarchy has a cycle")
+            node = g.nodes[i]
+            world = parent @ _local(node)
+            yield node, world
+            stack.extend((c, world) for c in reversed(node.children or []))
+
+    def triangles(self, notes: list[str]) -> list[dict]:
+        parts, said = [], set()
+
+        def once(key: str, text: str) -> None:
+            if key not in said:
+                said.add(key)
+                notes.append(f"{self.path}: {text}")
+
+        for node, world in self.nodes():
+            if node.skin is not None:
+                once("skin", "skins are not supported: the mesh is drawn in its bind pose")
+            if node.mesh is None:
+                continue
+            mesh = self.g.meshes[node.mesh]
+            for k, prim in enumerate(mesh.primitives):
+                part = self._primitive(prim, world, once)
+                if part is not None:
+                    part["name"] = mesh.name or node.name or f"mesh{node.mesh}.{k}"
+                    parts.append(part)
+        for ext in self.g.extensionsUsed or []:
+            once(ext, f"extension {ext} is not supported: ignored")
+        return parts
+
+    def _primitive(self, prim, world: np.ndarray, once) -> dict | None:
+        mode = 4 if prim.mode is None else prim.mode
+        if mode != 4:
+            once(f"mode{mode}", f"primitives of mode {mode} (points, lines or strips) are not drawn: only triangles")
+            return None
+        if prim.targets:
+            once("targets", "morph targets are not supported: the base shape is drawn")
+        a = prim.attributes
+        if a.POSITION is None:
+            return None
+        pos = self.accessor(a.POSITION)
+        idx = (self.accessor(prim.indices).astype(np.int64).ravel() if prim.indices is not None
+               else np.arange(len(pos)))
+        if len(idx) % 3 or (len(idx) and (idx.min() < 0 or idx.max() >= len(pos))):
+            raise UserError(f"{self.path}: a primitive's indices are not whole triangles within its vertices")
+        tri = idx.reshape(-1, 3)
+        m3 = world[:3, :3]
+        mirrored = np.linalg.det(m3) < 0
+        if mirrored:
+            tri = tri[:, [0, 2, 1]]            # keep the triangles counter-clockwise seen from outside
+        p = pos @ m3.T + world[:3, 3]
+        if a.TEXCOORD_0 is not None:
+            uv = self.accessor(a.TEXCOORD_0)[:, :2] * [1.0, -1.0] + [0.0, 1.0]     # glTF's v is down
+        else:
+            once("uv", "a primitive has no TEXCOORD_0: its texture coordinates are 0")
+            uv = np.zeros((len(pos), 2))
+        if getattr(a, "TEXCOORD_1", None) is not None:
+            once("uv1", "texture coordinate sets other than TEXCOORD_0 are not used")
+        out = {"p": p[tri], "uv": uv[tri], "n": None, "t": None, "material": prim.material}
+        if a.NORMAL is not None:
+            normal_matrix = np.linalg.inv(m3).T
+            n = self.accessor(a.NORMAL) @ normal_matrix.T
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+            out["n"] = n[tri]
+            if a.TANGENT is not None:
+                t4 = self.accessor(a.TANGENT)
+                t = t4[:, :3] @ m3.T
+                t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+                w = np.where(t4[:, 3] < 0, -1.0, 1.0) * (-1.0 if mirrored else 1.0)
+                # v flipped: the bitangent's direction in our UVs is the opposite of glTF's
+                out["t"] = np.concatenate([t, -w[:, None]], axis=1)[tri]
+        return out
+
+    # ---- material ---------------------------------------------------------------------------------
+    def material(self, parts: list[dict], notes: list[str]) -> MeshMaterial | None:
+        used = list(dict.fromkeys(x["material"] for x in parts if x["material"] is not None))
+        if not used:
+            return None
+        mat = self.g.materials[used[0]]
+        name = mat.name or f"material {used[0]}"
+        if len(used) > 1:
+            notes.append(f"{self.path}: the mesh uses {len(used)} materials; one material per scene: {name!r} is "
+                         "used for the whole mesh")
+        pbr = mat.pbrMetallicRoughness
+        albedo = sampler = None
+        base = None
+        metallic = roughness = 1.0                     # glTF's defaults, with or without the pbr table
+        if pbr is not None:
+            if pbr.baseColorFactor is not None:
+                base = linear_to_srgb(pbr.baseColorFactor[:3])
+            if pbr.baseColorTexture is not None:
+                albedo, sampler = self._texture(pbr.baseColorTexture, "baseColorTexture", notes)
+            metallic = 1.0 if pbr.metallicFactor is None else float(pbr.metallicFactor)
+            roughness = 1.0 if pbr.roughnessFactor is None else float(pbr.roughnessFactor)
+            if pbr.metallicRoughnessTexture is not None or metallic > 0:
+                notes.append(f"{self.path}: metal-roughness shading is not supported: vkd20 lights with Blinn-Phong")
+        normal, normal_scale = None, None
+        if mat.normalTexture is not None:
+            normal, _ = self._texture(mat.normalTexture, "normalTexture", notes)
+            normal_scale = float(mat.normalTexture.scale if mat.normalTexture.scale is not None else 1.0)
+        for what in ("occlusionTexture", "emissiveTexture"):
+            if getattr(mat, what) is not None:
+                notes.append(f"{self.path}: {what} is not supported: ignored")
+        if mat.alphaMode not in (None, "OPAQUE"):
+            notes.append(f"{self.path}: alphaMode {mat.alphaMode} is not supported: drawn opaque")
+        return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
+                            roughness=roughness)
+
+    def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:
+        if (info.texCoord or 0) != 0:
+            notes.append(f"{self.path}: {what} uses TEXCOORD_{info.texCoord}: only TEXCOORD_0 is read, used instead")
+        tex = self.g.textures[info.index]
+        if tex.source is None:
+            return None, None
+        image = self.g.images[tex.source]
+        try:
+            if image.uri is not None and not image.uri.startswith("data:"):
+                from urllib.parse import unquote
+
+                file = self.path.resolve().parent / unquote(image.uri)
+            elif image.uri is not None:
+                file = _embedded(base64.b64decode(image.uri.split(",", 1)[1]), image.uri[5:].split(";")[0])
+            else:
+                data, offset, _ = self.view(image.bufferView)
+                length = self.g.bufferViews[image.bufferView].byteLength
+                file = _embedded(data[offset:offset + length], image.mimeType or "image/png")
+        except (ValueError, IndexError):
+            notes.append(f"{self.path}: {what}'s image cannot be decoded: the scene's texture is used")
+            return None, None
+        if not file.is_file():
+            notes.append(f"{self.path}: {what} {file.name} is missing: the scene's texture is used")
+            return None, None
+        return file, (_sampler(self.g.samplers[tex.sampler], notes, self.path) if tex.sampler is not None else {})
+
+
+def _local(node) -> np.ndarray:
+    if node.matrix is not None:
+        return np.array(node.matrix, np.float64).reshape(4, 4).T      # glTF stores columns
+    m = np.eye(4)
+    if node.rotation is not None:          # glTF's quaternion is (x, y, z, w), glm's constructor (w, x, y, z)
+        x, y, z, w = node.rotation
+        m[:3, :3] = np.array(glm.mat3_cast(glm.dquat(w, x, y, z)), np.float64)   # row-major through numpy
+    if node.scale is not None:
+        m[:3, :3] = m[:3, :3] @ np.diag(node.scale)
+    if node.translation is not None:
+        m[:3, 3] = node.translation
+    return m
+
+
+def _sampler(s, notes: list[str], path: Path) -> dict:
+    out = {}
+    wrap_s, wrap_t = WRAP.get(s.wrapS or 10497), WRAP.get(s.wrapT or 10497)
+    if wrap_s != wrap_t:
+        notes.append(f"{path}: wrapS {wrap_s} and wrapT {wrap_t} differ: vkd20's sampler has one wrap, "
+                     f"{wrap_s} is used")
+    if wrap_s:
+        out["wrap"] = wrap_s
+    if s.minFilter in MIN_FILTER:
+        out["filter"], out["mipmap"] = MIN_FILTER[s.minFilter]
+    elif s.magFilter in (9728, 9729):
+        out["filter"] = "nearest" if s.magFilter == 9728 else "linear"
+    return out
+
+
+def _embedded(data: bytes, mime: str) -> Path:
+    """An embedded image as a file (content-addressed) in this process's folder, removed at exit."""
+    if not _IMAGES:
+        folder = Path(tempfile.mkdtemp(prefix="vkd20-gltf-images-"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        _IMAGES.append(folder)
+    suffix = {"image/png": ".png", "image/jpeg": ".jpg"}.get(mime, ".img")
+    file = _IMAGES[0] / f"{hashlib.sha256(data).hexdigest()[:24]}{suffix}"
+    if not file.exists():
+        file.write_bytes(data)
+    return file
+
+
+def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path | None = None,
+               sampler: dict | None = None, node: dict | None = None, base_color=None,
+               normal_scale: float = 1.0) -> None:
+    """The mesh as glTF 2.0 (.gltf with an embedded buffer, or .glb by the suffix): world positions,
+    normals, TEXCOORD_0 (v flipped to glTF's top-left origin), one material whose textures are the given
+    image files (referenced by relative path), an optional sampler (glTF numbers) and node properties
+    (translation, rotation, scale or matrix). Written atomically."""
+    from pygltflib import GLTF2, Accessor, Asset, Attributes, Buffer, BufferView, Node, Primitive, Scene
+    from pygltflib import Mesh as GMesh
+
+    from vkd20.atomic import atomic_write_bytes
+
+    p = mesh.world_positions().astype(np.float32)
+    n = mesh.normals.astype(np.float32)
+    uv = (mesh.uvs * [1.0, -1.0] + [0.0, 1.0]).astype(np.float32)
+    blob = p.tobytes() + n.tobytes() + uv.tobytes()
+    views = [BufferView(buffer=0, byteOffset=0, byteLength=p.nbytes, target=34962),
+             BufferView(buffer=0, byteOffset=p.nbytes, byteLength=n.nbytes, target=34962),
+             BufferView(buffer=0, byteOffset=p.nbytes + n.nbytes, byteLength=uv.nbytes, target=34962)]
+    accessors = [Accessor(bufferView=0, componentType=5126, count=len(p), type="VEC3",
+                          min=p.min(axis=0).tolist(), max=p.max(axis=0).tolist()),
+                 Accessor(bufferView=1, componentType=5126, count=len(n), type="VEC3"),
+                 Accessor(bufferView=2, componentType=5126, count=len(uv), type="VEC2")]
+    g = GLTF2(asset=Asset(generator="vkd20"), scene=0, scenes=[Scene(nodes=[0])],
+              nodes=[Node(mesh=0, name=path.stem, **(node or {}))],
+              meshes=[GMesh(name=path.stem, primitives=[Primitive(attributes=Attributes(POSITION=0, NORMAL=1,
+                                                                                        TEXCOORD_0=2),
+                                                                  material=0, mode=4)])],
+              accessors=accessors, bufferViews=views, buffers=[Buffer(byteLength=len(blob))])
+    _material(g, path, albedo, normal, sampler, base_color, normal_scale)
+    if path.suffix.lower() == ".glb":
+        g.set_binary_blob(blob)
+        data = b"".join(g.save_to_bytes())
+    else:
+        g.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+        data = g.to_json().encode()
+    atomic_write_bytes(path, data)
+
+
+def _material(g, path: Path, albedo: Path | None, normal: Path | None, sampler: dict | None, base_color,
+              normal_scale: float = 1.0) -> None:
+    """write_gltf's one material: its images referenced by path (relative where they lie beside the file)."""
+    from pygltflib import Image, Material, NormalMaterialTexture, PbrMetallicRoughness, Sampler, Texture, TextureInfo
+
+    images, textures = [], []
+    for file in (albedo, normal):
+        if file is not None:
+            images.append(Image(uri=Path(file).name if Path(file).parent == path.parent else str(file)))
+            textures.append(Texture(source=len(images) - 1, sampler=0 if sampler else None))
+    pbr = PbrMetallicRoughness(baseColorFactor=[*(base_color or (1.0, 1.0, 1.0)), 1.0], metallicFactor=0.0,
+                               baseColorTexture=TextureInfo(index=0) if albedo is not None else None)
+    mat = Material(name="material", pbrMetallicRoughness=pbr,
+                   normalTexture=(NormalMaterialTexture(index=len(textures) - 1, scale=normal_scale)
+                                  if normal is not None else None))
+    g.images, g.textures, g.materials = images, textures, [mat]
+    g.samplers = [Sampler(**sampler)] if sampler else []

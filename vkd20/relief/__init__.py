@@ -1,0 +1,1 @@
+"""Relief planning: adaptive levels, the tessellator's counts, the draw lists, the relief mesh."""

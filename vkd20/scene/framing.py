@@ -1,0 +1,63 @@
+"""A user's model in its own scene: the effects its materials call for, and a camera that frames it.
+
+The die's scene (`full`) engraves the d20's numbers and reflects a room; a model brought by a user gets the
+`model` preset instead (`vkd20 render MODEL`, or `--set mesh=MODEL` without `--scene`), whose two keys this
+module resolves once the mesh is loaded, before the frame is planned:
+
+- `effects = "auto"`: `texture` where the material has a base-colour texture, `normalmap` where it has a
+  normal texture, `envmap` only where it is metallic, with a mirror mix of metallic x (1 - roughness)^2 (a
+  stand-in for glTF's metal-roughness BRDF, which the lab's Blinn-Phong does not have: a rough or dielectric
+  material looks matte, a polished metal reflects the room). Nothing of the die's: no atlas, no engraving.
+- `camera.fit = true`: the eye, target, near and far planes and the light's position are measured from the
+  centre of the mesh's bounding sphere (`Mesh.origin`, the centre of its bounding box) in units of its radius
+  (`Mesh.unit`), so `--camera AZ,EL,DIST` orbits the model with DIST in radii and a turntable orbits its
+  centre. The preset's eye is 3.8 radii away: at its 35 degree field of view the sphere fills 86% of the
+  image's height, the model itself less, never more.
+
+The resolved scene has world coordinates and a list of effects, so the sidecar says what was drawn.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vkd20.model.materials import MeshMaterial
+from vkd20.model.mesh import Mesh
+from vkd20.scene.schema import AUTO_EFFECTS, Scene, with_overrides
+
+
+def auto_effects(material: MeshMaterial | None) -> dict:
+    """The scene keys `effects = "auto"` stands for, from the mesh's material (or none)."""
+    if material is None:
+        return {"effects": ()}
+    effects = [name for name, has in (("texture", material.albedo is not None),
+                                      ("normalmap", material.normal is not None)) if has]
+    metallic = material.metallic or 0.0
+    roughness = 1.0 if material.roughness is None else material.roughness
+    mirror = round(float(np.clip(metallic * (1.0 - roughness) ** 2, 0.0, 1.0)), 6)
+    changes: dict = {}
+    if mirror > 0:
+        effects.append("envmap")
+        changes["material_reflectivity"] = mirror
+    return {"effects": tuple(effects), **changes}
+
+
+def fitted_camera(scene: Scene, mesh: Mesh) -> dict:
+    """The camera and light of a `camera.fit` scene in world units (keys for with_overrides)."""
+    cam, origin, unit = scene.camera, np.asarray(mesh.origin, np.float64), float(mesh.unit)
+
+    def world(p) -> tuple[float, float, float]:
+        return tuple(float(x) for x in origin + unit * np.asarray(p, np.float64))
+
+    return {"camera_eye": world(cam.eye), "camera_target": world(cam.target), "camera_near": cam.near * unit,
+            "camera_far": cam.far * unit, "camera_fit": False, "light_position": world(scene.light.position)}
+
+
+def model_scene(scene: Scene, mesh: Mesh) -> Scene:
+    """The scene with its model's keys resolved (itself when it has none to resolve)."""
+    changes: dict = {}
+    if scene.effects == (AUTO_EFFECTS,):
+        changes.update(auto_effects(mesh.material))
+    if scene.camera.fit:
+        changes.update(fitted_camera(scene, mesh))
+    return with_overrides(scene, origin="the model's scene", **changes) if changes else scene

@@ -1,0 +1,404 @@
+"""Scenes: dataclasses, TOML loading and validation. Every error is one line naming the key.
+
+A scene file is TOML; every key is optional and defaults to the dataclass defaults below, which are the
+`full` preset (a test keeps `Scene()` and `load_scene("full")` equal). The scene's own keys:
+
+    effects = [...]            # the effects marked default_on; the known ones are vkd20/effects/*.py, or
+                               # "auto": the ones a model's materials call for (the `model` preset)
+    size = [800, 800]          samples = 4          view = "shaded"
+    background = ...           # an effect's named background (envmap: "environment"), else [0.1, 0.1, 0.12]
+    mesh = "d20"               # or a path to an OBJ file with vt, or a glTF 2.0 file (.gltf, .glb)
+    normals = "auto"           # the file's, else smooth; "file", "smooth" (angle-weighted) or "flat"
+    crease_angle = 30.0        # degrees: faces meeting at more stay sharp (the d20's meet at 41.8)
+    [camera]   eye, target, up, fov_y, near, far, depth, fit
+    [light]    position, color, intensity, ambient
+    [material] base_color, specular, shininess (+ keys effects declare)
+    [sampler]  filter, mipmap, wrap, anisotropy
+    [textures] (only keys effects declare)
+
+Each effect declares its keys in shared tables ([textures], [material]) and may own a table named after it
+(e.g. [displacement]), with defaults and checks: `python -m vkd20 info --keys` lists them all.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, make_dataclass
+from pathlib import Path
+from typing import Any
+
+from vkd20.checks import (
+    MAX_DEPTH_RATIO,
+    MIN_FOV,
+    Vec3,
+    bool_check,
+    choice_check,
+    length_check,
+    point_check,
+    range_check,
+    string_check,
+    vec3_check,
+)
+from vkd20.effects import registry
+from vkd20.errors import UserError, show
+from vkd20.model.normals import DEFAULT_CREASE, NORMAL_MODES
+from vkd20.resources import DATA_DIR, PRESET_DIR, record_search
+
+VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent", "steps")
+DEPTH_MODES = ("reversed", "standard")
+DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
+
+
+@dataclass(frozen=True)
+class Camera:
+    eye: Vec3 = (1.6, 1.25, 3.45)
+    target: Vec3 = (0.0, 0.0, 0.0)
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov_y: float = 35.0     # degrees
+    near: float = 0.1
+    far: float = 20.0       # or inf (TOML `inf`): an infinite far plane, with reversed depth
+    # "reversed": 1 at the near plane, 0 at the far one, in a float depth buffer (nearly uniform relative
+    # precision); "standard": 0 at near, 1 at far, as GL and most tutorials do (vkd20/scene/camera.py).
+    depth: str = "reversed"
+    # true: eye, target, near and far (and the light's position) are measured from the centre of the
+    # mesh's bounding sphere in units of its radius, so a model of any size and place is framed alike
+    # (the `model` preset; vkd20/scene/framing.py)
+    fit: bool = False
+
+
+@dataclass(frozen=True)
+class Light:
+    position: Vec3 = (3.0, 4.0, 4.0)
+    color: Vec3 = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+    ambient: Vec3 = (0.08, 0.08, 0.09)
+
+
+_MATERIAL = (("base_color", (1.0, 1.0, 1.0)), ("specular", 0.35), ("shininess", 48.0))
+
+
+@dataclass(frozen=True)
+class SamplerOptions:
+    filter: str = "linear"
+    # The full scene's choice (docs/accuracy.md): at its camera the textures are minified about 2x, where
+    # trilinear filtering blurs the digits more than one bilinear tap aliases them. The lab presets that
+    # minify more ask for mipmap = "linear".
+    mipmap: str = "none"
+    wrap: str = "clamp"
+    anisotropy: float = 1.0
+
+
+# ---- what the effects declare (vkd20/effects/): their keys in shared tables, their own tables -------
+REGISTRY = registry()
+EFFECTS = tuple(REGISTRY)                                  # pipeline order of the techniques
+BACKGROUNDS = {e.background: e.name for e in REGISTRY.values() if e.background}   # named backgrounds
+_EFFECT_KEYS = [(table, key, default, chk) for e in REGISTRY.values()
+                for (table, _, key), (default, chk) in ((k.partition("."), v) for k, v in e.keys.items())]
+
+
+def _table(name: str, core: tuple[tuple[str, Any], ...], table: str) -> type:
+    """A frozen dataclass of the core keys plus every key an effect declares in `table`."""
+    items = [*core, *((k, d) for t, k, d, _ in _EFFECT_KEYS if t == table)]
+    return make_dataclass(name, [(k, Any, field(default=d)) for k, d in items], frozen=True,
+                          namespace={"__module__": __name__})
+
+
+Material = _table("Material", _MATERIAL, "material")
+Textures = _table("Textures", (), "textures")
+EFFECT_SECTIONS = {e.name: e.section for e in REGISTRY.values() if e.section}    # name -> (class, checks)
+
+
+def _default_effects() -> tuple[str, ...]:
+    return tuple(e.name for e in REGISTRY.values() if e.default_on)
+
+
+class _SceneMethods:
+    def __post_init__(self) -> None:
+        if self.background is None:
+            named = next((b for b, e in BACKGROUNDS.items() if e in self.effects), None)
+            object.__setattr__(self, "background", named or DEFAULT_BACKGROUND)
+
+    def has(self, effect: str) -> bool:
+        return effect in self.effects
+
+    def resolve(self, path: str, exists: Callable[[Path], bool] = Path.exists) -> Path:
+        """Relative paths: next to the scene file, else the working directory, else the packaged data.
+
+        `exists` says what counts as found (a cube-map prefix is found when its faces are).
+        """
+        p = Path(path).expanduser()
+        if p.is_absolute():
+            return p
+        bases = (Path(self.base_dir), Path.cwd(), DATA_DIR)
+        for base in bases:
+            if exists(base / p):
+                return base / p
+        record_search(Path(self.base_dir) / p, [b / p for b in dict.fromkeys(bases)])
+        return Path(self.base_dir) / p
+
+    def replace(self, **changes: Any) -> Scene:
+        """A validated copy with changes, like `dataclasses.replace` but checked like a scene file.
+
+        Keys: top-level (`size=(256, 256)`), a whole or partial section (`camera={"eye": (0, 0, 4)}` or a
+        `Camera`), or one section key as `camera_eye=(0, 0, 4)`.
+        """
+        return with_overrides(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("base_dir")
+        return _listify(d)
+
+
+# The full preset is the default: the effects marked default_on (texture, envmap, pixelrelief; the normal map
+# is left out because the relief's own per-pixel normals carry the same engraving: with it on top the error
+# against the true surface is several times higher, docs/tessellation.md).
+Scene = make_dataclass("Scene", [
+    ("effects", tuple[str, ...], field(default=_default_effects())),
+    ("size", tuple[int, int], field(default=(800, 800))),
+    ("samples", int, field(default=4)),
+    ("view", str, field(default="shaded")),
+    ("background", Any, field(default=None)),     # None: an effect's named background, else DEFAULT_BACKGROUND
+    ("mesh", str, field(default="d20")),
+    ("normals", str, field(default="auto")),
+    ("crease_angle", float, field(default=DEFAULT_CREASE)),
+    ("camera", Camera, field(default_factory=Camera)),
+    ("light", Light, field(default_factory=Light)),
+    ("material", Material, field(default_factory=Material)),
+    ("sampler", SamplerOptions, field(default_factory=SamplerOptions)),
+    ("textures", Textures, field(default_factory=Textures)),
+    *((name, cls, field(default_factory=cls)) for name, (cls, _) in EFFECT_SECTIONS.items()),
+    ("base_dir", str, field(default=str(DATA_DIR), compare=False)),   # relative texture/mesh paths
+], bases=(_SceneMethods,), frozen=True, namespace={"__module__": __name__})
+Scene.__doc__ = "A validated scene: see the module docstring for its tables and vkd20/effects/ for the rest."
+
+
+def _listify(obj):
+    if isinstance(obj, dict):
+        return {k: _listify(v) for k, v in obj.items()}
+    if isinstance(obj, tuple | list):
+        return [_listify(v) for v in obj]
+    return obj
+
+
+# ---- validation ----------------------------------------------------------------------------------
+_CHECKS = {
+    "camera": {"eye": point_check, "target": point_check, "up": vec3_check,
+               "fov_y": lambda k, v: range_check(k, v, MIN_FOV, 179),
+               "near": lambda k, v: length_check(k, v, positive=True),
+               "far": lambda k, v: length_check(k, v, positive=True, infinite=True),
+               "depth": lambda k, v: choice_check(k, v, DEPTH_MODES), "fit": bool_check},
+    "light": {"position": point_check, "color": lambda k, v: vec3_check(k, v, 0),
+              "intensity": lambda k, v: range_check(k, v, 0), "ambient": lambda k, v: vec3_check(k, v, 0)},
+    "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
+                 "shininess": lambda k, v: range_check(k, v, 0)},
+    "sampler": {"filter": lambda k, v: choice_check(k, v, ("nearest", "linear")),
+                "mipmap": lambda k, v: choice_check(k, v, ("none", "nearest", "linear")),
+                "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
+                "anisotropy": lambda k, v: range_check(k, v, 1, 16)},
+    "textures": {},
+}
+for _t, _k, _, _chk in _EFFECT_KEYS:
+    _CHECKS[_t][_k] = _chk
+_CHECKS.update({name: checks for name, (_, checks) in EFFECT_SECTIONS.items()})
+_SECTIONS = {"camera": Camera, "light": Light, "material": Material, "sampler": SamplerOptions,
+             "textures": Textures, **{name: cls for name, (cls, _) in EFFECT_SECTIONS.items()}}
+
+
+AUTO_EFFECTS = "auto"     # the effects a model's own materials call for (vkd20/scene/framing.py)
+
+
+def parse_effects(key: str, v: Any) -> tuple[str, ...]:
+    if isinstance(v, str):
+        v = [] if v.strip() in ("", "none") else [s.strip() for s in v.split(",")]
+    if not isinstance(v, list | tuple):
+        raise UserError(f"{key}: expected a list of effects, got {show(v)}")
+    if AUTO_EFFECTS in v:
+        if len(v) > 1:
+            raise UserError(f"{key}: {AUTO_EFFECTS!r} (the effects the model's materials call for) stands alone, "
+                            f"got {show(list(v))}")
+        return (AUTO_EFFECTS,)
+    for e in v:
+        if e not in EFFECTS:
+            raise UserError(f"{key}: unknown effect {show(e)} (known: {', '.join(EFFECTS)}, or none, or auto)")
+    return tuple(e for e in EFFECTS if e in v)     # canonical order, duplicates dropped
+
+
+def parse_size(key: str, v: Any) -> tuple[int, int]:
+    if isinstance(v, str):
+        parts = v.lower().split("x")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            v = [int(p) for p in parts]
+        except ValueError:
+            raise UserError(f"{key}: expected WxH (e.g. 800x600), got {show(v)}") from None
+    if not isinstance(v, list | tuple) or len(v) != 2:
+        raise UserError(f"{key}: expected [width, height], got {show(v)}")
+    w, h = (range_check(f"{key}[{i}]", x, 1, 16384, integer=True) for i, x in enumerate(v))
+    return w, h
+
+
+def parse_background(key: str, v: Any) -> Vec3 | str:
+    if isinstance(v, str) and v in BACKGROUNDS:
+        return v
+    if isinstance(v, str):
+        try:
+            v = [float(x) for x in v.split(",")]
+        except ValueError:
+            named = "".join(f" or {b!r}" for b in BACKGROUNDS)
+            raise UserError(f"{key}: expected R,G,B in 0..1{named}, got {show(v)}") from None
+    return vec3_check(key, v, 0, 1)
+
+
+def _samples(key: str, v: Any) -> int:
+    if isinstance(v, bool):          # True == 1 in Python; a TOML `samples = true` is a mistake, not 1x
+        raise UserError(f"{key}: must be 1 or 4, got {show(v)}")
+    return int(choice_check(key, v, (1, 4)))
+
+
+_TOP = {
+    "effects": parse_effects, "size": parse_size,
+    "samples": _samples,
+    "view": lambda k, v: choice_check(k, v, VIEWS), "background": parse_background, "mesh": string_check,
+    "normals": lambda k, v: choice_check(k, v, NORMAL_MODES),
+    "crease_angle": lambda k, v: range_check(k, v, 0, 180),
+}
+
+
+def scene_from_dict(data: dict[str, Any], origin: str = "scene", base_dir: Path | None = None) -> Scene:
+    """Validate a (TOML-shaped) dict into a Scene; keys absent take the defaults."""
+    if not isinstance(data, dict):
+        raise UserError(f"{origin}: expected a table of keys")
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in _TOP:
+            kwargs[key] = _TOP[key](f"{origin}: {key}", value)
+        elif key in _SECTIONS:
+            if not isinstance(value, dict):
+                raise UserError(f"{origin}: [{key}] must be a table")
+            cls = _SECTIONS[key]
+            known = {f.name for f in fields(cls)}
+            sect = {}
+            for k, v in value.items():
+                if k not in known:
+                    name = show(k)[1:-1] if isinstance(k, str) else show(k)
+                    raise UserError(f"{origin}: unknown key {key}.{name}{_suggest(name, known)} "
+                                    f"(known: {', '.join(sorted(known))})")
+                sect[k] = _CHECKS[key][k](f"{origin}: {key}.{k}", v)
+            kwargs[key] = cls(**sect)
+        else:
+            known = sorted([*_TOP, *_SECTIONS])
+            raise UserError(f"{origin}: unknown key {show(key)}{_suggest(key, known)} (known: {', '.join(known)})")
+    scene = Scene(**kwargs, base_dir=str(base_dir or DATA_DIR))
+    check(scene, origin)
+    object.__setattr__(scene, "_checked", True)     # not a field: equality and replace() ignore it
+    return scene
+
+
+def check(scene: Scene, origin: str = "scene") -> None:
+    """Cross-key rules that a single key cannot express."""
+    c = scene.camera
+    if c.far <= c.near:
+        raise UserError(f"{origin}: camera.far ({c.far:g}) must be greater than camera.near ({c.near:g})")
+    if c.depth == "standard" and c.far / c.near > MAX_DEPTH_RATIO:
+        raise UserError(f"{origin}: camera.far / camera.near = {c.far / c.near:.3g} exceeds {MAX_DEPTH_RATIO:g}, "
+                        "which standard depth cannot resolve (raise camera.near, or camera.depth = \"reversed\")")
+    if math.dist(c.eye, c.target) == 0:
+        raise UserError(f"{origin}: camera.eye and camera.target coincide")
+    if math.hypot(*c.up) == 0:        # parallel to the view is fine: vkd20.scene.camera.effective_up falls back
+        raise UserError(f"{origin}: camera.up is zero")
+    if scene.sampler.anisotropy > 1 and scene.sampler.mipmap == "none":
+        # Anisotropic filtering is defined over a mip chain; lavapipe (Mesa 22.3) takes minutes per frame
+        # on it without one (measured: 95 s for the full scene at 800x800).
+        raise UserError(f"{origin}: sampler.anisotropy > 1 needs mipmaps (sampler.mipmap = nearest or linear)")
+    if isinstance(scene.background, str) and not scene.has(BACKGROUNDS[scene.background]):
+        raise UserError(f"{origin}: background = {scene.background!r} needs the {BACKGROUNDS[scene.background]} effect")
+    for effect in REGISTRY.values():
+        if effect.check is not None:
+            effect.check(scene, origin)
+
+
+def validated(scene: Scene) -> Scene:
+    """The same scene, checked like a scene file (a Scene built in Python skips those checks)."""
+    if not isinstance(scene, Scene):
+        raise UserError(f"expected a vkd20 Scene, got {type(scene).__name__}")
+    if getattr(scene, "_checked", False):          # made by scene_from_dict: checked already
+        return scene
+    return scene_from_dict(scene.as_dict(), origin="scene", base_dir=Path(scene.base_dir))
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+
+
+def load_scene(source: str | Path | None = None) -> Scene:
+    """A preset name (see data/scenes/), a TOML file path, or None for the `full` preset."""
+    if source is None:
+        source = "full"
+    path = Path(source)
+    if not path.suffix and not path.exists():
+        preset = PRESET_DIR / f"{source}.toml"
+        if not preset.is_file():
+            raise UserError(f"no scene file or preset named {show(str(source))} (presets: {', '.join(preset_names())})")
+        path = preset
+    if not path.is_file():
+        raise UserError(f"scene file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a text (TOML) file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise UserError(f"{path}: TOML nested too deeply to be a scene") from None
+    except OSError as exc:
+        raise UserError(f"cannot read scene {path}: {exc.strerror}") from None
+    base = path.parent if path.parent.resolve() != PRESET_DIR.resolve() else DATA_DIR
+    return scene_from_dict(data, origin=str(path), base_dir=base)
+
+
+def _suggest(word, options) -> str:
+    """' (did you mean X?)' for the closest of options to a mistyped name, else ''."""
+    import difflib
+
+    close = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> Scene:
+    """Replace keys, validated exactly like keys of a scene file.
+
+    A key is top-level (`size`), a section (`camera`, given a dict of some of its keys or a dataclass), or
+    one section key, dotted (`"camera.eye"`, for `**{...}`) or with an underscore (`camera_eye`).
+    Dropping an effect that provides the background (envmap's "environment") also drops that background
+    unless one is given.
+    """
+    data = scene.as_dict()
+    for key, value in changes.items():
+        sect, dot, k = key.partition(".")
+        if not dot and key not in _TOP and key not in _SECTIONS:
+            sect, under, k = key.partition("_")
+            if not under or sect not in _SECTIONS:
+                known = sorted([*_TOP, *_SECTIONS])
+                raise UserError(f"{origin}: unknown key {show(key)} (known: {', '.join(known)}, "
+                                "or SECTION.KEY / SECTION_KEY)")
+            dot = "."
+        if dot:
+            if sect not in _SECTIONS:
+                raise UserError(f"{origin}: unknown section {sect!r} in {show(key)}{_suggest(sect, _SECTIONS)}")
+            data[sect][k] = value
+        elif key in _SECTIONS:
+            table = _listify(asdict(value)) if is_dataclass(value) else value
+            if not isinstance(table, dict):
+                raise UserError(f"{origin}: {key}: expected a table (dict) of keys or a {_SECTIONS[key].__name__}")
+            data[key].update(table)
+        else:
+            data[key] = value
+    named = data["background"] if isinstance(data["background"], str) else None
+    if "effects" in changes and "background" not in changes and named in BACKGROUNDS:
+        if BACKGROUNDS[named] not in parse_effects(f"{origin}: effects", data["effects"]):
+            data["background"] = list(DEFAULT_BACKGROUND)
+    return scene_from_dict(data, origin=origin, base_dir=Path(scene.base_dir))
