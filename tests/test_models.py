@@ -275,15 +275,54 @@ def test_data_dir_has_the_lab_atlas():
 
 
 def test_export_mesh_writes_gltf_with_the_atlas(tmp_path, capsys):
+    """The die as .glb embeds the atlas (the file alone, moved anywhere, has it) and as .gltf too (a data URI:
+    the packaged atlas does not lie beside it); a wrong suffix is refused."""
     from tests.test_cli import run_cli
 
-    out = tmp_path / "die.glb"
-    code, _, err = run_cli(capsys, "export-mesh", "-o", str(out))
-    assert code == 0, err
-    m = read_gltf(out)
-    assert m.face_count == 20 and m.material.albedo == (tmp_path / load_scene("full").textures.albedo).resolve()
+    atlas = (DATA_DIR / load_scene("full").textures.albedo).read_bytes()
+    for name in ("die.glb", "die.gltf"):
+        out = tmp_path / name
+        code, _, err = run_cli(capsys, "export-mesh", "-o", str(out))
+        assert code == 0, err
+        moved = tmp_path / "elsewhere" / name
+        moved.parent.mkdir(exist_ok=True)
+        out.replace(moved)
+        m = read_gltf(moved)
+        assert m.face_count == 20 and m.material.albedo.read_bytes() == atlas
     code, _, err = run_cli(capsys, "export-mesh", "-o", str(tmp_path / "die.fbx"))
     assert code == 2 and "the format follows the suffix" in err
+
+
+def test_export_mesh_converts_a_users_model_and_renders_the_same(tmp_path, capsys, renderer):
+    """export-mesh --mesh: a vendored Khronos model through vkd20 to a self-contained .glb, moved away from
+    everything, renders the same image in its own scene; a .gltf beside its image references it by name."""
+    import pygltflib
+
+    from tests.conftest import assert_images_close
+    from tests.test_cli import run_cli
+    source = Path(__file__).resolve().parent / "models" / "BoxTextured.glb"
+    out = tmp_path / "box.glb"
+    code, _, err = run_cli(capsys, "export-mesh", "--mesh", str(source), "-o", str(out))
+    assert code == 0, err
+    moved = tmp_path / "away" / "box.glb"
+    moved.parent.mkdir()
+    out.replace(moved)
+    g = pygltflib.GLTF2().load(str(moved))
+    assert [im.uri for im in g.images] == [None] and g.images[0].bufferView is not None     # embedded
+    images = []
+    for path in (source, moved):
+        res = renderer.render(with_overrides(load_scene("model"), mesh=str(path), size=[96, 96]), precision="8bit")
+        assert "texture" in res.sidecar["effects"]
+        images.append(res.rgba8[..., :3].astype(np.float64))
+    assert_images_close("export-box", images[1], images[0], atol=3, max_outliers=0.002)
+    assert images[0].std() > 5                                            # a textured box, not a blank frame
+    beside = tmp_path / "beside"
+    beside.mkdir()
+    (beside / "tex.png").write_bytes(read_gltf(source).material.albedo.read_bytes())
+    write_gltf(read_gltf(source), beside / "box.gltf", albedo=beside / "tex.png")
+    assert pygltflib.GLTF2().load(str(beside / "box.gltf")).images[0].uri == "tex.png"
+    code, _, err = run_cli(capsys, "export-mesh", "--mesh", str(tmp_path / "none.glb"), "-o", str(out))
+    assert code == 2 and "no such file" in err
 
 
 def test_gltf_normal_texture_scale_is_applied(renderer, tmp_path):

@@ -503,8 +503,10 @@ def test_exported_gltf_materials_are_dielectric_and_rough_and_read_without_a_met
     assert pbr.baseColorFactor == [1.0, 1.0, 1.0, 1.0]       # no base colour given: white, glTF's default
     mesh = read_gltf(path)
     assert not [w for w in mesh.material.warnings if "metal-roughness" in w]
-    write_gltf(d20(), path, base_color=(0.5, 0.25, 1.0))
-    assert pygltflib.GLTF2().load(str(path)).materials[0].pbrMetallicRoughness.baseColorFactor == [0.5, 0.25, 1.0, 1.0]
+    write_gltf(d20(), path, base_color=(0.5, 0.25, 1.0))          # sRGB, as a scene gives it
+    factor = pygltflib.GLTF2().load(str(path)).materials[0].pbrMetallicRoughness.baseColorFactor
+    np.testing.assert_allclose(factor, [0.21404, 0.05087, 1.0, 1.0], atol=1e-5)     # glTF's factor is linear
+    np.testing.assert_allclose(read_gltf(path).material.base_color, (0.5, 0.25, 1.0), atol=1e-9)
 
 
 def test_sidecar_json_keeps_finite_numbers_and_spells_the_others():
@@ -533,3 +535,25 @@ def test_output_kind_names_the_format_by_suffix_in_any_case(tmp_path):
 
     assert output_kind(tmp_path / "d20.png") == "png" and output_kind(tmp_path / "D20.PNG") == "png"
     assert output_kind(tmp_path / "d20.npy") == "npy"
+
+
+def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
+    """Vertex colours, emission, double sides, the file's cameras and animations: never silence (issue 35)."""
+    import pygltflib
+
+    path = tmp_path / "d20.gltf"
+    write_gltf(d20(), path)
+    g = pygltflib.GLTF2().load(str(path))
+    for prim in g.meshes[0].primitives:
+        prim.attributes.COLOR_0 = prim.attributes.NORMAL          # a VEC3 float accessor, as COLOR_0 may be
+    g.materials[0].doubleSided = True
+    g.materials[0].emissiveFactor = [1.0, 0.5, 0.0]
+    g.cameras = [pygltflib.Camera(type="perspective", perspective=pygltflib.Perspective(yfov=0.8, znear=0.1))]
+    g.animations = [pygltflib.Animation(channels=[], samplers=[])]
+    g.save(str(path))
+    warnings = read_gltf(path).material.warnings
+    for what in ("COLOR_0", "emissiveFactor", "doubleSided", "1 camera(s) are not used", "1 animation(s)"):
+        assert len([w for w in warnings if what in w]) == 1, (what, warnings)
+    write_gltf(d20(), path)                                       # none of them: none of those warnings
+    assert not [w for w in read_gltf(path).material.warnings
+                if any(k in w for k in ("COLOR_0", "emissive", "doubleSided", "camera", "animation"))]

@@ -227,29 +227,55 @@ def _render_gl(args: argparse.Namespace, scene, out: Path, kind: str) -> int:
 
 
 def cmd_export_mesh(args: argparse.Namespace) -> int:
-    from vkd20.model.mesh import d20, write_obj
+    """The die, or any model vkd20 reads (--mesh), as OBJ or glTF 2.0 with its material: a .glb embeds its
+    images (self-contained), a .gltf references the images beside it and embeds the others."""
+    from vkd20.model.mesh import write_obj
+    from vkd20.output.console import report
 
     out = Path(args.output)
     if not out.parent.is_dir():
         raise UserError(f"output folder does not exist: {out.parent}")
     suffix = out.suffix.lower()
-    if suffix in (".gltf", ".glb"):      # the number atlas copied beside it, as its baseColorTexture
-        import shutil
-
-        from vkd20.model.gltf import write_gltf
-        from vkd20.resources import DATA_DIR
-        from vkd20.scene.schema import Scene
-
-        atlas = out.parent / Scene().textures.albedo
-        if not atlas.exists():
-            shutil.copyfile(DATA_DIR / atlas.name, atlas)
-        write_gltf(d20(), out, albedo=atlas)
-    elif suffix == ".obj":
-        write_obj(d20(), out)
-    else:
+    if suffix not in (".obj", ".gltf", ".glb"):
         raise UserError(f"export-mesh: {out.name}: the format follows the suffix: .obj, .gltf or .glb")
+    if args.mesh is not None and Path(args.mesh).resolve() == out.resolve():
+        raise UserError(f"export-mesh: {out} is the model being read: name another output")
+    mesh = _exported_mesh(args.mesh)
+    if suffix == ".obj":
+        write_obj(mesh, out)          # geometry only: v, vt, vn and one group per face name
+    else:
+        from vkd20.model.gltf import gltf_sampler, write_gltf
+
+        m = mesh.material
+        if m is None:
+            write_gltf(mesh, out)
+        else:
+            write_gltf(mesh, out, albedo=m.albedo, normal=m.normal, sampler=gltf_sampler(m.sampler) or None,
+                       base_color=m.base_color, normal_scale=1.0 if m.normal_scale is None else m.normal_scale,
+                       metallic=0.0 if m.metallic is None else m.metallic,
+                       roughness=1.0 if m.roughness is None else m.roughness)
+    report(list(mesh.material.warnings) if mesh.material is not None else [], [])
     print(out)
     return 0
+
+
+def _exported_mesh(model: str | None):
+    """The model to export with its material; the die gets its number atlas as base colour texture."""
+    from vkd20.model.materials import MeshMaterial
+    from vkd20.model.mesh import d20
+    from vkd20.resources import DATA_DIR
+    from vkd20.scene.schema import Scene
+
+    if model is not None:
+        from vkd20.model.loaders import read_mesh
+
+        path = Path(model)
+        if not path.is_file():
+            raise UserError(f"--mesh: no such file: {model}")
+        return read_mesh(path)
+    mesh = d20()
+    mesh.material = MeshMaterial("d20", albedo=DATA_DIR / Scene().textures.albedo)
+    return mesh
 
 
 def print_keys() -> None:
@@ -431,9 +457,13 @@ def _add_render(sub) -> None:
 
 
 def _add_tools(sub) -> None:
-    e = sub.add_parser("export-mesh", help="write the d20 as OBJ (v, vt, vn, one group per face) or glTF 2.0")
+    e = sub.add_parser("export-mesh", help="write the d20, or any model vkd20 reads, as OBJ (v, vt, vn, one group per "
+                                           "face) or glTF 2.0 with its material")
     e.add_argument("-o", "--output", default="d20.obj",
-                   help="file to write: .obj, or .gltf/.glb (with the number atlas beside it)")
+                   help="file to write: .obj (geometry), .glb (images embedded) or .gltf (images beside it "
+                        "referenced, others embedded)")
+    e.add_argument("--mesh", default=None, metavar="FILE",
+                   help="the model to convert (.obj, .gltf, .glb; default: the built-in d20)")
     e.set_defaults(func=cmd_export_mesh)
 
     i = sub.add_parser("info", help="the device and the limits the lab asks about")

@@ -7,7 +7,8 @@ A mirroring transform (negative determinant) flips the winding back to counter-c
 tangents' handedness with it. The material (vkd20/model/materials.py): baseColorTexture and baseColorFactor
 become albedo and base colour, normalTexture the normal map, the base colour texture's sampler the
 scene's sampler. What the renderer does not draw (skins, morph targets, other texture coordinate sets,
-metal-roughness and the other PBR maps, alpha modes, extensions) is said once, in one warning each.
+metal-roughness and the other PBR maps, alpha modes, vertex colours, emission, double sides, extensions, the
+file's cameras and animations) is said once, in one warning each.
 Embedded images (data URIs, buffer views) are written to a folder of this process's, removed at exit.
 """
 
@@ -167,6 +168,12 @@ class _Reader:
                     parts.append(part)
         for ext in self.g.extensionsUsed or []:
             once(ext, f"extension {ext} is not supported: ignored")
+        if self.g.cameras:
+            once("cameras", f"the file's {len(self.g.cameras)} camera(s) are not used: the scene's camera is "
+                            "(fitted to the model by default)")
+        if self.g.animations:
+            once("animations", f"the file's {len(self.g.animations)} animation(s) are not played: the nodes' "
+                               "rest pose is drawn")
         return parts
 
     def _primitive(self, prim, world: np.ndarray, once) -> dict | None:
@@ -177,6 +184,8 @@ class _Reader:
         if prim.targets:
             once("targets", "morph targets are not supported: the base shape is drawn")
         a = prim.attributes
+        if getattr(a, "COLOR_0", None) is not None:
+            once("COLOR_0", "vertex colours (COLOR_0) are not drawn: the material's base colour is used")
         if a.POSITION is None:
             return None
         pos = self.accessor(a.POSITION)
@@ -244,6 +253,10 @@ class _Reader:
                 notes.append(f"{self.path}: {what} is not supported: ignored")
         if mat.alphaMode not in (None, "OPAQUE"):
             notes.append(f"{self.path}: alphaMode {mat.alphaMode} is not supported: drawn opaque")
+        if mat.emissiveFactor is not None and max(mat.emissiveFactor) > 0:
+            notes.append(f"{self.path}: emissiveFactor is not drawn: the material emits no light")
+        if mat.doubleSided:
+            notes.append(f"{self.path}: doubleSided is not drawn: back faces are culled")
         return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
                             roughness=roughness)
 
@@ -303,6 +316,21 @@ def _sampler(s, notes: list[str], path: Path) -> dict:
     return out
 
 
+def gltf_sampler(settings: dict) -> dict:
+    """A material's sampler settings (wrap, filter, mipmap: what the reader made of a glTF sampler) back in
+    glTF's numbers, for write_gltf."""
+    out = {}
+    if "wrap" in settings:
+        wrap = {v: k for k, v in WRAP.items()}.get(settings["wrap"])
+        if wrap is not None:
+            out["wrapS"] = out["wrapT"] = wrap
+    if "filter" in settings:
+        out["magFilter"] = 9728 if settings["filter"] == "nearest" else 9729
+        key = (settings["filter"], settings.get("mipmap", "linear"))
+        out["minFilter"] = {v: k for k, v in MIN_FILTER.items()}.get(key, out["magFilter"])
+    return out
+
+
 def _embedded(data: bytes, mime: str) -> Path:
     """An embedded image as a file (content-addressed) in this process's folder, removed at exit."""
     if not _IMAGES:
@@ -318,11 +346,14 @@ def _embedded(data: bytes, mime: str) -> Path:
 
 def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path | None = None,
                sampler: dict | None = None, node: dict | None = None, base_color=None,
-               normal_scale: float = 1.0) -> None:
+               normal_scale: float = 1.0, metallic: float = 0.0, roughness: float = 1.0) -> None:
     """The mesh as glTF 2.0 (.gltf with an embedded buffer, or .glb by the suffix): world positions,
-    normals, TEXCOORD_0 (v flipped to glTF's top-left origin), one material whose textures are the given
-    image files (referenced by relative path), an optional sampler (glTF numbers) and node properties
-    (translation, rotation, scale or matrix). Written atomically."""
+    normals, TEXCOORD_0 (v flipped to glTF's top-left origin), one material (base_color in sRGB, as a scene
+    gives it, written as glTF's linear baseColorFactor; metallic and roughness factors) whose textures are the
+    given image files, an optional sampler (glTF numbers) and node properties (translation, rotation, scale or
+    matrix). A .glb embeds its images in its binary chunk (self-contained); a .gltf references an image that
+    lies beside it by name and embeds any other as a data URI (never a path that may not exist elsewhere).
+    Written atomically."""
     from pygltflib import GLTF2, Accessor, Asset, Attributes, Buffer, BufferView, Node, Primitive, Scene
     from pygltflib import Mesh as GMesh
 
@@ -339,14 +370,31 @@ def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path 
                           min=p.min(axis=0).tolist(), max=p.max(axis=0).tolist()),
                  Accessor(bufferView=1, componentType=5126, count=len(n), type="VEC3"),
                  Accessor(bufferView=2, componentType=5126, count=len(uv), type="VEC2")]
+    glb = path.suffix.lower() == ".glb"
+    images = []
+    for file in (albedo, normal):
+        if file is None:
+            continue
+        if glb:                  # the image's bytes in the binary chunk, 4-byte aligned, through a buffer view
+            data = Path(file).read_bytes()
+            blob += b"\0" * (-len(blob) % 4)
+            views.append(BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data)))
+            blob += data
+            images.append({"bufferView": len(views) - 1, "mimeType": _mime(file)})
+        elif Path(file).resolve().parent == path.resolve().parent:
+            images.append({"uri": Path(file).name})
+        else:
+            data = Path(file).read_bytes()
+            images.append({"uri": f"data:{_mime(file)};base64," + base64.b64encode(data).decode()})
     g = GLTF2(asset=Asset(generator="vkd20"), scene=0, scenes=[Scene(nodes=[0])],
               nodes=[Node(mesh=0, name=path.stem, **(node or {}))],
               meshes=[GMesh(name=path.stem, primitives=[Primitive(attributes=Attributes(POSITION=0, NORMAL=1,
                                                                                         TEXCOORD_0=2),
                                                                   material=0, mode=4)])],
               accessors=accessors, bufferViews=views, buffers=[Buffer(byteLength=len(blob))])
-    _material(g, path, albedo, normal, sampler, base_color, normal_scale)
-    if path.suffix.lower() == ".glb":
+    _material(g, images, albedo is not None, normal is not None, sampler,
+              (base_color, normal_scale, metallic, roughness))
+    if glb:
         g.set_binary_blob(blob)
         data = b"".join(g.save_to_bytes())
     else:
@@ -355,20 +403,34 @@ def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path 
     atomic_write_bytes(path, data)
 
 
-def _material(g, path: Path, albedo: Path | None, normal: Path | None, sampler: dict | None, base_color,
-              normal_scale: float = 1.0) -> None:
-    """write_gltf's one material: its images referenced by path (relative where they lie beside the file)."""
+def _mime(file: Path) -> str:
+    """glTF's two image types, by the file's content (an embedded image keeps its bytes)."""
+    from PIL import Image as PILImage
+
+    try:
+        with PILImage.open(file) as im:
+            kind = im.format
+    except OSError as exc:
+        raise UserError(f"{file}: cannot embed the image: {exc}") from None
+    if kind not in ("PNG", "JPEG"):
+        raise UserError(f"{file}: glTF images are PNG or JPEG, this is {kind}")
+    return "image/png" if kind == "PNG" else "image/jpeg"
+
+
+def _material(g, images: list[dict], has_albedo: bool, has_normal: bool, sampler: dict | None, factors) -> None:
+    """write_gltf's one material over its images (uri or buffer view each)."""
     from pygltflib import Image, Material, NormalMaterialTexture, PbrMetallicRoughness, Sampler, Texture, TextureInfo
 
-    images, textures = [], []
-    for file in (albedo, normal):
-        if file is not None:
-            images.append(Image(uri=Path(file).name if Path(file).parent == path.parent else str(file)))
-            textures.append(Texture(source=len(images) - 1, sampler=0 if sampler else None))
-    pbr = PbrMetallicRoughness(baseColorFactor=[*(base_color or (1.0, 1.0, 1.0)), 1.0], metallicFactor=0.0,
-                               baseColorTexture=TextureInfo(index=0) if albedo is not None else None)
+    from vkd20.colour import srgb_decode
+
+    base_color, normal_scale, metallic, roughness = factors
+    textures = [Texture(source=k, sampler=0 if sampler else None) for k in range(len(images))]
+    base = [float(c) for c in srgb_decode(np.asarray(base_color, np.float64))] if base_color is not None else [1.0] * 3
+    pbr = PbrMetallicRoughness(baseColorFactor=[*base, 1.0], metallicFactor=float(metallic),
+                               roughnessFactor=float(roughness),
+                               baseColorTexture=TextureInfo(index=0) if has_albedo else None)
     mat = Material(name="material", pbrMetallicRoughness=pbr,
                    normalTexture=(NormalMaterialTexture(index=len(textures) - 1, scale=normal_scale)
-                                  if normal is not None else None))
-    g.images, g.textures, g.materials = images, textures, [mat]
+                                  if has_normal else None))
+    g.images, g.textures, g.materials = [Image(**im) for im in images], textures, [mat]
     g.samplers = [Sampler(**sampler)] if sampler else []
