@@ -538,7 +538,8 @@ def test_output_kind_names_the_format_by_suffix_in_any_case(tmp_path):
 
 
 def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
-    """Vertex colours, emission, double sides, the file's cameras and animations: never silence (issue 35)."""
+    """Vertex colours, emission, the file's cameras and animations: never silence (issue 35); doubleSided is
+    read into the material (drawn: material.double_sided)."""
     import pygltflib
 
     path = tmp_path / "d20.gltf"
@@ -551,8 +552,10 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
     g.cameras = [pygltflib.Camera(type="perspective", perspective=pygltflib.Perspective(yfov=0.8, znear=0.1))]
     g.animations = [pygltflib.Animation(channels=[], samplers=[])]
     g.save(str(path))
-    warnings = read_gltf(path).material.warnings
-    for what in ("COLOR_0", "emissiveFactor", "doubleSided", "1 camera(s) are not used", "1 animation(s)"):
+    material = read_gltf(path).material
+    assert material.double_sided and not [w for w in material.warnings if "doubleSided" in w]
+    warnings = material.warnings
+    for what in ("COLOR_0", "emissiveFactor", "1 camera(s) are not used", "1 animation(s)"):
         assert len([w for w in warnings if what in w]) == 1, (what, warnings)
     write_gltf(d20(), path)                                       # none of them: none of those warnings
     assert not [w for w in read_gltf(path).material.warnings

@@ -177,3 +177,47 @@ def test_the_gl_twin_draws_a_model_in_its_own_scene_alike(renderer):
     assert result.sidecar["scene"]["effects"] == ["texture"]
     diff = np.abs(vk_img - gl_img)
     assert (diff > 3).mean() < 0.005, float((diff > 3).mean())
+
+
+# ---- glTF's doubleSided ---------------------------------------------------------------------------------
+
+def _quad_scene(tmp_path, double_sided: bool, eye_z: float):
+    """The orientation quad (facing +Z, its four coloured quadrants) as glTF, seen from +Z or -Z with the
+    light at the eye."""
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+
+    samples.quadrant_texture(tmp_path / "four.png")
+    path = tmp_path / f"quad-{int(double_sided)}.gltf"
+    write_gltf(samples.orientation_quad(), path, albedo=tmp_path / "four.png", double_sided=double_sided)
+    return with_overrides(load_scene("model"), mesh=str(path), size=[64, 64], samples=1,
+                          camera={"fit": False, "eye": [0.0, 0.0, eye_z], "target": [0.0, 0.0, 0.0], "fov_y": 60.0},
+                          light={"position": [0.0, 0.0, 2 * eye_z]}, background=[0.0, 0.0, 0.0])
+
+
+def test_a_double_sided_material_draws_its_back_face_lit_with_the_normal_reversed(renderer, tmp_path):
+    """glTF doubleSided: from behind, the quad is drawn (culled without it), mirrored (its texture seen
+    from the back), and as bright as its front seen from the front with the light behind the eye there:
+    the back face's normal is reversed, as the Khronos Sample Viewer lights it."""
+    single = renderer.render(_quad_scene(tmp_path, False, -3.0), precision="float")
+    assert single.image[..., 3].max() == 0                              # back faces culled
+    back = renderer.render(_quad_scene(tmp_path, True, -3.0), precision="float")
+    assert back.sidecar["scene"]["material"]["double_sided"] is True    # from the file's material
+    front = renderer.render(_quad_scene(tmp_path, True, 3.0), precision="float")
+    assert np.isfinite(back.image).all() and np.isfinite(front.image).all()
+    cover = front.image[..., 3] > 0.5
+    assert cover.mean() > 0.2 and np.array_equal(back.image[..., 3] > 0.5, cover[:, ::-1])
+    # seen from behind, left and right swap: the back view is the front view mirrored, in colour and light
+    np.testing.assert_allclose(back.image[..., :3], front.image[:, ::-1, :3], atol=2e-3)
+    assert back.image[..., :3][cover[:, ::-1]].mean() > 0.2             # lit, not the ambient term alone
+
+
+def test_gl_draws_a_double_sided_back_face_like_vulkan(renderer, tmp_path):
+    from vkd20.gl.renderer import GLRenderer
+
+    s = _quad_scene(tmp_path, True, -3.0)
+    with GLRenderer() as gl:
+        a = gl.render(s, precision="8bit").rgba8.astype(int)
+    b = renderer.render(s, precision="8bit").rgba8.astype(int)
+    assert (b[..., 3] > 0).mean() > 0.2
+    assert np.abs(a - b).max() <= 3

@@ -180,7 +180,7 @@ class _Device:
         """The die's pipeline, or with flat=True the plain one of its flat patches (plan.flat_shaders)."""
         stages = plan.flat_shaders if flat else plan.shaders
         key = ("die", stages, plan.specialization, plan.bindings, plan.vertex_layout, target.format,
-               target.samples, wireframe, plan.reversed_depth)
+               target.samples, wireframe, plan.reversed_depth, plan.double_sided)
 
         def create() -> GraphicsPipeline:
             shaders = []
@@ -192,6 +192,7 @@ class _Device:
                 shaders.append((stage, self.shaders.get(src, dict(defs))))
             spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated and not flat else 0,
                                 wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
+                                cull_back=not plan.double_sided,
                                 specialization=plan.specialization, reversed_depth=plan.reversed_depth,
                                 push_constant_bytes=uniforms.PUSH_MVP_BYTES if self.push_mvp else 0)
             self.counters["pipelines_created"] += 1

@@ -162,7 +162,10 @@ layout(constant_id = 10) const float NORMAL_SCALE = 1.0;
 layout(location = 0) out vec4 outColor;
 
 void main() {
-    vec3 n = normalize(fNormal);
+    // glTF's doubleSided (material.double_sided): no face is culled, and a back face is lit as the Khronos
+    // Sample Viewer lights it, its normal and tangent frame reversed.
+    float side = (u.modes.w == 0 || gl_FrontFacing) ? 1.0 : -1.0;
+    vec3 n = normalize(fNormal) * side;
     vec2 uv = fTexCoord;
     vec3 P = fWorldPos;           // the shaded point: the relief's hit where a ray is cast
 #ifdef PIXEL_NORMALS
@@ -186,10 +189,10 @@ void main() {
     // sees the per-texel normal.
     vec3 nb = n;
 #ifdef SHIFTED_UV
-    nb = normalize(fNormal);      // the map's normal replaces the relief's, read at the shifted uv
+    nb = normalize(fNormal) * side;      // the map's normal replaces the relief's, read at the shifted uv
 #endif
-    vec3 t = normalize(fTangent.xyz - nb * dot(nb, fTangent.xyz));
-    vec3 bt = cross(nb, t) * fTangent.w;
+    vec3 t = normalize(fTangent.xyz - nb * dot(nb, fTangent.xyz)) * side;
+    vec3 bt = cross(nb, t) * fTangent.w * side;
 #ifdef SHIFTED_UV
     vec3 m = textureGrad(normal_map, uv, dFdx(fTexCoord), dFdy(fTexCoord)).xyz * 2.0 - 1.0;
 #else

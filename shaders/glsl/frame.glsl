@@ -21,5 +21,6 @@ layout(std140, set = 0, binding = 0) uniform Frame {
                           // specialization constants (see d20.tese)
     vec4 viewport;        // x width, y height (pixels), z pixels per segment (adaptive levels), w max level
     ivec4 modes;          // x view (0 shaded 1 albedo 2 normal 3 uv 4 depth 5 tangent 6 steps), y bumps "in",
-                          // z depth view writes the eye-space depth itself (render(depth=True))
+                          // z depth view writes the eye-space depth itself (render(depth=True)),
+                          // w 1: double-sided (a back face is lit with its normal reversed)
 } u;

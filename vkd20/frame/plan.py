@@ -39,6 +39,7 @@ class Plan:
     # vertex stream and descriptor set; None where every patch is tessellated (vkd20/relief/drawlists.py).
     flat_shaders: tuple[tuple[str, str, tuple[tuple[str, str], ...]], ...] | None = None
     reversed_depth: bool = True     # camera.depth: the depth test's direction and the depth clear value
+    double_sided: bool = False      # material.double_sided: the die's pipelines cull no face
 
     @property
     def stages(self) -> list[str]:
@@ -86,7 +87,8 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
         flat_stages, flat_defines = combine(flat)
         flat_shaders = tuple((s, SOURCES[s], flat_defines[s]) for s in flat_stages)
     return Plan(tuple(scene.effects), shaders, bindings, frozenset(features), layout, tess,
-                isinstance(scene.background, str), special, needs, flat_shaders, scene.camera.depth == "reversed")
+                isinstance(scene.background, str), special, needs, flat_shaders, scene.camera.depth == "reversed",
+                bool(scene.material.double_sided))
 
 
 def respecialized(plan: Plan, scene: Scene) -> Plan:

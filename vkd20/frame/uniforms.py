@@ -57,7 +57,7 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         "tess": (0.0, 0.0, 0.0, 0.0),
         "disp_kernel": (0.0, 0.0, 0.0, 0.0),
         "viewport": (float(scene.size[0]), float(scene.size[1]), 0.0, max_level),
-        "modes": (VIEWS.index(scene.view), 0, int(raw_depth), 0),
+        "modes": (VIEWS.index(scene.view), 0, int(raw_depth), int(scene.material.double_sided)),
     }
     frame = {"tess_levels": tess_levels, "max_level": max_level}
     # Every effect's members, on or off: one block for all variants; the effects that are on come last, so

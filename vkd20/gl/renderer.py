@@ -207,7 +207,7 @@ class GLRenderer:
             if background is not None:
                 ctx.disable(self._mgl.DEPTH_TEST)
                 background.render(self._mgl.TRIANGLES, vertices=3)
-            ctx.enable(self._mgl.DEPTH_TEST | self._mgl.CULL_FACE)
+            ctx.enable(self._mgl.DEPTH_TEST | (0 if frame.plan.double_sided else self._mgl.CULL_FACE))
             ctx.depth_func = ">=" if reversed_depth else "<="
             ctx.cull_face = "back"
             self._gl.glFrontFace(GL_CW)

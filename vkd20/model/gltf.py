@@ -7,8 +7,8 @@ A mirroring transform (negative determinant) flips the winding back to counter-c
 tangents' handedness with it. The material (vkd20/model/materials.py): baseColorTexture and baseColorFactor
 become albedo and base colour, normalTexture the normal map, the base colour texture's sampler the
 scene's sampler. What the renderer does not draw (skins, morph targets, other texture coordinate sets,
-metal-roughness and the other PBR maps, alpha modes, vertex colours, emission, double sides, extensions, the
-file's cameras and animations) is said once, in one warning each.
+metal-roughness and the other PBR maps, alpha modes, vertex colours, emission, extensions, the file's
+cameras and animations) is said once, in one warning each; doubleSided becomes material.double_sided.
 Embedded images (data URIs, buffer views) are written to a folder of this process's, removed at exit.
 """
 
@@ -255,10 +255,8 @@ class _Reader:
             notes.append(f"{self.path}: alphaMode {mat.alphaMode} is not supported: drawn opaque")
         if mat.emissiveFactor is not None and max(mat.emissiveFactor) > 0:
             notes.append(f"{self.path}: emissiveFactor is not drawn: the material emits no light")
-        if mat.doubleSided:
-            notes.append(f"{self.path}: doubleSided is not drawn: back faces are culled")
         return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
-                            roughness=roughness)
+                            roughness=roughness, double_sided=bool(mat.doubleSided))
 
     def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:
         if (info.texCoord or 0) != 0:
@@ -346,7 +344,8 @@ def _embedded(data: bytes, mime: str) -> Path:
 
 def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path | None = None,
                sampler: dict | None = None, node: dict | None = None, base_color=None,
-               normal_scale: float = 1.0, metallic: float = 0.0, roughness: float = 1.0) -> None:
+               normal_scale: float = 1.0, metallic: float = 0.0, roughness: float = 1.0,
+               double_sided: bool = False) -> None:
     """The mesh as glTF 2.0 (.gltf with an embedded buffer, or .glb by the suffix): world positions,
     normals, TEXCOORD_0 (v flipped to glTF's top-left origin), one material (base_color in sRGB, as a scene
     gives it, written as glTF's linear baseColorFactor; metallic and roughness factors) whose textures are the
@@ -393,7 +392,7 @@ def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path 
                                                                   material=0, mode=4)])],
               accessors=accessors, bufferViews=views, buffers=[Buffer(byteLength=len(blob))])
     _material(g, images, albedo is not None, normal is not None, sampler,
-              (base_color, normal_scale, metallic, roughness))
+              (base_color, normal_scale, metallic, roughness, double_sided))
     if glb:
         g.set_binary_blob(blob)
         data = b"".join(g.save_to_bytes())
@@ -423,13 +422,13 @@ def _material(g, images: list[dict], has_albedo: bool, has_normal: bool, sampler
 
     from vkd20.colour import srgb_decode
 
-    base_color, normal_scale, metallic, roughness = factors
+    base_color, normal_scale, metallic, roughness, double_sided = factors
     textures = [Texture(source=k, sampler=0 if sampler else None) for k in range(len(images))]
     base = [float(c) for c in srgb_decode(np.asarray(base_color, np.float64))] if base_color is not None else [1.0] * 3
     pbr = PbrMetallicRoughness(baseColorFactor=[*base, 1.0], metallicFactor=float(metallic),
                                roughnessFactor=float(roughness),
                                baseColorTexture=TextureInfo(index=0) if has_albedo else None)
-    mat = Material(name="material", pbrMetallicRoughness=pbr,
+    mat = Material(name="material", pbrMetallicRoughness=pbr, doubleSided=bool(double_sided),
                    normalTexture=(NormalMaterialTexture(index=len(textures) - 1, scale=normal_scale)
                                   if has_normal else None))
     g.images, g.textures, g.materials = [Image(**im) for im in images], textures, [mat]

@@ -36,6 +36,7 @@ class MeshMaterial:
     normal_scale: float | None = None                        # glTF normalTexture.scale
     metallic: float | None = None                            # glTF metallicFactor (its default: 1)
     roughness: float | None = None                           # glTF roughnessFactor (its default: 1)
+    double_sided: bool = False                               # glTF doubleSided
 
 
 def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
@@ -143,6 +144,8 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
         mat["base_color"] = material.base_color
     if material.normal_scale is not None and scene.material.normal_scale == defaults.material.normal_scale:
         mat["normal_scale"] = material.normal_scale
+    if material.double_sided and scene.material.double_sided == defaults.material.double_sided:
+        mat["double_sided"] = True
     for key, value in material.sampler.items():
         if getattr(scene.sampler, key) == getattr(defaults.sampler, key):
             sampler[key] = value

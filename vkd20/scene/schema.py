@@ -12,7 +12,7 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
     crease_angle = 30.0        # degrees: faces meeting at more stay sharp (the d20's meet at 41.8)
     [camera]   eye, target, up, fov_y, near, far, depth, fit
     [light]    position, color, intensity, ambient
-    [material] base_color, specular, shininess (+ keys effects declare)
+    [material] base_color, specular, shininess, double_sided (+ keys effects declare)
     [sampler]  filter, mipmap, wrap, anisotropy
     [textures] (only keys effects declare)
 
@@ -76,7 +76,8 @@ class Light:
     ambient: Vec3 = (0.08, 0.08, 0.09)
 
 
-_MATERIAL = (("base_color", (1.0, 1.0, 1.0)), ("specular", 0.35), ("shininess", 48.0))
+# double_sided: glTF's doubleSided, filled from a model's material: back faces drawn, lit with the normal reversed
+_MATERIAL = (("base_color", (1.0, 1.0, 1.0)), ("specular", 0.35), ("shininess", 48.0), ("double_sided", False))
 
 
 @dataclass(frozen=True)
@@ -193,7 +194,7 @@ _CHECKS = {
     "light": {"position": point_check, "color": lambda k, v: vec3_check(k, v, 0),
               "intensity": lambda k, v: range_check(k, v, 0), "ambient": lambda k, v: vec3_check(k, v, 0)},
     "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
-                 "shininess": lambda k, v: range_check(k, v, 0)},
+                 "shininess": lambda k, v: range_check(k, v, 0), "double_sided": bool_check},
     "sampler": {"filter": lambda k, v: choice_check(k, v, ("nearest", "linear")),
                 "mipmap": lambda k, v: choice_check(k, v, ("none", "nearest", "linear")),
                 "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
