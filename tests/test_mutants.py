@@ -538,8 +538,9 @@ def test_output_kind_names_the_format_by_suffix_in_any_case(tmp_path):
 
 
 def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
-    """Vertex colours, emission, the file's cameras and animations: never silence (issue 35); doubleSided is
-    read into the material (drawn: material.double_sided)."""
+    """Vertex colours, the file's cameras and animations, alphaMode BLEND: never silence (issue 35);
+    doubleSided, emissiveFactor x KHR_materials_emissive_strength and MASK's cutoff are read into the
+    material (drawn), with no warning."""
     import pygltflib
 
     path = tmp_path / "d20.gltf"
@@ -549,14 +550,22 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
         prim.attributes.COLOR_0 = prim.attributes.NORMAL          # a VEC3 float accessor, as COLOR_0 may be
     g.materials[0].doubleSided = True
     g.materials[0].emissiveFactor = [1.0, 0.5, 0.0]
+    g.materials[0].extensions = {"KHR_materials_emissive_strength": {"emissiveStrength": 3.0}}
+    g.extensionsUsed = ["KHR_materials_emissive_strength"]
+    g.materials[0].alphaMode, g.materials[0].alphaCutoff = "MASK", 0.25
     g.cameras = [pygltflib.Camera(type="perspective", perspective=pygltflib.Perspective(yfov=0.8, znear=0.1))]
     g.animations = [pygltflib.Animation(channels=[], samplers=[])]
     g.save(str(path))
     material = read_gltf(path).material
-    assert material.double_sided and not [w for w in material.warnings if "doubleSided" in w]
+    assert material.double_sided and material.emissive == (3.0, 1.5, 0.0) and material.alpha_cutoff == 0.25
     warnings = material.warnings
-    for what in ("COLOR_0", "emissiveFactor", "1 camera(s) are not used", "1 animation(s)"):
+    assert not [w for w in warnings if any(k in w for k in ("doubleSided", "emissive", "alphaMode", "extension"))]
+    for what in ("COLOR_0", "1 camera(s) are not used", "1 animation(s)"):
         assert len([w for w in warnings if what in w]) == 1, (what, warnings)
+    g.materials[0].alphaMode = "BLEND"
+    g.save(str(path))
+    assert len([w for w in read_gltf(path).material.warnings if "alphaMode BLEND" in w]) == 1
     write_gltf(d20(), path)                                       # none of them: none of those warnings
-    assert not [w for w in read_gltf(path).material.warnings
-                if any(k in w for k in ("COLOR_0", "emissive", "doubleSided", "camera", "animation"))]
+    plain = read_gltf(path).material
+    assert plain.emissive is None and plain.alpha_cutoff is None and not plain.double_sided
+    assert not [w for w in plain.warnings if any(k in w for k in ("COLOR_0", "alphaMode", "camera", "animation"))]

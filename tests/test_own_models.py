@@ -221,3 +221,63 @@ def test_gl_draws_a_double_sided_back_face_like_vulkan(renderer, tmp_path):
     b = renderer.render(s, precision="8bit").rgba8.astype(int)
     assert (b[..., 3] > 0).mean() > 0.2
     assert np.abs(a - b).max() <= 3
+
+
+# ---- glTF's emission and alphaMode MASK -----------------------------------------------------------------
+
+def _face_on(path, **material):
+    return with_overrides(load_scene("model"), mesh=str(path), size=[64, 64], samples=1, background=[0.0, 0.0, 0.0],
+                          camera={"fit": False, "eye": [0.0, 0.0, 3.0], "target": [0.0, 0.0, 0.0], "fov_y": 60.0},
+                          light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]}, **material)
+
+
+def test_emission_is_added_after_the_lighting_in_linear_light(renderer, tmp_path):
+    """emissiveFactor x KHR_materials_emissive_strength: with no light at all, the quad is its emission,
+    exactly, in the float readback (above 1 too); and export-mesh writes it back (strength for > 1)."""
+    from vkd20.assets import samples
+    from vkd20.model.gltf import read_gltf, write_gltf
+
+    path = tmp_path / "glow.gltf"
+    write_gltf(samples.orientation_quad(), path, emissive=(2.0, 1.0, 0.25))
+    assert read_gltf(path).material.emissive == (2.0, 1.0, 0.25)         # factor (1, .5, .125) x strength 2
+    res = renderer.render(_face_on(path), precision="float")
+    cover = res.image[..., 3] > 0.5
+    assert np.isfinite(res.image).all() and cover.mean() > 0.3
+    np.testing.assert_allclose(res.image[..., :3][cover], np.tile([2.0, 1.0, 0.25], (cover.sum(), 1)), atol=1e-5)
+    assert res.sidecar["scene"]["material"]["emissive"] == [2.0, 1.0, 0.25]
+
+
+def _ramp_quad(tmp_path, cutoff):
+    """The quad with an RGBA texture whose alpha runs 0 -> 1 from left to right (u), MASK at `cutoff`."""
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+
+    n = 64
+    rgba = np.full((n, n, 4), 255, np.uint8)
+    rgba[..., 3] = np.round(np.linspace(0, 255, n))[None, :]
+    Image.fromarray(rgba, "RGBA").save(tmp_path / "ramp.png")
+    path = tmp_path / f"mask-{cutoff}.gltf"
+    write_gltf(samples.orientation_quad(), path, albedo=tmp_path / "ramp.png", emissive=(1.0, 1.0, 1.0),
+               alpha_cutoff=cutoff)
+    return path
+
+
+def test_alpha_mask_draws_only_the_texels_at_or_above_the_cutoff_in_both_apis(renderer, tmp_path):
+    """alphaMode MASK: of a quad whose alpha ramps 0 -> 1 left to right, cutoff 0.5 keeps the right half
+    (to a column, at 64 pixels), cutoff 0.75 the right quarter; without a cutoff it is all drawn; the GL
+    twin covers the same pixels."""
+    from vkd20.gl.renderer import GLRenderer
+
+    full = renderer.render(_face_on(_ramp_quad(tmp_path, None)), precision="8bit").rgba8[..., 3] > 0
+    cols = np.flatnonzero(full.any(axis=0))
+    width = cols[-1] + 1 - cols[0]
+    for cutoff in (0.5, 0.75):
+        s = _face_on(_ramp_quad(tmp_path, cutoff))
+        got = renderer.render(s, precision="8bit").rgba8[..., 3] > 0
+        kept = np.flatnonzero(got.any(axis=0))
+        assert got[:, kept[0]:].sum() == got.sum() and got.sum() < full.sum()     # one cut, left of it empty
+        assert abs((kept[0] - cols[0]) / width - cutoff) <= 1.5 / width, (kept[0], cols[0], width)
+        assert np.array_equal(got[:, kept[0] + 1:], full[:, kept[0] + 1:])           # right of it all drawn
+        with GLRenderer() as gl:
+            other = gl.render(s, precision="8bit").rgba8[..., 3] > 0
+        assert np.mean(other != got) < 0.002

@@ -253,7 +253,8 @@ def cmd_export_mesh(args: argparse.Namespace) -> int:
             write_gltf(mesh, out, albedo=m.albedo, normal=m.normal, sampler=gltf_sampler(m.sampler) or None,
                        base_color=m.base_color, normal_scale=1.0 if m.normal_scale is None else m.normal_scale,
                        metallic=0.0 if m.metallic is None else m.metallic,
-                       roughness=1.0 if m.roughness is None else m.roughness, double_sided=m.double_sided)
+                       roughness=1.0 if m.roughness is None else m.roughness, double_sided=m.double_sided,
+                       emissive=m.emissive, alpha_cutoff=m.alpha_cutoff)
     report(list(mesh.material.warnings) if mesh.material is not None else [], [])
     print(out)
     return 0

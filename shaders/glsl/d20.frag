@@ -160,11 +160,15 @@ layout(constant_id = 10) const float NORMAL_SCALE = 1.0;
 #endif
 
 layout(location = 0) out vec4 outColor;
+// The material's glTF switches (vkd20/frame/plan.py::material_constants): constants, not uniforms, so that a
+// scene without them compiles neither the discard nor the flip, and lavapipe inlines no uniform for them.
+layout(constant_id = 30) const int DOUBLE_SIDED = 0;       // material.double_sided
+layout(constant_id = 31) const float ALPHA_CUTOFF = 0.0;   // material.alpha_cutoff (alphaMode MASK; 0: opaque)
 
 void main() {
     // glTF's doubleSided (material.double_sided): no face is culled, and a back face is lit as the Khronos
     // Sample Viewer lights it, its normal and tangent frame reversed.
-    float side = (u.modes.w == 0 || gl_FrontFacing) ? 1.0 : -1.0;
+    float side = (DOUBLE_SIDED == 0 || gl_FrontFacing) ? 1.0 : -1.0;
     vec3 n = normalize(fNormal) * side;
     vec2 uv = fTexCoord;
     vec3 P = fWorldPos;           // the shaded point: the relief's hit where a ray is cast
@@ -228,7 +232,11 @@ void main() {
 #endif
     albedo *= tex.rgb;
     if (u.material.w > 0.5) shininess = 1.0 + tex.r * 100.0;  // the lab's variant
+    float alpha = u.coverage.x * tex.a;
+#else
+    float alpha = u.coverage.x;
 #endif
+    if (ALPHA_CUTOFF > 0.0 && alpha < ALPHA_CUTOFF) discard;      // glTF alphaMode MASK
 
     int view = u.modes.x;
     if (view == 1) { outColor = vec4(albedo, 1.0); return; }
@@ -272,5 +280,5 @@ void main() {
     vec3 r = reflect(-v, n);
     color = mix(color, texture(environment, r).rgb, u.material.z);
 #endif
-    outColor = vec4(color, 1.0);
+    outColor = vec4(color + u.emission.rgb, 1.0);     // glTF's emission, added after the lighting
 }

@@ -21,6 +21,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
                           // specialization constants (see d20.tese)
     vec4 viewport;        // x width, y height (pixels), z pixels per segment (adaptive levels), w max level
     ivec4 modes;          // x view (0 shaded 1 albedo 2 normal 3 uv 4 depth 5 tangent 6 steps), y bumps "in",
-                          // z depth view writes the eye-space depth itself (render(depth=True)),
-                          // w 1: double-sided (a back face is lit with its normal reversed)
+                          // z depth view writes the eye-space depth itself (render(depth=True))
+    vec4 emission;        // rgb: the linear radiance the surface emits (glTF emissiveFactor x emissiveStrength)
+    vec4 coverage;        // x the base colour's alpha (alphaMode MASK compares it with ALPHA_CUTOFF, d20.frag)
 } u;

@@ -80,7 +80,7 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
             attrs.append((location, vk.VK_FORMAT_R32G32B32A32_SFLOAT, offset * f32))
             offset += size
     layout = VertexLayout(stride=offset * f32, attributes=tuple(attrs))
-    special = _merged(item for e in on for item in e.specialization(scene))
+    special = _merged([*(item for e in on for item in e.specialization(scene)), material_constants(scene)])
     flat = flat_modes(modes)
     flat_shaders = None
     if flat is not None:
@@ -94,8 +94,14 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
 def respecialized(plan: Plan, scene: Scene) -> Plan:
     """The plan with its specialization constants taken from `scene`: the frame's scene in GPU units,
     whose lengths (parallax.scale) are in mesh sizes (vkd20/scene/world.py)."""
-    special = _merged(item for e in plan.active for item in e.specialization(scene))
+    special = _merged([*(item for e in plan.active for item in e.specialization(scene)), material_constants(scene)])
     return plan if special == plan.specialization else dataclasses.replace(plan, specialization=special)
+
+
+def material_constants(scene: Scene) -> tuple:
+    """d20.frag's constants of the material's glTF switches: double-sided (30) and the MASK cutoff (31)."""
+    m = scene.material
+    return ("fragment", ((30, "i", int(bool(m.double_sided))), (31, "f", float(m.alpha_cutoff))))
 
 
 def _merged(items) -> tuple:

@@ -7,8 +7,9 @@ A mirroring transform (negative determinant) flips the winding back to counter-c
 tangents' handedness with it. The material (vkd20/model/materials.py): baseColorTexture and baseColorFactor
 become albedo and base colour, normalTexture the normal map, the base colour texture's sampler the
 scene's sampler. What the renderer does not draw (skins, morph targets, other texture coordinate sets,
-metal-roughness and the other PBR maps, alpha modes, vertex colours, emission, extensions, the file's
-cameras and animations) is said once, in one warning each; doubleSided becomes material.double_sided.
+metal-roughness and the other PBR maps, alphaMode BLEND, vertex colours, the emissive and occlusion textures,
+extensions, the file's cameras and animations) is said once, in one warning each. doubleSided, emissiveFactor
+(with KHR_materials_emissive_strength), the base colour's alpha and alphaMode MASK become material keys.
 Embedded images (data URIs, buffer views) are written to a folder of this process's, removed at exit.
 """
 
@@ -35,6 +36,8 @@ WRAP = {10497: "repeat", 33648: "mirror", 33071: "clamp"}
 MIN_FILTER = {9728: ("nearest", "none"), 9729: ("linear", "none"), 9984: ("nearest", "nearest"),
               9985: ("linear", "nearest"), 9986: ("nearest", "linear"), 9987: ("linear", "linear")}
 _IMAGES: list[Path] = []
+EMISSIVE_STRENGTH = "KHR_materials_emissive_strength"
+SUPPORTED_EXTENSIONS = frozenset({EMISSIVE_STRENGTH})
 
 
 def read_gltf(path: Path) -> Mesh:
@@ -167,7 +170,8 @@ class _Reader:
                     part["name"] = mesh.name or node.name or f"mesh{node.mesh}.{k}"
                     parts.append(part)
         for ext in self.g.extensionsUsed or []:
-            once(ext, f"extension {ext} is not supported: ignored")
+            if ext not in SUPPORTED_EXTENSIONS:
+                once(ext, f"extension {ext} is not supported: ignored")
         if self.g.cameras:
             once("cameras", f"the file's {len(self.g.cameras)} camera(s) are not used: the scene's camera is "
                             "(fitted to the model by default)")
@@ -251,12 +255,24 @@ class _Reader:
         for what in ("occlusionTexture", "emissiveTexture"):
             if getattr(mat, what) is not None:
                 notes.append(f"{self.path}: {what} is not supported: ignored")
-        if mat.alphaMode not in (None, "OPAQUE"):
-            notes.append(f"{self.path}: alphaMode {mat.alphaMode} is not supported: drawn opaque")
-        if mat.emissiveFactor is not None and max(mat.emissiveFactor) > 0:
-            notes.append(f"{self.path}: emissiveFactor is not drawn: the material emits no light")
         return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
-                            roughness=roughness, double_sided=bool(mat.doubleSided))
+                            roughness=roughness, double_sided=bool(mat.doubleSided), **self._surface(mat, notes))
+
+    def _surface(self, mat, notes: list[str]) -> dict:
+        """Emission (emissiveFactor x KHR_materials_emissive_strength, linear), the base colour's alpha and
+        alphaMode MASK's cutoff, as MeshMaterial fields; BLEND is drawn opaque, with a warning."""
+        out: dict = {}
+        strength = ((mat.extensions or {}).get(EMISSIVE_STRENGTH) or {}).get("emissiveStrength", 1.0)
+        if mat.emissiveFactor is not None and max(mat.emissiveFactor) > 0:
+            out["emissive"] = tuple(float(c) * float(strength) for c in mat.emissiveFactor)
+        pbr = mat.pbrMetallicRoughness
+        if pbr is not None and pbr.baseColorFactor is not None and len(pbr.baseColorFactor) == 4:
+            out["alpha"] = float(pbr.baseColorFactor[3])
+        if mat.alphaMode == "MASK":
+            out["alpha_cutoff"] = float(0.5 if mat.alphaCutoff is None else mat.alphaCutoff)
+        elif mat.alphaMode not in (None, "OPAQUE"):
+            notes.append(f"{self.path}: alphaMode {mat.alphaMode} is not supported: drawn opaque")
+        return out
 
     def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:
         if (info.texCoord or 0) != 0:
@@ -345,7 +361,7 @@ def _embedded(data: bytes, mime: str) -> Path:
 def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path | None = None,
                sampler: dict | None = None, node: dict | None = None, base_color=None,
                normal_scale: float = 1.0, metallic: float = 0.0, roughness: float = 1.0,
-               double_sided: bool = False) -> None:
+               double_sided: bool = False, emissive=None, alpha_cutoff: float | None = None) -> None:
     """The mesh as glTF 2.0 (.gltf with an embedded buffer, or .glb by the suffix): world positions,
     normals, TEXCOORD_0 (v flipped to glTF's top-left origin), one material (base_color in sRGB, as a scene
     gives it, written as glTF's linear baseColorFactor; metallic and roughness factors) whose textures are the
@@ -392,7 +408,7 @@ def write_gltf(mesh: Mesh, path: Path, albedo: Path | None = None, normal: Path 
                                                                   material=0, mode=4)])],
               accessors=accessors, bufferViews=views, buffers=[Buffer(byteLength=len(blob))])
     _material(g, images, albedo is not None, normal is not None, sampler,
-              (base_color, normal_scale, metallic, roughness, double_sided))
+              (base_color, normal_scale, metallic, roughness, double_sided, emissive, alpha_cutoff))
     if glb:
         g.set_binary_blob(blob)
         data = b"".join(g.save_to_bytes())
@@ -422,7 +438,7 @@ def _material(g, images: list[dict], has_albedo: bool, has_normal: bool, sampler
 
     from vkd20.colour import srgb_decode
 
-    base_color, normal_scale, metallic, roughness, double_sided = factors
+    base_color, normal_scale, metallic, roughness, double_sided, emissive, alpha_cutoff = factors
     textures = [Texture(source=k, sampler=0 if sampler else None) for k in range(len(images))]
     base = [float(c) for c in srgb_decode(np.asarray(base_color, np.float64))] if base_color is not None else [1.0] * 3
     pbr = PbrMetallicRoughness(baseColorFactor=[*base, 1.0], metallicFactor=float(metallic),
@@ -431,5 +447,13 @@ def _material(g, images: list[dict], has_albedo: bool, has_normal: bool, sampler
     mat = Material(name="material", pbrMetallicRoughness=pbr, doubleSided=bool(double_sided),
                    normalTexture=(NormalMaterialTexture(index=len(textures) - 1, scale=normal_scale)
                                   if has_normal else None))
+    if emissive is not None:          # linear; above 1 through KHR_materials_emissive_strength
+        strength = max(1.0, *(float(c) for c in emissive))
+        mat.emissiveFactor = [float(c) / strength for c in emissive]
+        if strength > 1.0:
+            mat.extensions = {EMISSIVE_STRENGTH: {"emissiveStrength": strength}}
+            g.extensionsUsed = [EMISSIVE_STRENGTH]
+    if alpha_cutoff is not None:
+        mat.alphaMode, mat.alphaCutoff = "MASK", float(alpha_cutoff)
     g.images, g.textures, g.materials = [Image(**im) for im in images], textures, [mat]
     g.samplers = [Sampler(**sampler)] if sampler else []

@@ -37,6 +37,9 @@ class MeshMaterial:
     metallic: float | None = None                            # glTF metallicFactor (its default: 1)
     roughness: float | None = None                           # glTF roughnessFactor (its default: 1)
     double_sided: bool = False                               # glTF doubleSided
+    emissive: tuple[float, float, float] | None = None       # linear: emissiveFactor x emissiveStrength
+    alpha: float | None = None                               # baseColorFactor's alpha
+    alpha_cutoff: float | None = None                        # alphaMode MASK's alphaCutoff (None: opaque)
 
 
 def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
@@ -146,6 +149,10 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
         mat["normal_scale"] = material.normal_scale
     if material.double_sided and scene.material.double_sided == defaults.material.double_sided:
         mat["double_sided"] = True
+    for key in ("emissive", "alpha", "alpha_cutoff"):
+        value = getattr(material, key)
+        if value is not None and getattr(scene.material, key) == getattr(defaults.material, key):
+            mat[key] = value
     for key, value in material.sampler.items():
         if getattr(scene.sampler, key) == getattr(defaults.sampler, key):
             sampler[key] = value
