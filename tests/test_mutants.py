@@ -538,9 +538,9 @@ def test_output_kind_names_the_format_by_suffix_in_any_case(tmp_path):
 
 
 def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
-    """Vertex colours, the file's cameras and animations, alphaMode BLEND: never silence (issue 35);
-    doubleSided, emissiveFactor x KHR_materials_emissive_strength and MASK's cutoff are read into the
-    material (drawn), with no warning."""
+    """The file's cameras and animations, alphaMode BLEND: never silence (issue 35); doubleSided,
+    emissiveFactor x KHR_materials_emissive_strength, MASK's cutoff and COLOR_0 are read into the material
+    (drawn), with no warning."""
     import pygltflib
 
     path = tmp_path / "d20.gltf"
@@ -558,9 +558,11 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
     g.save(str(path))
     material = read_gltf(path).material
     assert material.double_sided and material.emissive == (3.0, 1.5, 0.0) and material.alpha_cutoff == 0.25
+    assert material.vertex_colors
     warnings = material.warnings
-    assert not [w for w in warnings if any(k in w for k in ("doubleSided", "emissive", "alphaMode", "extension"))]
-    for what in ("COLOR_0", "1 camera(s) are not used", "1 animation(s)"):
+    assert not [w for w in warnings if any(k in w for k in ("doubleSided", "emissive", "alphaMode", "extension",
+                                                            "COLOR_0"))]
+    for what in ("1 camera(s) are not used", "1 animation(s)"):
         assert len([w for w in warnings if what in w]) == 1, (what, warnings)
     g.materials[0].alphaMode = "BLEND"
     g.save(str(path))
@@ -568,4 +570,5 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
     write_gltf(d20(), path)                                       # none of them: none of those warnings
     plain = read_gltf(path).material
     assert plain.emissive is None and plain.alpha_cutoff is None and not plain.double_sided
+    assert not plain.vertex_colors
     assert not [w for w in plain.warnings if any(k in w for k in ("COLOR_0", "alphaMode", "camera", "animation"))]

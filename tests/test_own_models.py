@@ -281,3 +281,83 @@ def test_alpha_mask_draws_only_the_texels_at_or_above_the_cutoff_in_both_apis(re
         with GLRenderer() as gl:
             other = gl.render(s, precision="8bit").rgba8[..., 3] > 0
         assert np.mean(other != got) < 0.002
+
+
+# ---- glTF's vertex colours (COLOR_0) --------------------------------------------------------------------
+
+def _coloured_quad(tmp_path, kind: str):
+    """The quad as glTF with COLOR_0 on its corners (red bottom left, green bottom right, blue top right,
+    white top left), as VEC3 floats or as normalized VEC4 unsigned bytes (both glTF allows)."""
+    import pygltflib
+
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+
+    path = tmp_path / f"colours-{kind}.gltf"
+    write_gltf(samples.orientation_quad(), path)
+    g = pygltflib.GLTF2().load(str(path))
+    corner = {(-1, -1): (1, 0, 0), (1, -1): (0, 1, 0), (1, 1): (0, 0, 1), (-1, 1): (1, 1, 1)}
+    p = samples.orientation_quad().world_positions()
+    rgb = np.array([corner[(round(x), round(y))] for x, y, _ in p], np.float32)
+    if kind == "float":
+        data, ctype, typ, normalized = rgb.tobytes(), 5126, "VEC3", None
+    else:
+        rgba = np.concatenate([rgb, np.ones((len(rgb), 1), np.float32)], axis=1)
+        data, ctype, typ, normalized = np.round(rgba * 255).astype(np.uint8).tobytes(), 5121, "VEC4", True
+    import base64
+
+    blob = base64.b64decode(g.buffers[0].uri.split(",", 1)[1])
+    g.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data)))
+    g.accessors.append(pygltflib.Accessor(bufferView=len(g.bufferViews) - 1, componentType=ctype, count=len(rgb),
+                                          type=typ, normalized=normalized))
+    blob += data
+    g.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+    g.buffers[0].byteLength = len(blob)
+    g.meshes[0].primitives[0].attributes.COLOR_0 = len(g.accessors) - 1
+    g.save(str(path))
+    return path
+
+
+@pytest.mark.parametrize("kind", ["float", "ubyte"])
+def test_vertex_colours_multiply_the_base_colour_interpolated_across_the_face(renderer, tmp_path, kind):
+    """COLOR_0 (linear) times the base colour, interpolated: the albedo view of the quad face-on is red,
+    green, blue and white at its corners and their bilinear-on-triangles blend between; the GL twin draws
+    the same; a frame without vertex colours has no such attribute."""
+    from vkd20.gl.renderer import GLRenderer
+    from vkd20.model.gltf import read_gltf
+
+    path = _coloured_quad(tmp_path, kind)
+    mesh = read_gltf(path)
+    assert mesh.material.vertex_colors and mesh.colors.shape == (6, 4)
+    s = with_overrides(_face_on(path), view="albedo")
+    res = renderer.render(s, precision="float")
+    assert res.sidecar["scene"]["material"]["vertex_colors"] is True
+    img, cover = res.image[..., :3], res.image[..., 3] > 0.5
+    # the oracle: each pixel centre on the quad (face-on, 60 degrees from 3 away: the image's half-height
+    # is 3 tan 30 at the quad), its colour the corners' blend on its triangle (affine: the quad is face-on)
+    n = img.shape[0]
+    c = (np.arange(n) + 0.5) / (n / 2) - 1.0
+    x, y = np.meshgrid(c * 3 * np.tan(np.radians(30)), -c * 3 * np.tan(np.radians(30)))
+    u, v = (x + 1) / 2, (y + 1) / 2                                   # 0..1 across the quad
+    lower = u >= v                                                    # the triangle (bl, br, tr)
+    red, green, blue, white = (np.array(k, float) for k in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)))
+    want = np.where(lower[..., None], (1 - u)[..., None] * red + (u - v)[..., None] * green + v[..., None] * blue,
+                    (1 - v)[..., None] * red + (v - u)[..., None] * white + u[..., None] * blue)
+    inside = (np.abs(x) < 0.95) & (np.abs(y) < 0.95)
+    assert np.array_equal(cover[inside], np.ones(inside.sum(), bool))
+    tol = 0.01 if kind == "float" else 0.01 + 1 / 255
+    assert np.abs(img - want)[inside].max() < tol, np.abs(img - want)[inside].max()
+    with GLRenderer() as gl:
+        other = gl.render(s, precision="float").image[..., :3]
+    assert np.abs(other - img)[cover].max() < 0.01
+    assert any("VERTEX_COLOR" in x for x in res.sidecar["shaders"])
+    plain = renderer.render(with_overrides(load_scene("lab3-1-texture"), size=[32, 32]), precision="8bit")
+    assert not any("VERTEX_COLOR" in x for x in plain.sidecar["shaders"])      # the die has none
+
+
+def test_vertex_colours_with_tessellation_are_one_warning(renderer, tmp_path):
+    path = _coloured_quad(tmp_path, "float")
+    s = with_overrides(_face_on(path), effects=["texture", "displacement"], displacement={"subdivide": 1})
+    res = renderer.render(s, precision="8bit")
+    assert [w for w in res.sidecar["warnings"] if "vertex colours are not drawn" in w]
+    assert not any("VERTEX_COLOR" in x for x in res.sidecar["shaders"])

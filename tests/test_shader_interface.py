@@ -20,23 +20,32 @@ _LINE = re.compile(r"^(?P<name>[\w.]+): offset (?P<offset>-?\d+), type \w+, size
 
 @pytest.fixture(scope="module")
 def reflection(tmp_path_factory):
-    out = tmp_path_factory.mktemp("spv") / "x.spv"
-    found = []
-    for source, defines in variants():
+    """glslang's reflection of every variant, one glslangValidator per core at a time."""
+    import concurrent.futures
+    import os
+
+    folder = tmp_path_factory.mktemp("spv")
+
+    def reflect(k: int, source: str, defines: dict) -> list:
         cmd = ["glslangValidator", "-V", "-q", "--target-env", "vulkan1.1",
-               *[f"-D{k}={v}" for k, v in sorted(defines.items())], "-o", str(out), str(GLSL_DIR / source)]
+               *[f"-D{k}={v}" for k, v in sorted(defines.items())], "-o", str(folder / f"{k}.spv"),
+               str(GLSL_DIR / source)]
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
         assert res.returncode == 0, res.stdout + res.stderr
-        section = None
+        out, section = [], None
         for line in res.stdout.splitlines():
             if line.endswith("reflection:"):
                 section = line[:-1]
                 continue
             m = _LINE.match(line)
             if m and section in ("Uniform reflection", "Uniform block reflection"):
-                found.append((source, defines, section, m["name"], int(m["offset"]), int(m["binding"]),
-                              int(m["stages"]), line))
-    return found
+                out.append((source, defines, section, m["name"], int(m["offset"]), int(m["binding"]),
+                            int(m["stages"]), line))
+        return out
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        parts = list(pool.map(lambda kv: reflect(kv[0], *kv[1]), enumerate(variants())))
+    return [r for part in parts for r in part]
 
 
 def test_every_frame_member_sits_where_the_packing_puts_it(reflection):

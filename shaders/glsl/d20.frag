@@ -25,6 +25,9 @@ layout(location = 3) in vec4 fTangent;
 layout(location = 6) in vec3 fTanLight;    // tangent space (d20.vert), linear across a flat face
 layout(location = 7) in vec3 fTanView;
 #endif
+#ifdef VERTEX_COLOR
+layout(location = 8) in vec4 fColor;       // glTF COLOR_0: multiplies the base colour and its alpha
+#endif
 #ifdef PIXEL_NORMALS
 #ifndef JACOBIAN_DERIVATIVES
 layout(location = 4) in vec3 fJacU;       // d(world position)/du of the base surface, from the TES
@@ -235,6 +238,10 @@ void main() {
     float alpha = u.coverage.x * tex.a;
 #else
     float alpha = u.coverage.x;
+#endif
+#ifdef VERTEX_COLOR
+    albedo *= fColor.rgb;
+    alpha *= fColor.a;
 #endif
     if (ALPHA_CUTOFF > 0.0 && alpha < ALPHA_CUTOFF) discard;      // glTF alphaMode MASK
 

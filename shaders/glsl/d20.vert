@@ -20,6 +20,9 @@ layout(location = 4) in vec4 PatchInfo; // per patch: where the displacement map
 layout(location = 5) in vec4 JacU;
 layout(location = 6) in vec4 JacV;
 #endif
+#ifdef VERTEX_COLOR
+layout(location = 7) in vec4 Color;     // a model's vertex colours (glTF COLOR_0), linear RGBA
+#endif
 
 #ifdef DISPLACEMENT
 layout(location = 0) out vec3 vPosition;
@@ -59,6 +62,9 @@ layout(location = 5) out vec3 fJacV;
 layout(location = 6) out vec3 fTanLight;
 layout(location = 7) out vec3 fTanView;
 #endif
+#ifdef VERTEX_COLOR
+layout(location = 8) out vec4 fColor;
+#endif
 #ifdef PUSH_MVP
 // The model and view-projection matrices from the command buffer (vkCmdPushConstants) instead of the
 // uniform block: the porting study's alternative, measured by `bench --study pushconstants`. 128 bytes,
@@ -88,6 +94,9 @@ void main() {
 #ifdef MESH_JACOBIAN
     fJacU = mat3(MODEL) * JacU.xyz;
     fJacV = mat3(MODEL) * JacV.xyz;
+#endif
+#ifdef VERTEX_COLOR
+    fColor = Color;
 #endif
     gl_Position = CLIP_FROM_WORLD * world;
 }

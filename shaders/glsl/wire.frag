@@ -6,6 +6,9 @@ layout(location = 2) in vec2 fTexCoord;
 #ifdef TANGENTS
 layout(location = 3) in vec4 fTangent;
 #endif
+#ifdef VERTEX_COLOR
+layout(location = 8) in vec4 fColor;
+#endif
 layout(location = 0) out vec4 outColor;
 void main() {
     outColor = vec4(0.02, 0.02, 0.02, 1.0);

@@ -46,7 +46,7 @@ SOURCES = {"vertex": "d20.vert", "tessellation_control": "d20.tesc", "tessellati
 # What the vertex stream can carry beyond position, normal, uv: the define that declares the attribute
 # and its varyings, and the stages that see it.
 STREAM = {"tangents": ("TANGENTS", STAGES), "patch_info": ("PATCH_INFO", ("vertex",)),
-          "jacobian": ("MESH_JACOBIAN", ("vertex",))}
+          "jacobian": ("MESH_JACOBIAN", ("vertex",)), "colors": ("VERTEX_COLOR", ("vertex", "fragment"))}
 
 Defines = tuple[tuple[str, str], ...]    # sorted (name, value) pairs
 
@@ -74,6 +74,11 @@ class Mode:
 
     def stage(self, stage: str) -> Defines:
         return dict(self.defines).get(stage, ())
+
+
+# A model's vertex colours (glTF COLOR_0, scene key material.vertex_colors): no effect's, the plan adds this
+# mode to any frame without tessellation (vkd20/frame/plan.py; the variants: vkd20/frame/spirv.py).
+VERTEX_COLORS = Mode.of({}, needs=("colors",))
 
 
 Check = Callable[[str, Any], Any]
@@ -192,7 +197,8 @@ def flat_modes(modes: list[Mode]) -> list[Mode] | None:
 
 def all_combinations() -> list[tuple[list[str], dict[str, Defines]]]:
     """Every (stages, defines) any scene can ask for: each subset of the effects, each in each of its modes,
-    and the plain pipeline of the flat patches where a mode has one."""
+    with vertex colours too where nothing tessellates, and the plain pipeline of the flat patches where a
+    mode has one."""
     effects = list(registry().values())
     out = []
     for k in range(len(effects) + 1):
@@ -202,6 +208,8 @@ def all_combinations() -> list[tuple[list[str], dict[str, Defines]]]:
                 continue
             for modes in itertools.product(*(e.modes for e in subset)):
                 out.append(combine(list(modes)))
+                if not any(m.tessellates for m in modes):
+                    out.append(combine([*modes, VERTEX_COLORS]))
                 flat = flat_modes(list(modes))
                 if flat is not None:
                     out.append(combine(flat))

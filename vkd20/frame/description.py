@@ -109,10 +109,11 @@ class Frame:
     @property
     def vertex_key(self) -> tuple:
         """What decides the vertex stream: the mesh, tangents, and the patch info's own key."""
-        return (self.mesh_key, self.plan.needs_tangents, self.patch_info_key)
+        return (self.mesh_key, self.plan.needs_tangents, self.patch_info_key, "colors" in self.plan.vertex_needs)
 
     def vertex_data(self) -> np.ndarray:
-        return self.mesh.vertex_data(self.plan.needs_tangents, self.patch_info, "jacobian" in self.plan.vertex_needs)
+        needs = self.plan.vertex_needs
+        return self.mesh.vertex_data(self.plan.needs_tangents, self.patch_info, "jacobian" in needs, "colors" in needs)
 
     def tessellation(self) -> dict | None:
         """The sidecar's "tessellation" entry (None without tessellation)."""
@@ -183,6 +184,9 @@ class FramePlanner:
             mesh_key, mesh, draws = builder.build_mesh(gpu.scene, mesh, mesh_key, gpu.matrices,
                                                        lambda key, create: self.meshes.get(key, self.timed(
                                                            f"{builder.name} mesh", create)))
+        if scene.material.vertex_colors and ("colors" not in plan.vertex_needs or builder is not None):
+            warnings.append("material.vertex_colors: vertex colours are not drawn with tessellated displacement "
+                            "or the relief mesh: the material's base colour is used")
         frame = Frame(scene, gpu, plan, world_matrices(scene), levels, mesh_key, mesh, owner=owner,
                       warnings=warnings, files=files)
         frame.draws = draws

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from vkd20.effects import SOURCES, Effect, combine, flat_modes, registry
+from vkd20.effects import SOURCES, VERTEX_COLORS, Effect, combine, flat_modes, registry
 from vkd20.gpu.pipeline import VertexLayout
 from vkd20.gpu.spec import BindingSpec
 from vkd20.gpu.vk import vk
@@ -18,7 +18,8 @@ from vkd20.scene.schema import Scene
 
 BASE_FEATURES = frozenset({"pipelineStatisticsQuery"})   # every frame reports pipeline statistics
 # Optional vertex attributes after position (0), normal (1), uv (2): location, components, name.
-EXTRA_ATTRIBUTES = ((3, 4, "tangents"), (4, 4, "patch_info"), (5, 4, "jacobian"), (6, 4, "jacobian"))
+EXTRA_ATTRIBUTES = ((3, 4, "tangents"), (4, 4, "patch_info"), (5, 4, "jacobian"), (6, 4, "jacobian"),
+                    (7, 4, "colors"))
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,8 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
     for e in on:
         features |= e.features(scene)
     modes = [e.mode(scene) for e in on]
+    if scene.material.vertex_colors and not any(m.tessellates for m in modes):
+        modes.append(VERTEX_COLORS)          # (with tessellation they are not drawn: FramePlanner warns)
     stages, defines = combine(modes)
     tess = "tessellation_control" in stages
     shaders = tuple((s, SOURCES[s], defines[s]) for s in stages)

@@ -123,12 +123,17 @@ def stale_variants(manifest: Path = MANIFEST) -> list[str]:
 
 
 def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val", out_dir: Path = SPV_DIR) -> int:
+    """Compile and spirv-val every variant into out_dir, one glslangValidator per core at a time, and write
+    the manifest (the same bytes whatever the order the jobs finish in)."""
+    import concurrent.futures
+
     if INSTALLED and out_dir == SPV_DIR:
         print("error: this is an installed vkd20: its SPIR-V is shipped, not built here", file=sys.stderr)
         return 1
     out_dir.mkdir(parents=True, exist_ok=True)
-    entries = {}
-    for source, defines in variants():
+
+    def compile_one(source: str, defines: dict[str, str]):
+        """(name, manifest entry) or (name, the failed step's output and command)."""
         name = variant_name(source, defines)
         out = out_dir / name
         cmd = [glslang, "-V", "--target-env", "vulkan1.1", *[f"-D{k}={v}" for k, v in sorted(defines.items())],
@@ -136,11 +141,18 @@ def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val", out_d
         for step in (cmd, [spirv_val, "--target-env", "vulkan1.1", str(out)]):
             res = subprocess.run(step, capture_output=True, text=True)
             if res.returncode != 0:
-                sys.stderr.write(res.stdout + res.stderr)
-                print(f"error: {' '.join(step)} failed", file=sys.stderr)
-                return 1
-        entries[name] = {"source": source, "defines": defines, "source_sha256": source_digest(source),
-                         "spv_sha256": _file_digest(out)}
+                return name, (res.stdout + res.stderr, " ".join(step))
+        return name, {"source": source, "defines": defines, "source_sha256": source_digest(source),
+                      "spv_sha256": _file_digest(out)}
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        done = list(pool.map(lambda v: compile_one(*v), variants()))
+    for _, entry in done:
+        if isinstance(entry, tuple):
+            sys.stderr.write(entry[0])
+            print(f"error: {entry[1]} failed", file=sys.stderr)
+            return 1
+    entries = dict(sorted(done))
     for old in out_dir.glob("*.spv"):
         if old.name not in entries:
             old.unlink()

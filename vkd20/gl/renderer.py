@@ -52,7 +52,8 @@ from vkd20.scene.schema import Scene, validated
 
 GL_PACKAGES = "libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri"
 COLOR_VIEWS = ("shaded", "albedo")
-ATTRIBUTE_NAMES = {0: "Position", 1: "Normal", 2: "TexCoord", 3: "Tangent", 4: "PatchInfo", 5: "JacU", 6: "JacV"}
+ATTRIBUTE_NAMES = {0: "Position", 1: "Normal", 2: "TexCoord", 3: "Tangent", 4: "PatchInfo", 5: "JacU", 6: "JacV",
+                   7: "Color"}
 GL_SRGB8_ALPHA8, GL_RGBA8 = 0x8C43, 0x8058
 GL_RGBA32F, GL_FRAMEBUFFER_SRGB, GL_TEXTURE_CUBE_MAP_SEAMLESS = 0x8814, 0x8DB9, 0x884F
 GL_CW, GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R = 0x0900, 0x2802, 0x2803, 0x8072

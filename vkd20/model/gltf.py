@@ -7,9 +7,10 @@ A mirroring transform (negative determinant) flips the winding back to counter-c
 tangents' handedness with it. The material (vkd20/model/materials.py): baseColorTexture and baseColorFactor
 become albedo and base colour, normalTexture the normal map, the base colour texture's sampler the
 scene's sampler. What the renderer does not draw (skins, morph targets, other texture coordinate sets,
-metal-roughness and the other PBR maps, alphaMode BLEND, vertex colours, the emissive and occlusion textures,
-extensions, the file's cameras and animations) is said once, in one warning each. doubleSided, emissiveFactor
-(with KHR_materials_emissive_strength), the base colour's alpha and alphaMode MASK become material keys.
+metal-roughness and the other PBR maps, alphaMode BLEND, the emissive and occlusion textures, extensions,
+the file's cameras and animations) is said once, in one warning each. doubleSided, emissiveFactor (with
+KHR_materials_emissive_strength), the base colour's alpha, alphaMode MASK and COLOR_0 (Mesh.colors) become
+material keys.
 Embedded images (data URIs, buffer views) are written to a folder of this process's, removed at exit.
 """
 
@@ -75,6 +76,11 @@ def read_gltf(path: Path) -> Mesh:
     mesh = placed(p, uv, names, origin, unit, normals, reader.material(parts, notes))
     if normals is not None and all(x["t"] is not None for x in parts):
         mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
+    if any(x["c"] is not None for x in parts):        # white where a primitive has none
+        mesh.colors = np.concatenate([x["c"] if x["c"] is not None else np.ones(x["p"].shape[:2] + (4,))
+                                      for x in parts]).reshape(-1, 4)
+        m = mesh.material or MeshMaterial(path.name)
+        mesh.material = dataclasses.replace(m, vertex_colors=True)
     if notes:
         m = mesh.material or MeshMaterial(path.name)
         mesh.material = dataclasses.replace(m, warnings=(*m.warnings, *notes))
@@ -188,8 +194,6 @@ class _Reader:
         if prim.targets:
             once("targets", "morph targets are not supported: the base shape is drawn")
         a = prim.attributes
-        if getattr(a, "COLOR_0", None) is not None:
-            once("COLOR_0", "vertex colours (COLOR_0) are not drawn: the material's base colour is used")
         if a.POSITION is None:
             return None
         pos = self.accessor(a.POSITION)
@@ -210,7 +214,10 @@ class _Reader:
             uv = np.zeros((len(pos), 2))
         if getattr(a, "TEXCOORD_1", None) is not None:
             once("uv1", "texture coordinate sets other than TEXCOORD_0 are not used")
-        out = {"p": p[tri], "uv": uv[tri], "n": None, "t": None, "material": prim.material}
+        out = {"p": p[tri], "uv": uv[tri], "n": None, "t": None, "material": prim.material, "c": None}
+        if getattr(a, "COLOR_0", None) is not None:        # linear RGB or RGBA (normalized integers read as 0..1)
+            c = self.accessor(a.COLOR_0).astype(np.float64)
+            out["c"] = np.concatenate([c[:, :4], np.ones((len(c), 4 - min(c.shape[1], 4)))], axis=1)[tri]
         if a.NORMAL is not None:
             normal_matrix = np.linalg.inv(m3).T
             n = self.accessor(a.NORMAL) @ normal_matrix.T

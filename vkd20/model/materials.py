@@ -40,6 +40,7 @@ class MeshMaterial:
     emissive: tuple[float, float, float] | None = None       # linear: emissiveFactor x emissiveStrength
     alpha: float | None = None                               # baseColorFactor's alpha
     alpha_cutoff: float | None = None                        # alphaMode MASK's alphaCutoff (None: opaque)
+    vertex_colors: bool = False                              # the mesh has COLOR_0 (Mesh.colors)
 
 
 def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
@@ -147,8 +148,9 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
         mat["base_color"] = material.base_color
     if material.normal_scale is not None and scene.material.normal_scale == defaults.material.normal_scale:
         mat["normal_scale"] = material.normal_scale
-    if material.double_sided and scene.material.double_sided == defaults.material.double_sided:
-        mat["double_sided"] = True
+    for key in ("double_sided", "vertex_colors"):
+        if getattr(material, key) and getattr(scene.material, key) == getattr(defaults.material, key):
+            mat[key] = True
     for key in ("emissive", "alpha", "alpha_cutoff"):
         value = getattr(material, key)
         if value is not None and getattr(scene.material, key) == getattr(defaults.material, key):

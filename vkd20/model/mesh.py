@@ -44,6 +44,7 @@ class Mesh:
     file_normals: bool = False   # the normals are the file's own (OBJ vn, glTF NORMAL), not computed
     material: object = None      # vkd20.model.materials.MeshMaterial from the file's MTL or glTF material, or None
     jacobian: np.ndarray | None = None   # (3F, 8): the base surface's dP/du, 0, dP/dv, 0 (vkd20/relief/displaced.py)
+    colors: np.ndarray | None = None     # (3F, 4) linear RGBA per corner (glTF COLOR_0), or None
 
     def world_positions(self) -> np.ndarray:
         """(3F, 3) float64 positions in the world (the file's coordinates)."""
@@ -72,10 +73,10 @@ class Mesh:
         return self._tangents
 
     def vertex_data(self, with_tangents: bool, patch_info: np.ndarray | None = None,
-                    with_jacobian: bool = False) -> np.ndarray:
+                    with_jacobian: bool = False, with_colors: bool = False) -> np.ndarray:
         """Interleaved float32: position, normal, uv (+ tangent when normal mapping, + per-patch info for
-        adaptive tessellation, + the base Jacobian of a relief mesh), in the order of
-        vkd20.frame.plan.EXTRA_ATTRIBUTES."""
+        adaptive tessellation, + the base Jacobian of a relief mesh, + vertex colours, white where the mesh
+        has none), in the order of vkd20.frame.plan.EXTRA_ATTRIBUTES."""
         cols = [self.positions, self.normals, self.uvs]
         if with_tangents:
             cols.append(self.tangents())
@@ -83,6 +84,8 @@ class Mesh:
             cols.append(patch_info)
         if with_jacobian:
             cols.append(self.jacobian)
+        if with_colors:
+            cols.append(self.colors if self.colors is not None else np.ones((len(self.positions), 4)))
         return np.ascontiguousarray(np.concatenate(cols, axis=1), dtype=np.float32)
 
 

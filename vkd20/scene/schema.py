@@ -12,7 +12,8 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
     crease_angle = 30.0        # degrees: faces meeting at more stay sharp (the d20's meet at 41.8)
     [camera]   eye, target, up, fov_y, near, far, depth, fit
     [light]    position, color, intensity, ambient
-    [material] base_color, specular, shininess, double_sided, emissive, alpha, alpha_cutoff (+ effects' keys)
+    [material] base_color, specular, shininess, double_sided, emissive, alpha, alpha_cutoff, vertex_colors
+               (+ the keys effects declare)
     [sampler]  filter, mipmap, wrap, anisotropy
     [textures] (only keys effects declare)
 
@@ -80,7 +81,7 @@ class Light:
 # emissive: linear radiance added after lighting (glTF emissiveFactor x KHR_materials_emissive_strength);
 # alpha: the base colour's alpha, alpha_cutoff: glTF's MASK (fragments below it are not drawn; 0: opaque)
 _MATERIAL = (("base_color", (1.0, 1.0, 1.0)), ("specular", 0.35), ("shininess", 48.0), ("double_sided", False),
-             ("emissive", (0.0, 0.0, 0.0)), ("alpha", 1.0), ("alpha_cutoff", 0.0))
+             ("emissive", (0.0, 0.0, 0.0)), ("alpha", 1.0), ("alpha_cutoff", 0.0), ("vertex_colors", False))
 
 
 @dataclass(frozen=True)
@@ -199,7 +200,7 @@ _CHECKS = {
     "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
                  "shininess": lambda k, v: range_check(k, v, 0), "double_sided": bool_check,
                  "emissive": lambda k, v: vec3_check(k, v, 0), "alpha": lambda k, v: range_check(k, v, 0, 1),
-                 "alpha_cutoff": lambda k, v: range_check(k, v, 0, 1)},
+                 "alpha_cutoff": lambda k, v: range_check(k, v, 0, 1), "vertex_colors": bool_check},
     "sampler": {"filter": lambda k, v: choice_check(k, v, ("nearest", "linear")),
                 "mipmap": lambda k, v: choice_check(k, v, ("none", "nearest", "linear")),
                 "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
