@@ -554,6 +554,8 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
     g.extensionsUsed = ["KHR_materials_emissive_strength"]
     g.materials[0].alphaMode, g.materials[0].alphaCutoff = "MASK", 0.25
     g.cameras = [pygltflib.Camera(type="perspective", perspective=pygltflib.Perspective(yfov=0.8, znear=0.1))]
+    g.nodes.append(pygltflib.Node(camera=0, name="eye", translation=[0.0, 0.0, 4.0]))
+    g.scenes[0].nodes.append(len(g.nodes) - 1)
     g.animations = [pygltflib.Animation(channels=[], samplers=[])]
     g.save(str(path))
     material = read_gltf(path).material
@@ -562,7 +564,7 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
     warnings = material.warnings
     assert not [w for w in warnings if any(k in w for k in ("doubleSided", "emissive", "alphaMode", "extension",
                                                             "COLOR_0"))]
-    for what in ("1 camera(s) are not used", "1 animation(s)"):
+    for what in ("the file has 1 camera(s) ('eye'): the scene's camera is used unless camera.gltf", "1 animation(s)"):
         assert len([w for w in warnings if what in w]) == 1, (what, warnings)
     g.materials[0].alphaMode = "BLEND"
     g.save(str(path))

@@ -361,3 +361,57 @@ def test_vertex_colours_with_tessellation_are_one_warning(renderer, tmp_path):
     res = renderer.render(s, precision="8bit")
     assert [w for w in res.sidecar["warnings"] if "vertex colours are not drawn" in w]
     assert not any("VERTEX_COLOR" in x for x in res.sidecar["shaders"])
+
+
+# ---- a glTF's own cameras (camera.gltf) -----------------------------------------------------------------
+
+def _die_with_cameras(tmp_path):
+    """The die as glTF with two perspective camera nodes: 'front' at (0, 0, 5) looking down -Z, and 'side'
+    at (5, 0, 0) turned 90 degrees about Y (its -Z then points down -X), yfov 0.6 rad, planes 0.1 and 100."""
+    import math
+
+    import pygltflib
+
+    from vkd20.model.gltf import write_gltf
+    from vkd20.model.mesh import d20
+
+    path = tmp_path / "die-cameras.gltf"
+    write_gltf(d20(), path)
+    g = pygltflib.GLTF2().load(str(path))
+    g.cameras = [pygltflib.Camera(name=n, type="perspective",
+                                  perspective=pygltflib.Perspective(yfov=0.6, znear=0.1, zfar=100.0))
+                 for n in ("front", "side")]
+    s = math.sin(math.pi / 4)
+    g.nodes += [pygltflib.Node(camera=0, translation=[0.0, 0.0, 5.0]),
+                pygltflib.Node(camera=1, translation=[5.0, 0.0, 0.0], rotation=[0.0, s, 0.0, s])]
+    g.scenes[0].nodes = [0, 1, 2]
+    g.save(str(path))
+    return path
+
+
+@pytest.mark.parametrize("pick,eye", [(0, (0.0, 0.0, 5.0)), ("side", (5.0, 0.0, 0.0))])
+def test_a_gltf_camera_picked_by_index_or_name_is_the_scene_camera_it_describes(renderer, tmp_path, pick, eye):
+    """camera.gltf: the node's position, its -Z and +Y, yfov and planes make the same frame as that camera
+    written out as scene keys; the target lies on its axis at the model's depth."""
+    path = _die_with_cameras(tmp_path)
+    base = with_overrides(load_scene("model"), mesh=str(path), size=[64, 64], samples=1)
+    got = renderer.render(with_overrides(base, camera={"gltf": pick}), precision="8bit")
+    cam = got.sidecar["scene"]["camera"]
+    np.testing.assert_allclose(cam["eye"], eye, atol=1e-9)
+    np.testing.assert_allclose(cam["target"], (0.0, 0.0, 0.0), atol=1e-9)       # the die's centre, on the axis
+    assert abs(cam["fov_y"] - np.degrees(0.6)) < 1e-9 and cam["near"] == 0.1 and cam["far"] == 100.0
+    want = renderer.render(with_overrides(base, camera={"fit": False, "eye": list(eye), "target": [0.0, 0.0, 0.0],
+                                                        "up": [0.0, 1.0, 0.0], "fov_y": float(np.degrees(0.6)),
+                                                        "near": 0.1, "far": 100.0},
+                                          light={"position": got.sidecar["scene"]["light"]["position"]}),
+                           precision="8bit")
+    assert np.abs(got.rgba8.astype(int) - want.rgba8.astype(int)).max() <= 1
+    assert (got.rgba8[..., 3] > 0).mean() > 0.05
+
+
+def test_a_camera_the_model_does_not_have_is_a_one_line_error(tmp_path, capsys):
+    path = _die_with_cameras(tmp_path)
+    code = main(["render", str(path), "--set", "camera.gltf=7", "--size", "32x32", "-o", str(tmp_path / "x.png")])
+    err = capsys.readouterr().err
+    assert code == 2 and "camera.gltf: the model has no camera 7 (its 2: 'front', 'side')" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()

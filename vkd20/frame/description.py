@@ -199,7 +199,7 @@ class FramePlanner:
     def own_scene(self, scene: Scene, on_stale: Callable[[Callable], None] = lambda stale: None) -> Scene:
         """A model's scene with its `effects = "auto"` and `camera.fit` resolved from its mesh (vkd20/scene/framing.py),
         before anything is planned from it; other scenes as they are. on_stale as for prepare()."""
-        if scene.effects != (AUTO_EFFECTS,) and not scene.camera.fit:
+        if scene.effects != (AUTO_EFFECTS,) and not scene.camera.fit and scene.camera.gltf == "":
             return scene
         return model_scene(scene, self._file_mesh(scene, on_stale)[1])
 

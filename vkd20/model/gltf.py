@@ -76,6 +76,7 @@ def read_gltf(path: Path) -> Mesh:
     mesh = placed(p, uv, names, origin, unit, normals, reader.material(parts, notes))
     if normals is not None and all(x["t"] is not None for x in parts):
         mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
+    mesh.cameras = [_camera_keys(c, mesh) for c in reader.cameras]
     if any(x["c"] is not None for x in parts):        # white where a primitive has none
         mesh.colors = np.concatenate([x["c"] if x["c"] is not None else np.ones(x["p"].shape[:2] + (4,))
                                       for x in parts]).reshape(-1, 4)
@@ -91,6 +92,7 @@ class _Reader:
     def __init__(self, g, path: Path):
         self.g, self.path = g, path
         self._buffers: dict[int, bytes] = {}
+        self.cameras: list[dict] = []         # the scene's perspective camera nodes (_camera)
 
     # ---- data ------------------------------------------------------------------------------------
     def buffer(self, index: int) -> bytes:
@@ -156,6 +158,20 @@ class _Reader:
             yield node, world
             stack.extend((c, world) for c in reversed(node.children or []))
 
+    def _camera(self, node, world: np.ndarray, once) -> None:
+        """A perspective camera node as the scene's camera keys: the eye at the node, looking down its -Z
+        with its +Y up (glTF's convention), yfov in degrees, znear, zfar (none: an infinite far plane)."""
+        cam = self.g.cameras[node.camera]
+        if cam.type != "perspective" or cam.perspective is None:
+            once(f"camera{node.camera}", f"camera {node.camera} is {cam.type}: only perspective cameras are used")
+            return
+        axes = world[:3, :3] / np.maximum(np.linalg.norm(world[:3, :3], axis=0), 1e-300)   # scale left out
+        p = cam.perspective
+        self.cameras.append({"name": cam.name or node.name or f"camera {len(self.cameras)}",
+                             "eye": world[:3, 3].copy(), "forward": -axes[:, 2], "up": axes[:, 1],
+                             "fov_y": float(np.degrees(p.yfov)), "near": float(p.znear),
+                             "far": float(p.zfar) if p.zfar is not None else float("inf")})
+
     def triangles(self, notes: list[str]) -> list[dict]:
         parts, said = [], set()
 
@@ -165,6 +181,8 @@ class _Reader:
                 notes.append(f"{self.path}: {text}")
 
         for node, world in self.nodes():
+            if node.camera is not None:
+                self._camera(node, world, once)
             if node.skin is not None:
                 once("skin", "skins are not supported: the mesh is drawn in its bind pose")
             if node.mesh is None:
@@ -178,9 +196,10 @@ class _Reader:
         for ext in self.g.extensionsUsed or []:
             if ext not in SUPPORTED_EXTENSIONS:
                 once(ext, f"extension {ext} is not supported: ignored")
-        if self.g.cameras:
-            once("cameras", f"the file's {len(self.g.cameras)} camera(s) are not used: the scene's camera is "
-                            "(fitted to the model by default)")
+        if self.cameras:
+            names = ", ".join(repr(c["name"]) for c in self.cameras)
+            once("cameras", f"the file has {len(self.cameras)} camera(s) ({names}): the scene's camera is used "
+                            "unless camera.gltf names one")
         if self.g.animations:
             once("animations", f"the file's {len(self.g.animations)} animation(s) are not played: the nodes' "
                                "rest pose is drawn")
@@ -306,6 +325,15 @@ class _Reader:
             notes.append(f"{self.path}: {what} {file.name} is missing: the scene's texture is used")
             return None, None
         return file, (_sampler(self.g.samplers[tex.sampler], notes, self.path) if tex.sampler is not None else {})
+
+
+def _camera_keys(c: dict, mesh: Mesh) -> dict:
+    """A file camera as scene camera keys; the target on its axis, as deep as the model's centre (what
+    --camera and turntables orbit), or one unit ahead where the model is behind it."""
+    depth = float(np.dot(np.asarray(mesh.origin) - c["eye"], c["forward"]))
+    target = c["eye"] + c["forward"] * (depth if depth > 0 else 1.0)
+    return {"name": c["name"], "eye": tuple(map(float, c["eye"])), "target": tuple(map(float, target)),
+            "up": tuple(map(float, c["up"])), "fov_y": c["fov_y"], "near": c["near"], "far": c["far"]}
 
 
 def _local(node) -> np.ndarray:

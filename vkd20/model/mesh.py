@@ -45,6 +45,7 @@ class Mesh:
     material: object = None      # vkd20.model.materials.MeshMaterial from the file's MTL or glTF material, or None
     jacobian: np.ndarray | None = None   # (3F, 8): the base surface's dP/du, 0, dP/dv, 0 (vkd20/relief/displaced.py)
     colors: np.ndarray | None = None     # (3F, 4) linear RGBA per corner (glTF COLOR_0), or None
+    cameras: list = field(default_factory=list)   # a glTF's cameras as scene camera keys, with "name"
 
     def world_positions(self) -> np.ndarray:
         """(3F, 3) float64 positions in the world (the file's coordinates)."""

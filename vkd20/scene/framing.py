@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vkd20.errors import UserError
 from vkd20.model.materials import MeshMaterial
 from vkd20.model.mesh import Mesh
 from vkd20.scene.schema import AUTO_EFFECTS, Scene, with_overrides
@@ -53,11 +54,29 @@ def fitted_camera(scene: Scene, mesh: Mesh) -> dict:
             "camera_far": cam.far * unit, "camera_fit": False, "light_position": world(scene.light.position)}
 
 
+def file_camera(scene: Scene, mesh: Mesh) -> dict:
+    """`camera.gltf`: the model's own camera, by index or name, as scene keys (world units; no fit)."""
+    wanted = scene.camera.gltf
+    names = [c["name"] for c in mesh.cameras]
+    if isinstance(wanted, int):
+        found = mesh.cameras[wanted] if wanted < len(mesh.cameras) else None
+    else:
+        found = next((c for c in mesh.cameras if c["name"] == wanted), None)
+    if found is None:
+        has = f"its {len(names)}: {', '.join(map(repr, names))}" if names else "it has none"
+        raise UserError(f"camera.gltf: the model has no camera {wanted!r} ({has})")
+    return {**{f"camera_{k}": v for k, v in found.items() if k != "name"}, "camera_fit": False}
+
+
 def model_scene(scene: Scene, mesh: Mesh) -> Scene:
     """The scene with its model's keys resolved (itself when it has none to resolve)."""
     changes: dict = {}
     if scene.effects == (AUTO_EFFECTS,):
         changes.update(auto_effects(mesh.material))
-    if scene.camera.fit:
+    if scene.camera.gltf != "":
+        changes.update(file_camera(scene, mesh))
+        if scene.camera.fit:              # the light as fitted; the file's camera replaces the fitted one
+            changes["light_position"] = fitted_camera(scene, mesh)["light_position"]
+    elif scene.camera.fit:
         changes.update(fitted_camera(scene, mesh))
     return with_overrides(scene, origin="the model's scene", **changes) if changes else scene

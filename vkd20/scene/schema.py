@@ -52,6 +52,13 @@ DEPTH_MODES = ("reversed", "standard")
 DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
 
 
+def _file_camera_check(key: str, v: Any):
+    """camera.gltf: "" (none), an index (an integer from 0) or a camera's name."""
+    if isinstance(v, bool) or not (isinstance(v, str) or (isinstance(v, int) and v >= 0)):
+        raise UserError(f"{key}: expected a camera's index (0, 1, ...) or name, got {show(v)}")
+    return v
+
+
 @dataclass(frozen=True)
 class Camera:
     eye: Vec3 = (1.6, 1.25, 3.45)
@@ -67,6 +74,9 @@ class Camera:
     # mesh's bounding sphere in units of its radius, so a model of any size and place is framed alike
     # (the `model` preset; vkd20/scene/framing.py)
     fit: bool = False
+    # a glTF model's own camera, by index (0, 1, ...) or name: its eye, direction, up, field of view and
+    # planes replace these (and fit); "" for none (vkd20/scene/framing.py)
+    gltf: Any = ""
 
 
 @dataclass(frozen=True)
@@ -194,7 +204,8 @@ _CHECKS = {
                "fov_y": lambda k, v: range_check(k, v, MIN_FOV, 179),
                "near": lambda k, v: length_check(k, v, positive=True),
                "far": lambda k, v: length_check(k, v, positive=True, infinite=True),
-               "depth": lambda k, v: choice_check(k, v, DEPTH_MODES), "fit": bool_check},
+               "depth": lambda k, v: choice_check(k, v, DEPTH_MODES), "fit": bool_check,
+               "gltf": lambda k, v: _file_camera_check(k, v)},
     "light": {"position": point_check, "color": lambda k, v: vec3_check(k, v, 0),
               "intensity": lambda k, v: range_check(k, v, 0), "ambient": lambda k, v: vec3_check(k, v, 0)},
     "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
