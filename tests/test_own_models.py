@@ -415,3 +415,17 @@ def test_a_camera_the_model_does_not_have_is_a_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "camera.gltf: the model has no camera 7 (its 2: 'front', 'side')" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()
+
+
+def test_a_models_parse_counts_in_its_frames_mesh_phase(renderer, tmp_path):
+    """`render MODEL` reads the mesh before the frame is planned (its effects and framing come from it):
+    that parse is still the frame's one-time mesh work in the sidecar and --profile (it was lost, 0.003 ms)."""
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+
+    path = tmp_path / "sphere.glb"
+    write_gltf(samples.sphere(48, 96), path)                 # 9 k triangles: milliseconds to read
+    res = renderer.render(with_overrides(load_scene("model"), mesh=str(path), size=[32, 32]), precision="8bit")
+    assert res.sidecar["timings"]["mesh_ms"] > 1.0
+    again = renderer.render(with_overrides(load_scene("model"), mesh=str(path), size=[32, 32]), precision="8bit")
+    assert again.sidecar["timings"].get("mesh_ms", 0.0) < res.sidecar["timings"]["mesh_ms"] / 10   # cached

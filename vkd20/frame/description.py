@@ -147,6 +147,7 @@ class FramePlanner:
         self.meshes: Cache = Cache("CPU meshes", max_items=limits.MAX_CPU_MESHES, max_cost=limits.CPU_MESH_BUDGET,
                                    cost=cpu_bytes, close=lambda m: None)
         self.phases: Counter = Counter()      # one-time work (ms) the last frame paid for: see timed()
+        self._own_scene_phases: Counter = Counter()    # own_scene's (the model's parse), for the next prepare
 
     def timed(self, phase: str, create: Callable):
         return timed(self.phases, phase, create)
@@ -160,7 +161,7 @@ class FramePlanner:
         the back end made from its old version; on_plan(plan, scene, gpu scene, files): the plan, the scenes
         and the effects' file keys (Frame.files) are final, before the patch info and the per-view
         prediction (a back end starts what needs only them: vkd20/gpu/warmup.py, vkd20/gl/textures.py)."""
-        self.phases = Counter()
+        self.phases, self._own_scene_phases = self._own_scene_phases, Counter()   # a model's parse is this frame's
         self.meshes.begin_frame()
         plan = plan if plan is not None else make_plan(scene)
         owner = next((e for e in plan.active if e.tessellation), None) if plan.tessellated else None
@@ -201,6 +202,7 @@ class FramePlanner:
         before anything is planned from it; other scenes as they are. on_stale as for prepare()."""
         if scene.effects != (AUTO_EFFECTS,) and not scene.camera.fit and scene.camera.gltf == "":
             return scene
+        self.phases = self._own_scene_phases = Counter()        # prepare() carries them into the frame's
         return model_scene(scene, self._file_mesh(scene, on_stale)[1])
 
     def _file_mesh(self, scene: Scene, on_stale) -> tuple[tuple, Mesh]:
