@@ -429,3 +429,47 @@ def test_a_models_parse_counts_in_its_frames_mesh_phase(renderer, tmp_path):
     assert res.sidecar["timings"]["mesh_ms"] > 1.0
     again = renderer.render(with_overrides(load_scene("model"), mesh=str(path), size=[32, 32]), precision="8bit")
     assert again.sidecar["timings"].get("mesh_ms", 0.0) < res.sidecar["timings"]["mesh_ms"] / 10   # cached
+
+
+# ---- KHR_texture_transform ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("ext", [{"offset": [0.5, 0.0], "scale": [0.5, 1.0]},
+                                 {"offset": [0.0, 1.0], "rotation": 1.5707963267948966},
+                                 {"offset": [0.25, 0.25], "rotation": 0.5, "scale": [0.5, 0.5]}])
+def test_the_base_colour_textures_transform_is_the_extensions_matrix(renderer, tmp_path, ext):
+    """KHR_texture_transform on baseColorTexture: each pixel of the face-on quad shows the texel that the
+    extension's own matrix (offset x rotation x scale on glTF's top-left uvs, computed here without our
+    v-up conversion) maps its uv to; the four colours' quadrants of the texture, away from their borders."""
+    import pygltflib
+
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+
+    samples.quadrant_texture(tmp_path / "four.png")
+    path = tmp_path / "transformed.gltf"
+    write_gltf(samples.orientation_quad(), path, albedo=tmp_path / "four.png")
+    g = pygltflib.GLTF2().load(str(path))
+    g.materials[0].pbrMetallicRoughness.baseColorTexture.extensions = {"KHR_texture_transform": ext}
+    g.extensionsUsed = ["KHR_texture_transform"]
+    g.save(str(path))
+    res = renderer.render(with_overrides(_face_on(path), view="albedo", sampler={"filter": "nearest"}),
+                          precision="8bit")
+    assert not [w for w in res.sidecar.get("warnings", []) if "KHR_texture_transform" in w]
+    rgb = res.rgba8[..., :3].astype(int)
+    n = rgb.shape[0]
+    c = (np.arange(n) + 0.5) / (n / 2) - 1.0
+    x, y = np.meshgrid(c * 3 * np.tan(np.radians(30)), -c * 3 * np.tan(np.radians(30)))
+    gu, gv = (x + 1) / 2, 1 - (y + 1) / 2                               # glTF's uv: v down from the top
+    (ox, oy), r = ext.get("offset", (0, 0)), ext.get("rotation", 0.0)
+    sx, sy = ext.get("scale", (1, 1))
+    cr, sr = np.cos(r), np.sin(r)
+    s = cr * sx * gu + sr * sy * gv + ox                                # T = translation rotation scale
+    t = -sr * sx * gu + cr * sy * gv + oy
+    inside = (np.abs(x) < 0.95) & (np.abs(y) < 0.95) & (s > 0.02) & (s < 0.98) & (t > 0.02) & (t < 0.98)
+    inside &= (np.abs(s - 0.5) > 0.03) & (np.abs(t - 0.5) > 0.03)
+    assert inside.sum() > 200
+    q = samples.QUADRANTS
+    want = np.where(((t < 0.5) & (s < 0.5))[..., None], q["top left"],
+                    np.where(((t < 0.5) & (s >= 0.5))[..., None], q["top right"],
+                             np.where((s < 0.5)[..., None], q["bottom left"], q["bottom right"])))
+    assert np.abs(rgb - want)[inside].max() <= 3

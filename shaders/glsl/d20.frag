@@ -151,6 +151,9 @@ Relief parallax(vec3 n) {
 
 #ifdef TEXTURE
 layout(set = 0, binding = 1) uniform sampler2D albedo_map;     // sRGB format: decoded to linear
+// material.uv_transform (glTF KHR_texture_transform): the albedo's uv, and a footprint's, through its 2x3 map
+vec2 albedo_uv(vec2 t) { return vec2(dot(u.albedo_u.xyz, vec3(t, 1.0)), dot(u.albedo_v.xyz, vec3(t, 1.0))); }
+vec2 albedo_duv(vec2 d) { return vec2(dot(u.albedo_u.xy, d), dot(u.albedo_v.xy, d)); }
 layout(constant_id = 11) const int ALBEDO_LOD_FREE = 0;        // no mips, no anisotropy: the footprint decides nothing
 #endif
 #ifdef ENVMAP
@@ -228,10 +231,11 @@ void main() {
 #ifdef SHIFTED_UV
     // the footprint of the unshifted uv: the shifted one jumps between march steps
     // (none needed where the sampler has no mips and no anisotropy: vkd20/effects/texture.py)
-    vec4 tex = ALBEDO_LOD_FREE != 0 ? textureLod(albedo_map, uv, 0.0)
-                                    : textureGrad(albedo_map, uv, dFdx(fTexCoord), dFdy(fTexCoord));
+    vec4 tex = ALBEDO_LOD_FREE != 0 ? textureLod(albedo_map, albedo_uv(uv), 0.0)
+                                    : textureGrad(albedo_map, albedo_uv(uv), albedo_duv(dFdx(fTexCoord)),
+                                                  albedo_duv(dFdy(fTexCoord)));
 #else
-    vec4 tex = texture(albedo_map, fTexCoord);
+    vec4 tex = texture(albedo_map, albedo_uv(fTexCoord));
 #endif
     albedo *= tex.rgb;
     if (u.material.w > 0.5) shininess = 1.0 + tex.r * 100.0;  // the lab's variant

@@ -24,4 +24,6 @@ layout(std140, set = 0, binding = 0) uniform Frame {
                           // z depth view writes the eye-space depth itself (render(depth=True))
     vec4 emission;        // rgb: the linear radiance the surface emits (glTF emissiveFactor x emissiveStrength)
     vec4 coverage;        // x the base colour's alpha (alphaMode MASK compares it with ALPHA_CUTOFF, d20.frag)
+    vec4 albedo_u;        // the albedo's uv transform (glTF KHR_texture_transform, in our v-up uvs):
+    vec4 albedo_v;        // u' = dot(albedo_u.xyz, (u, v, 1)), v' = dot(albedo_v.xyz, (u, v, 1))
 } u;

@@ -19,7 +19,7 @@ FIELDS = (("model", "mat4"), ("view", "mat4"), ("proj", "mat4"), ("normal_matrix
           ("ndc_to_ray", "mat4"), ("eye", "vec4"), ("light_pos", "vec4"), ("light_color", "vec4"),
           ("ambient", "vec4"), ("base_color", "vec4"), ("material", "vec4"), ("depth_range", "vec4"),
           ("tess", "vec4"), ("disp_kernel", "vec4"), ("viewport", "vec4"), ("modes", "ivec4"),
-          ("emission", "vec4"), ("coverage", "vec4"))
+          ("emission", "vec4"), ("coverage", "vec4"), ("albedo_u", "vec4"), ("albedo_v", "vec4"))
 _SIZES = {"mat4": 64, "vec4": 16, "ivec4": 16}
 OFFSETS = dict(zip((n for n, _ in FIELDS), np.cumsum([0] + [_SIZES[t] for _, t in FIELDS[:-1]]).tolist(),
                    strict=True))
@@ -59,9 +59,7 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         "disp_kernel": (0.0, 0.0, 0.0, 0.0),
         "viewport": (float(scene.size[0]), float(scene.size[1]), 0.0, max_level),
         "modes": (VIEWS.index(scene.view), 0, int(raw_depth), 0),
-        # glTF's emission (linear, added after lighting) and base alpha (the MASK cutoff is a constant, plan.py)
-        "emission": (*m.emissive, 0.0),
-        "coverage": (m.alpha, 0.0, 0.0, 0.0),
+        **_gltf_material(m),
     }
     frame = {"tess_levels": tess_levels, "max_level": max_level}
     # Every effect's members, on or off: one block for all variants; the effects that are on come last, so
@@ -86,6 +84,13 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
             data = v.astype(np.float32).tobytes()
         raw[OFFSETS[name]:OFFSETS[name] + len(data)] = data
     return bytes(raw)
+
+
+def _gltf_material(m) -> dict:
+    """glTF's emission (linear, added after lighting), base alpha (the MASK cutoff is a specialization
+    constant, vkd20/frame/plan.py) and the base colour texture's uv transform."""
+    return {"emission": (*m.emissive, 0.0), "coverage": (m.alpha, 0.0, 0.0, 0.0),
+            "albedo_u": (*m.uv_transform[:3], 0.0), "albedo_v": (*m.uv_transform[3:], 0.0)}
 
 
 PUSH_MVP_BYTES = 128        # d20.vert's Push block under PUSH_MVP: mat4 model, mat4 view_proj

@@ -38,7 +38,8 @@ MIN_FILTER = {9728: ("nearest", "none"), 9729: ("linear", "none"), 9984: ("neare
               9985: ("linear", "nearest"), 9986: ("nearest", "linear"), 9987: ("linear", "linear")}
 _IMAGES: list[Path] = []
 EMISSIVE_STRENGTH = "KHR_materials_emissive_strength"
-SUPPORTED_EXTENSIONS = frozenset({EMISSIVE_STRENGTH})
+TEXTURE_TRANSFORM = "KHR_texture_transform"
+SUPPORTED_EXTENSIONS = frozenset({EMISSIVE_STRENGTH, TEXTURE_TRANSFORM})
 
 
 def read_gltf(path: Path) -> Mesh:
@@ -262,7 +263,7 @@ class _Reader:
             notes.append(f"{self.path}: the mesh uses {len(used)} materials; one material per scene: {name!r} is "
                          "used for the whole mesh")
         pbr = mat.pbrMetallicRoughness
-        albedo = sampler = None
+        albedo = sampler = transform = None
         base = None
         metallic = roughness = 1.0                     # glTF's defaults, with or without the pbr table
         if pbr is not None:
@@ -270,6 +271,7 @@ class _Reader:
                 base = linear_to_srgb(pbr.baseColorFactor[:3])
             if pbr.baseColorTexture is not None:
                 albedo, sampler = self._texture(pbr.baseColorTexture, "baseColorTexture", notes)
+                transform = uv_transform((pbr.baseColorTexture.extensions or {}).get(TEXTURE_TRANSFORM))
             metallic = 1.0 if pbr.metallicFactor is None else float(pbr.metallicFactor)
             roughness = 1.0 if pbr.roughnessFactor is None else float(pbr.roughnessFactor)
             if pbr.metallicRoughnessTexture is not None or metallic > 0:
@@ -277,12 +279,16 @@ class _Reader:
         normal, normal_scale = None, None
         if mat.normalTexture is not None:
             normal, _ = self._texture(mat.normalTexture, "normalTexture", notes)
+            if TEXTURE_TRANSFORM in (mat.normalTexture.extensions or {}):
+                notes.append(f"{self.path}: normalTexture's {TEXTURE_TRANSFORM} is not applied (only the base "
+                             "colour texture's is)")
             normal_scale = float(mat.normalTexture.scale if mat.normalTexture.scale is not None else 1.0)
         for what in ("occlusionTexture", "emissiveTexture"):
             if getattr(mat, what) is not None:
                 notes.append(f"{self.path}: {what} is not supported: ignored")
         return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
-                            roughness=roughness, double_sided=bool(mat.doubleSided), **self._surface(mat, notes))
+                            roughness=roughness, double_sided=bool(mat.doubleSided), uv_transform=transform,
+                            **self._surface(mat, notes))
 
     def _surface(self, mat, notes: list[str]) -> dict:
         """Emission (emissiveFactor x KHR_materials_emissive_strength, linear), the base colour's alpha and
@@ -325,6 +331,23 @@ class _Reader:
             notes.append(f"{self.path}: {what} {file.name} is missing: the scene's texture is used")
             return None, None
         return file, (_sampler(self.g.samplers[tex.sampler], notes, self.path) if tex.sampler is not None else {})
+
+
+def uv_transform(ext: dict | None) -> tuple[float, ...] | None:
+    """KHR_texture_transform's offset, rotation and scale as the 2x3 map of our v-up uvs (material.uv_transform).
+
+    The extension's matrix acts on glTF's uvs (v down): T = translation(offset) rotation(r) scale(s), with
+    rotation [[cos r, sin r], [-sin r, cos r]]. Ours are F(glTF's), F: (u, v) -> (u, 1 - v), its own inverse,
+    so our map is F T F."""
+    if not ext:
+        return None
+    (ox, oy), r, (sx, sy) = ext.get("offset", (0.0, 0.0)), float(ext.get("rotation", 0.0)), ext.get("scale", (1, 1))
+    c, s = np.cos(r), np.sin(r)
+    t = np.array([[1, 0, ox], [0, 1, oy], [0, 0, 1]]) @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]]) \
+        @ np.diag([sx, sy, 1.0])
+    flip = np.array([[1.0, 0, 0], [0, -1, 1], [0, 0, 1]])
+    m = flip @ t @ flip
+    return tuple(float(x) for x in m[:2].ravel())
 
 
 def _camera_keys(c: dict, mesh: Mesh) -> dict:

@@ -41,6 +41,7 @@ class MeshMaterial:
     alpha: float | None = None                               # baseColorFactor's alpha
     alpha_cutoff: float | None = None                        # alphaMode MASK's alphaCutoff (None: opaque)
     vertex_colors: bool = False                              # the mesh has COLOR_0 (Mesh.colors)
+    uv_transform: tuple[float, ...] | None = None            # the albedo's KHR_texture_transform, our uvs
 
 
 def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
@@ -151,7 +152,7 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
     for key in ("double_sided", "vertex_colors"):
         if getattr(material, key) and getattr(scene.material, key) == getattr(defaults.material, key):
             mat[key] = True
-    for key in ("emissive", "alpha", "alpha_cutoff"):
+    for key in ("emissive", "alpha", "alpha_cutoff", "uv_transform"):
         value = getattr(material, key)
         if value is not None and getattr(scene.material, key) == getattr(defaults.material, key):
             mat[key] = value

@@ -52,6 +52,13 @@ DEPTH_MODES = ("reversed", "standard")
 DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
 
 
+def _uv_transform_check(key: str, v: Any) -> tuple[float, ...]:
+    """material.uv_transform: six numbers, the rows (a, b, c), (d, e, f) of u' = a u + b v + c, v' = d u + e v + f."""
+    if not isinstance(v, list | tuple) or len(v) != 6:
+        raise UserError(f"{key}: expected 6 numbers (the rows of a 2x3 uv transform), got {show(v)}")
+    return tuple(range_check(f"{key}[{i}]", x) for i, x in enumerate(v))
+
+
 def _file_camera_check(key: str, v: Any):
     """camera.gltf: "" (none), an index (an integer from 0) or a camera's name."""
     if isinstance(v, bool) or not (isinstance(v, str) or (isinstance(v, int) and v >= 0)):
@@ -91,7 +98,9 @@ class Light:
 # emissive: linear radiance added after lighting (glTF emissiveFactor x KHR_materials_emissive_strength);
 # alpha: the base colour's alpha, alpha_cutoff: glTF's MASK (fragments below it are not drawn; 0: opaque)
 _MATERIAL = (("base_color", (1.0, 1.0, 1.0)), ("specular", 0.35), ("shininess", 48.0), ("double_sided", False),
-             ("emissive", (0.0, 0.0, 0.0)), ("alpha", 1.0), ("alpha_cutoff", 0.0), ("vertex_colors", False))
+             ("emissive", (0.0, 0.0, 0.0)), ("alpha", 1.0), ("alpha_cutoff", 0.0), ("vertex_colors", False),
+             # the albedo's uv transform, rows of a 2x3 affine map in our v-up uvs (KHR_texture_transform)
+             ("uv_transform", (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)))
 
 
 @dataclass(frozen=True)
@@ -211,7 +220,8 @@ _CHECKS = {
     "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
                  "shininess": lambda k, v: range_check(k, v, 0), "double_sided": bool_check,
                  "emissive": lambda k, v: vec3_check(k, v, 0), "alpha": lambda k, v: range_check(k, v, 0, 1),
-                 "alpha_cutoff": lambda k, v: range_check(k, v, 0, 1), "vertex_colors": bool_check},
+                 "alpha_cutoff": lambda k, v: range_check(k, v, 0, 1), "vertex_colors": bool_check,
+                 "uv_transform": _uv_transform_check},
     "sampler": {"filter": lambda k, v: choice_check(k, v, ("nearest", "linear")),
                 "mipmap": lambda k, v: choice_check(k, v, ("none", "nearest", "linear")),
                 "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
