@@ -255,7 +255,10 @@ def cmd_export_mesh(args: argparse.Namespace) -> int:
                        metallic=0.0 if m.metallic is None else m.metallic,
                        roughness=1.0 if m.roughness is None else m.roughness, double_sided=m.double_sided,
                        emissive=m.emissive, alpha_cutoff=m.alpha_cutoff)
-    report(list(mesh.material.warnings) if mesh.material is not None else [], [])
+    warnings = list(mesh.material.warnings) if mesh.material is not None else []
+    if mesh.material is not None and mesh.material.uv_transform is not None and suffix != ".obj":
+        warnings.append(f"{out}: the base colour texture's KHR_texture_transform is not written")
+    report(warnings, [])
     print(out)
     return 0
 
