@@ -473,3 +473,41 @@ def test_the_base_colour_textures_transform_is_the_extensions_matrix(renderer, t
                     np.where(((t < 0.5) & (s >= 0.5))[..., None], q["top right"],
                              np.where((s < 0.5)[..., None], q["bottom left"], q["bottom right"])))
     assert np.abs(rgb - want)[inside].max() <= 3
+
+
+def test_a_base_colour_texture_that_names_texcoord_1_is_read_through_it(renderer, tmp_path):
+    """baseColorTexture.texCoord = 1: the mesh's uvs are TEXCOORD_1 (here the real mapping, TEXCOORD_0 all
+    zero), so the quad renders as the plain TEXCOORD_0 quad does; with texCoord 0 it is one texel's colour."""
+    import base64
+
+    import pygltflib
+
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+
+    samples.quadrant_texture(tmp_path / "four.png")
+    plain = tmp_path / "plain.gltf"
+    write_gltf(samples.orientation_quad(), plain, albedo=tmp_path / "four.png")
+    g = pygltflib.GLTF2().load(str(plain))
+    blob = base64.b64decode(g.buffers[0].uri.split(",", 1)[1])
+    zeros = np.zeros((6, 2), np.float32).tobytes()
+    g.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(zeros)))
+    g.accessors.append(pygltflib.Accessor(bufferView=len(g.bufferViews) - 1, componentType=5126, count=6,
+                                          type="VEC2"))
+    blob += zeros
+    g.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+    g.buffers[0].byteLength = len(blob)
+    attrs = g.meshes[0].primitives[0].attributes
+    attrs.TEXCOORD_1, attrs.TEXCOORD_0 = attrs.TEXCOORD_0, len(g.accessors) - 1      # the mapping moved to set 1
+    two = tmp_path / "two.gltf"
+    g.materials[0].pbrMetallicRoughness.baseColorTexture.texCoord = 1
+    g.save(str(two))
+    want = renderer.render(with_overrides(_face_on(plain), view="albedo"), precision="8bit")
+    got = renderer.render(with_overrides(_face_on(two), view="albedo"), precision="8bit")
+    assert not [w for w in got.sidecar.get("warnings", []) if "TEXCOORD" in w]
+    assert np.abs(got.rgba8.astype(int) - want.rgba8.astype(int)).max() <= 1
+    g.materials[0].pbrMetallicRoughness.baseColorTexture.texCoord = 0
+    g.save(str(two))
+    flat = renderer.render(with_overrides(_face_on(two), view="albedo"), precision="8bit").rgba8
+    cover = flat[..., 3] > 0
+    assert flat[..., :3][cover].std(axis=0).max() < 1.0                  # every pixel reads uv (0, 0)

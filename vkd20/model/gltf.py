@@ -1,12 +1,13 @@
 """glTF 2.0 meshes (.gltf with external or embedded buffers, .glb) through pygltflib.
 
 Every triangle primitive of the default scene (or of scene 0, or of every root node without scenes), with
-its node transforms composed in float64; POSITION, NORMAL, TANGENT, TEXCOORD_0 and the indices. glTF's
+its node transforms composed in float64; POSITION, NORMAL, TANGENT, the base colour texture's TEXCOORD set
+(0 or 1), COLOR_0 and the indices. glTF's
 texture coordinates start at the image's top left and ours at its bottom left (v up), so v becomes 1 - v.
 A mirroring transform (negative determinant) flips the winding back to counter-clockwise and the
 tangents' handedness with it. The material (vkd20/model/materials.py): baseColorTexture and baseColorFactor
 become albedo and base colour, normalTexture the normal map, the base colour texture's sampler the
-scene's sampler. What the renderer does not draw (skins, morph targets, other texture coordinate sets,
+scene's sampler. What the renderer does not draw (skins, morph targets, a second texture coordinate set,
 metal-roughness and the other PBR maps, alphaMode BLEND, the emissive and occlusion textures, extensions,
 the file's cameras and animations) is said once, in one warning each. doubleSided, emissiveFactor (with
 KHR_materials_emissive_strength), the base colour's alpha, alphaMode MASK and COLOR_0 (Mesh.colors) become
@@ -74,7 +75,13 @@ def read_gltf(path: Path) -> Mesh:
     elif any(x["n"] is not None for x in parts):
         notes.append(f"{path}: some primitives have no NORMAL: normals computed for the whole mesh")
     origin, unit = placement(path, p.reshape(-1, 3))
-    mesh = placed(p, uv, names, origin, unit, normals, reader.material(parts, notes))
+    material = reader.material(parts, notes)
+    if reader.uv_set == 1:                # the base colour texture's set; a primitive without it keeps its 0
+        if any(x["uv1"] is None for x in parts):
+            notes.append(f"{path}: the base colour texture reads TEXCOORD_1, which a primitive lacks: its "
+                         "TEXCOORD_0 is used there")
+        uv = np.concatenate([x["uv1"] if x["uv1"] is not None else x["uv"] for x in parts])
+    mesh = placed(p, uv, names, origin, unit, normals, material)
     if normals is not None and all(x["t"] is not None for x in parts):
         mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
     mesh.cameras = [_camera_keys(c, mesh) for c in reader.cameras]
@@ -94,6 +101,7 @@ class _Reader:
         self.g, self.path = g, path
         self._buffers: dict[int, bytes] = {}
         self.cameras: list[dict] = []         # the scene's perspective camera nodes (_camera)
+        self.uv_set = 0                       # the texture coordinate set the base colour texture reads
 
     # ---- data ------------------------------------------------------------------------------------
     def buffer(self, index: int) -> bytes:
@@ -232,9 +240,9 @@ class _Reader:
         else:
             once("uv", "a primitive has no TEXCOORD_0: its texture coordinates are 0")
             uv = np.zeros((len(pos), 2))
-        if getattr(a, "TEXCOORD_1", None) is not None:
-            once("uv1", "texture coordinate sets other than TEXCOORD_0 are not used")
-        out = {"p": p[tri], "uv": uv[tri], "n": None, "t": None, "material": prim.material, "c": None}
+        out = {"p": p[tri], "uv": uv[tri], "n": None, "t": None, "material": prim.material, "c": None, "uv1": None}
+        if getattr(a, "TEXCOORD_1", None) is not None:       # read where the base colour texture names it
+            out["uv1"] = (self.accessor(a.TEXCOORD_1)[:, :2] * [1.0, -1.0] + [0.0, 1.0])[tri]
         if getattr(a, "COLOR_0", None) is not None:        # linear RGB or RGBA (normalized integers read as 0..1)
             c = self.accessor(a.COLOR_0).astype(np.float64)
             out["c"] = np.concatenate([c[:, :4], np.ones((len(c), 4 - min(c.shape[1], 4)))], axis=1)[tri]
@@ -270,6 +278,7 @@ class _Reader:
             if pbr.baseColorFactor is not None:
                 base = linear_to_srgb(pbr.baseColorFactor[:3])
             if pbr.baseColorTexture is not None:
+                self.uv_set = 1 if pbr.baseColorTexture.texCoord == 1 else 0
                 albedo, sampler = self._texture(pbr.baseColorTexture, "baseColorTexture", notes)
                 transform = uv_transform((pbr.baseColorTexture.extensions or {}).get(TEXTURE_TRANSFORM))
             metallic = 1.0 if pbr.metallicFactor is None else float(pbr.metallicFactor)
@@ -307,8 +316,9 @@ class _Reader:
         return out
 
     def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:
-        if (info.texCoord or 0) != 0:
-            notes.append(f"{self.path}: {what} uses TEXCOORD_{info.texCoord}: only TEXCOORD_0 is read, used instead")
+        if (info.texCoord or 0) not in (0, 1) or (info.texCoord or 0) != self.uv_set:
+            notes.append(f"{self.path}: {what} uses TEXCOORD_{info.texCoord}: the mesh has one set of texture "
+                         f"coordinates, the base colour texture's TEXCOORD_{self.uv_set}, used instead")
         tex = self.g.textures[info.index]
         if tex.source is None:
             return None, None
