@@ -285,6 +285,22 @@ def test_alpha_mask_draws_only_the_texels_at_or_above_the_cutoff_in_both_apis(re
 
 # ---- glTF's vertex colours (COLOR_0) --------------------------------------------------------------------
 
+def _append_accessor(g, data: bytes, component_type: int, kind: str, count: int, normalized=None) -> int:
+    """An accessor over data appended to a .gltf's one embedded (base64) buffer; its index."""
+    import base64
+
+    import pygltflib
+
+    blob = base64.b64decode(g.buffers[0].uri.split(",", 1)[1])
+    g.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data)))
+    g.accessors.append(pygltflib.Accessor(bufferView=len(g.bufferViews) - 1, componentType=component_type,
+                                          count=count, type=kind, normalized=normalized))
+    blob += data
+    g.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+    g.buffers[0].byteLength = len(blob)
+    return len(g.accessors) - 1
+
+
 def _coloured_quad(tmp_path, kind: str):
     """The quad as glTF with COLOR_0 on its corners (red bottom left, green bottom right, blue top right,
     white top left), as VEC3 floats or as normalized VEC4 unsigned bytes (both glTF allows)."""
@@ -304,16 +320,7 @@ def _coloured_quad(tmp_path, kind: str):
     else:
         rgba = np.concatenate([rgb, np.ones((len(rgb), 1), np.float32)], axis=1)
         data, ctype, typ, normalized = np.round(rgba * 255).astype(np.uint8).tobytes(), 5121, "VEC4", True
-    import base64
-
-    blob = base64.b64decode(g.buffers[0].uri.split(",", 1)[1])
-    g.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data)))
-    g.accessors.append(pygltflib.Accessor(bufferView=len(g.bufferViews) - 1, componentType=ctype, count=len(rgb),
-                                          type=typ, normalized=normalized))
-    blob += data
-    g.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
-    g.buffers[0].byteLength = len(blob)
-    g.meshes[0].primitives[0].attributes.COLOR_0 = len(g.accessors) - 1
+    g.meshes[0].primitives[0].attributes.COLOR_0 = _append_accessor(g, data, ctype, typ, len(rgb), normalized)
     g.save(str(path))
     return path
 
@@ -478,7 +485,6 @@ def test_the_base_colour_textures_transform_is_the_extensions_matrix(renderer, t
 def test_a_base_colour_texture_that_names_texcoord_1_is_read_through_it(renderer, tmp_path):
     """baseColorTexture.texCoord = 1: the mesh's uvs are TEXCOORD_1 (here the real mapping, TEXCOORD_0 all
     zero), so the quad renders as the plain TEXCOORD_0 quad does; with texCoord 0 it is one texel's colour."""
-    import base64
 
     import pygltflib
 
@@ -489,16 +495,9 @@ def test_a_base_colour_texture_that_names_texcoord_1_is_read_through_it(renderer
     plain = tmp_path / "plain.gltf"
     write_gltf(samples.orientation_quad(), plain, albedo=tmp_path / "four.png")
     g = pygltflib.GLTF2().load(str(plain))
-    blob = base64.b64decode(g.buffers[0].uri.split(",", 1)[1])
-    zeros = np.zeros((6, 2), np.float32).tobytes()
-    g.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(zeros)))
-    g.accessors.append(pygltflib.Accessor(bufferView=len(g.bufferViews) - 1, componentType=5126, count=6,
-                                          type="VEC2"))
-    blob += zeros
-    g.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
-    g.buffers[0].byteLength = len(blob)
+    zeros = _append_accessor(g, np.zeros((6, 2), np.float32).tobytes(), 5126, "VEC2", 6)
     attrs = g.meshes[0].primitives[0].attributes
-    attrs.TEXCOORD_1, attrs.TEXCOORD_0 = attrs.TEXCOORD_0, len(g.accessors) - 1      # the mapping moved to set 1
+    attrs.TEXCOORD_1, attrs.TEXCOORD_0 = attrs.TEXCOORD_0, zeros      # the mapping moved to set 1
     two = tmp_path / "two.gltf"
     g.materials[0].pbrMetallicRoughness.baseColorTexture.texCoord = 1
     g.save(str(two))

@@ -182,13 +182,18 @@ def _render_animation(args: argparse.Namespace) -> int:
     return render_animation(args, scene, lambda: _animation_renderer(args))
 
 
+def _refuse_vulkan_only_flags(args: argparse.Namespace) -> None:
+    """--api gl: the flags only the Vulkan path has are an error, not ignored."""
+    for flag, on in (("--validate", args.validate), ("--device", args.device)):
+        if on:
+            raise UserError(f"{flag} is for --api vulkan: the GL twin has no validation layer or device choice")
+
+
 def _animation_renderer(args: argparse.Namespace):
     if args.api == "gl":
         from vkd20.gl.renderer import GLRenderer
 
-        for flag, on in (("--validate", args.validate), ("--device", args.device)):
-            if on:
-                raise UserError(f"{flag} is for --api vulkan: the GL twin has no validation layer or device choice")
+        _refuse_vulkan_only_flags(args)
         return GLRenderer()
     from vkd20.renderer import Renderer
 
@@ -211,9 +216,7 @@ def _render_gl(args: argparse.Namespace, scene, out: Path, kind: str) -> int:
     from vkd20.gl.renderer import GLRenderer
     from vkd20.output.images import write_render
 
-    for flag, on in (("--validate", args.validate), ("--device", args.device)):
-        if on:
-            raise UserError(f"{flag} is for --api vulkan: the GL twin has no validation layer or device choice")
+    _refuse_vulkan_only_flags(args)
     if args.profile:
         raise UserError("--profile breaks down the Vulkan path's phases (instance, device, uploads, pipelines): "
                         "compare the two APIs with `bench --study gl`")

@@ -136,7 +136,8 @@ def cpu_bytes(value) -> int:
     if isinstance(value, np.ndarray):
         return value.nbytes
     if isinstance(value, Mesh):
-        return sum(a.nbytes for a in (value.positions, value.normals, value.uvs, value.jacobian) if a is not None)
+        return sum(a.nbytes for a in (value.positions, value.normals, value.uvs, value.jacobian, value.colors)
+                   if a is not None)
     return int(getattr(value, "nbytes", 0))
 
 

@@ -9,9 +9,9 @@ tangents' handedness with it. The material (vkd20/model/materials.py): baseColor
 become albedo and base colour, normalTexture the normal map, the base colour texture's sampler the
 scene's sampler. What the renderer does not draw (skins, morph targets, a second texture coordinate set,
 metal-roughness and the other PBR maps, alphaMode BLEND, the emissive and occlusion textures, extensions,
-the file's cameras and animations) is said once, in one warning each. doubleSided, emissiveFactor (with
-KHR_materials_emissive_strength), the base colour's alpha, alphaMode MASK and COLOR_0 (Mesh.colors) become
-material keys.
+animations) is said once, in one warning each, and so are the file's cameras (camera.gltf picks one:
+Mesh.cameras). doubleSided, emissiveFactor (with KHR_materials_emissive_strength), the base colour's alpha,
+alphaMode MASK, KHR_texture_transform and COLOR_0 (Mesh.colors) become material keys.
 Embedded images (data URIs, buffer views) are written to a folder of this process's, removed at exit.
 """
 
@@ -62,7 +62,6 @@ def read_gltf(path: Path) -> Mesh:
     if not parts:
         raise UserError(f"{path}: no triangle primitives in the glTF's scene")
     p = np.concatenate([x["p"] for x in parts])
-    uv = np.concatenate([x["uv"] for x in parts])
     names = [n for x in parts for n in [x["name"]] * len(x["p"])]
     if not np.isfinite(p).all():
         raise UserError(f"{path}: non-finite vertex position (nan or inf)")
@@ -76,11 +75,11 @@ def read_gltf(path: Path) -> Mesh:
         notes.append(f"{path}: some primitives have no NORMAL: normals computed for the whole mesh")
     origin, unit = placement(path, p.reshape(-1, 3))
     material = reader.material(parts, notes)
-    if reader.uv_set == 1:                # the base colour texture's set; a primitive without it keeps its 0
-        if any(x["uv1"] is None for x in parts):
-            notes.append(f"{path}: the base colour texture reads TEXCOORD_1, which a primitive lacks: its "
-                         "TEXCOORD_0 is used there")
-        uv = np.concatenate([x["uv1"] if x["uv1"] is not None else x["uv"] for x in parts])
+    # the base colour texture's uv set (known once the material is read); a primitive without it keeps its 0
+    if reader.uv_set == 1 and any(x["uv1"] is None for x in parts):
+        notes.append(f"{path}: the base colour texture reads TEXCOORD_1, which a primitive lacks: its "
+                     "TEXCOORD_0 is used there")
+    uv = np.concatenate([x["uv1"] if reader.uv_set == 1 and x["uv1"] is not None else x["uv"] for x in parts])
     mesh = placed(p, uv, names, origin, unit, normals, material)
     if normals is not None and all(x["t"] is not None for x in parts):
         mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
