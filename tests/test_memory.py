@@ -44,7 +44,7 @@ def test_a_new_albedo_file_per_frame_stays_within_the_texture_budget(tmp_path, m
             r.render(scene.replace(textures_albedo=str(path)))
         (dev,) = r._devices.values()
         assert dev.textures.total_cost <= budget and len(dev.textures) == 2 and dev.textures.evicted == 4
-        live = set(dev.textures.keys()) | set(dev.samplers.keys())
+        live = set(dev.textures.keys()) | set(dev.samplers.keys()) | {dev.uniforms.key(0)}
         for set_key in dev.sets.keys():      # an evicted image takes the descriptor sets naming it along
             assert all(k in live for k in set_key[1]), "a descriptor set names a freed image"
         assert r.counters["textures_uploaded"] == 6

@@ -538,8 +538,8 @@ def test_output_kind_names_the_format_by_suffix_in_any_case(tmp_path):
 
 
 def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
-    """The file's cameras and animations, alphaMode BLEND: never silence (issue 35); doubleSided,
-    emissiveFactor x KHR_materials_emissive_strength, MASK's cutoff and COLOR_0 are read into the material
+    """The file's cameras and animations, an alphaMode that is not glTF's: never silence (issue 35); doubleSided,
+    emissiveFactor x KHR_materials_emissive_strength, MASK's cutoff, BLEND and COLOR_0 are read into the material
     (drawn), with no warning."""
     import pygltflib
 
@@ -568,7 +568,11 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
         assert len([w for w in warnings if what in w]) == 1, (what, warnings)
     g.materials[0].alphaMode = "BLEND"
     g.save(str(path))
-    assert len([w for w in read_gltf(path).material.warnings if "alphaMode BLEND" in w]) == 1
+    blend = read_gltf(path).material
+    assert blend.alpha_blend and not [w for w in blend.warnings if "alphaMode" in w]
+    g.materials[0].alphaMode = "ADDITIVE"          # not glTF's: one warning, drawn opaque
+    g.save(str(path))
+    assert len([w for w in read_gltf(path).material.warnings if "alphaMode 'ADDITIVE'" in w]) == 1
     write_gltf(d20(), path)                                       # none of them: none of those warnings
     plain = read_gltf(path).material
     assert plain.emissive is None and plain.alpha_cutoff is None and not plain.double_sided

@@ -70,7 +70,7 @@ def test_the_first_frame_warms_up_its_new_pipelines_and_draws_the_same_pixels(mo
     assert not problems
     assert counters["warm_ups"] == 1 and counters["warm_up_draws"] == counters["pipelines_created"] == 3
     np.testing.assert_array_equal(frames[0], frames[1])
-    monkeypatch.setattr(WarmUp, "draw", lambda self, pipe: None)
+    monkeypatch.setattr(WarmUp, "draw", lambda self, pipe, layout: None)
     monkeypatch.setattr(WarmUp, "target_first_use", lambda self: None)
     cold, _, problems = _frames(scene, n=1)
     assert not problems

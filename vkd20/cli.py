@@ -261,6 +261,10 @@ def cmd_export_mesh(args: argparse.Namespace) -> int:
     warnings = list(mesh.material.warnings) if mesh.material is not None else []
     if mesh.material is not None and mesh.material.uv_transform is not None and suffix != ".obj":
         warnings.append(f"{out}: the base colour texture's KHR_texture_transform is not written")
+    if mesh.parts and suffix != ".obj":
+        first = getattr(mesh.material, "name", None)
+        warnings.append(f"{out}: the model has {len(mesh.parts)} parts of their own materials; export-mesh writes "
+                        f"one material, the first ({first!r}), for the whole mesh")
     report(warnings, [])
     print(out)
     return 0

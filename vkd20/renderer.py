@@ -23,7 +23,15 @@ from vkd20.effects import STREAM, Effect, TextureSource
 from vkd20.errors import RenderError, UserError
 from vkd20.frame import uniforms
 from vkd20.frame.cache import Cache
-from vkd20.frame.description import Frame, FramePlanner, clear_color, names_other_version, texture_key, timed
+from vkd20.frame.description import (
+    Frame,
+    FramePlanner,
+    clear_color,
+    names_other_version,
+    part_plans,
+    texture_key,
+    timed,
+)
 from vkd20.frame.inflight import one_in_flight
 from vkd20.frame.plan import Plan, make_plan
 from vkd20.frame.spirv import PUSH_MVP, ShaderLibrary
@@ -97,7 +105,8 @@ class _Device:
         self.targets: Cache[RenderTarget] = own(Cache("targets", max_items=limits.MAX_TARGETS))
         self.caches = tuple(self._owned)
         try:
-            self.ubo = own(Buffer(self.ctx, uniforms.SIZE, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT))
+            self.uniforms = own(_UniformSlots(self.ctx, on_regrow=lambda gen: self.sets.discard(
+                lambda set_key: any(n[:2] == ("uniforms", gen) for n in set_key[1] if isinstance(n, tuple)))))
             self.queries = own(FrameQueries(self.ctx))
             self.indices = own(_IndexBuffer(self.ctx))
         except BaseException:
@@ -155,15 +164,16 @@ class _Device:
         key = ("sampler", settings, cube)
         return key, self.samplers.get(key, lambda: Sampler(self.ctx, settings, cube=cube))
 
-    def descriptor_set(self, plan: Plan, textures: dict, samplers: dict) -> DescriptorSet:
-        """textures, samplers: binding -> (cache key, object); the set's key names both cache keys."""
-        names = tuple(k for b in sorted(textures) for k in (textures[b][0], samplers[b][0]))
+    def descriptor_set(self, plan: Plan, textures: dict, samplers: dict, slot: int = 0) -> DescriptorSet:
+        """textures, samplers: binding -> (cache key, object); slot: the part's uniform block
+        (_UniformSlots); the set's key names both cache keys and the slot's."""
+        names = (*(k for b in sorted(textures) for k in (textures[b][0], samplers[b][0])), self.uniforms.key(slot))
         key = (plan.bindings, names)
 
         def write() -> DescriptorSet:
             ds = DescriptorSet(self.ctx, self.set_layout(plan))
             try:
-                ds.write((self.ubo.buffer, self.ubo.size),
+                ds.write(self.uniforms.range(slot),
                          {b: (textures[b][1].image.view, samplers[b][1].sampler) for b in textures})
             except BaseException:
                 ds.close()
@@ -180,7 +190,7 @@ class _Device:
         """The die's pipeline, or with flat=True the plain one of its flat patches (plan.flat_shaders)."""
         stages = plan.flat_shaders if flat else plan.shaders
         key = ("die", stages, plan.specialization, plan.bindings, plan.vertex_layout, target.format,
-               target.samples, wireframe, plan.reversed_depth, plan.double_sided)
+               target.samples, wireframe, plan.reversed_depth, plan.double_sided, plan.blend)
 
         def create() -> GraphicsPipeline:
             shaders = []
@@ -191,7 +201,8 @@ class _Device:
                     defs = (*defs, (PUSH_MVP, "1"))
                 shaders.append((stage, self.shaders.get(src, dict(defs))))
             spec = PipelineSpec(tuple(shaders), plan.vertex_layout, 3 if plan.tessellated and not flat else 0,
-                                wireframe=wireframe, depth_bias=wireframe, depth_write=not wireframe,
+                                wireframe=wireframe, depth_bias=wireframe,
+                                depth_write=not (wireframe or plan.blend), blend=plan.blend and not wireframe,
                                 cull_back=not plan.double_sided,
                                 specialization=plan.specialization, reversed_depth=plan.reversed_depth,
                                 push_constant_bytes=uniforms.PUSH_MVP_BYTES if self.push_mvp else 0)
@@ -227,6 +238,28 @@ class _Device:
 
         return self.meshes.get(frame.vertex_key, upload)
 
+    def part_draw(self, f: Frame, slot: int, target: RenderTarget, wireframe: bool, raw_depth: bool,
+                  ahead: dict, base: int) -> _PartDraw:
+        """One part's pipelines, vertex stream, textures (uploaded: their texels in `ahead` are popped, let go
+        once uploaded) and descriptor set over its uniform slot, written now."""
+        samplers = {e.binding.binding: self.sampler(e, f.scene) for e in f.plan.active}
+        passes = self.passes(f.plan, target, wireframe)
+        vbuf, vcount = self.vertex_buffer(f)
+        textures = {e.binding.binding: self.uploaded(e, f, ahead.pop(f.texture_key(e), None)) for e in f.plan.active}
+        dset = self.descriptor_set(f.plan, textures, samplers, slot)
+        self.uniforms.write(slot, uniforms.pack(f.gpu.scene, f.gpu.matrices, f.levels,
+                                                float(self.ctx.limits.maxTessellationGenerationLevel), raw_depth))
+        return _PartDraw(f, passes, dset, vbuf, vcount, base, [textures[b][1] for b in sorted(textures)])
+
+    def passes(self, plan: Plan, target: RenderTarget, wireframe: bool) -> list[tuple]:
+        """(tessellated or whole-die pipeline, flat-patch pipeline or None) for the die and, with wireframe,
+        for its overlay."""
+        out = []
+        for wire in (False, True) if wireframe else (False,):
+            flat = self.pipeline(plan, target, wireframe=wire, flat=True) if plan.flat_shaders else None
+            out.append((self.pipeline(plan, target, wireframe=wire), flat))
+        return out
+
     def warm_pipelines(self, plan: Plan, scene: Scene, gpu_scene: Scene, files: dict, target: RenderTarget,
                        wireframe: bool) -> dict[tuple, TextureSource]:
         """The frame's pipelines, each new one drawn once as soon as it is made, on stand-ins of the textures
@@ -246,10 +279,10 @@ class _Device:
             pipe = make()
             if self.counters["pipelines_created"] == created:
                 continue
-            warm = self.warm_up(target)
-            if not warm.bound:
-                warm.bind(self.set_layout(plan), self.ubo.size, plan.vertex_layout.stride, textures)
-            warm.draw(pipe)
+            warm, layout = self.warm_up(target), self.set_layout(plan)
+            if not warm.bound(layout):
+                warm.bind(layout, uniforms.SIZE, plan.vertex_layout.stride, textures)
+            warm.draw(pipe, layout)
             self.counters["warm_up_draws"] += 1
         return ahead
 
@@ -285,6 +318,52 @@ class _Device:
         self.ctx.wait_idle()
         self.settle_warm_ups()
         self._release()
+
+
+class _UniformSlots:
+    """The frame's uniform blocks, one slot per part of the mesh (vkd20/frame/description.py::Frame.parts),
+    each part's descriptor set naming its slot's range: a buffer the GPU reads while the frame runs cannot
+    be rewritten between two recorded draws, as GL's glUniform/glBufferSubData can. Rewritten every frame
+    (a frame waits for the one before it) and grown by doubling; a grown buffer is a new generation, and
+    the sets naming the old one go (on_regrow)."""
+
+    def __init__(self, ctx: Context, on_regrow):
+        align = max(1, int(ctx.limits.minUniformBufferOffsetAlignment))
+        self.ctx, self.on_regrow = ctx, on_regrow
+        self.stride = -(-uniforms.SIZE // align) * align
+        self.generation = 0
+        self.buffer: Buffer | None = None
+        self.reserve(1)
+
+    @property
+    def size(self) -> int:
+        return self.buffer.size if self.buffer is not None else 0
+
+    def reserve(self, slots: int) -> None:
+        if self.buffer is not None and self.buffer.size >= slots * self.stride:
+            return
+        old, self.buffer = self.buffer, None
+        if old is not None:
+            self.on_regrow(self.generation)
+            old.close()
+            self.generation += 1
+        self.buffer = Buffer(self.ctx, self.stride * (1 << (slots - 1).bit_length()),
+                             vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT)
+
+    def key(self, slot: int) -> tuple:
+        """What a descriptor set's cache key names its slot by."""
+        return ("uniforms", self.generation, slot)
+
+    def range(self, slot: int) -> tuple:
+        return self.buffer.buffer, uniforms.SIZE, slot * self.stride
+
+    def write(self, slot: int, data) -> None:
+        self.buffer.write(data, slot * self.stride)
+
+    def close(self) -> None:
+        if self.buffer is not None:
+            self.buffer.close()
+            self.buffer = None
 
 
 class _IndexBuffer:
@@ -409,19 +488,20 @@ class Renderer:
         ctx.wait()                   # the last frame's buffers (uniforms, indices, readback) are rewritten below
         fmt = _target_format(scene, precision)
         target = dev.target(*scene.size, scene.samples, fmt)
-        samplers = {e.binding.binding: dev.sampler(e, scene) for e in frame.plan.active}
-        passes = self._passes(dev, frame.plan, target, wireframe)
         background = dev.background_pipeline(frame.plan, target) if frame.plan.background else None
-        vbuf, vcount = dev.vertex_buffer(frame)
-        ibuf = dev.indices.write(frame.draws.indices) if frame.draws is not None else None
+        parts = frame.draw_parts()   # one per material of the mesh, opaque first (vkd20/frame/description.py)
+        dev.uniforms.reserve(len(parts))
+        lists = [f.draws.indices for f in parts if f.draws is not None]
+        ibuf = dev.indices.write(lists[0] if len(lists) == 1 else np.concatenate(lists)) if lists else None
         ahead, self._texels_ahead = self._texels_ahead, {}
-        # (popped: each texture's texels are let go once it is uploaded, not after the last one)
-        textures = {e.binding.binding: dev.uploaded(e, frame, ahead.pop(frame.texture_key(e), None))
-                    for e in frame.plan.active}
-        dset = dev.descriptor_set(frame.plan, textures, samplers)
-        dev.ubo.write(uniforms.pack(frame.gpu.scene, frame.gpu.matrices, frame.levels,
-                                          float(ctx.limits.maxTessellationGenerationLevel), raw_depth))
         push = (ffi.from_buffer(uniforms.pack_push_mvp(frame.gpu.matrices)) if dev.push_mvp else None)
+        draws, base = [], 0
+        for slot, f in enumerate(parts):
+            draws.append(dev.part_draw(f, slot, target, wireframe, raw_depth, ahead, base))
+            base += len(f.draws.indices) if f.draws is not None else 0
+        described = {id(up): up.describe() for d in draws for up in d.textures}
+        calls = sum((d.frame.draws.draw_count if d.frame.draws is not None else 1) * len(d.passes) for d in draws)
+        first = next(d for d in draws if d.frame is frame)     # the background reads its set (its plan's layout)
         setup_ms = (time.perf_counter() - t0) * 1e3
 
         t1 = time.perf_counter()
@@ -433,10 +513,11 @@ class Renderer:
             q.stamp(cb, 0)
             target.begin(cb, clear, 0.0 if frame.plan.reversed_depth else 1.0)
             if background is not None:
-                _bind(cb, background, dset)
+                _bind(cb, background, first.dset)
                 vk.vkCmdDraw(cb, 3, 1, 0, 0)
             q.begin_statistics(cb)
-            _record_die(cb, passes, dset, vbuf, ibuf, vcount, frame.draws, push)
+            for d in draws:
+                _record_die(cb, d.passes, d.dset, d.vbuf, ibuf, d.vcount, d.frame.draws, push, d.base)
             q.end_statistics(cb)
             target.end_and_copy(cb)
             q.stamp(cb, 1)
@@ -444,8 +525,7 @@ class Renderer:
         ctx.start(record)
         # this frame's one-time work, before the next frame's preparation clears the counters
         return _InFlight(frame, dev, target, fmt, setup_ms, t1, self._phase + self._planner.phases,
-                         [textures[b][1].describe() for b in sorted(textures)],
-                         [code.name for _, code in passes[0][0].spec.shaders], len(passes))
+                         list(described.values()), [code.name for _, code in first.passes[0][0].spec.shaders], calls)
 
     def _finish(self, f: _InFlight) -> RenderResult:
         """Wait for a submitted frame and read it back."""
@@ -459,7 +539,6 @@ class Renderer:
         is_float = fmt == vk.VK_FORMAT_R32G32B32A32_SFLOAT
         if is_float and not np.isfinite(pixels).all():    # 8-bit pixels are finite by construction
             raise RenderError("the render produced non-finite values (NaN or Inf)")
-        draws = frame.draws.draw_count if frame.draws is not None else 1
         facts = FrameFacts(
             scene=scene, plan=frame.plan, target_format=format_name(fmt), matrices=frame.matrices,
             gpu_space=frame.gpu.describe(),
@@ -467,7 +546,7 @@ class Renderer:
             timings={"gpu_ms": gpu_ms, "wall_ms": wall_ms, "setup_ms": f.setup_ms,
                      **{f"{k}_ms": v for k, v in sorted(f.phases.items())}},
             textures=f.textures, shaders=f.shaders, statistics=stats,
-            draws=draws * f.passes, warnings=frame.warnings, tessellation=frame.tessellation(),
+            draws=f.draw_calls, warnings=frame.warnings, parts=frame.parts, tessellation=frame.tessellation(),
             validation=[m.text for m in self.validation_messages] if self.validation else None)
         sidecar = lambda: build_sidecar(facts)  # noqa: E731  (built when first read: a loop that never reads it pays nothing)
         srgb = scene.view in COLOR_VIEWS
@@ -485,8 +564,10 @@ class Renderer:
                 d.ctx.wait()                 # a frame in flight may still read the buffers that go
                 d.meshes.discard(predicate)
 
-        scene = self._planner.own_scene(scene, stale)     # a model's effects and framing (vkd20/scene/framing.py)
-        plan = make_plan(scene, _extra_features(wireframe))
+        # a model's effects and framing (vkd20/scene/framing.py), per part of a mesh of several materials
+        scenes = self._planner.frame_scenes(scene, stale)
+        plans = part_plans(scenes, _extra_features(wireframe))
+        scene, plan = scenes[0], plans[0]
         dev = self._device(plan)
         dev.begin_frame()
         lim = dev.ctx.limits
@@ -507,6 +588,7 @@ class Renderer:
         cap = LAVAPIPE_TES_VERTICES if self.lavapipe_draw_cap and "llvmpipe" in dev.ctx.device_name.lower() else None
         frame = self._planner.prepare(scene, max_level=float(lim.maxTessellationGenerationLevel), vertex_cap=cap,
                                       plan=plan, on_stale=stale,
+                                      parts=list(zip(scenes, plans, strict=True)) if len(scenes) > 1 else None,
                                       on_plan=lambda p, s, g, files: self._warm_up(dev, p, s, g, files, target,
                                                                                    wireframe))
         return frame, dev
@@ -514,17 +596,8 @@ class Renderer:
     def _warm_up(self, dev: _Device, plan: Plan, scene: Scene, gpu_scene: Scene, files: dict,
                  target: RenderTarget, wireframe: bool) -> None:
         """As soon as the plan is final: the frame's pipelines, new ones warmed up (_Device.warm_pipelines);
-        the texels read for that are the ones _start uploads."""
-        self._texels_ahead = dev.warm_pipelines(plan, scene, gpu_scene, files, target, wireframe)
-
-    def _passes(self, dev: _Device, plan: Plan, target: RenderTarget, wireframe: bool) -> list[tuple]:
-        """(tessellated or whole-die pipeline, flat-patch pipeline or None) for the die and, with wireframe,
-        for its overlay."""
-        out = []
-        for wire in (False, True) if wireframe else (False,):
-            flat = dev.pipeline(plan, target, wireframe=wire, flat=True) if plan.flat_shaders else None
-            out.append((dev.pipeline(plan, target, wireframe=wire), flat))
-        return out
+        the texels read for that are the ones _start uploads (called once per part)."""
+        self._texels_ahead.update(dev.warm_pipelines(plan, scene, gpu_scene, files, target, wireframe))
 
     def _depth(self, scene: Scene) -> np.ndarray:
         """Eye-space depth per pixel (world units) from the depth view writing it raw, inf where nothing is
@@ -578,7 +651,20 @@ class _InFlight:
     phases: Counter
     textures: list
     shaders: list
-    passes: int
+    draw_calls: int
+
+
+@dataclass
+class _PartDraw:
+    """What one part's draws bind (its pipelines, set, vertex stream) and where its indices start."""
+
+    frame: Frame
+    passes: list[tuple]
+    dset: DescriptorSet
+    vbuf: Buffer
+    vcount: int
+    base: int           # its draw lists' first index in the frame's index buffer
+    textures: list      # its _Uploaded textures, by binding
 
 
 def _checked_mvp(mvp: str) -> str:
@@ -624,9 +710,10 @@ def _bind(cb, pipe: GraphicsPipeline, dset: DescriptorSet, push=None) -> None:
 
 
 def _record_die(cb, passes: list[tuple], dset: DescriptorSet, vbuf: Buffer, ibuf: Buffer | None, vcount: int,
-                draws: DrawLists | None, push=None) -> None:
-    """The die's draws: the whole stream in one plain draw, or the frame's draw lists (vkd20/relief/drawlists.py):
-    the relief patches through the tessellated pipeline, the flat ones through the plain one."""
+                draws: DrawLists | None, push=None, base: int = 0) -> None:
+    """The die's (or one part's) draws: the whole stream in one plain draw, or the frame's draw lists
+    (vkd20/relief/drawlists.py), from index `base` on: the relief patches through the tessellated pipeline,
+    the flat ones through the plain one."""
     for die, flat in passes:
         _bind(cb, die, dset, push)
         vk.vkCmdBindVertexBuffers(cb, 0, 1, [vbuf.buffer], [0])
@@ -635,11 +722,11 @@ def _record_die(cb, passes: list[tuple], dset: DescriptorSet, vbuf: Buffer, ibuf
             continue
         vk.vkCmdBindIndexBuffer(cb, ibuf.buffer, 0, vk.VK_INDEX_TYPE_UINT32)
         for first, count in draws.relief:
-            vk.vkCmdDrawIndexed(cb, count, 1, first, 0, 0)
+            vk.vkCmdDrawIndexed(cb, count, 1, base + first, 0, 0)
         if draws.flat is not None:
             if flat is not None:        # (a plan without tessellation draws its list with its one pipeline)
                 _bind(cb, flat, dset, push)
-            vk.vkCmdDrawIndexed(cb, draws.flat[1], 1, draws.flat[0], 0, 0)
+            vk.vkCmdDrawIndexed(cb, draws.flat[1], 1, base + draws.flat[0], 0, 0)
 
 
 def _targets_bytes(dev: _Device) -> int:

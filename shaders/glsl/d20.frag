@@ -170,6 +170,7 @@ layout(location = 0) out vec4 outColor;
 // scene without them compiles neither the discard nor the flip, and lavapipe inlines no uniform for them.
 layout(constant_id = 30) const int DOUBLE_SIDED = 0;       // material.double_sided
 layout(constant_id = 31) const float ALPHA_CUTOFF = 0.0;   // material.alpha_cutoff (alphaMode MASK; 0: opaque)
+layout(constant_id = 32) const int ALPHA_BLEND = 0;        // material.alpha_blend (BLEND: the alpha is written)
 
 void main() {
     // glTF's doubleSided (material.double_sided): no face is culled, and a back face is lit as the Khronos
@@ -248,9 +249,11 @@ void main() {
     alpha *= fColor.a;
 #endif
     if (ALPHA_CUTOFF > 0.0 && alpha < ALPHA_CUTOFF) discard;      // glTF alphaMode MASK
+    // BLEND: the pipeline's blend state mixes by this alpha; every other mode is opaque (glTF ignores alpha)
+    float coverage = ALPHA_BLEND != 0 ? alpha : 1.0;
 
     int view = u.modes.x;
-    if (view == 1) { outColor = vec4(albedo, 1.0); return; }
+    if (view == 1) { outColor = vec4(albedo, coverage); return; }
     if (view == 2) { outColor = vec4(n * 0.5 + 0.5, 1.0); return; }
     if (view == 3) { outColor = vec4(uv, 0.0, 1.0); return; }
     if (view == 4) {
@@ -291,5 +294,5 @@ void main() {
     vec3 r = reflect(-v, n);
     color = mix(color, texture(environment, r).rgb, u.material.z);
 #endif
-    outColor = vec4(color + u.emission.rgb, 1.0);     // glTF's emission, added after the lighting
+    outColor = vec4(color + u.emission.rgb, coverage);     // glTF's emission, added after the lighting
 }

@@ -102,6 +102,14 @@ class Frame:
     draws: DrawLists | None = None          # None: one plain draw of the whole stream
     warnings: list[str] = field(default_factory=list)
     files: dict[str, tuple] = field(default_factory=dict)   # effect -> file_key of its source files
+    # A mesh of several materials: one frame per part (Mesh.parts), each with its own scene, plan, textures,
+    # uniforms and vertex stream, in draw order (draw_order); this frame is the first part's. [] for one material.
+    parts: list[Frame] = field(default_factory=list)
+    part: int | None = None                 # which part of the mesh this frame draws (None: all of it)
+
+    def draw_parts(self) -> list[Frame]:
+        """The frames a back end draws, in order, into one render pass: the parts, or this frame alone."""
+        return self.parts or [self]
 
     def texture_key(self, effect: Effect) -> tuple:
         return texture_key(effect, self.scene, self.gpu.scene, self.files[effect.name])
@@ -130,6 +138,27 @@ def texture_key(effect: Effect, scene: Scene, gpu_scene: Scene, files: tuple) ->
     return ("image", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(gpu_scene))
 
 
+def part_plans(scenes: list[Scene], extra_features: frozenset[str] = frozenset()) -> list[Plan]:
+    """The plan of each part's scene, all with the features any of them needs (one device draws them all)."""
+    plans = [make_plan(s, extra_features) for s in scenes]
+    features = frozenset().union(*(p.features for p in plans))
+    return [p if p.features == features else make_plan(s, features) for s, p in zip(scenes, plans, strict=True)]
+
+
+def draw_order(frames: list[Frame]) -> list[Frame]:
+    """The parts' draw order: the opaque (and MASK) parts in file order, then the BLEND parts far to near by
+    the view depth of their vertices' mean, so each is blended over what lies behind it, as the Khronos
+    Sample Viewer sorts its transparent primitives (per primitive, not per triangle: a part that overlaps
+    itself is blended in its file order)."""
+    def depth(f: Frame) -> float:
+        m = f.gpu.matrices
+        centre = np.append(f.mesh.positions.mean(axis=0), 1.0)
+        return float((m["view"] @ m["model"] @ centre)[2])     # eye space looks down -z: far is most negative
+
+    opaque = [f for f in frames if not f.plan.blend]
+    return opaque + sorted((f for f in frames if f.plan.blend), key=depth)
+
+
 def cpu_bytes(value) -> int:
     """Bytes of what the planner keeps: arrays, meshes (their vertex attributes) and whatever says its nbytes
     (PatchGeometry, a relief mesh's ReliefPatches)."""
@@ -155,15 +184,46 @@ class FramePlanner:
 
     def prepare(self, scene: Scene, *, max_level: float, vertex_cap: int | None = None,
                 plan: Plan | None = None, on_stale: Callable[[Callable], None] = lambda stale: None,
-                on_plan: Callable[[Plan, Scene, Scene, dict], None] = lambda plan, scene, gpu_scene, files: None
-                ) -> Frame:
+                on_plan: Callable[[Plan, Scene, Scene, dict], None] = lambda plan, scene, gpu_scene, files: None,
+                parts: list[tuple[Scene, Plan]] | None = None) -> Frame:
         """vertex_cap: at most this many evaluated vertices per tessellated draw (lavapipe's limit); plan:
         the scene's, if the caller made it already; on_stale(predicate): a mesh file changed, drop whatever
         the back end made from its old version; on_plan(plan, scene, gpu scene, files): the plan, the scenes
         and the effects' file keys (Frame.files) are final, before the patch info and the per-view
-        prediction (a back end starts what needs only them: vkd20/gpu/warmup.py, vkd20/gl/textures.py)."""
+        prediction (a back end starts what needs only them: vkd20/gpu/warmup.py, vkd20/gl/textures.py);
+        called once per part. parts: (scene, plan) per part of a mesh of several materials (frame_scenes,
+        part_plans); without them every part gets this scene, each with its own material."""
         self.phases, self._own_scene_phases = self._own_scene_phases, Counter()   # a model's parse is this frame's
         self.meshes.begin_frame()
+        _, file_mesh = self._file_mesh(scene, on_stale)
+        if not file_mesh.parts:
+            return self._prepare_part(scene, plan, None, max_level, vertex_cap, on_stale, on_plan)
+        if parts is None:
+            plan = plan if plan is not None else make_plan(scene)
+            parts = [(scene, plan)] * len(file_mesh.parts)
+        frames = [self._prepare_part(s, p, i, max_level, vertex_cap, on_stale, on_plan)
+                  for i, (s, p) in enumerate(parts)]
+        frame = frames[0]
+        frame.parts = draw_order(frames)
+        frame.warnings = list(dict.fromkeys(w for f in frames for w in f.warnings))
+        return frame
+
+    def frame_scenes(self, scene: Scene, on_stale: Callable[[Callable], None] = lambda stale: None) -> list[Scene]:
+        """own_scene() for each part of the scene's mesh: one scene for a mesh of one material (or the d20); for
+        a mesh of several, one per part, whose `effects = "auto"` each part's material resolves (a part
+        with a base colour texture gets `texture`, one without none), all framed alike."""
+        resolved = self.own_scene(scene, on_stale)
+        if scene.mesh == "d20":
+            return [resolved]
+        mesh = self._file_mesh(scene, on_stale)[1]
+        if not mesh.parts:
+            return [resolved]
+        if scene.effects != (AUTO_EFFECTS,):
+            return [resolved] * len(mesh.parts)
+        return [model_scene(scene, mesh, part.material) for part in mesh.parts]
+
+    def _prepare_part(self, scene: Scene, plan: Plan | None, part: int | None, max_level: float,
+                      vertex_cap: int | None, on_stale, on_plan) -> Frame:
         plan = plan if plan is not None else make_plan(scene)
         owner = next((e for e in plan.active if e.tessellation), None) if plan.tessellated else None
         warnings: list[str] = list(unused_keys(scene))
@@ -172,7 +232,7 @@ class FramePlanner:
             warnings.append(f"camera.up is parallel to the viewing direction: the view uses up = {list(up)} "
                             "(the limit of an orbit at azimuth 0)")
         levels = owner.tessellation.levels(scene, max_level, warnings) if owner else (1.0, 1.0)
-        mesh_key, mesh = self._mesh(scene, owner, on_stale)
+        mesh_key, mesh = self._mesh(scene, owner, on_stale, part)
         with_material = applied(scene, mesh.material, DEFAULT_SCENE, warnings)   # an MTL's or glTF's own
         if with_material is not scene:
             scene, plan = with_material, make_plan(with_material, plan.features)
@@ -190,7 +250,7 @@ class FramePlanner:
             warnings.append("material.vertex_colors: vertex colours are not drawn with tessellated displacement "
                             "or the relief mesh: the material's base colour is used")
         frame = Frame(scene, gpu, plan, world_matrices(scene), levels, mesh_key, mesh, owner=owner,
-                      warnings=warnings, files=files)
+                      warnings=warnings, files=files, part=part)
         frame.draws = draws
         if plan.needs_patch_info:
             frame.patch_info_key, frame.patch_info = self._patch_info(frame)
@@ -220,13 +280,16 @@ class FramePlanner:
             on_stale(stale)
         return key, self.meshes.get(key, self.timed("mesh", lambda: read_mesh(path)))
 
-    def _mesh(self, scene: Scene, owner: Effect | None, on_stale) -> tuple[tuple, Mesh]:
+    def _mesh(self, scene: Scene, owner: Effect | None, on_stale, part: int | None = None) -> tuple[tuple, Mesh]:
         key, mesh = self._file_mesh(scene, on_stale)
         # The d20 is flat at the default crease (its faces meet at 41.8 degrees): nothing to compute.
         if not (scene.mesh == "d20" and scene.normals in ("auto", "flat")):
             base, key = mesh, (*key, "normals", scene.normals, scene.crease_angle)
             mesh = self.meshes.get(key, self.timed("mesh", lambda: shading_normals(base, scene.normals,
                                                                                    scene.crease_angle)))
+        if part is not None:       # smooth normals are the whole model's: its parts are cut after them
+            whole, key = mesh, (*key, "part", part)
+            mesh = self.meshes.get(key, self.timed("mesh", lambda: whole.part(part)))
         k = owner.tessellation.subdivide(scene) if owner else 1
         if k > 1:
             if mesh.face_count * k * k > limits.MAX_PATCHES:

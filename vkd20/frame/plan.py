@@ -41,6 +41,9 @@ class Plan:
     flat_shaders: tuple[tuple[str, str, tuple[tuple[str, str], ...]], ...] | None = None
     reversed_depth: bool = True     # camera.depth: the depth test's direction and the depth clear value
     double_sided: bool = False      # material.double_sided: the die's pipelines cull no face
+    # material.alpha_blend (glTF's BLEND): colour blended over what is behind ("over", in linear light), no
+    # depth written, drawn after the opaque parts (vkd20/frame/description.py::draw_order)
+    blend: bool = False
 
     @property
     def stages(self) -> list[str]:
@@ -91,7 +94,7 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
         flat_shaders = tuple((s, SOURCES[s], flat_defines[s]) for s in flat_stages)
     return Plan(tuple(scene.effects), shaders, bindings, frozenset(features), layout, tess,
                 isinstance(scene.background, str), special, needs, flat_shaders, scene.camera.depth == "reversed",
-                bool(scene.material.double_sided))
+                bool(scene.material.double_sided), bool(scene.material.alpha_blend))
 
 
 def respecialized(plan: Plan, scene: Scene) -> Plan:
@@ -102,9 +105,11 @@ def respecialized(plan: Plan, scene: Scene) -> Plan:
 
 
 def material_constants(scene: Scene) -> tuple:
-    """d20.frag's constants of the material's glTF switches: double-sided (30) and the MASK cutoff (31)."""
+    """d20.frag's constants of the material's glTF switches: double-sided (30), the MASK cutoff (31), BLEND
+    (32: the fragment's alpha written, for the blend state to use)."""
     m = scene.material
-    return ("fragment", ((30, "i", int(bool(m.double_sided))), (31, "f", float(m.alpha_cutoff))))
+    return ("fragment", ((30, "i", int(bool(m.double_sided))), (31, "f", float(m.alpha_cutoff)),
+                         (32, "i", int(bool(m.alpha_blend)))))
 
 
 def _merged(items) -> tuple:

@@ -42,7 +42,7 @@ from vkd20 import limits
 from vkd20.errors import RenderError, UserError
 from vkd20.frame import uniforms
 from vkd20.frame.cache import Cache
-from vkd20.frame.description import Frame, FramePlanner, clear_color
+from vkd20.frame.description import Frame, FramePlanner, clear_color, part_plans
 from vkd20.frame.inflight import one_in_flight
 from vkd20.gl.shaders import to_gl
 from vkd20.gl.textures import GLTextures, declare
@@ -171,9 +171,12 @@ class GLRenderer:
         for cache in (self._textures.cache, self._samplers, self._geometries, self._framebuffers, self._vaos):
             cache.begin_frame()
         t0 = time.perf_counter()
-        scene = self._planner.own_scene(scene, self._geometries.discard)     # a model's (vkd20/scene/framing.py)
-        return self._planner.prepare(scene, max_level=float(self._max_level), on_stale=self._geometries.discard,
-                                     on_plan=self._textures.start), t0
+        # a model's scene (vkd20/scene/framing.py), one per part of a mesh of several materials
+        scenes = self._planner.frame_scenes(scene, self._geometries.discard)
+        plans = part_plans(scenes)
+        return self._planner.prepare(scenes[0], max_level=float(self._max_level), on_stale=self._geometries.discard,
+                                     on_plan=self._textures.start, plan=plans[0],
+                                     parts=list(zip(scenes, plans, strict=True)) if len(scenes) > 1 else None), t0
 
     def _issue(self, prepared: tuple[Frame, float], precision: str) -> dict:
         """Upload what the frame needs and issue its draws (flushed: GL runs them while Python goes on)."""
@@ -181,50 +184,71 @@ class GLRenderer:
         ctx = self.ctx
         scene = frame.scene          # with the mesh file's own material in the keys the scene left alone
         plan = frame.plan
-        mats, reversed_depth = frame.gpu.matrices, plan.reversed_depth
-        gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}
-        self._ubo.write(uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, float(self._max_level),
-                                           clip_z_signed=not reversed_depth))
+        reversed_depth = plan.reversed_depth
         new_target = _framebuffer_key(scene, precision, reversed_depth) not in self._framebuffers
         fbo, resolve = self._framebuffer(scene, precision, reversed_depth)
+        parts = frame.draw_parts()       # one per material of the mesh, opaque first (vkd20/frame/description.py)
         try:
             # What needs no texture first, while the upload worker writes them (vkd20/gl/textures.py).
-            vbo = self._geometry(frame)
-            ibo = self._indices(frame.draws.indices) if frame.draws is not None else None
-            vao = self._vertex_array(self._program(plan.shaders, plan), frame, vbo, ibo)
-            flat = (self._vertex_array(self._program(plan.flat_shaders, plan), frame, vbo, ibo)
-                    if plan.flat_shaders else None)
+            draws = self._part_arrays(parts)
             background = self._background() if plan.background else None
             srgb_target = precision == "8bit" and scene.view in COLOR_VIEWS
             (self._gl.glEnable if srgb_target else self._gl.glDisable)(GL_FRAMEBUFFER_SRGB)
             if new_target and resolve is not None:
                 _first_resolve(self._gl, fbo, resolve)
-            self._bind_textures(frame)
+            self._textures.take_all(parts)       # from the upload worker (or uploaded here) into the cache
             self._textures.uploads.discard()     # started for a frame that failed before it bound them
             fbo.use()
             self._gl.glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE if reversed_depth else GL_NEGATIVE_ONE_TO_ONE)
             fbo.clear(*clear_color(scene), depth=0.0 if reversed_depth else 1.0)
             t1 = time.perf_counter()
             if background is not None:
+                self._bind(frame)
                 ctx.disable(self._mgl.DEPTH_TEST)
                 background.render(self._mgl.TRIANGLES, vertices=3)
-            ctx.enable(self._mgl.DEPTH_TEST | (0 if frame.plan.double_sided else self._mgl.CULL_FACE))
             ctx.depth_func = ">=" if reversed_depth else "<="
             ctx.cull_face = "back"
             self._gl.glFrontFace(GL_CW)
             with self._query:
-                self._draw_die(vao, flat, frame)
+                for f, vao, flat, first in draws:
+                    # GL's state per draw: its textures on their units, its uniforms rewritten (glBufferSubData
+                    # is ordered after the draws before it), culling and blending switched
+                    self._bind(f)
+                    _part_state(self._mgl, ctx, fbo, f.plan)
+                    _draw_part(self._mgl, ctx, vao, flat, f, first)
             if resolve is not None:
                 ctx.copy_framebuffer(resolve, fbo)
             self._gl.glFlush()
         finally:
             ctx.disable(self._mgl.CULL_FACE)
+            ctx.disable(self._mgl.BLEND)
+            fbo.depth_mask = True
         return {"frame": frame, "precision": precision, "read": resolve or fbo, "t0": t0, "t1": t1}
+
+    def _part_arrays(self, parts: list[Frame]) -> list[tuple]:
+        """(frame, vertex array, flat-patch vertex array or None, first index) per part, over one index
+        buffer of all their draw lists."""
+        lists = [f.draws.indices for f in parts if f.draws is not None]
+        ibo = self._indices(lists[0] if len(lists) == 1 else np.concatenate(lists)) if lists else None
+        draws, base = [], 0
+        for f in parts:
+            vbo = self._geometry(f)
+            vao = self._vertex_array(self._program(f.plan.shaders, f.plan), f, vbo, ibo)
+            flat = (self._vertex_array(self._program(f.plan.flat_shaders, f.plan), f, vbo, ibo)
+                    if f.plan.flat_shaders else None)
+            draws.append((f, vao, flat, base))
+            base += len(f.draws.indices) if f.draws is not None else 0
+        return draws
+
+    def _bind(self, frame: Frame) -> None:
+        """A part's uniform block and textures (Vulkan: its descriptor set, bound before its draws)."""
+        self._ubo.write(_gl_uniforms(frame, float(self._max_level)))
+        self._bind_textures(frame)
 
     def _collect(self, issued: dict) -> RenderResult:
         """Read an issued frame's pixels (this waits for GL) and its queries."""
         frame, precision, (width, height) = issued["frame"], issued["precision"], issued["frame"].scene.size
-        pixels = self._read(issued["read"], precision, width, height)
+        pixels = _read(issued["read"], precision, width, height)
         wall_ms = (time.perf_counter() - issued["t1"]) * 1e3
         return _result(frame, precision, pixels, self._names, self._query.primitives, {
             "wall_ms": wall_ms, "setup_ms": (issued["t1"] - issued["t0"]) * 1e3,
@@ -234,19 +258,6 @@ class GLRenderer:
         """A frame abandoned in flight: GL finishes it before anything is released."""
         self.ctx.finish()
 
-    def _draw_die(self, vao, flat, frame: Frame) -> None:
-        """The die's draws: the whole stream, or the frame's draw lists (vkd20/relief/drawlists.py) -- relief
-        patches through the tessellating program (GL_PATCHES), flat ones through the plain one."""
-        if frame.draws is None:
-            vao.render(self._mgl.TRIANGLES)
-            return
-        self.ctx.patch_vertices = 3
-        for first, count in frame.draws.relief:          # glDrawElements(GL_PATCHES, count, ..., first)
-            vao.render(self._mgl.PATCHES, vertices=count, first=first)
-        if frame.draws.flat is not None:
-            first, count = frame.draws.flat        # (a plan without tessellation: its one program)
-            (flat or vao).render(self._mgl.TRIANGLES, vertices=count, first=first)
-
     def _bind_textures(self, frame: Frame) -> None:
         """Texture unit and sampler N per binding N (Vulkan's descriptor set)."""
         for e in frame.plan.active:
@@ -255,12 +266,6 @@ class GLRenderer:
             tex.use(self._gl, e.binding.binding)
             self._sampler(settings, cube, tex.mipmapped).use(location=e.binding.binding)
         self._ubo.bind_to_uniform_block(0)
-
-    @staticmethod
-    def _read(fbo, precision: str, width: int, height: int) -> np.ndarray:
-        raw = fbo.read(components=4, dtype="f4" if precision == "float" else "f1")
-        dtype = np.float32 if precision == "float" else np.uint8
-        return np.frombuffer(raw, dtype).reshape(height, width, 4).copy()
 
     # ---- pieces -------------------------------------------------------------------------------------
     def _framebuffer(self, scene: Scene, precision: str, float_depth: bool):
@@ -305,15 +310,7 @@ class GLRenderer:
         """The program of these (stage, source, defines), with the plan's specialization constants."""
         key = (shaders, plan.specialization)
         if key not in self._programs:
-            consts = {stage: {cid: v for cid, _, v in items} for stage, items in plan.specialization}
-            src = {stage: to_gl(name, dict(defs), consts.get(stage, {})) for stage, name, defs in shaders}
-            try:
-                self._programs[key] = self.ctx.program(
-                    vertex_shader=src["vertex"], fragment_shader=src["fragment"],
-                    tess_control_shader=src.get("tessellation_control"),
-                    tess_evaluation_shader=src.get("tessellation_evaluation"))
-            except Exception as exc:
-                raise RenderError(f"the GL program did not build: {str(exc).splitlines()[0]}") from exc
+            self._programs[key] = _new_program(self.ctx, shaders, plan)
         return self._programs[key]
 
     def _background(self):
@@ -358,15 +355,68 @@ def _current(ctx, step):
     return run
 
 
+def _new_program(ctx, shaders, plan):
+    consts = {stage: {cid: v for cid, _, v in items} for stage, items in plan.specialization}
+    src = {stage: to_gl(name, dict(defs), consts.get(stage, {})) for stage, name, defs in shaders}
+    try:
+        return ctx.program(vertex_shader=src["vertex"], fragment_shader=src["fragment"],
+                           tess_control_shader=src.get("tessellation_control"),
+                           tess_evaluation_shader=src.get("tessellation_evaluation"))
+    except Exception as exc:
+        raise RenderError(f"the GL program did not build: {str(exc).splitlines()[0]}") from exc
+
+
+def _gl_uniforms(frame: Frame, max_level: float) -> bytes:
+    """The part's std140 block; with standard depth its projection maps z to GL's -1..1 (see the top)."""
+    mats, reversed_depth = frame.gpu.matrices, frame.plan.reversed_depth
+    gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}
+    return uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, max_level, clip_z_signed=not reversed_depth)
+
+
+def _part_state(mgl, ctx, fbo, plan) -> None:
+    """A part's rasterisation state (Vulkan: its pipeline's): culling unless double-sided; BLEND's "over"
+    with no depth written."""
+    ctx.enable(mgl.DEPTH_TEST)
+    (ctx.disable if plan.double_sided else ctx.enable)(mgl.CULL_FACE)
+    if plan.blend:
+        ctx.enable(mgl.BLEND)
+        ctx.blend_func = (mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA, mgl.ONE, mgl.ONE_MINUS_SRC_ALPHA)
+    else:
+        ctx.disable(mgl.BLEND)
+    fbo.depth_mask = not plan.blend
+
+
+def _draw_part(mgl, ctx, vao, flat, frame: Frame, base: int = 0) -> None:
+    """The die's (or a part's) draws: the whole stream, or the frame's draw lists (vkd20/relief/drawlists.py)
+    from index `base` on -- relief patches through the tessellating program (GL_PATCHES), flat ones
+    through the plain one."""
+    if frame.draws is None:
+        vao.render(mgl.TRIANGLES)
+        return
+    ctx.patch_vertices = 3
+    for first, count in frame.draws.relief:          # glDrawElements(GL_PATCHES, count, ..., first)
+        vao.render(mgl.PATCHES, vertices=count, first=base + first)
+    if frame.draws.flat is not None:
+        first, count = frame.draws.flat        # (a plan without tessellation: its one program)
+        (flat or vao).render(mgl.TRIANGLES, vertices=count, first=base + first)
+
+
+def _read(fbo, precision: str, width: int, height: int) -> np.ndarray:
+    raw = fbo.read(components=4, dtype="f4" if precision == "float" else "f1")
+    dtype = np.float32 if precision == "float" else np.uint8
+    return np.frombuffer(raw, dtype).reshape(height, width, 4).copy()
+
+
 def _result(frame: Frame, precision: str, pixels: np.ndarray, names: tuple[str, str], primitives: int,
             timings: dict) -> RenderResult:
     scene, plan = frame.scene, frame.plan
     if precision == "float" and not np.isfinite(pixels).all():
         raise RenderError("the render produced non-finite values (NaN or Inf)")
     sidecar = {
-        **frame_part(scene, plan, frame.matrices, frame.warnings, frame.tessellation(), frame.gpu.describe()),
+        **frame_part(scene, plan, frame.matrices, frame.warnings, frame.tessellation(), frame.gpu.describe(),
+                     frame.parts),
         "api": "gl", "renderer": names[0], "version": names[1],
-        "draws": frame.draws.draw_count if frame.draws is not None else 1,
+        "draws": sum(f.draws.draw_count if f.draws is not None else 1 for f in frame.draw_parts()),
         "pipeline_statistics": {"primitives_generated": int(primitives)},
         # llvmpipe's GL_TIME_ELAPSED leaves out vertex and tessellation work: compare the APIs by wall time
         "timings": {**timings, "note": "gl_time_elapsed_ms leaves out llvmpipe's vertex and tessellation work: "

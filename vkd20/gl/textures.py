@@ -257,6 +257,12 @@ class GLTextures:
 
         return self.cache.get(key, create)
 
+    def take_all(self, frames) -> None:
+        """Every texture of the frames' parts into the cache, before the uploads not taken are let go."""
+        for f in frames:
+            for e in f.plan.active:
+                self.get(e, f)
+
     def close(self) -> None:
         """The renderer's context current."""
         self.uploads.close()

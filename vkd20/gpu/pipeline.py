@@ -60,9 +60,10 @@ class DescriptorSet:
             self.close()
             raise
 
-    def write(self, uniform: tuple[object, int], images: dict[int, tuple[object, object]]) -> None:
-        """uniform = (VkBuffer, size); images = {binding: (VkImageView, VkSampler)}."""
-        buffer_info = vk.VkDescriptorBufferInfo(buffer=uniform[0], offset=0, range=uniform[1])
+    def write(self, uniform: tuple, images: dict[int, tuple[object, object]]) -> None:
+        """uniform = (VkBuffer, size) or (VkBuffer, size, offset); images = {binding: (VkImageView, VkSampler)}."""
+        offset = uniform[2] if len(uniform) > 2 else 0
+        buffer_info = vk.VkDescriptorBufferInfo(buffer=uniform[0], offset=offset, range=uniform[1])
         image_infos = {b: vk.VkDescriptorImageInfo(sampler=s, imageView=v,
                                                    imageLayout=vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL)
                        for b, (v, s) in images.items()}
@@ -109,6 +110,16 @@ class PipelineSpec:
     specialization: tuple[tuple[str, tuple[tuple[int, str, float], ...]], ...] = ()
     # Bytes of push constants the vertex stage reads (0: none; the layout gets one range of that size).
     push_constant_bytes: int = 0
+    # Alpha blending, "over": colour = src.a src + (1 - src.a) dst, alpha = src.a + (1 - src.a) dst.a (the
+    # colour target is linear or sRGB-decoded by the blend unit, so the mix is in linear light)
+    blend: bool = False
+
+
+# PipelineSpec.blend: "over" (colour by the source's alpha; alpha = a + (1 - a) dst.a)
+_OVER = dict(blendEnable=vk.VK_TRUE, srcColorBlendFactor=vk.VK_BLEND_FACTOR_SRC_ALPHA,
+             dstColorBlendFactor=vk.VK_BLEND_FACTOR_ONE_MINUS_SRC_ALPHA, colorBlendOp=vk.VK_BLEND_OP_ADD,
+             srcAlphaBlendFactor=vk.VK_BLEND_FACTOR_ONE, dstAlphaBlendFactor=vk.VK_BLEND_FACTOR_ONE_MINUS_SRC_ALPHA,
+             alphaBlendOp=vk.VK_BLEND_OP_ADD)
 
 
 def _specialization_info(constants: tuple[tuple[int, str, float], ...], keep: list):
@@ -182,7 +193,7 @@ class GraphicsPipeline:
             depthWriteEnable=vk.VK_TRUE if spec.depth_write else vk.VK_FALSE,
             depthCompareOp=(vk.VK_COMPARE_OP_GREATER_OR_EQUAL if spec.reversed_depth
                             else vk.VK_COMPARE_OP_LESS_OR_EQUAL), maxDepthBounds=1.0)
-        attachment = vk.VkPipelineColorBlendAttachmentState(colorWriteMask=0xF)
+        attachment = vk.VkPipelineColorBlendAttachmentState(colorWriteMask=0xF, **(_OVER if spec.blend else {}))
         blend = vk.VkPipelineColorBlendStateCreateInfo(pAttachments=[attachment])
         dynamic = vk.VkPipelineDynamicStateCreateInfo(
             pDynamicStates=[vk.VK_DYNAMIC_STATE_VIEWPORT, vk.VK_DYNAMIC_STATE_SCISSOR])

@@ -74,14 +74,16 @@ class WarmUp:
         self.images: list[Image] = []
         self.buffers: list[Buffer] = []
         self.submissions: list[tuple] = []      # (command buffer, fence, submitted)
-        self.dset = self.vertices = None
+        self.sets: dict[int, DescriptorSet] = {}     # by id of its DescriptorLayout (a frame's parts may differ)
+        self.vertices = None
 
     def bind(self, layout: DescriptorLayout, uniform_size: int, vertex_stride: int,
              textures: dict[int, tuple[TextureSource | Image, Sampler]]) -> None:
-        """What draw() binds: textures: binding -> (the real texture's TextureSource, for a stand-in, or an
-        uploaded Image to use as it is; its Sampler)."""
+        """What draw() binds for pipelines of this set layout: textures: binding -> (the real texture's
+        TextureSource, for a stand-in, or an uploaded Image to use as it is; its Sampler)."""
         ubo = self._zeros(uniform_size, vk.VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT)
-        self.vertices = self._zeros(VERTICES * max(4, vertex_stride), vk.VK_BUFFER_USAGE_VERTEX_BUFFER_BIT)
+        if self.vertices is None or self.vertices.size < VERTICES * vertex_stride:
+            self.vertices = self._zeros(VERTICES * max(4, vertex_stride), vk.VK_BUFFER_USAGE_VERTEX_BUFFER_BIT)
         views = {}
         for binding, (tex, sampler) in textures.items():
             if isinstance(tex, TextureSource):
@@ -89,12 +91,11 @@ class WarmUp:
                 tex = upload_texture(self.ctx, layers, tex.format, mipmaps=tex.mipmaps, cube=tex.cube, chain=chain)
                 self.images.append(tex)
             views[binding] = (tex.view, sampler.sampler)
-        self.dset = DescriptorSet(self.ctx, layout)
-        self.dset.write((ubo.buffer, ubo.size), views)
+        dset = self.sets[id(layout)] = DescriptorSet(self.ctx, layout)
+        dset.write((ubo.buffer, ubo.size), views)
 
-    @property
-    def bound(self) -> bool:
-        return self.dset is not None
+    def bound(self, layout: DescriptorLayout) -> bool:
+        return id(layout) in self.sets
 
     def _zeros(self, size: int, usage: int) -> Buffer:
         buf = Buffer(self.ctx, size, usage)
@@ -105,13 +106,15 @@ class WarmUp:
     def target_first_use(self) -> None:
         self._submit(lambda cb: None)
 
-    def draw(self, pipe: GraphicsPipeline) -> None:
-        """Submit one draw of pipe (after bind()); nothing waits for it but close()."""
+    def draw(self, pipe: GraphicsPipeline, layout: DescriptorLayout) -> None:
+        """Submit one draw of pipe (after bind() of its set layout); nothing waits for it but close()."""
         zeros = ffi.new("char[]", max(pipe.spec.push_constant_bytes, 1))
+        dset = self.sets[id(layout)]
+
         def record(cb):
             vk.vkCmdBindVertexBuffers(cb, 0, 1, [self.vertices.buffer], [0])
             vk.vkCmdBindPipeline(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.pipeline)
-            vk.vkCmdBindDescriptorSets(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.layout, 0, 1, [self.dset.set],
+            vk.vkCmdBindDescriptorSets(cb, vk.VK_PIPELINE_BIND_POINT_GRAPHICS, pipe.layout, 0, 1, [dset.set],
                                        0, None)
             if n := pipe.spec.push_constant_bytes:    # undefined until set (VUID-vkCmdDraw-maintenance4-06425)
                 vk.vkCmdPushConstants(cb, pipe.layout, vk.VK_SHADER_STAGE_VERTEX_BIT, 0, n, zeros)
@@ -151,9 +154,9 @@ class WarmUp:
             self.submissions.pop()
             vk.vkDestroyFence(ctx.device, fence, None)
             vk.vkFreeCommandBuffers(ctx.device, ctx.command_pool, 1, [cb])
-        if self.dset is not None:
-            self.dset.close()
-            self.dset = None
+        for dset in self.sets.values():
+            dset.close()
+        self.sets = {}
         for obj in self.images + self.buffers:
             obj.close()
         self.images, self.buffers = [], []

@@ -30,7 +30,7 @@ from pyglm import glm
 
 from vkd20.errors import UserError
 from vkd20.model.materials import MeshMaterial, linear_to_srgb
-from vkd20.model.mesh import MAX_COORDINATE, Mesh, placed, placement
+from vkd20.model.mesh import MAX_COORDINATE, Mesh, MeshPart, placed, placement
 
 COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
@@ -74,25 +74,64 @@ def read_gltf(path: Path) -> Mesh:
     elif any(x["n"] is not None for x in parts):
         notes.append(f"{path}: some primitives have no NORMAL: normals computed for the whole mesh")
     origin, unit = placement(path, p.reshape(-1, 3))
-    material = reader.material(parts, notes)
-    # the base colour texture's uv set (known once the material is read); a primitive without it keeps its 0
-    if reader.uv_set == 1 and any(x["uv1"] is None for x in parts):
-        notes.append(f"{path}: the base colour texture reads TEXCOORD_1, which a primitive lacks: its "
-                     "TEXCOORD_0 is used there")
-    uv = np.concatenate([x["uv1"] if reader.uv_set == 1 and x["uv1"] is not None else x["uv"] for x in parts])
+    # one material per glTF material index the primitives name (None: none named), each with its uv set
+    materials = {i: reader.material(i, notes) for i in dict.fromkeys(x["material"] for x in parts)}
+    uv = _uv_sets(parts, materials, notes, path)
+    runs = _runs(parts, materials)
+    material = runs[0].material
     mesh = placed(p, uv, names, origin, unit, normals, material)
+    mesh.parts = runs if len(runs) > 1 else ()
     if normals is not None and all(x["t"] is not None for x in parts):
         mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
     mesh.cameras = [_camera_keys(c, mesh) for c in reader.cameras]
     if any(x["c"] is not None for x in parts):        # white where a primitive has none
         mesh.colors = np.concatenate([x["c"] if x["c"] is not None else np.ones(x["p"].shape[:2] + (4,))
                                       for x in parts]).reshape(-1, 4)
-        m = mesh.material or MeshMaterial(path.name)
-        mesh.material = dataclasses.replace(m, vertex_colors=True)
-    if notes:
+        if not mesh.parts:
+            m = mesh.material or MeshMaterial(path.name)
+            mesh.material = dataclasses.replace(m, vertex_colors=True)
+    notes = list(dict.fromkeys(notes))      # (materials share what they lack)
+    if notes:                     # the file's notes, said once: with the first part's material
         m = mesh.material or MeshMaterial(path.name)
         mesh.material = dataclasses.replace(m, warnings=(*m.warnings, *notes))
+        if mesh.parts:
+            mesh.parts = (dataclasses.replace(mesh.parts[0], material=mesh.material), *mesh.parts[1:])
     return mesh
+
+
+def _uv_sets(parts: list[dict], materials: dict, notes: list[str], path: Path) -> np.ndarray:
+    """Each primitive's uvs: the set its material's base colour texture reads (0 where it lacks set 1)."""
+    textured = lambda x: (m := materials[x["material"]][0]) is not None and (m.albedo or m.normal)  # noqa: E731
+    if any(x["no_uv"] and textured(x) for x in parts):
+        notes.append(f"{path}: a textured primitive has no TEXCOORD_0: its texture coordinates are 0")
+    missing_uv1 = [x for x in parts if materials[x["material"]][1] == 1 and x["uv1"] is None]
+    if missing_uv1:
+        notes.append(f"{path}: the base colour texture reads TEXCOORD_1, which a primitive lacks: its "
+                     "TEXCOORD_0 is used there")
+    return np.concatenate([x["uv1"] if materials[x["material"]][1] == 1 and x["uv1"] is not None else x["uv"]
+                         for x in parts])
+
+
+def _runs(parts: list[dict], materials: dict) -> tuple[MeshPart, ...]:
+    """The primitives as runs of consecutive vertices of one material each (neighbours of the same material
+    merged), in file order; a run whose primitives have COLOR_0 draws it."""
+    runs: list[list] = []
+    start = 0
+    for x in parts:
+        count = 3 * len(x["p"])
+        if runs and runs[-1][2] == x["material"]:
+            runs[-1][1] += count
+            runs[-1][3] |= x["c"] is not None
+        else:
+            runs.append([start, count, x["material"], x["c"] is not None])
+        start += count
+    out = []
+    for first, count, index, colors in runs:
+        m = materials[index][0]
+        if colors:
+            m = dataclasses.replace(m or MeshMaterial(f"primitive at vertex {first}"), vertex_colors=True)
+        out.append(MeshPart(first, count, m))
+    return tuple(out)
 
 
 class _Reader:
@@ -236,10 +275,10 @@ class _Reader:
         p = pos @ m3.T + world[:3, 3]
         if a.TEXCOORD_0 is not None:
             uv = self.accessor(a.TEXCOORD_0)[:, :2] * [1.0, -1.0] + [0.0, 1.0]     # glTF's v is down
-        else:
-            once("uv", "a primitive has no TEXCOORD_0: its texture coordinates are 0")
-            uv = np.zeros((len(pos), 2))
-        out = {"p": p[tri], "uv": uv[tri], "n": None, "t": None, "material": prim.material, "c": None, "uv1": None}
+        else:                    # (said where its material has a texture: read_gltf)
+            uv = None
+        out = {"p": p[tri], "uv": uv[tri] if uv is not None else np.zeros(tri.shape + (2,)), "n": None, "t": None,
+               "material": prim.material, "c": None, "uv1": None, "no_uv": uv is None}
         if getattr(a, "TEXCOORD_1", None) is not None:       # read where the base colour texture names it
             out["uv1"] = (self.accessor(a.TEXCOORD_1)[:, :2] * [1.0, -1.0] + [0.0, 1.0])[tri]
         if getattr(a, "COLOR_0", None) is not None:        # linear RGB or RGBA (normalized integers read as 0..1)
@@ -260,15 +299,14 @@ class _Reader:
         return out
 
     # ---- material ---------------------------------------------------------------------------------
-    def material(self, parts: list[dict], notes: list[str]) -> MeshMaterial | None:
-        used = list(dict.fromkeys(x["material"] for x in parts if x["material"] is not None))
-        if not used:
-            return None
-        mat = self.g.materials[used[0]]
-        name = mat.name or f"material {used[0]}"
-        if len(used) > 1:
-            notes.append(f"{self.path}: the mesh uses {len(used)} materials; one material per scene: {name!r} is "
-                         "used for the whole mesh")
+    def material(self, index: int | None, notes: list[str]) -> tuple[MeshMaterial | None, int]:
+        """glTF material `index` (None: a primitive without one, drawn with the scene's material), and the
+        texture coordinate set its base colour texture reads."""
+        if index is None:
+            return None, 0
+        mat = self.g.materials[index]
+        name = mat.name or f"material {index}"
+        self.uv_set = 0
         pbr = mat.pbrMetallicRoughness
         albedo = sampler = transform = None
         base = None
@@ -296,11 +334,11 @@ class _Reader:
                 notes.append(f"{self.path}: {what} is not supported: ignored")
         return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
                             roughness=roughness, double_sided=bool(mat.doubleSided), uv_transform=transform,
-                            **self._surface(mat, notes))
+                            **self._surface(mat, notes)), self.uv_set
 
     def _surface(self, mat, notes: list[str]) -> dict:
-        """Emission (emissiveFactor x KHR_materials_emissive_strength, linear), the base colour's alpha and
-        alphaMode MASK's cutoff, as MeshMaterial fields; BLEND is drawn opaque, with a warning."""
+        """Emission (emissiveFactor x KHR_materials_emissive_strength, linear), the base colour's alpha,
+        alphaMode MASK's cutoff and BLEND, as MeshMaterial fields."""
         out: dict = {}
         strength = ((mat.extensions or {}).get(EMISSIVE_STRENGTH) or {}).get("emissiveStrength", 1.0)
         if mat.emissiveFactor is not None and max(mat.emissiveFactor) > 0:
@@ -310,8 +348,10 @@ class _Reader:
             out["alpha"] = float(pbr.baseColorFactor[3])
         if mat.alphaMode == "MASK":
             out["alpha_cutoff"] = float(0.5 if mat.alphaCutoff is None else mat.alphaCutoff)
+        elif mat.alphaMode == "BLEND":
+            out["alpha_blend"] = True
         elif mat.alphaMode not in (None, "OPAQUE"):
-            notes.append(f"{self.path}: alphaMode {mat.alphaMode} is not supported: drawn opaque")
+            notes.append(f"{self.path}: alphaMode {mat.alphaMode!r} is not glTF's: drawn opaque")
         return out
 
     def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:

@@ -40,25 +40,38 @@ class MeshMaterial:
     emissive: tuple[float, float, float] | None = None       # linear: emissiveFactor x emissiveStrength
     alpha: float | None = None                               # baseColorFactor's alpha
     alpha_cutoff: float | None = None                        # alphaMode MASK's alphaCutoff (None: opaque)
+    alpha_blend: bool = False                                # alphaMode BLEND
     vertex_colors: bool = False                              # the mesh has COLOR_0 (Mesh.colors)
     uv_transform: tuple[float, ...] | None = None            # the albedo's KHR_texture_transform, our uvs
 
 
-def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
-    """The material of the first `usemtl` (or the MTL's first) from the OBJ's `mtllib`, or None."""
+def used_materials(raw: bytes) -> list[str]:
+    """The names an OBJ's `usemtl` lines give, each once, in file order."""
+    return list(dict.fromkeys(u.decode("latin-1").strip()
+                              for u in re.findall(rb"^[ \t]*usemtl[ \t]+([^\r\n#]+)", raw, re.M)))
+
+
+def read_obj_materials(obj_path: Path, raw: bytes, uses: list[str]) -> dict[str | None, MeshMaterial]:
+    """The materials of the OBJ's `mtllib` by the `usemtl` names `uses` (the MTL's first under None when
+    the file uses none); {} without an mtllib; a missing MTL file is one material of warnings."""
     lib = re.search(rb"^[ \t]*mtllib[ \t]+([^\r\n#]+)", raw, re.M)
     if lib is None:
-        return None
+        return {}
     name = lib.group(1).decode("latin-1").strip()
     path = obj_path.resolve().parent / name
     try:
         text = path.read_text(encoding="latin-1")
     except OSError as exc:
-        return MeshMaterial(name, warnings=(f"{obj_path}: mtllib {name}: {exc.strerror}: the scene's textures are "
-                                            "used",))
-    uses = list(dict.fromkeys(u.decode("latin-1").strip()
-                              for u in re.findall(rb"^[ \t]*usemtl[ \t]+([^\r\n#]+)", raw, re.M)))
-    return _parse_mtl(path, text, uses)
+        missing = MeshMaterial(name, warnings=(f"{obj_path}: mtllib {name}: {exc.strerror}: the scene's textures "
+                                               "are used",))
+        return {u: missing for u in uses or [None]}
+    return {u: _parse_mtl(path, text, [u] if u is not None else []) for u in uses or [None]}
+
+
+def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
+    """The material of the first `usemtl` (or the MTL's first) from the OBJ's `mtllib`, or None."""
+    uses = used_materials(raw)
+    return read_obj_materials(obj_path, raw, uses[:1]).get(uses[0] if uses else None)
 
 
 def _parse_mtl(path: Path, text: str, uses: list[str]) -> MeshMaterial:
@@ -80,9 +93,6 @@ def _parse_mtl(path: Path, text: str, uses: list[str]) -> MeshMaterial:
     keys, notes = blocks[name], []
     if wanted is not None and wanted not in blocks:
         notes.append(f"{path}: no material {wanted!r} (usemtl): {name!r} is used")
-    if len(uses) > 1:
-        notes.append(f"{path}: the mesh uses {len(uses)} materials; one material per scene: {name!r} is used for "
-                     "the whole mesh")
 
     def texture(*names: str) -> Path | None:
         for key in names:
@@ -149,7 +159,7 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
         mat["base_color"] = material.base_color
     if material.normal_scale is not None and scene.material.normal_scale == defaults.material.normal_scale:
         mat["normal_scale"] = material.normal_scale
-    for key in ("double_sided", "vertex_colors"):
+    for key in ("double_sided", "vertex_colors", "alpha_blend"):
         if getattr(material, key) and getattr(scene.material, key) == getattr(defaults.material, key):
             mat[key] = True
     for key in ("emissive", "alpha", "alpha_cutoff", "uv_transform"):

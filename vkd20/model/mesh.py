@@ -19,13 +19,23 @@ import numpy as np
 from vkd20.atomic import atomic_write_text
 from vkd20.errors import UserError
 from vkd20.model import layout
-from vkd20.model.materials import read_obj_material
+from vkd20.model.materials import read_obj_materials, used_materials
 from vkd20.model.normals import face_normals, is_flat, vertex_tangents
 from vkd20.model.tangents import tangent_frames
 from vkd20.resources import searched
 
 # The face the default camera looks at most directly gets 20; its opposite gets 1.
 FRONT_DIRECTION = np.array([math.sin(math.radians(25)), math.sin(math.radians(20)), math.cos(math.radians(25))])
+
+
+@dataclass(frozen=True)
+class MeshPart:
+    """A run of a mesh's triangles drawn with one material (a glTF primitive, an OBJ `usemtl` group):
+    vertices start .. start + count - 1."""
+
+    start: int
+    count: int
+    material: object = None      # vkd20.model.materials.MeshMaterial, or None: the scene's own
 
 
 @dataclass
@@ -46,6 +56,9 @@ class Mesh:
     jacobian: np.ndarray | None = None   # (3F, 8): the base surface's dP/du, 0, dP/dv, 0 (vkd20/relief/displaced.py)
     colors: np.ndarray | None = None     # (3F, 4) linear RGBA per corner (glTF COLOR_0), or None
     cameras: list = field(default_factory=list)   # a glTF's cameras as scene camera keys, with "name"
+    # The runs of triangles by material, in file order, when the mesh has more than one material; () when
+    # one material (`material`) covers it all. Each is drawn with its own descriptor set (Frame.parts).
+    parts: tuple[MeshPart, ...] = ()
 
     def world_positions(self) -> np.ndarray:
         """(3F, 3) float64 positions in the world (the file's coordinates)."""
@@ -55,6 +68,19 @@ class Mesh:
         """A mesh of new local geometry at this one's origin and unit (refinement, subdivision)."""
         return Mesh(positions, normals, uvs, names, origin=self.origin, unit=self.unit,
                     file_normals=self.file_normals, material=self.material)
+
+    def part(self, index: int) -> Mesh:
+        """The triangles of parts[index] as a mesh of their own, at this mesh's origin and unit (so every
+        part is drawn with the same matrices), with its material."""
+        pt = self.parts[index]
+        s = slice(pt.start, pt.start + pt.count)
+        out = Mesh(self.positions[s], self.normals[s], self.uvs[s], self.face_names[s.start // 3:s.stop // 3],
+                   origin=self.origin, unit=self.unit, file_normals=self.file_normals, material=pt.material,
+                   cameras=self.cameras)
+        out._tangents = self._tangents[s] if self._tangents is not None else None
+        out.colors = self.colors[s] if self.colors is not None else None
+        out.jacobian = self.jacobian[s] if self.jacobian is not None else None
+        return out
 
     @property
     def face_count(self) -> int:
@@ -318,10 +344,11 @@ def read_obj(path: Path) -> Mesh:
         raw = path.read_bytes()
     except OSError as exc:
         raise UserError(f"cannot read mesh {path}: {exc.strerror}{searched(path)}") from exc
-    parsed = _read_obj_fast(raw)
-    if parsed is None:
-        parsed = _read_obj_lines(path, raw.decode("latin-1"))
-    p, uv, names, file_normals, notes = parsed
+    uses = used_materials(raw)
+    # (a file of several materials takes the line reader, which knows each face's `usemtl`)
+    parsed = _read_obj_fast(raw) if len(uses) < 2 else None
+    parsed = (*parsed, None) if parsed is not None else _read_obj_lines(path, raw.decode("latin-1"))
+    p, uv, names, file_normals, notes, face_materials = parsed
     if len(p) == 0:
         raise UserError(f"{path}: no faces in OBJ file")
     for what, arr, limit in (("vertex position", p, MAX_COORDINATE), ("texture coordinate", uv, MAX_TEXCOORD)):
@@ -336,13 +363,33 @@ def read_obj(path: Path) -> Mesh:
         length = np.linalg.norm(file_normals, axis=2, keepdims=True)
         if np.isfinite(file_normals).all() and (length > 0).all():
             normals = (file_normals / length).reshape(-1, 3)
-    material = read_obj_material(path, raw)
+    by_name = read_obj_materials(path, raw, uses)
+    runs = _material_runs(face_materials, by_name) if len(uses) > 1 else ()
+    material = runs[0].material if runs else by_name.get(uses[0] if uses else None)
     if notes:          # said with the frame's warnings, as an MTL's are
         from vkd20.model.materials import MeshMaterial
 
         m = material or MeshMaterial(path.name)
         material = dataclasses.replace(m, warnings=(*m.warnings, *notes))
-    return placed(p, uv, names, origin, unit, normals, material)
+        runs = (dataclasses.replace(runs[0], material=material), *runs[1:]) if runs else ()
+    mesh = placed(p, uv, names, origin, unit, normals, material)
+    mesh.parts = runs
+    return mesh
+
+
+def _material_runs(face_materials: list, by_name: dict) -> tuple[MeshPart, ...]:
+    """Runs of consecutive triangles of one `usemtl` each, in file order (faces before any usemtl: none)."""
+    runs: list[list] = []
+    for name in face_materials:
+        if runs and runs[-1][0] == name:
+            runs[-1][1] += 1
+        else:
+            runs.append([name, 1])
+    out, start = [], 0
+    for name, count in runs:
+        out.append(MeshPart(3 * start, 3 * count, by_name.get(name)))
+        start += count
+    return tuple(out)
 
 
 def placed(p: np.ndarray, uv: np.ndarray, names: list[str], origin: np.ndarray, unit: float,
@@ -508,8 +555,8 @@ def _read_obj_lines(path: Path, text: str):
     coordinates 0) and one warning naming the first such line; an index beyond lines the file does have
     stays an error."""
     vs, vts, vns = [], [], []
-    pos, uv, nrm, names = [], [], [], []
-    group = "g0"
+    pos, uv, nrm, names, materials = [], [], [], [], []
+    group, material = "g0", None
     lines = _joined(text.splitlines())
     has_vt = any(line.lstrip().startswith("vt") and line.lstrip()[2:3] in (" ", "\t") for _, line in lines)
     has_vn = any(line.lstrip().startswith("vn") and line.lstrip()[2:3] in (" ", "\t") for _, line in lines)
@@ -533,6 +580,8 @@ def _read_obj_lines(path: Path, text: str):
                     raise ValueError("vn needs 3 numbers")
             elif parts[0] == "g":
                 group = parts[1] if len(parts) > 1 else group
+            elif parts[0] == "usemtl":
+                material = " ".join(parts[1:]) or None
             elif parts[0] == "f":
                 corners = [_face_corner(c, (len(vs), len(vts), len(vns)), (has_vt, has_vn), dangling, lineno)
                            for c in parts[1:]]
@@ -544,6 +593,7 @@ def _read_obj_lines(path: Path, text: str):
                     uv.append([vts[t] if t is not None else [0.0, 0.0] for _, t, _ in tri])
                     nrm.append([vns[n] if n is not None else [np.nan] * 3 for _, _, n in tri])
                     names.append(group)
+                    materials.append(material)
         except ValueError as exc:
             raise UserError(f"{path}:{lineno}: bad OBJ line {line.strip()!r}: {exc}") from exc
     normals = np.array(nrm, dtype=np.float64).reshape(-1, 3, 3)
@@ -552,4 +602,4 @@ def _read_obj_lines(path: Path, text: str):
              for kind, line in dangling.items()]
     # the file's normals only where every corner has one (a file that gives some is treated as giving none)
     return (np.array(pos, dtype=np.float64).reshape(-1, 3, 3), np.array(uv, dtype=np.float64).reshape(-1, 3, 2),
-            names, normals if len(normals) and not np.isnan(normals).any() else None, notes)
+            names, normals if len(normals) and not np.isnan(normals).any() else None, notes, materials)

@@ -48,7 +48,8 @@ def shading_normals(mesh, mode: str, crease_deg: float, origin: str = "normals")
     normals = flat if mode == "flat" else smooth_normals(mesh.positions, flat, crease_deg)
     out = mesh.placed_like(mesh.positions, normals, mesh.uvs, mesh.face_names)
     out.file_normals = False
-    out.colors = mesh.colors                 # the same corners: their vertex colours stay
+    out.colors = mesh.colors                 # the same corners: their vertex colours and materials stay
+    out.parts, out.cameras = mesh.parts, mesh.cameras
     return out
 
 

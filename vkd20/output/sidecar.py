@@ -3,7 +3,7 @@ renderer's record of the frame. Written beside every image as OUT.png.json."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass
@@ -25,10 +25,11 @@ class FrameFacts:
     warnings: list[str]
     tessellation: dict | None = None
     validation: list[str] | None = None
+    parts: list = field(default_factory=list)     # the frame's parts (vkd20.frame.description.Frame.parts)
 
 
 def frame_part(scene, plan, matrices: dict, warnings: list[str], tessellation: dict | None,
-               gpu_space: dict | None = None) -> dict:
+               gpu_space: dict | None = None, parts: list | None = None) -> dict:
     """What any API's sidecar says of the frame it drew (the frame description's facts, vkd20/frame/description.py):
     the GL twin's sidecar has the same keys for these, so a GL frame can be reproduced from it too.
     matrices are in world units; gpu_space says where the GPU's origin is and its unit (vkd20/scene/world.py)."""
@@ -38,13 +39,28 @@ def frame_part(scene, plan, matrices: dict, warnings: list[str], tessellation: d
            "stages": plan.stages, "bindings": [b.as_dict() for b in plan.bindings], "warnings": warnings}
     if tessellation is not None:
         out["tessellation"] = tessellation
+    if parts:
+        out["parts"] = describe_parts(parts)
+    return out
+
+
+def describe_parts(frames: list) -> list[dict]:
+    """Per part of a mesh of several materials, in draw order: its material, effects, alpha mode, triangles."""
+    out = []
+    for f in frames:
+        m, material = f.scene.material, f.mesh.material
+        alpha = "BLEND" if m.alpha_blend else "MASK" if m.alpha_cutoff > 0 else "OPAQUE"
+        out.append({"part": f.part, "material": getattr(material, "name", None), "effects": list(f.plan.effects),
+                    "alpha_mode": alpha, "double_sided": bool(m.double_sided), "triangles": f.mesh.face_count,
+                    "base_color": list(m.base_color),
+                    "files": {e.name: [str(p) for p in e.source_paths(f.scene)] for e in f.plan.active}})
     return out
 
 
 def build(f: FrameFacts) -> dict:
     scene, plan = f.scene, f.plan
     out = {
-        **frame_part(scene, plan, f.matrices, f.warnings, f.tessellation, f.gpu_space),
+        **frame_part(scene, plan, f.matrices, f.warnings, f.tessellation, f.gpu_space, f.parts),
         "target_format": f.target_format,
         "device": {"name": f.device.name, "driver": f.device.driver, "api_version": f.device.api_version,
                    "features": sorted(f.features)},

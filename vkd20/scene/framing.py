@@ -68,11 +68,12 @@ def file_camera(scene: Scene, mesh: Mesh) -> dict:
     return {**{f"camera_{k}": v for k, v in found.items() if k != "name"}, "camera_fit": False}
 
 
-def model_scene(scene: Scene, mesh: Mesh) -> Scene:
-    """The scene with its model's keys resolved (itself when it has none to resolve)."""
+def model_scene(scene: Scene, mesh: Mesh, material: MeshMaterial | None = None) -> Scene:
+    """The scene with its model's keys resolved (itself when it has none to resolve); material: a part's,
+    for its effects (the mesh's own otherwise); the framing is the whole mesh's."""
     changes: dict = {}
     if scene.effects == (AUTO_EFFECTS,):
-        changes.update(auto_effects(mesh.material))
+        changes.update(auto_effects(material if material is not None else mesh.material))
     if scene.camera.gltf != "":
         changes.update(file_camera(scene, mesh))
         if scene.camera.fit:              # the light as fitted; the file's camera replaces the fitted one

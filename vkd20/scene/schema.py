@@ -12,7 +12,8 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
     crease_angle = 30.0        # degrees: faces meeting at more stay sharp (the d20's meet at 41.8)
     [camera]   eye, target, up, fov_y, near, far, depth, fit
     [light]    position, color, intensity, ambient
-    [material] base_color, specular, shininess, double_sided, emissive, alpha, alpha_cutoff, vertex_colors
+    [material] base_color, specular, shininess, double_sided, emissive, alpha, alpha_cutoff, alpha_blend,
+               vertex_colors, uv_transform
                (+ the keys effects declare)
     [sampler]  filter, mipmap, wrap, anisotropy
     [textures] (only keys effects declare)
@@ -100,7 +101,9 @@ class Light:
 _MATERIAL = (("base_color", (1.0, 1.0, 1.0)), ("specular", 0.35), ("shininess", 48.0), ("double_sided", False),
              ("emissive", (0.0, 0.0, 0.0)), ("alpha", 1.0), ("alpha_cutoff", 0.0), ("vertex_colors", False),
              # the albedo's uv transform, rows of a 2x3 affine map in our v-up uvs (KHR_texture_transform)
-             ("uv_transform", (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)))
+             ("uv_transform", (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)),
+             # glTF's alphaMode BLEND: drawn after the opaque parts, far to near, over what is behind it
+             ("alpha_blend", False))
 
 
 @dataclass(frozen=True)
@@ -221,7 +224,7 @@ _CHECKS = {
                  "shininess": lambda k, v: range_check(k, v, 0), "double_sided": bool_check,
                  "emissive": lambda k, v: vec3_check(k, v, 0), "alpha": lambda k, v: range_check(k, v, 0, 1),
                  "alpha_cutoff": lambda k, v: range_check(k, v, 0, 1), "vertex_colors": bool_check,
-                 "uv_transform": _uv_transform_check},
+                 "uv_transform": _uv_transform_check, "alpha_blend": bool_check},
     "sampler": {"filter": lambda k, v: choice_check(k, v, ("nearest", "linear")),
                 "mipmap": lambda k, v: choice_check(k, v, ("none", "nearest", "linear")),
                 "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
