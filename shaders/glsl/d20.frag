@@ -159,6 +159,9 @@ layout(constant_id = 11) const int ALBEDO_LOD_FREE = 0;        // no mips, no an
 #ifdef ENVMAP
 layout(set = 0, binding = 2) uniform samplerCube environment;  // sRGB cube, seamless by definition
 #endif
+#ifdef PBR
+#include "pbr.glsl"
+#endif
 #ifdef NORMALMAP
 layout(set = 0, binding = 3) uniform sampler2D normal_map;     // UNORM: data, never sRGB-decoded
 // The map's xy scaled before normalising: glTF's normalTexture.scale (scene key material.normal_scale).
@@ -215,7 +218,7 @@ void main() {
     m = len2 > 1e-8 ? m * inversesqrt(len2) : vec3(0.0, 0.0, 1.0);
 #ifdef TBN_VERTEX
     vec3 m_tangent = m;       // lit in tangent space below; the world normal only where it is read
-#ifdef ENVMAP
+#if defined(ENVMAP) || defined(PBR)
     n = normalize(mat3(t, bt, nb) * m);
 #else
     if (u.modes.x == 2) n = normalize(mat3(t, bt, nb) * m);
@@ -277,6 +280,16 @@ void main() {
 
     vec3 v = normalize(u.eye.xyz - P);
     vec3 l = normalize(u.light_pos.xyz - P);
+#ifdef PBR
+    // glTF's BRDF under the scene's light (irradiance light_color, no falloff), world space
+    float metallic = u.pbr.x, roughness = u.pbr.y;
+    vec3 color = gltf_brdf(n, v, l, albedo, metallic, roughness) * u.light_color.rgb * max(dot(n, l), 0.0);
+#ifdef IBL
+    color += ibl_light(n, v, albedo, metallic, roughness);
+#else
+    color += u.ambient.rgb * albedo * (1.0 - metallic);
+#endif
+#else
     vec3 lv = v;                  // the normal, light and view vectors the BRDF sees, in one space
     vec3 ln = n;
 #ifdef TBN_VERTEX
@@ -289,10 +302,11 @@ void main() {
     float spec = ndl > 0.0 ? u.material.x * pow(max(dot(ln, h), 0.0), shininess) : 0.0;
     vec3 color = u.ambient.rgb * albedo + u.light_color.rgb * (albedo * ndl + spec);
 
-#ifdef ENVMAP
+#ifdef ENVMAP        // (with PBR the environment is ibl's light, not a mirror mix)
     // World-space reflection of the view ray: the environment stays put while the camera orbits.
     vec3 r = reflect(-v, n);
     color = mix(color, texture(environment, r).rgb, u.material.z);
+#endif
 #endif
     outColor = vec4(color + u.emission.rgb, coverage);     // glTF's emission, added after the lighting
 }

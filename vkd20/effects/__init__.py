@@ -112,6 +112,7 @@ class Effect:
     # the GPU, the mesh's own units (vkd20/scene/world.py).
     lengths: tuple[str, ...] = ()
     excludes: tuple[str, ...] = ()           # effects that cannot be on with it (no variants compiled)
+    requires: tuple[str, ...] = ()           # effects that must be on with it (ibl lights pbr's BRDF)
     # Builds the frame's mesh from the scene's, per frame (a relief mesh displaced on the CPU, its level of
     # detail chosen from the view): (scene in GPU units, mesh, mesh key, GPU matrices, get(key, create))
     # -> (key, mesh, DrawLists of its plain draw); get is the frame planner's bounded cache of CPU meshes.
@@ -205,6 +206,8 @@ def all_combinations() -> list[tuple[list[str], dict[str, Defines]]]:
         for subset in itertools.combinations(effects, k):
             names = {e.name for e in subset}
             if any(x in names for e in subset for x in e.excludes):
+                continue
+            if any(x not in names for e in subset for x in e.requires):
                 continue
             for modes in itertools.product(*(e.modes for e in subset)):
                 out.append(combine(list(modes)))

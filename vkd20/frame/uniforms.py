@@ -19,7 +19,8 @@ FIELDS = (("model", "mat4"), ("view", "mat4"), ("proj", "mat4"), ("normal_matrix
           ("ndc_to_ray", "mat4"), ("eye", "vec4"), ("light_pos", "vec4"), ("light_color", "vec4"),
           ("ambient", "vec4"), ("base_color", "vec4"), ("material", "vec4"), ("depth_range", "vec4"),
           ("tess", "vec4"), ("disp_kernel", "vec4"), ("viewport", "vec4"), ("modes", "ivec4"),
-          ("emission", "vec4"), ("coverage", "vec4"), ("albedo_u", "vec4"), ("albedo_v", "vec4"))
+          ("emission", "vec4"), ("coverage", "vec4"), ("albedo_u", "vec4"), ("albedo_v", "vec4"),
+          ("pbr", "vec4"), ("ibl", "vec4"), *((f"sh{k}", "vec4") for k in range(9)))
 _SIZES = {"mat4": 64, "vec4": 16, "ivec4": 16}
 OFFSETS = dict(zip((n for n, _ in FIELDS), np.cumsum([0] + [_SIZES[t] for _, t in FIELDS[:-1]]).tolist(),
                    strict=True))

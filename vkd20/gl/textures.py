@@ -33,6 +33,7 @@ GL_UNSIGNED_BYTE, GL_UNSIGNED_SHORT = 0x1401, 0x1403
 GL_TEXTURE_BASE_LEVEL, GL_TEXTURE_MAX_LEVEL = 0x813C, 0x813D
 GL_TEXTURE_MIN_FILTER, GL_TEXTURE_MAG_FILTER, GL_LINEAR = 0x2801, 0x2800, 0x2601
 GL_SRGB8_ALPHA8, GL_RGBA8, GL_R16, GL_RGBA16 = 0x8C43, 0x8058, 0x822A, 0x805B
+GL_RGBA32F, GL_FLOAT = 0x8814, 0x1406
 EGL_OPENGL_API, EGL_CONFIG_ID, EGL_NONE, EGL_EXTENSIONS = 0x30A2, 0x3028, 0x3038, 0x3055
 EGL_CONTEXT_MAJOR_VERSION, EGL_CONTEXT_MINOR_VERSION, EGL_CONTEXT_OPENGL_PROFILE_MASK = 0x3098, 0x30FB, 0x30FD
 EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT = 1
@@ -70,7 +71,8 @@ def internal_format(vk_format: int) -> int:
     from vkd20.gpu.vk import vk
 
     return {vk.VK_FORMAT_R8G8B8A8_SRGB: GL_SRGB8_ALPHA8, vk.VK_FORMAT_R8G8B8A8_UNORM: GL_RGBA8,
-            vk.VK_FORMAT_R16_UNORM: GL_R16, vk.VK_FORMAT_R16G16B16A16_UNORM: GL_RGBA16}[vk_format]
+            vk.VK_FORMAT_R16_UNORM: GL_R16, vk.VK_FORMAT_R16G16B16A16_UNORM: GL_RGBA16,
+            vk.VK_FORMAT_R32G32B32A32_SFLOAT: GL_RGBA32F}[vk_format]
 
 
 def upload(gl, src: TextureSource) -> GLTexture:
@@ -96,7 +98,7 @@ def upload(gl, src: TextureSource) -> GLTexture:
 
 def _tex_image(gl, target: int, level: int, internal: int, texels: np.ndarray) -> None:
     fmt = GL_RED if texels.ndim == 2 else GL_RGBA
-    kind = GL_UNSIGNED_BYTE if texels.dtype == np.uint8 else GL_UNSIGNED_SHORT
+    kind = {np.dtype(np.uint8): GL_UNSIGNED_BYTE, np.dtype(np.float32): GL_FLOAT}.get(texels.dtype, GL_UNSIGNED_SHORT)
     h, w = texels.shape[:2]
     data = np.ascontiguousarray(texels)
     gl.glTexImage2D(target, level, internal, w, h, 0, fmt, kind, data.ctypes.data_as(ctypes.c_void_p))

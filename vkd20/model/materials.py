@@ -162,7 +162,7 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
     for key in ("double_sided", "vertex_colors", "alpha_blend"):
         if getattr(material, key) and getattr(scene.material, key) == getattr(defaults.material, key):
             mat[key] = True
-    for key in ("emissive", "alpha", "alpha_cutoff", "uv_transform"):
+    for key in ("emissive", "alpha", "alpha_cutoff", "uv_transform", "metallic", "roughness"):
         value = getattr(material, key)
         if value is not None and getattr(scene.material, key) == getattr(defaults.material, key):
             mat[key] = value

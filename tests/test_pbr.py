@@ -1,0 +1,243 @@
+"""glTF's metallic-roughness BRDF and image-based lighting (the pbr and ibl effects), against numpy written
+here from the glTF 2.0 specification's Appendix B and brute-force integrals, not against vkd20's own numpy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from tests.oracle import interior, pixel_rays, raycast
+from vkd20.errors import UserError
+from vkd20.model.loaders import read_mesh
+from vkd20.scene.schema import scene_from_dict
+from vkd20.textures import ibl
+
+FACES = ("posx", "negx", "posy", "negy", "posz", "negz")
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory) -> Path:
+    from vkd20.assets import samples
+    from vkd20.model.mesh import write_obj
+
+    path = tmp_path_factory.mktemp("pbr") / "sphere.obj"
+    write_obj(samples.sphere(20, 40), path, normals=False)      # 1 600 triangles, smooth-shaded
+    return path
+
+
+@pytest.fixture(scope="module")
+def sphere_hits(sphere):
+    """The numpy ray cast of the sphere's triangles through every pixel of _scene's camera (one for all
+    the BRDF cases): hit point, interpolated unit normal, view direction, and which pixels to compare."""
+    from vkd20.model.normals import shading_normals
+    from vkd20.scene.camera import matrices
+
+    s = scene_from_dict(_scene(sphere))
+    side = {"size": list(s.size), "matrices": {k: v.tolist() for k, v in matrices(s.camera, *s.size).items()}}
+    mesh = shading_normals(read_mesh(sphere), "smooth", 30.0)
+    origin, direction = pixel_rays(side)
+    hit = raycast(mesh.world_positions(), origin, direction)
+    inside = interior(np.where(hit["face"] >= 0, 0, -1), 1)      # one sample at the centre: off the rim
+    normals = mesh.normals.reshape(-1, 3, 3)[hit["face"][inside]]
+    n = np.einsum("nk,nkc->nc", hit["bary"][inside], normals)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    p = origin[inside] + direction[inside] * hit["t"][inside][:, None]
+    return inside, p, n, -direction[inside]
+
+
+def _cube(folder: Path, name: str, faces: list[np.ndarray]) -> Path:
+    for f, img in zip(FACES, faces, strict=True):
+        Image.fromarray(img).save(folder / f"{name}_{f}.png")
+    return folder / name
+
+
+def _scene(sphere: Path, **keys) -> dict:
+    return {"mesh": str(sphere), "effects": ["pbr", "ibl"], "size": [128, 128], "samples": 1, "background": [0, 0, 0],
+            "normals": "smooth", "camera": {"eye": [0.0, 0.0, 3.5], "target": [0.0, 0.0, 0.0]}, **keys}
+
+
+# ---- the white furnace ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("metallic, roughness, lo, hi", [(1.0, 0.1, 0.97, 1.03), (1.0, 0.5, 0.97, 1.03),
+                                                         (1.0, 1.0, 0.97, 1.03), (0.0, 0.5, 0.90, 1.03),
+                                                         (0.0, 1.0, 0.90, 1.03)])
+def test_a_white_sphere_in_a_white_furnace_is_white(renderer, sphere, tmp_path, metallic, roughness, lo, hi):
+    """Base colour 1 inside a uniform environment of radiance 1, no other light: an energy-keeping BRDF
+    gives back all of it. Rough metals do not darken (the multiple-scattering compensation: without it
+    the GGX lobe alone keeps 0.31 of the light at roughness 1 face-on, dfg_lut's A + B)."""
+    white = _cube(tmp_path, "white", [np.full((16, 16, 3), 255, np.uint8)] * 6)
+    s = scene_from_dict(_scene(sphere, light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]},
+                               material={"base_color": [1.0, 1.0, 1.0], "metallic": metallic, "roughness": roughness},
+                               ibl={"environment": str(white)}))
+    img = renderer.render(s).image
+    cover = img[..., 3] > 0.5
+    assert np.isfinite(img).all() and cover.mean() > 0.5
+    mean = float(img[cover][:, :3].mean())
+    assert lo <= mean <= hi, mean
+    assert np.abs(img[cover][:, :3] - mean).max() < 0.02          # uniform over the sphere, grazing rim too
+    lut = ibl.dfg_lut(32, 512)
+    assert lut[-1, -1].sum() < 0.4                                  # what the compensation makes up for
+
+
+# ---- the BRDF under a point light ---------------------------------------------------------------------------
+def appendix_b(n, v, to_light, base, metallic, roughness):
+    """glTF 2.0 Appendix B, line by line (arrays of unit vectors (N, 3))."""
+    h = to_light + v
+    h /= np.linalg.norm(h, axis=1, keepdims=True)
+    dot = lambda a, b: np.clip(np.sum(a * b, axis=1), 0.0, None)  # noqa: E731
+    n_l, n_v, n_h, v_h = dot(n, to_light), dot(n, v), dot(n, h), dot(v, h)
+    a2 = roughness**4                                               # alpha = roughness^2
+    d = a2 / (np.pi * (n_h**2 * (a2 - 1) + 1) ** 2)
+    vis = 0.5 / (n_l * np.sqrt(n_v**2 * (1 - a2) + a2) + n_v * np.sqrt(n_l**2 * (1 - a2) + a2))
+    specular = (vis * d)[:, None]
+    fc = ((1 - v_h) ** 5)[:, None]
+    metal = specular * (base + (1 - base) * fc)
+    f_mix = 0.04 + 0.96 * fc
+    dielectric = (base / np.pi) * (1 - f_mix) + specular * f_mix
+    return (1 - metallic) * dielectric + metallic * metal
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_brdf_under_a_point_light_is_appendix_b(renderer, sphere, sphere_hits, seed):
+    """A sphere at random metalness, roughness and base colour under the scene's point light (no
+    environment): every interior pixel is f(n, v, l) E (n.l) with n, v, l from a numpy ray cast of the
+    same triangles (the normal interpolated as the rasteriser does), within 1% + 2e-3 (99.5% of them:
+    a pixel centre on an edge may be either triangle's)."""
+    rng = np.random.default_rng(seed)
+    metallic, roughness = float(rng.uniform()), float(rng.uniform(0.2, 1.0))
+    base_srgb = rng.uniform(0.2, 1.0, 3)
+    light = rng.normal(size=3)
+    light = 4.0 * light / np.linalg.norm(light) + [0.0, 0.0, 2.0]
+    s = scene_from_dict(_scene(sphere, effects=["pbr"], light={"position": light.tolist(), "intensity": 3.0,
+                                                                "ambient": [0.0, 0.0, 0.0]},
+                               material={"base_color": base_srgb.tolist(), "metallic": metallic,
+                                         "roughness": roughness}))
+    img = renderer.render(s).image
+    inside, p, n, v = sphere_hits
+    lv = light - p
+    lv /= np.linalg.norm(lv, axis=1, keepdims=True)
+    from vkd20.colour import srgb_decode
+
+    base = srgb_decode(base_srgb)
+    want = appendix_b(n, v, lv, base, metallic, roughness) * 3.0 * np.clip(np.sum(n * lv, axis=1), 0, None)[:, None]
+    got = img[inside][:, :3]
+    assert inside.sum() > 3000 and np.isfinite(img).all()
+    err = np.abs(got - want) - (0.01 * np.abs(want) + 2e-3)
+    assert (err <= 0).mean() > 0.995, (float(err.max()), metallic, roughness)
+
+
+# ---- the tables against brute force -------------------------------------------------------------------------
+def _smooth_env(size: int = 8) -> np.ndarray:
+    """A small linear environment with structure at every scale of the lobes tested."""
+    from vkd20.assets.cubes import face_directions
+
+    out = []
+    for f in range(6):
+        d = face_directions(f, size)
+        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        out.append(np.stack([1 + 0.8 * d[..., 0], 1 + 0.6 * d[..., 1] * d[..., 2], 0.5 + np.maximum(d[..., 2], 0) ** 4],
+                            axis=-1))
+    return np.stack(out)
+
+
+def _all_texels(faces: np.ndarray):
+    from vkd20.assets.cubes import face_directions
+
+    s = faces.shape[1]
+    dirs = np.stack([face_directions(f, s) for f in range(6)]).reshape(-1, 3)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    omega = np.broadcast_to(ibl.texel_solid_angles(s), (6, s, s)).reshape(-1)
+    return dirs, omega, faces.reshape(-1, faces.shape[-1])
+
+
+def test_the_prefiltered_levels_are_the_ggx_convolution(tmp_path):
+    """Each prefiltered level against the integral over every source texel of L(l) D(h) (n.l) dOmega (the
+    split sum's prefilter with n = v = r), normalised, at up to 40 of its texels per level: within 3%."""
+    env = _smooth_env(16)
+    levels = ibl.prefiltered(env, size=8, samples=256)
+    dirs, omega, radiance = _all_texels(env)
+    from vkd20.assets.cubes import face_directions
+
+    for m in range(1, len(levels)):
+        alpha = (m / (len(levels) - 1)) ** 2
+        size = levels[m].shape[1]
+        probe = np.stack([face_directions(f, size) for f in range(6)]).reshape(-1, 3)
+        probe /= np.linalg.norm(probe, axis=1, keepdims=True)
+        got = levels[m].reshape(-1, 3)
+        for k in np.linspace(0, len(probe) - 1, min(40, len(probe))).astype(int):
+            n = probe[k]
+            h = dirs + n
+            h /= np.linalg.norm(h, axis=1, keepdims=True)
+            w = ibl.ggx_d(np.clip(h @ n, 0, 1), alpha) * np.clip(dirs @ n, 0, None) * omega
+            want = (w[:, None] * radiance).sum(axis=0) / w.sum()
+            assert np.abs(got[k] - want).max() < 0.03 * want.max(), (m, k, got[k], want)
+
+
+def test_the_irradiance_harmonics_are_the_cosine_convolution():
+    """E(n) / pi of a band-limited environment (degree <= 2: nine harmonics hold it exactly) against the
+    brute-force sum of L(l) (n.l)+ dOmega / pi over a 32^2 cube: within 1%."""
+    env = _smooth_env(32)
+    env[..., 2] = 0.7                          # (the z^4 lobe is not band-limited: replaced by a constant)
+    sh = ibl.irradiance_sh(env)
+    dirs, omega, radiance = _all_texels(env)
+    rng = np.random.default_rng(3)
+    for n in rng.normal(size=(20, 3)):
+        n /= np.linalg.norm(n)
+        want = (np.clip(dirs @ n, 0, None)[:, None] * omega[:, None] * radiance).sum(axis=0) / np.pi
+        got = ibl.sh_basis(n) @ sh
+        np.testing.assert_allclose(got, want, rtol=0.01)
+
+
+def test_the_split_sum_table_is_the_lobes_directional_albedo():
+    """(A, B) against a midpoint quadrature over the hemisphere of l of D V (n.l) (1 - Fc) and Fc, at a few
+    (n.v, roughness): within 0.01."""
+    lut = ibl.dfg_lut(32, 512)
+    theta = (np.arange(256) + 0.5) / 256 * np.pi / 2
+    phi = (np.arange(512) + 0.5) / 512 * 2 * np.pi
+    T, P = np.meshgrid(theta, phi, indexing="ij")
+    ldir = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], axis=-1).reshape(-1, 3)
+    d_omega = (np.sin(T) * (np.pi / 2 / 256) * (2 * np.pi / 512)).reshape(-1)
+    for i, j in ((4, 20), (16, 16), (28, 10), (31, 31), (8, 24)):      # lobes the grid resolves (alpha > 0.1)
+        n_v, rough = (i + 0.5) / 32, (j + 0.5) / 32
+        v = np.array([np.sqrt(1 - n_v**2), 0.0, n_v])
+        h = ldir + v
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+        a = rough**2
+        f = ibl.ggx_d(h[:, 2], a) * ibl.smith_correlated(n_v, ldir[:, 2], a) * ldir[:, 2] * d_omega
+        fc = (1 - np.clip(h @ v, 0, 1)) ** 5
+        np.testing.assert_allclose(lut[j, i], [(f * (1 - fc)).sum(), (f * fc).sum()], atol=0.01)
+
+
+# ---- what a scene calls for, the twin, the keys ---------------------------------------------------------------
+def test_pbr_alone_uploads_no_environment_and_ibl_adds_one_cube(renderer, sphere):
+    a = renderer.render(scene_from_dict(_scene(sphere, effects=["pbr"]))).sidecar
+    b = renderer.render(scene_from_dict(_scene(sphere))).sidecar
+    assert [t["name"] for t in a["textures"]] == ["brdf_lut"]
+    assert sorted(t["name"] for t in b["textures"]) == ["brdf_lut", "prefiltered"]
+    cube = next(t for t in b["textures"] if t["name"] == "prefiltered")
+    assert cube["layers"] == 6 and cube["mip_levels"] == 7 and cube["format"] == "R32G32B32A32_SFLOAT"
+
+
+def test_the_gl_twin_shades_pbr_and_ibl_alike(renderer, sphere):
+    from vkd20.gl.renderer import GLRenderer
+
+    s = scene_from_dict(_scene(sphere, material={"base_color": [0.9, 0.6, 0.2], "metallic": 0.7, "roughness": 0.35}))
+    with GLRenderer() as gl:
+        a = gl.render(s, precision="8bit").rgba8.astype(int)
+    b = renderer.render(s, precision="8bit").rgba8.astype(int)
+    assert (b[..., 3] > 0).mean() > 0.5
+    diff = np.abs(a - b).max(axis=-1)
+    assert diff.max() <= 4 and (diff > 2).mean() < 0.002
+
+
+@pytest.mark.parametrize("keys, message", [
+    ({"effects": ["ibl"]}, "ibl lights glTF's BRDF: add pbr"),
+    ({"effects": ["pbr", "displacement"]}, "pbr and displacement"),
+    ({"effects": ["pbr", "ibl"], "ibl": {"size": 48}}, "ibl.size must be a power of two"),
+    ({"effects": ["pbr"], "material": {"roughness": 1.5}}, "material.roughness"),
+])
+def test_bad_pbr_scenes_are_one_line_errors(keys, message):
+    with pytest.raises(UserError, match=message):
+        scene_from_dict(keys)

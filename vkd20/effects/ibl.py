@@ -1,0 +1,128 @@
+"""Image-based lighting for glTF's BRDF (with `pbr`): the environment cube as the light, split-sum style.
+
+    specular = (F0 A + B) prefiltered(r, roughness) + Fms Ems irradiance(n)
+    diffuse  = base (1 - metallic) (1 - (F0 A + B) - Fms Ems) irradiance(n)
+
+prefiltered(): the cube convolved with the GGX lobe, one mip level per roughness; irradiance(): 9
+spherical-harmonic coefficients (uniforms sh0..sh8); (A, B): pbr's table. Ess = A + B, Ems = 1 - Ess,
+Favg = F0 + (1 - F0) / 21, Fms = (F0 A + B) Favg / (1 - Ems Favg): the energy the single-scattering lobe
+loses at high roughness given back (Fdez-Aguera 2019, as Filament does), so a white furnace stays white.
+All computed in numpy once per environment (vkd20/textures/ibl.py) and kept in the disk cache.
+
+GL -> Vulkan: a float cube with its own mip chain (R32G32B32A32_SFLOAT), binding 8.
+Scene keys: [ibl] environment, intensity, size, samples. Shader: IBL in d20.frag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vkd20.checks import in_range, string_check
+from vkd20.effects import Effect, Mode, TextureSource
+from vkd20.effects.pbr import RELIEF
+from vkd20.gpu.spec import BindingSpec
+
+if TYPE_CHECKING:
+    from vkd20.scene.schema import Scene
+
+
+@dataclass(frozen=True)
+class Ibl:
+    """The [ibl] table."""
+
+    environment: str = "cube-room"      # a cube's prefix or folder (as textures.environment)
+    intensity: float = 1.0              # scales the environment's radiance
+    size: int = 64                      # the prefiltered cube's level-0 face (level m: roughness m / log2 size)
+    samples: int = 96                   # GGX samples per prefiltered texel
+
+
+def _power_of_two(key: str, v) -> int:
+    from vkd20.errors import UserError
+
+    n = in_range(4, 512, integer=True)(key, v)
+    if n & (n - 1):
+        raise UserError(f"{key} must be a power of two (one mip level per halving), got {n}")
+    return n
+
+
+CHECKS = {"environment": string_check, "intensity": in_range(0, 1e6), "size": _power_of_two,
+          "samples": in_range(1, 4096, integer=True)}
+
+
+def paths(scene: Scene):
+    from vkd20.assets.images import cube_exists, cube_face_paths
+
+    return tuple(cube_face_paths(scene.resolve(scene.ibl.environment, exists=cube_exists)))
+
+
+def linear_faces(scene: Scene) -> np.ndarray:
+    """(6, n, n, 3) float64 linear radiance of the environment's faces (sRGB decoded)."""
+    from vkd20.assets.images import read_cube_faces
+    from vkd20.colour import srgb_decode
+
+    return np.stack([srgb_decode(f[..., :3] / 255.0) for f in read_cube_faces(list(paths(scene)))])
+
+
+def load(scene: Scene) -> TextureSource:
+    from vkd20.gpu.vk import vk
+    from vkd20.textures.ibl import prefiltered
+
+    levels = prefiltered(linear_faces(scene), scene.ibl.size, scene.ibl.samples)
+    rgba = [np.concatenate([lv, np.ones(lv.shape[:3] + (1,))], axis=3).astype(np.float32) for lv in levels]
+    return TextureSource("prefiltered", paths(scene), tuple(rgba[0]), vk.VK_FORMAT_R32G32B32A32_SFLOAT, cube=True,
+                         mipmaps=True, chain=tuple(tuple(lv[f] for lv in rgba[1:]) for f in range(6)))
+
+
+def sampler(scene: Scene):
+    """Trilinear, clamped, a cube: the level is the roughness."""
+    from vkd20.gpu.memory import SamplerSettings
+
+    return SamplerSettings("linear", "linear", "clamp", 1.0), True
+
+
+def irradiance(scene: Scene) -> np.ndarray:
+    """(9, 3) SH coefficients of E / pi times the intensity, through the disk cache (by the faces' content)."""
+    from vkd20.textures import diskcache
+    from vkd20.textures.ibl import irradiance_sh
+
+    def build():
+        return {}, {"sh": irradiance_sh(linear_faces(scene))}
+
+    cache = diskcache.shared()
+    if cache.enabled:
+        key = ("ibl-sh", tuple(diskcache.file_hash(p) for p in paths(scene)))
+        _, arrays = cache.get_or_build(key, build)
+    else:
+        _, arrays = build()
+    return np.asarray(arrays["sh"]) * scene.ibl.intensity
+
+
+def _sh(k: int):
+    def value(scene: Scene, frame: dict):
+        if not scene.has("ibl"):
+            return (0.0, 0.0, 0.0, 0.0)
+        return (*irradiance(scene)[k], 0.0)
+    return value
+
+
+def check(scene: Scene, origin: str) -> None:
+    from vkd20.errors import UserError
+
+    if scene.has("ibl") and not scene.has("pbr"):
+        raise UserError(f"{origin}: ibl lights glTF's BRDF: add pbr to the effects")
+
+
+MODE = Mode.of({"fragment": ("IBL",)})
+
+EFFECT = Effect(
+    name="ibl", order=36, excludes=RELIEF, requires=("pbr",),
+    binding=BindingSpec(8, "prefiltered", "samplerCube", ("fragment",)),
+    section=(Ibl, CHECKS),
+    modes=(MODE,), mode=lambda scene: MODE,
+    load=load, source_paths=paths, sampler=sampler, check=check,
+    texture_variant=lambda scene: (scene.ibl.size, scene.ibl.samples),
+    uniforms={"ibl": lambda scene, frame: (scene.ibl.intensity, float(np.log2(scene.ibl.size)), 0.0, 0.0),
+              **{f"sh{k}": _sh(k) for k in range(9)}})
