@@ -75,8 +75,8 @@ RGB = {"red": (0.8, 0.05, 0.05, 1.0), "green": (0.05, 0.6, 0.1, 1.0), "blue": (0
 
 def test_each_primitive_is_drawn_in_its_own_material(renderer, tmp_path):
     """Four primitives side by side, three materials and one without: each quad's pixels are its own
-    material's base colour (linear, float readback), the one without a material the scene's; one draw and
-    one descriptor set each; the sidecar lists the parts."""
+    material's base colour (linear, float readback), the one without a material glTF's default (white); one
+    draw and one descriptor set each; the sidecar lists the parts."""
     quads = [{"name": name, "centre": (x, 0.0, 0.0), "half": 0.45, "color": RGB[name]}
              for name, x in (("red", -1.5), ("green", -0.5), ("blue", 0.5))]
     quads.append({"name": "none", "centre": (1.5, 0.0, 0.0), "half": 0.45, "color": None})
@@ -85,15 +85,15 @@ def test_each_primitive_is_drawn_in_its_own_material(renderer, tmp_path):
     res = renderer.render(_face_on(path), precision="float")
     img = res.image
     assert np.isfinite(img).all()
-    default = np.asarray(srgb_decode(load_scene("model").material.base_color))
+    default = np.ones(3)                      # glTF's default material: white
     for q in quads:
         mask = _mask(res.sidecar, q["centre"], q["half"])
         assert mask.sum() > 50
         want = np.asarray(q["color"][:3]) if q["color"] is not None else default
         np.testing.assert_allclose(img[mask][:, :3], np.tile(want, (mask.sum(), 1)), atol=2e-3, err_msg=q["name"])
     parts = res.sidecar["parts"]
-    assert [p["material"] for p in parts] == ["red", "green", "blue", None]
-    assert res.sidecar["draws"] == 4 and all(p["effects"] == [] for p in parts)
+    assert [p["material"] for p in parts] == ["red", "green", "blue", "glTF default material"]
+    assert res.sidecar["draws"] == 4 and all(p["effects"] == ["pbr", "ibl"] for p in parts)
     # a descriptor set per part, each naming its own uniform slot
     slots = {names[-1][2] for d in renderer._devices.values() for _, names in d.sets.keys()
              if names and names[-1][:2] == ("uniforms", d.uniforms.generation)}

@@ -45,7 +45,7 @@ def test_render_model_frames_it_in_its_own_scene(tmp_path, capsys, name):
     side = json.loads(Path(f"{out}.json").read_text())
     scene = side["scene"]
     assert "pixelrelief" not in scene["effects"] and "displacement" not in scene["effects"]
-    assert scene["effects"] == ["texture"]                 # both base colours are textures, none is metallic
+    assert scene["effects"] == ["texture", "pbr", "ibl"]   # both base colours are textures, glTF's BRDF
     assert "numberline" not in scene["textures"]["albedo"]     # the model's own texture, not the die's atlas
     bg = np.round(np.asarray(load_scene("model").background) * 255)     # (sRGB, as the scene says it)
     mask = _coverage(img, img[0, 0])
@@ -61,7 +61,7 @@ def test_render_model_names_its_output_after_the_model(tmp_path, capsys, monkeyp
 
 
 def test_set_mesh_without_a_scene_is_the_models_scene_and_a_named_scene_is_kept(tmp_path, capsys):
-    for argv, effects in ((["--set", f"mesh={MODELS / 'BoxTextured.glb'}"], ["texture"]),
+    for argv, effects in ((["--set", f"mesh={MODELS / 'BoxTextured.glb'}"], ["texture", "pbr", "ibl"]),
                           (["--scene", "full", "--set", f"mesh={MODELS / 'BoxTextured.glb'}"], None)):
         out = tmp_path / "o.png"
         code, err = _render_cli(capsys, "render", *argv, "--size", "32x32", "-o", str(out))
@@ -134,18 +134,33 @@ def test_a_model_without_a_material_is_drawn_in_its_colour_without_the_dies_text
     assert np.allclose(img[mask], 1.0, atol=1e-3)             # the default base colour, white as glTF's
 
 
-@pytest.mark.parametrize("metallic,roughness,envmap,mirror", [
-    (0.0, 0.5, False, 0.0), (1.0, 1.0, False, 0.0), (1.0, 0.0, True, 1.0), (1.0, 0.5, True, 0.25),
-    (0.5, 0.0, True, 0.5), (None, None, False, 0.0)])
-def test_only_a_metallic_material_reflects_the_room(metallic, roughness, envmap, mirror):
+@pytest.mark.parametrize("metallic,roughness,pbr", [
+    (0.0, 0.5, True), (1.0, 1.0, True), (1.0, 0.0, True), (None, None, False)])
+def test_a_gltf_material_is_shaded_by_gltfs_brdf_in_the_environments_light(metallic, roughness, pbr):
+    """Every glTF material is metallic-roughness: pbr and ibl, the scene's light off (the file names none);
+    an MTL's material (no metallic, no roughness) keeps the lab's Blinn-Phong under the scene's light."""
     got = auto_effects(MeshMaterial("m", metallic=metallic, roughness=roughness))
-    assert ("envmap" in got["effects"]) == envmap
-    assert got.get("material_reflectivity", 0.0) == pytest.approx(mirror)
+    assert ("pbr" in got["effects"] and "ibl" in got["effects"]) == pbr
+    assert "envmap" not in got["effects"]
+    assert got.get("light_intensity", 1.0) == (0.0 if pbr else 1.0)
+
+
+def test_a_users_own_light_is_kept_in_a_pbr_model_scene(tmp_path):
+    from vkd20.frame.description import FramePlanner
+
+    path = MODELS / "BoxTextured.glb"
+    planner = FramePlanner()
+    (lit,) = planner.frame_scenes(with_overrides(load_scene("model"), mesh=str(path), light={"intensity": 2.0}))
+    (dark,) = planner.frame_scenes(with_overrides(load_scene("model"), mesh=str(path)))
+    assert lit.light.intensity == 2.0 and dark.light.intensity == 0.0
+    assert lit.effects == dark.effects == ("texture", "pbr", "ibl")
 
 
 def test_material_textures_choose_the_effects(tmp_path):
     a, n = tmp_path / "a.png", tmp_path / "n.png"
-    assert auto_effects(MeshMaterial("m", albedo=a, normal=n, metallic=0.0))["effects"] == ("texture", "normalmap")
+    assert auto_effects(MeshMaterial("m", albedo=a, normal=n, metallic=0.0))["effects"] == ("texture", "normalmap",
+                                                                                               "pbr", "ibl")
+    assert auto_effects(MeshMaterial("m", albedo=a))["effects"] == ("texture",)        # an MTL's
     assert auto_effects(None)["effects"] == ()
 
 
@@ -174,7 +189,7 @@ def test_the_gl_twin_draws_a_model_in_its_own_scene_alike(renderer):
     with GLRenderer() as gl:
         result = gl.render(scene, precision="8bit")
     gl_img = result.rgba8[..., :3].astype(int)
-    assert result.sidecar["scene"]["effects"] == ["texture"]
+    assert result.sidecar["scene"]["effects"] == ["texture", "pbr", "ibl"]
     diff = np.abs(vk_img - gl_img)
     assert (diff > 3).mean() < 0.005, float((diff > 3).mean())
 
@@ -190,9 +205,10 @@ def _quad_scene(tmp_path, double_sided: bool, eye_z: float):
     samples.quadrant_texture(tmp_path / "four.png")
     path = tmp_path / f"quad-{int(double_sided)}.gltf"
     write_gltf(samples.orientation_quad(), path, albedo=tmp_path / "four.png", double_sided=double_sided)
-    return with_overrides(load_scene("model"), mesh=str(path), size=[64, 64], samples=1,
+    # glTF's BRDF under a point light at the eye (no environment: its light differs front and back)
+    return with_overrides(load_scene("model"), mesh=str(path), size=[64, 64], samples=1, effects=["texture", "pbr"],
                           camera={"fit": False, "eye": [0.0, 0.0, eye_z], "target": [0.0, 0.0, 0.0], "fov_y": 60.0},
-                          light={"position": [0.0, 0.0, 2 * eye_z]}, background=[0.0, 0.0, 0.0])
+                          light={"position": [0.0, 0.0, 2 * eye_z], "intensity": 3.0}, background=[0.0, 0.0, 0.0])
 
 
 def test_a_double_sided_material_draws_its_back_face_lit_with_the_normal_reversed(renderer, tmp_path):
@@ -226,9 +242,10 @@ def test_gl_draws_a_double_sided_back_face_like_vulkan(renderer, tmp_path):
 # ---- glTF's emission and alphaMode MASK -----------------------------------------------------------------
 
 def _face_on(path, **material):
+    """Face-on, no light at all: neither the scene's nor the environment's."""
     return with_overrides(load_scene("model"), mesh=str(path), size=[64, 64], samples=1, background=[0.0, 0.0, 0.0],
                           camera={"fit": False, "eye": [0.0, 0.0, 3.0], "target": [0.0, 0.0, 0.0], "fov_y": 60.0},
-                          light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]}, **material)
+                          light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]}, ibl={"intensity": 0.0}, **material)
 
 
 def test_emission_is_added_after_the_lighting_in_linear_light(renderer, tmp_path):

@@ -217,7 +217,7 @@ def test_pbr_alone_uploads_no_environment_and_ibl_adds_one_cube(renderer, sphere
     assert [t["name"] for t in a["textures"]] == ["brdf_lut"]
     assert sorted(t["name"] for t in b["textures"]) == ["brdf_lut", "prefiltered"]
     cube = next(t for t in b["textures"] if t["name"] == "prefiltered")
-    assert cube["layers"] == 6 and cube["mip_levels"] == 7 and cube["format"] == "R32G32B32A32_SFLOAT"
+    assert cube["layers"] == 6 and cube["mip_levels"] == 7 and cube["format"] == "R8G8B8A8_SRGB"   # an LDR room
 
 
 def test_the_gl_twin_shades_pbr_and_ibl_alike(renderer, sphere):

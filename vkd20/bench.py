@@ -15,6 +15,8 @@ Studies (--study):
 - convergence: the displacement defaults and the lab's method against the converged surface.
 - overhead: a render() call's time against its GPU time, on the 8-bit and the float path.
 - pushconstants: the MVP from push constants against the frame's uniform block (same pixels).
+- pbr: glTF's BRDF and image-based lighting against Blinn-Phong per frame; the IBL tables' cost and accuracy; the
+  white furnace.
 - search: a joint grid over the knobs that matter, run twice; the best configuration per time budget.
 - profile: the phases of a whole `render --profile` process of the default scene, medians of 5 runs, and
   whole processes (bare die, default, default without the disk cache, both APIs) alternated, 7 rounds.

@@ -9,7 +9,8 @@ Favg = F0 + (1 - F0) / 21, Fms = (F0 A + B) Favg / (1 - Ems Favg): the energy th
 loses at high roughness given back (Fdez-Aguera 2019, as Filament does), so a white furnace stays white.
 All computed in numpy once per environment (vkd20/textures/ibl.py) and kept in the disk cache.
 
-GL -> Vulkan: a float cube with its own mip chain (R32G32B32A32_SFLOAT), binding 8.
+GL -> Vulkan: a cube with its own mip chain (R8G8B8A8_SRGB for an LDR environment, else R32G32B32A32_SFLOAT),
+binding 8.
 Scene keys: [ibl] environment, intensity, size, samples. Shader: IBL in d20.frag.
 """
 
@@ -67,13 +68,22 @@ def linear_faces(scene: Scene) -> np.ndarray:
 
 
 def load(scene: Scene) -> TextureSource:
+    """The prefiltered levels: 8-bit sRGB where every value is at most 1 (an LDR environment: llvmpipe
+    filters 8-bit texels on its fast path, and sRGB keeps the dark end's precision), else 32-bit float."""
+    from vkd20.colour import srgb_encode
     from vkd20.gpu.vk import vk
     from vkd20.textures.ibl import prefiltered
 
     levels = prefiltered(linear_faces(scene), scene.ibl.size, scene.ibl.samples)
-    rgba = [np.concatenate([lv, np.ones(lv.shape[:3] + (1,))], axis=3).astype(np.float32) for lv in levels]
-    return TextureSource("prefiltered", paths(scene), tuple(rgba[0]), vk.VK_FORMAT_R32G32B32A32_SFLOAT, cube=True,
-                         mipmaps=True, chain=tuple(tuple(lv[f] for lv in rgba[1:]) for f in range(6)))
+    if max(float(lv.max()) for lv in levels) <= 1.0:
+        fmt = vk.VK_FORMAT_R8G8B8A8_SRGB
+        rgba = [np.concatenate([np.round(srgb_encode(lv) * 255), np.full(lv.shape[:3] + (1,), 255.0)],
+                               axis=3).astype(np.uint8) for lv in levels]
+    else:
+        fmt = vk.VK_FORMAT_R32G32B32A32_SFLOAT
+        rgba = [np.concatenate([lv, np.ones(lv.shape[:3] + (1,))], axis=3).astype(np.float32) for lv in levels]
+    return TextureSource("prefiltered", paths(scene), tuple(rgba[0]), fmt, cube=True, mipmaps=True,
+                         chain=tuple(tuple(lv[f] for lv in rgba[1:]) for f in range(6)))
 
 
 def sampler(scene: Scene):

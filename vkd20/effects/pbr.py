@@ -34,10 +34,11 @@ def load(scene: Scene) -> TextureSource:
     from vkd20.gpu.vk import vk
     from vkd20.textures.ibl import dfg_lut
 
+    # 16-bit unorm (A and B lie in [0, 1]; 1.5e-5 steps): llvmpipe filters it faster than float
     ab = dfg_lut(LUT_SIZE, LUT_SAMPLES)
-    texels = np.zeros(ab.shape[:2] + (4,), np.float32)
-    texels[..., :2], texels[..., 3] = ab, 1.0
-    return TextureSource("brdf_lut", (), (texels,), vk.VK_FORMAT_R32G32B32A32_SFLOAT, mipmaps=False)
+    texels = np.zeros(ab.shape[:2] + (4,), np.uint16)
+    texels[..., :2], texels[..., 3] = np.round(np.clip(ab, 0, 1) * 65535), 65535
+    return TextureSource("brdf_lut", (), (texels,), vk.VK_FORMAT_R16G16B16A16_UNORM, mipmaps=False)
 
 
 def sampler(scene: Scene):

@@ -300,10 +300,10 @@ class _Reader:
 
     # ---- material ---------------------------------------------------------------------------------
     def material(self, index: int | None, notes: list[str]) -> tuple[MeshMaterial | None, int]:
-        """glTF material `index` (None: a primitive without one, drawn with the scene's material), and the
-        texture coordinate set its base colour texture reads."""
+        """glTF material `index` (None: a primitive without one, which glTF draws with its default material:
+        white, metallic 1, roughness 1), and the texture coordinate set its base colour texture reads."""
         if index is None:
-            return None, 0
+            return MeshMaterial("glTF default material", metallic=1.0, roughness=1.0), 0
         mat = self.g.materials[index]
         name = mat.name or f"material {index}"
         self.uv_set = 0

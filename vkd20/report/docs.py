@@ -29,7 +29,8 @@ KEYS = {"accuracy": ("knob", "setting"), "relief": ("camera", "technique"), "sea
         "memory": ("frame",), "mesh": ("case",), "gl": ("preset",), "limits": ("question",),
         "profile": ("phase",), "relief_cameras": ("camera",), "hybrid": ("case", "size"),
         "turntable": ("preset",), "turntable_processes": ("case",), "models": ("case",), "meshrelief": ("case",),
-        "pixelrelief": ("camera", "size", "config"),
+        "pixelrelief": ("camera", "size", "config"), "pbr": ("shading",), "pbr_tables": ("table", "setting"),
+        "pbr_furnace": ("metallic", "roughness"),
         "processes": ("process", "api", "disk_cache")}
 _PLACEHOLDER = re.compile(r"\{\{(.+?)\}\}", re.DOTALL)
 _SPEC = re.compile(r"^\s*[<>=^]?[+\- ]?#?0?\d*[,_]?(\.\d+)?[bcdeEfFgGnosxX%]?\s*$")

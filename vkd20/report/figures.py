@@ -55,7 +55,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 24    # the save() calls below, the turntable and the depth plot, for the progress report
+FIGURE_COUNT = 25    # the save() calls below, the turntable and the depth plot, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
@@ -114,6 +114,7 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         _porting_gallery(r, save)
         save("models.png", own_models(r, tmpdir))
         save("real-models.png", real_models(r))
+        save("pbr-spheres.png", pbr_spheres(r, tmpdir))
         written.append(relief_turntable(r, out / "relief-turntable.webp"))
         progress.step("relief-turntable.webp")
     written.append(depth_precision(out / "depth-precision.png"))
@@ -314,6 +315,26 @@ def real_models(r, size: int = 256) -> np.ndarray:
         scene = with_overrides(load_scene("model"), mesh=str(REAL_MODELS / name), size=[size, size])
         panels.append((name, _u8(r.render(scene).image)))
     return _labelled(panels, len(panels))
+
+
+def pbr_spheres(r, tmp: Path, size: int = 160) -> np.ndarray:
+    """docs/models.md: glTF's BRDF with the environment's light (pbr + ibl, no other light) on spheres of
+    one base colour, dielectric (top) and metal (bottom), roughness 0 to 1 left to right."""
+    from vkd20.assets import samples
+    from vkd20.model.mesh import write_obj
+    from vkd20.scene.schema import scene_from_dict
+
+    write_obj(samples.sphere(48, 96), tmp / "pbr-sphere.obj", normals=False)
+    panels = []
+    for metallic in (0.0, 1.0):
+        for roughness in (0.0, 0.25, 0.5, 0.75, 1.0):
+            s = scene_from_dict({"mesh": str(tmp / "pbr-sphere.obj"), "effects": ["pbr", "ibl"], "size": [size, size],
+                                 "normals": "smooth", "light": {"intensity": 0.0},
+                                 "material": {"base_color": [0.95, 0.64, 0.54], "metallic": metallic,
+                                              "roughness": roughness},
+                                 "camera": {"eye": [0.0, 0.0, 3.4], "target": [0.0, 0.0, 0.0], "fov_y": 40.0}})
+            panels.append((f"metallic {metallic:g}, roughness {roughness:g}", _u8(r.render(s).image)))
+    return _labelled(panels, 5)
 
 
 def own_models(r, tmp: Path, size: int = 224) -> np.ndarray:

@@ -5,9 +5,10 @@ The die's scene (`full`) engraves the d20's numbers and reflects a room; a model
 module resolves once the mesh is loaded, before the frame is planned:
 
 - `effects = "auto"`: `texture` where the material has a base-colour texture, `normalmap` where it has a
-  normal texture, `envmap` only where it is metallic, with a mirror mix of metallic x (1 - roughness)^2 (a
-  stand-in for glTF's metal-roughness BRDF, which the lab's Blinn-Phong does not have: a rough or dielectric
-  material looks matte, a polished metal reflects the room). Nothing of the die's: no atlas, no engraving.
+  normal texture; a glTF material (every glTF material is metallic-roughness) adds `pbr` and `ibl`: glTF's
+  BRDF lit by the environment alone (the scene's light off, unless the scene sets its intensity), an MTL
+  material keeps the lab's Blinn-Phong under the scene's light. Nothing of the die's: no atlas, no
+  engraving.
 - `camera.fit = true`: the eye, target, near and far planes and the light's position are measured from the
   centre of the mesh's bounding sphere (`Mesh.origin`, the centre of its bounding box) in units of its radius
   (`Mesh.unit`), so `--camera AZ,EL,DIST` orbits the model with DIST in radii and a turntable orbits its
@@ -24,7 +25,9 @@ import numpy as np
 from vkd20.errors import UserError
 from vkd20.model.materials import MeshMaterial
 from vkd20.model.mesh import Mesh
-from vkd20.scene.schema import AUTO_EFFECTS, Scene, with_overrides
+from vkd20.scene.schema import AUTO_EFFECTS, Light, Scene, with_overrides
+
+DEFAULT_LIGHT = Light()
 
 
 def auto_effects(material: MeshMaterial | None) -> dict:
@@ -33,14 +36,10 @@ def auto_effects(material: MeshMaterial | None) -> dict:
         return {"effects": ()}
     effects = [name for name, has in (("texture", material.albedo is not None),
                                       ("normalmap", material.normal is not None)) if has]
-    metallic = material.metallic or 0.0
-    roughness = 1.0 if material.roughness is None else material.roughness
-    mirror = round(float(np.clip(metallic * (1.0 - roughness) ** 2, 0.0, 1.0)), 6)
-    changes: dict = {}
-    if mirror > 0:
-        effects.append("envmap")
-        changes["material_reflectivity"] = mirror
-    return {"effects": tuple(effects), **changes}
+    if material.metallic is not None or material.roughness is not None:
+        # a glTF material: glTF's BRDF, lit by the environment alone (the file names no light)
+        return {"effects": (*effects, "pbr", "ibl"), "light_intensity": 0.0}
+    return {"effects": tuple(effects)}          # an MTL's: the lab's Blinn-Phong under the scene's light
 
 
 def fitted_camera(scene: Scene, mesh: Mesh) -> dict:
@@ -74,6 +73,8 @@ def model_scene(scene: Scene, mesh: Mesh, material: MeshMaterial | None = None) 
     changes: dict = {}
     if scene.effects == (AUTO_EFFECTS,):
         changes.update(auto_effects(material if material is not None else mesh.material))
+        if scene.light.intensity != DEFAULT_LIGHT.intensity:        # the user's own light stays
+            changes.pop("light_intensity", None)
     if scene.camera.gltf != "":
         changes.update(file_camera(scene, mesh))
         if scene.camera.fit:              # the light as fitted; the file's camera replaces the fitted one
