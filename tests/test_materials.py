@@ -180,7 +180,7 @@ def test_the_milk_truck_draws_each_part_in_its_material(renderer, truck_oracle):
     mesh, part_of_face = truck_oracle
     names = [p.material.name for p in mesh.parts]
     assert names == ["truck", "glass", "window_trim", "wheels"]
-    scene = with_overrides(load_scene("model"), mesh=str(MODELS / "CesiumMilkTruck.glb"), size=[128, 128],
+    scene = with_overrides(load_scene("model"), mesh=str(MODELS / "CesiumMilkTruck.glb"), size=[112, 112],
                            samples=1, view="albedo")
     res = renderer.render(scene, precision="8bit")
     rgb = res.rgba8[..., :3].astype(int)
@@ -289,3 +289,22 @@ def test_alpha_blend_mode_test_shows_what_its_readme_says(renderer, tmp_path):
     thirds = [float(np.mean(a)) for a in np.array_split(np.array(alpha), 3)]
     assert len(ys) > 20 and thirds[0] < thirds[1] < thirds[2] and thirds[2] - thirds[0] > 0.2, thirds
     assert 0.0 < min(alpha) and max(alpha) < 1.0, alpha
+
+
+def test_box_vertex_colors_shows_each_points_coordinates_as_its_colour(renderer):
+    """Khronos's BoxVertexColors (vendored): COLOR_0 at each corner is its coordinates, so with the file's
+    default material (white) the albedo view at every point of the cube is that point's (x, y, z): every
+    interior pixel of a numpy ray cast within 2e-3 of its hit point, in the float readback; the three
+    faces seen meet at the white corner."""
+    path = MODELS / "BoxVertexColors.gltf"
+    mesh = read_mesh(path)
+    assert mesh.material.name == "glTF default material" and mesh.colors is not None
+    scene = with_overrides(load_scene("model"), mesh=str(path), size=[96, 96], samples=1, view="albedo")
+    res = renderer.render(scene)
+    origin, direction = pixel_rays(res.sidecar)
+    hit = raycast(mesh.world_positions(), origin, direction)
+    inside = interior(hit["face"], 1)
+    points = origin[inside] + direction[inside] * hit["t"][inside][:, None]
+    assert inside.sum() > 1500 and np.isfinite(res.image).all()
+    np.testing.assert_allclose(res.image[inside][:, :3], points, atol=2e-3)
+    assert np.abs(res.image[inside][:, :3].max(axis=0) - 1.0).max() < 0.05      # the (1, 1, 1) corner's white

@@ -36,8 +36,10 @@ def _fill(mask: np.ndarray) -> float:
     return max(rows[-1] - rows[0] + 1, cols[-1] - cols[0] + 1) / min(mask.shape)
 
 
-@pytest.mark.parametrize("name", ["BoxTextured.glb", "CesiumMilkTruck.glb"])
+@pytest.mark.parametrize("name", ["BoxTextured.glb", "CesiumMilkTruck.glb", "AlphaBlendModeTest.glb"])
 def test_render_model_frames_it_in_its_own_scene(tmp_path, capsys, name):
+    """Every vendored model: `vkd20 render MODEL` exits 0, its own textures, glTF's BRDF, framed to 40-95% of
+    the image's shorter side."""
     out = tmp_path / "m.png"
     code, err = _render_cli(capsys, "render", str(MODELS / name), "--size", "128x128", "-o", str(out))
     assert code == 0, err
@@ -45,7 +47,7 @@ def test_render_model_frames_it_in_its_own_scene(tmp_path, capsys, name):
     side = json.loads(Path(f"{out}.json").read_text())
     scene = side["scene"]
     assert "pixelrelief" not in scene["effects"] and "displacement" not in scene["effects"]
-    assert scene["effects"] == ["texture", "pbr", "ibl"]   # both base colours are textures, glTF's BRDF
+    assert {"texture", "pbr", "ibl"} <= set(scene["effects"])   # (the first part's) a texture, glTF's BRDF
     assert "numberline" not in scene["textures"]["albedo"]     # the model's own texture, not the die's atlas
     bg = np.round(np.asarray(load_scene("model").background) * 255)     # (sRGB, as the scene says it)
     mask = _coverage(img, img[0, 0])

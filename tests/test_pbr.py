@@ -241,3 +241,134 @@ def test_the_gl_twin_shades_pbr_and_ibl_alike(renderer, sphere):
 def test_bad_pbr_scenes_are_one_line_errors(keys, message):
     with pytest.raises(UserError, match=message):
         scene_from_dict(keys)
+
+
+# ---- glTF's metallicRoughnessTexture and occlusionTexture (orm) ---------------------------------------------
+@pytest.fixture(scope="module")
+def quad(tmp_path_factory) -> Path:
+    from vkd20.assets import samples
+    from vkd20.model.mesh import write_obj
+
+    path = tmp_path_factory.mktemp("orm") / "quad.obj"
+    write_obj(samples.orientation_quad(), path)
+    return path
+
+
+def _quad_scene(quad: Path, **keys) -> dict:
+    return {"mesh": str(quad), "size": [96, 96], "samples": 1, "background": [0, 0, 0], "normals": "flat",
+            "camera": {"eye": [0.3, -0.2, 2.6], "target": [0.0, 0.0, 0.0], "fov_y": 60.0},
+            "sampler": {"filter": "linear", "mipmap": "none"}, **keys}
+
+
+def test_the_metallic_roughness_texture_scales_the_factors(renderer, quad, tmp_path):
+    """metallicRoughnessTexture: roughness = factor x G, metalness = factor x B. A quad whose left half is a
+    rough dielectric (G 255, B 0) and right half a smoother metal (G 77, B 255), under a point light: each
+    half's pixels (away from the seam the filter blends) are Appendix B of its texel's values, within 1% +
+    2e-3, against the ray through each pixel meeting the quad's plane."""
+    img = np.zeros((64, 64, 3), np.uint8)
+    img[:, :32] = (0, 255, 0)
+    img[:, 32:] = (0, 77, 255)
+    Image.fromarray(img).save(tmp_path / "mr.png")
+    light = np.array([0.5, 1.0, 1.5])
+    mr = {"metallic_roughness": str(tmp_path / "mr.png")}
+    s = scene_from_dict(_quad_scene(quad, effects=["pbr", "orm"], textures=mr,
+                                    light={"position": light.tolist(), "intensity": 3.0, "ambient": [0, 0, 0]},
+                                    material={"base_color": [0.8, 0.5, 0.3], "metallic": 1.0, "roughness": 1.0}))
+    res = renderer.render(s)
+    origin, direction = pixel_rays(res.sidecar)
+    t = -origin[..., 2] / direction[..., 2]
+    p = origin + direction * t[..., None]
+    u = (p[..., 0] + 1) / 2
+    inside = (np.abs(p[..., 0]) < 0.97) & (np.abs(p[..., 1]) < 0.97) & (np.abs(u - 0.5) > 0.05)
+    from vkd20.colour import srgb_decode
+
+    base = srgb_decode(np.array([0.8, 0.5, 0.3]))
+    n = np.tile([0.0, 0.0, 1.0], (inside.sum(), 1))
+    v = -direction[inside]
+    to_light = light - p[inside]
+    to_light /= np.linalg.norm(to_light, axis=1, keepdims=True)
+    right = u[inside] > 0.5
+    want = np.empty((inside.sum(), 3))
+    for half, (metal, rough) in ((~right, (0.0, 1.0)), (right, (1.0, 77 / 255))):
+        want[half] = appendix_b(n[half], v[half], to_light[half], base, metal, rough) * 3.0 * to_light[half, 2:3]
+    got = res.image[inside][:, :3]
+    assert inside.sum() > 3000 and right.sum() > 1000 and (~right).sum() > 1000
+    err = np.abs(got - want) - (0.01 * np.abs(want) + 2e-3)
+    assert (err <= 0).mean() > 0.995, float(err.max())
+
+
+@pytest.mark.parametrize("strength, want", [(1.0, 128 / 255), (0.5, 1 - 0.5 * (1 - 128 / 255)), (0.0, 1.0)])
+def test_occlusion_darkens_the_environments_light_by_its_strength(renderer, quad, tmp_path, strength, want):
+    """occlusionTexture (R, linear) on the environment's light only: a white quad in the white furnace reads
+    1 + strength x (R - 1) (R = 128 / 255), exactly; the direct light is left alone (glTF)."""
+    white = _cube(tmp_path, "white", [np.full((16, 16, 3), 255, np.uint8)] * 6)
+    Image.fromarray(np.full((8, 8, 3), 128, np.uint8)).save(tmp_path / "ao.png")
+    ao = {"occlusion": str(tmp_path / "ao.png")}
+    s = scene_from_dict(_quad_scene(quad, effects=["pbr", "ibl", "orm"], textures=ao,
+                                    light={"intensity": 0.0, "ambient": [0, 0, 0]}, ibl={"environment": str(white)},
+                                    material={"base_color": [1, 1, 1], "metallic": 1.0, "roughness": 0.5,
+                                              "occlusion_strength": strength}))
+    img = renderer.render(s).image
+    cover = img[..., 3] > 0.5
+    assert cover.mean() > 0.3
+    np.testing.assert_allclose(img[cover][:, :3], want, atol=2e-3)
+
+
+def test_a_gltf_with_metal_roughness_and_occlusion_textures_gets_orm(tmp_path):
+    """The glTF reader takes both textures (and the occlusion's strength) into the material, says nothing
+    about them, and the model scene turns orm on."""
+    import pygltflib
+
+    from vkd20.assets import samples
+    from vkd20.model.gltf import read_gltf, write_gltf
+    from vkd20.scene.framing import auto_effects
+
+    Image.fromarray(np.full((8, 8, 3), 200, np.uint8)).save(tmp_path / "mr.png")
+    path = tmp_path / "q.gltf"
+    write_gltf(samples.orientation_quad(), path, albedo=tmp_path / "mr.png")
+    g = pygltflib.GLTF2().load(str(path))
+    pbr = g.materials[0].pbrMetallicRoughness
+    pbr.metallicRoughnessTexture = pygltflib.TextureInfo(index=pbr.baseColorTexture.index)
+    g.materials[0].occlusionTexture = pygltflib.OcclusionTextureInfo(index=pbr.baseColorTexture.index, strength=0.7)
+    g.save(str(path))
+    m = read_gltf(path).material
+    assert m.metallic_roughness is not None and m.occlusion is not None and m.occlusion_strength == 0.7
+    assert not [w for w in m.warnings if "occlusion" in w or "metal" in w]
+    assert auto_effects(m)["effects"] == ("texture", "pbr", "ibl", "orm")
+    with pytest.raises(UserError, match="orm needs textures"):
+        scene_from_dict({"effects": ["pbr", "orm"]})
+
+
+def test_the_emissive_texture_times_the_factor_is_what_a_dark_quad_shows(renderer, tmp_path):
+    """glTF's emissiveTexture (sRGB) times emissiveFactor x strength, read from the file by the model scene
+    (which turns `emission` on): with no light and no environment each half of the quad is its texel's
+    linear colour times the factor, to 2e-3 in the float readback."""
+    import pygltflib
+
+    from vkd20.assets import samples
+    from vkd20.colour import srgb_decode
+    from vkd20.model.gltf import write_gltf
+    from vkd20.scene.schema import load_scene, with_overrides
+
+    img = np.zeros((16, 16, 3), np.uint8)
+    img[:, :8], img[:, 8:] = (200, 60, 20), (30, 90, 220)
+    Image.fromarray(img).save(tmp_path / "glow.png")
+    path = tmp_path / "glow.gltf"
+    write_gltf(samples.orientation_quad(), path, albedo=tmp_path / "glow.png", emissive=(1.0, 0.5, 1.0))
+    g = pygltflib.GLTF2().load(str(path))
+    albedo = g.materials[0].pbrMetallicRoughness.baseColorTexture.index
+    g.materials[0].emissiveTexture = pygltflib.TextureInfo(index=albedo)
+    g.save(str(path))
+    s = with_overrides(load_scene("model"), mesh=str(path), size=[64, 64], samples=1, background=[0.0, 0.0, 0.0],
+                       camera={"fit": False, "eye": [0.0, 0.0, 3.0], "target": [0.0, 0.0, 0.0], "fov_y": 60.0},
+                       light={"ambient": [0.0, 0.0, 0.0]}, ibl={"intensity": 0.0}, sampler={"mipmap": "none"})
+    res = renderer.render(s)
+    assert "emission" in res.sidecar["scene"]["effects"]
+    side, image = res.sidecar, res.image
+    origin, direction = pixel_rays(side)
+    p = origin + direction * (-origin[..., 2] / direction[..., 2])[..., None]
+    for texel, half in (((200, 60, 20), p[..., 0] < -0.2), ((30, 90, 220), p[..., 0] > 0.2)):
+        mask = half & (np.abs(p[..., 0]) < 0.9) & (np.abs(p[..., 1]) < 0.9)
+        want = srgb_decode(np.array(texel) / 255.0) * [1.0, 0.5, 1.0]
+        assert mask.sum() > 200
+        np.testing.assert_allclose(image[mask][:, :3], np.tile(want, (mask.sum(), 1)), atol=2e-3)

@@ -162,6 +162,12 @@ layout(set = 0, binding = 2) uniform samplerCube environment;  // sRGB cube, sea
 #ifdef PBR
 #include "pbr.glsl"
 #endif
+#ifdef ORM
+layout(set = 0, binding = 9) uniform sampler2D orm_map;        // UNORM data: R occlusion, G roughness, B metal
+#endif
+#ifdef EMISSIVE_MAP
+layout(set = 0, binding = 10) uniform sampler2D emissive_map;  // sRGB: glTF's emissiveTexture
+#endif
 #ifdef NORMALMAP
 layout(set = 0, binding = 3) uniform sampler2D normal_map;     // UNORM: data, never sRGB-decoded
 // The map's xy scaled before normalising: glTF's normalTexture.scale (scene key material.normal_scale).
@@ -282,12 +288,18 @@ void main() {
     vec3 l = normalize(u.light_pos.xyz - P);
 #ifdef PBR
     // glTF's BRDF under the scene's light (irradiance light_color, no falloff), world space
-    float metallic = u.pbr.x, roughness = u.pbr.y;
+    float metallic = u.pbr.x, roughness = u.pbr.y, occlusion = 1.0;
+#ifdef ORM
+    vec3 orm = texture(orm_map, uv).rgb;      // glTF's factors times the maps; occlusion for indirect light only
+    metallic *= orm.b;
+    roughness *= orm.g;
+    occlusion = 1.0 + u.pbr.z * (orm.r - 1.0);
+#endif
     vec3 color = gltf_brdf(n, v, l, albedo, metallic, roughness) * u.light_color.rgb * max(dot(n, l), 0.0);
 #ifdef IBL
-    color += ibl_light(n, v, albedo, metallic, roughness);
+    color += ibl_light(n, v, albedo, metallic, roughness) * occlusion;
 #else
-    color += u.ambient.rgb * albedo * (1.0 - metallic);
+    color += u.ambient.rgb * albedo * (1.0 - metallic) * occlusion;
 #endif
 #else
     vec3 lv = v;                  // the normal, light and view vectors the BRDF sees, in one space
@@ -308,5 +320,9 @@ void main() {
     color = mix(color, texture(environment, r).rgb, u.material.z);
 #endif
 #endif
-    outColor = vec4(color + u.emission.rgb, coverage);     // glTF's emission, added after the lighting
+    vec3 emission = u.emission.rgb;
+#ifdef EMISSIVE_MAP
+    emission *= texture(emissive_map, uv).rgb;            // emissiveFactor x strength x the texture
+#endif
+    outColor = vec4(color + emission, coverage);     // glTF's emission, added after the lighting
 }

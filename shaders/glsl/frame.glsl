@@ -26,7 +26,8 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 coverage;        // x the base colour's alpha (alphaMode MASK compares it with ALPHA_CUTOFF, d20.frag)
     vec4 albedo_u;        // the albedo's uv transform (glTF KHR_texture_transform, in our v-up uvs):
     vec4 albedo_v;        // u' = dot(albedo_u.xyz, (u, v, 1)), v' = dot(albedo_v.xyz, (u, v, 1))
-    vec4 pbr;             // x metallic, y perceptual roughness (glTF's metallicFactor, roughnessFactor)
+    vec4 pbr;             // x metallic, y perceptual roughness (glTF's metallicFactor, roughnessFactor),
+                          // z occlusion strength (orm)
     vec4 ibl;             // x intensity, y the prefiltered cube's last level (roughness 1)
     vec4 sh0;             // sh0..sh8: the environment's irradiance over pi as spherical harmonics (rgb)
     vec4 sh1;

@@ -62,6 +62,8 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         "modes": (VIEWS.index(scene.view), 0, int(raw_depth), 0),
         **_gltf_material(m),
     }
+    for name, _ in FIELDS:              # what no core key fills: zero until an effect does
+        values.setdefault(name, (0.0, 0.0, 0.0, 0.0))
     frame = {"tess_levels": tess_levels, "max_level": max_level}
     # Every effect's members, on or off: one block for all variants; the effects that are on come last, so
     # where two fill the same member (displacement's and the relief mesh's depth) the one drawing wins.

@@ -309,6 +309,7 @@ class _Reader:
         self.uv_set = 0
         pbr = mat.pbrMetallicRoughness
         albedo = sampler = transform = None
+        maps: dict = {}
         base = None
         metallic = roughness = 1.0                     # glTF's defaults, with or without the pbr table
         if pbr is not None:
@@ -320,8 +321,9 @@ class _Reader:
                 transform = uv_transform((pbr.baseColorTexture.extensions or {}).get(TEXTURE_TRANSFORM))
             metallic = 1.0 if pbr.metallicFactor is None else float(pbr.metallicFactor)
             roughness = 1.0 if pbr.roughnessFactor is None else float(pbr.roughnessFactor)
-            if pbr.metallicRoughnessTexture is not None or metallic > 0:
-                notes.append(f"{self.path}: metal-roughness shading is not supported: vkd20 lights with Blinn-Phong")
+            if pbr.metallicRoughnessTexture is not None:
+                maps["metallic_roughness"], _ = self._texture(pbr.metallicRoughnessTexture, "metallicRoughnessTexture",
+                                                              notes)
         normal, normal_scale = None, None
         if mat.normalTexture is not None:
             normal, _ = self._texture(mat.normalTexture, "normalTexture", notes)
@@ -329,30 +331,15 @@ class _Reader:
                 notes.append(f"{self.path}: normalTexture's {TEXTURE_TRANSFORM} is not applied (only the base "
                              "colour texture's is)")
             normal_scale = float(mat.normalTexture.scale if mat.normalTexture.scale is not None else 1.0)
-        for what in ("occlusionTexture", "emissiveTexture"):
-            if getattr(mat, what) is not None:
-                notes.append(f"{self.path}: {what} is not supported: ignored")
+        if mat.occlusionTexture is not None:
+            maps["occlusion"], _ = self._texture(mat.occlusionTexture, "occlusionTexture", notes)
+            strength = mat.occlusionTexture.strength
+            maps["occlusion_strength"] = float(1.0 if strength is None else strength)
+        if mat.emissiveTexture is not None:
+            maps["emissive_map"], _ = self._texture(mat.emissiveTexture, "emissiveTexture", notes)
         return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
                             roughness=roughness, double_sided=bool(mat.doubleSided), uv_transform=transform,
-                            **self._surface(mat, notes)), self.uv_set
-
-    def _surface(self, mat, notes: list[str]) -> dict:
-        """Emission (emissiveFactor x KHR_materials_emissive_strength, linear), the base colour's alpha,
-        alphaMode MASK's cutoff and BLEND, as MeshMaterial fields."""
-        out: dict = {}
-        strength = ((mat.extensions or {}).get(EMISSIVE_STRENGTH) or {}).get("emissiveStrength", 1.0)
-        if mat.emissiveFactor is not None and max(mat.emissiveFactor) > 0:
-            out["emissive"] = tuple(float(c) * float(strength) for c in mat.emissiveFactor)
-        pbr = mat.pbrMetallicRoughness
-        if pbr is not None and pbr.baseColorFactor is not None and len(pbr.baseColorFactor) == 4:
-            out["alpha"] = float(pbr.baseColorFactor[3])
-        if mat.alphaMode == "MASK":
-            out["alpha_cutoff"] = float(0.5 if mat.alphaCutoff is None else mat.alphaCutoff)
-        elif mat.alphaMode == "BLEND":
-            out["alpha_blend"] = True
-        elif mat.alphaMode not in (None, "OPAQUE"):
-            notes.append(f"{self.path}: alphaMode {mat.alphaMode!r} is not glTF's: drawn opaque")
-        return out
+                            **maps, **_surface(mat, self.path, notes)), self.uv_set
 
     def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:
         if (info.texCoord or 0) not in (0, 1) or (info.texCoord or 0) != self.uv_set:
@@ -380,6 +367,25 @@ class _Reader:
             notes.append(f"{self.path}: {what} {file.name} is missing: the scene's texture is used")
             return None, None
         return file, (_sampler(self.g.samplers[tex.sampler], notes, self.path) if tex.sampler is not None else {})
+
+
+def _surface(mat, path: Path, notes: list[str]) -> dict:
+    """Emission (emissiveFactor x KHR_materials_emissive_strength, linear), the base colour's alpha,
+    alphaMode MASK's cutoff and BLEND, as MeshMaterial fields."""
+    out: dict = {}
+    strength = ((mat.extensions or {}).get(EMISSIVE_STRENGTH) or {}).get("emissiveStrength", 1.0)
+    if mat.emissiveFactor is not None and max(mat.emissiveFactor) > 0:
+        out["emissive"] = tuple(float(c) * float(strength) for c in mat.emissiveFactor)
+    pbr = mat.pbrMetallicRoughness
+    if pbr is not None and pbr.baseColorFactor is not None and len(pbr.baseColorFactor) == 4:
+        out["alpha"] = float(pbr.baseColorFactor[3])
+    if mat.alphaMode == "MASK":
+        out["alpha_cutoff"] = float(0.5 if mat.alphaCutoff is None else mat.alphaCutoff)
+    elif mat.alphaMode == "BLEND":
+        out["alpha_blend"] = True
+    elif mat.alphaMode not in (None, "OPAQUE"):
+        notes.append(f"{path}: alphaMode {mat.alphaMode!r} is not glTF's: drawn opaque")
+    return out
 
 
 def uv_transform(ext: dict | None) -> tuple[float, ...] | None:

@@ -41,6 +41,10 @@ class MeshMaterial:
     alpha: float | None = None                               # baseColorFactor's alpha
     alpha_cutoff: float | None = None                        # alphaMode MASK's alphaCutoff (None: opaque)
     alpha_blend: bool = False                                # alphaMode BLEND
+    metallic_roughness: Path | None = None                   # glTF metallicRoughnessTexture (G roughness, B metal)
+    occlusion: Path | None = None                            # glTF occlusionTexture (R)
+    occlusion_strength: float | None = None                  # its strength
+    emissive_map: Path | None = None                         # glTF emissiveTexture (sRGB; times `emissive`)
     vertex_colors: bool = False                              # the mesh has COLOR_0 (Mesh.colors)
     uv_transform: tuple[float, ...] | None = None            # the albedo's KHR_texture_transform, our uvs
 
@@ -155,6 +159,10 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
         textures["albedo"] = str(material.albedo)
     if material.normal is not None and scene.textures.normal == defaults.textures.normal:
         textures["normal"] = str(material.normal)
+    for key, file in (("metallic_roughness", material.metallic_roughness), ("occlusion", material.occlusion),
+                      ("emissive", material.emissive_map)):
+        if file is not None and getattr(scene.textures, key) == getattr(defaults.textures, key):
+            textures[key] = str(file)
     if material.base_color is not None and tuple(scene.material.base_color) == tuple(defaults.material.base_color):
         mat["base_color"] = material.base_color
     if material.normal_scale is not None and scene.material.normal_scale == defaults.material.normal_scale:
@@ -162,7 +170,7 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
     for key in ("double_sided", "vertex_colors", "alpha_blend"):
         if getattr(material, key) and getattr(scene.material, key) == getattr(defaults.material, key):
             mat[key] = True
-    for key in ("emissive", "alpha", "alpha_cutoff", "uv_transform", "metallic", "roughness"):
+    for key in ("emissive", "alpha", "alpha_cutoff", "uv_transform", "metallic", "roughness", "occlusion_strength"):
         value = getattr(material, key)
         if value is not None and getattr(scene.material, key) == getattr(defaults.material, key):
             mat[key] = value

@@ -38,7 +38,11 @@ def auto_effects(material: MeshMaterial | None) -> dict:
                                       ("normalmap", material.normal is not None)) if has]
     if material.metallic is not None or material.roughness is not None:
         # a glTF material: glTF's BRDF, lit by the environment alone (the file names no light)
-        return {"effects": (*effects, "pbr", "ibl"), "light_intensity": 0.0}
+        orm = {f"textures_{k}": str(getattr(material, k)) for k in ("metallic_roughness", "occlusion")
+               if getattr(material, k) is not None}      # (the maps' files, named now: the scene checks them)
+        glow = {"textures_emissive": str(material.emissive_map)} if material.emissive_map is not None else {}
+        return {"effects": (*effects, "pbr", "ibl", *(("orm",) if orm else ()), *(("emission",) if glow else ())),
+                "light_intensity": 0.0, **orm, **glow}
     return {"effects": tuple(effects)}          # an MTL's: the lab's Blinn-Phong under the scene's light
 
 
