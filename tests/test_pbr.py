@@ -372,3 +372,104 @@ def test_the_emissive_texture_times_the_factor_is_what_a_dark_quad_shows(rendere
         want = srgb_decode(np.array(texel) / 255.0) * [1.0, 0.5, 1.0]
         assert mask.sum() > 200
         np.testing.assert_allclose(image[mask][:, :3], np.tile(want, (mask.sum(), 1)), atol=2e-3)
+
+
+# ---- KHR_lights_punctual ------------------------------------------------------------------------------------
+def _lit_sphere(tmp_path: Path) -> tuple[Path, list[dict]]:
+    """The sphere as glTF, scaled 10x by its node, with a point light (range 100), a spot light aimed at
+    it and a directional light (KHR_lights_punctual on three more nodes)."""
+    import pygltflib
+
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+    from vkd20.model.normals import shading_normals
+
+    path = tmp_path / "lit.gltf"
+    write_gltf(shading_normals(samples.sphere(20, 40), "smooth", 30.0), path)
+    g = pygltflib.GLTF2().load(str(path))
+    g.nodes[0].scale = [10.0, 10.0, 10.0]
+    lights = [{"type": "point", "color": [1.0, 0.9, 0.8], "intensity": 2500.0, "range": 100.0, "at": [0.0, 30.0, 20.0]},
+              {"type": "spot", "color": [0.6, 0.8, 1.0], "intensity": 4000.0, "at": [25.0, 0.0, 25.0],
+               "spot": {"innerConeAngle": 0.1, "outerConeAngle": 0.3}},
+              {"type": "directional", "color": [1.0, 1.0, 1.0], "intensity": 0.8, "at": [0.0, 0.0, 0.0]}]
+    g.extensions = {"KHR_lights_punctual": {"lights": [{k: v for k, v in x.items() if k != "at"} for x in lights]}}
+    g.extensionsUsed = ["KHR_lights_punctual"]
+    rotations = [[0.0, 0.0, 0.0, 1.0],
+                 [0.0, 0.3826834, 0.0, 0.9238795],              # -Z turned 45 degrees about +Y: towards -x, -z
+                 [-0.3535534, 0.3535534, 0.1464466, 0.8535534]]  # some direction from above
+    for k, (x, rot) in enumerate(zip(lights, rotations, strict=True)):
+        g.nodes.append(pygltflib.Node(translation=x["at"], rotation=rot,
+                                      extensions={"KHR_lights_punctual": {"light": k}}))
+        g.scenes[0].nodes.append(len(g.nodes) - 1)
+    g.save(str(path))
+    return path, lights
+
+
+def test_a_files_punctual_lights_are_drawn_as_gltf_defines_them(renderer, tmp_path):
+    """KHR_lights_punctual: a point light (candela over d^2, in world units whatever the model's scale, with
+    the range window), a spot (its smooth cone) and a directional light (lux) on the sphere scaled 10x:
+    every interior pixel is the sum of Appendix B's f E (n.l) over the three, within 1% + 2e-3."""
+
+    path, lights = _lit_sphere(tmp_path)
+    mesh = read_mesh(path)
+    assert [x["type"] for x in mesh.lights] == ["point", "spot", "directional"]
+    s = scene_from_dict({"mesh": str(path), "effects": ["pbr"], "size": [128, 128], "samples": 1,
+                         "background": [0, 0, 0],
+                         "camera": {"eye": [0.0, 0.0, 35.0], "target": [0.0, 0.0, 0.0], "far": 1000.0},
+                         "light": {"intensity": 0.0, "ambient": [0, 0, 0]},
+                         "material": {"base_color": [0.9, 0.7, 0.5], "metallic": 0.3, "roughness": 0.45}})
+    res = renderer.render(s)
+    origin, direction = pixel_rays(res.sidecar)
+    hit = raycast(mesh.world_positions(), origin, direction)
+    inside = interior(np.where(hit["face"] >= 0, 0, -1), 1)
+    normals = mesh.normals.reshape(-1, 3, 3)[hit["face"][inside]]
+    n = np.einsum("nk,nkc->nc", hit["bary"][inside], normals)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    p = origin[inside] + direction[inside] * hit["t"][inside][:, None]
+    v = -direction[inside]
+    from vkd20.colour import srgb_decode
+
+    base = srgb_decode(np.array([0.9, 0.7, 0.5]))
+    want = np.zeros_like(p)
+    for light in mesh.lights:
+        e = np.asarray(light["color"]) * light["intensity"]
+        if light["type"] == "directional":
+            to_light = np.tile(-np.asarray(light["direction"]), (len(p), 1))
+            falloff = np.ones(len(p))
+        else:
+            d = np.asarray(light["position"]) - p
+            dist = np.linalg.norm(d, axis=1)
+            to_light = d / dist[:, None]
+            falloff = 1 / dist**2
+            if light["range"]:
+                falloff *= np.clip(1 - (dist / light["range"]) ** 4, 0, 1)
+            if light["type"] == "spot":
+                scale = 1 / max(1e-3, np.cos(light["inner"]) - np.cos(light["outer"]))
+                cd = np.clip((to_light @ -np.asarray(light["direction"]) - np.cos(light["outer"])) * scale, 0, 1)
+                falloff *= cd * cd
+        n_l = np.clip(np.sum(n * to_light, axis=1), 0, None)
+        want += appendix_b(n, v, to_light, base, 0.3, 0.45) * e * (falloff * n_l)[:, None]
+    got = res.image[inside][:, :3]
+    assert inside.sum() > 3000 and np.isfinite(res.image).all() and want.max() > 0.1
+    err = np.abs(got - want) - (0.01 * np.abs(want) + 2e-3)
+    assert (err <= 0).mean() > 0.995, float(err.max())
+    # the spot's cone leaves part of the sphere in its shadow-free dark: the falloff is drawn, not ignored
+    assert res.sidecar["scene"]["light"]["file_lights"] is True
+
+
+def test_the_gl_twin_draws_the_files_lights_alike(renderer, tmp_path):
+    from vkd20.gl.renderer import GLRenderer
+
+    path, _ = _lit_sphere(tmp_path)
+    s = scene_from_dict({"mesh": str(path), "effects": ["pbr"], "size": [96, 96], "samples": 1,
+                         "camera": {"eye": [0.0, 0.0, 35.0], "target": [0.0, 0.0, 0.0], "far": 1000.0},
+                         "light": {"intensity": 0.0}, "material": {"metallic": 0.3, "roughness": 0.45}})
+    with GLRenderer() as gl:
+        a = gl.render(s, precision="8bit").rgba8.astype(int)
+    b = renderer.render(s, precision="8bit").rgba8.astype(int)
+    assert b[..., :3].max() > 100                       # lit by the file's lights alone
+    assert np.abs(a - b).max() <= 3
+    off = renderer.render(scene_from_dict({**s.as_dict(), "light": {"intensity": 0.0, "file_lights": False,
+                                                                    "ambient": [0.0, 0.0, 0.0]}}), precision="8bit")
+    covered = off.rgba8[..., 3] > 0
+    assert covered.mean() > 0.2 and off.rgba8[covered][:, :3].max() == 0     # light.file_lights = false: none

@@ -447,6 +447,8 @@ def _add_render(sub) -> None:
     r.add_argument("--path", metavar="CAMERAS.toml", help="frames from a list of [[camera]] tables (see "
                    "vkd20/scene/motion.py; frames_between = K interpolates)")
     r.add_argument("--fps", type=float, default=24.0, help="frames per second of an animated file")
+    r.add_argument("--animate", metavar="NAME|INDEX", help="with --turntable or --path: play the glTF's animation "
+                   "of this name or index over the frames, frame k at k / FPS seconds (animation.name, .time)")
     r.add_argument("--size", metavar="WxH", help=f"image size in pixels {SCENE}")
     r.add_argument("--samples", choices=["1", "4"], help=f"MSAA samples {SCENE}")
     r.add_argument("--camera", metavar="AZ,EL,DIST",

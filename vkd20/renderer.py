@@ -248,7 +248,8 @@ class _Device:
         textures = {e.binding.binding: self.uploaded(e, f, ahead.pop(f.texture_key(e), None)) for e in f.plan.active}
         dset = self.descriptor_set(f.plan, textures, samplers, slot)
         self.uniforms.write(slot, uniforms.pack(f.gpu.scene, f.gpu.matrices, f.levels,
-                                                float(self.ctx.limits.maxTessellationGenerationLevel), raw_depth))
+                                                float(self.ctx.limits.maxTessellationGenerationLevel), raw_depth,
+                                                lights=f.gpu.lights))
         return _PartDraw(f, passes, dset, vbuf, vcount, base, [textures[b][1] for b in sorted(textures)])
 
     def passes(self, plan: Plan, target: RenderTarget, wireframe: bool) -> list[tuple]:

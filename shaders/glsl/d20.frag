@@ -296,6 +296,10 @@ void main() {
     occlusion = 1.0 + u.pbr.z * (orm.r - 1.0);
 #endif
     vec3 color = gltf_brdf(n, v, l, albedo, metallic, roughness) * u.light_color.rgb * max(dot(n, l), 0.0);
+    for (int k = 0; k < u.punctual.x; k++) {      // the file's lights (a loop: none costs nothing)
+        mat4 light = k == 0 ? u.light0 : k == 1 ? u.light1 : k == 2 ? u.light2 : u.light3;
+        color += punctual_light(light, n, v, P, albedo, metallic, roughness);
+    }
 #ifdef IBL
     color += ibl_light(n, v, albedo, metallic, roughness) * occlusion;
 #else

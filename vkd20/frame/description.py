@@ -13,6 +13,7 @@ the keys it carries (`mesh_key`, `patch_info_key`). CPU meshes are cached here, 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections import Counter
@@ -264,21 +265,26 @@ class FramePlanner:
         if scene.effects != (AUTO_EFFECTS,) and not scene.camera.fit and scene.camera.gltf == "":
             return scene
         self.phases = self._own_scene_phases = Counter()        # prepare() carries them into the frame's
-        return model_scene(scene, self._file_mesh(scene, on_stale)[1])
+        rest = dataclasses.replace(scene, animation=type(scene.animation)())   # framed in the rest pose
+        return model_scene(scene, self._file_mesh(rest, on_stale)[1])
 
     def _file_mesh(self, scene: Scene, on_stale) -> tuple[tuple, Mesh]:
         """The scene's mesh as its file has it (parsed, not refined or re-normalled), cached by the file's stamp."""
         if scene.mesh == "d20":
             return ("d20",), self.meshes.get(("d20",), self.timed("mesh", d20))
         path = scene.resolve(scene.mesh)
-        key = file_key([path])
+        stamp = file_key([path])
         # The file changed on disk: whatever was made from its old version (parsed, refined, patch
         # info, vertex buffers) can never be asked for again.
-        if key not in self.meshes:           # a new stamp makes a new key
-            stale = lambda k: names_other_version(k, key[0])  # noqa: E731
+        if not any(k[:1] == stamp[:1] for k in self.meshes.keys()):     # a new stamp: none made from it yet
+            stale = lambda k: names_other_version(k, stamp[0])  # noqa: E731
             self.meshes.discard(stale)
             on_stale(stale)
-        return key, self.meshes.get(key, self.timed("mesh", lambda: read_mesh(path)))
+        anim = scene.animation
+        if anim.name == "":
+            return stamp, self.meshes.get(stamp, self.timed("mesh", lambda: read_mesh(path)))
+        key = (*stamp, ("pose", anim.name, float(anim.time)))        # one posed mesh per animation time
+        return key, self.meshes.get(key, self.timed("mesh", lambda: read_mesh(path, anim.name, anim.time)))
 
     def _mesh(self, scene: Scene, owner: Effect | None, on_stale, part: int | None = None) -> tuple[tuple, Mesh]:
         key, mesh = self._file_mesh(scene, on_stale)

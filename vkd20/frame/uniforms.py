@@ -20,19 +20,21 @@ FIELDS = (("model", "mat4"), ("view", "mat4"), ("proj", "mat4"), ("normal_matrix
           ("ambient", "vec4"), ("base_color", "vec4"), ("material", "vec4"), ("depth_range", "vec4"),
           ("tess", "vec4"), ("disp_kernel", "vec4"), ("viewport", "vec4"), ("modes", "ivec4"),
           ("emission", "vec4"), ("coverage", "vec4"), ("albedo_u", "vec4"), ("albedo_v", "vec4"),
-          ("pbr", "vec4"), ("ibl", "vec4"), *((f"sh{k}", "vec4") for k in range(9)))
+          ("pbr", "vec4"), ("ibl", "vec4"), *((f"sh{k}", "vec4") for k in range(9)),
+          ("punctual", "ivec4"), *((f"light{k}", "mat4") for k in range(4)))
 _SIZES = {"mat4": 64, "vec4": 16, "ivec4": 16}
 OFFSETS = dict(zip((n for n, _ in FIELDS), np.cumsum([0] + [_SIZES[t] for _, t in FIELDS[:-1]]).tolist(),
                    strict=True))
 SIZE = sum(_SIZES[t] for _, t in FIELDS)
+_ZEROS = {name: (0.0, 0.0, 0.0, 0.0) for name, kind in FIELDS if kind != "mat4"}
 
 
 def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float],
-         max_level: float = 64.0, raw_depth: bool = False, clip_z_signed: bool = False) -> bytes:
+         max_level: float = 64.0, raw_depth: bool = False, clip_z_signed: bool = False, lights: tuple = ()) -> bytes:
     """scene and mats in GPU units (vkd20/scene/world.py: the eye at the origin); raw_depth: the depth view
     writes the eye-space depth itself (Renderer.render(depth=True)) instead of its grey ramp;
     clip_z_signed: clip z runs over [-1, 1] (the GL twin's standard depth), for a shader that writes
-    gl_FragDepth itself (depth_range.w)."""
+    gl_FragDepth itself (depth_range.w); lights: a model's punctual lights in GPU units (GpuWorld.lights)."""
     model, view, proj = mats["model"], mats["view"], mats["projection"]
     cam = scene.camera
     # A view ray through an NDC point (x, y): the eye is the origin, so only the rotation and the
@@ -45,6 +47,7 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
     normal[:3, :3] = np.linalg.inv(model[:3, :3]).T
     m, light = scene.material, scene.light
     values: dict = {
+        **_ZEROS,                       # what no core key fills: zero until an effect does
         "model": model, "view": view, "proj": proj, "normal_matrix": normal,
         "ndc_to_ray": ray,
         "eye": (*cam.eye, 1.0),
@@ -61,9 +64,8 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         "viewport": (float(scene.size[0]), float(scene.size[1]), 0.0, max_level),
         "modes": (VIEWS.index(scene.view), 0, int(raw_depth), 0),
         **_gltf_material(m),
+        **punctual_lights(lights),
     }
-    for name, _ in FIELDS:              # what no core key fills: zero until an effect does
-        values.setdefault(name, (0.0, 0.0, 0.0, 0.0))
     frame = {"tess_levels": tess_levels, "max_level": max_level}
     # Every effect's members, on or off: one block for all variants; the effects that are on come last, so
     # where two fill the same member (displacement's and the relief mesh's depth) the one drawing wins.
@@ -87,6 +89,27 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
             data = v.astype(np.float32).tobytes()
         raw[OFFSETS[name]:OFFSETS[name] + len(data)] = data
     return bytes(raw)
+
+
+LIGHT_TYPES = {"directional": 1, "point": 2, "spot": 3}
+
+
+def punctual_lights(lights: tuple) -> dict:
+    """KHR_lights_punctual's lights as mat4 columns (pbr.glsl reads them): the position and type, the linear
+    colour x intensity, the direction the light shines and its range (0: none), and the spot cone's scale
+    and offset, 1 / max(1e-3, cos inner - cos outer) and -cos outer x scale (glTF's recommended falloff)."""
+    out: dict = {"punctual": (len(lights), 0, 0, 0)}
+    for k in range(4):
+        m = np.zeros((4, 4))
+        if k < len(lights):
+            light = lights[k]
+            scale = 1.0 / max(1e-3, np.cos(light["inner"]) - np.cos(light["outer"]))
+            m[:, 0] = (*light["position"], LIGHT_TYPES[light["type"]])
+            m[:, 1] = (*(np.asarray(light["color"]) * light["intensity"]), 0.0)
+            m[:, 2] = (*light["direction"], light["range"] or 0.0)
+            m[:, 3] = (scale, -np.cos(light["outer"]) * scale, 0.0, 0.0)
+        out[f"light{k}"] = m
+    return out
 
 
 def _gltf_material(m) -> dict:

@@ -370,7 +370,8 @@ def _gl_uniforms(frame: Frame, max_level: float) -> bytes:
     """The part's std140 block; with standard depth its projection maps z to GL's -1..1 (see the top)."""
     mats, reversed_depth = frame.gpu.matrices, frame.plan.reversed_depth
     gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}
-    return uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, max_level, clip_z_signed=not reversed_depth)
+    return uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, max_level, clip_z_signed=not reversed_depth,
+                         lights=frame.gpu.lights)
 
 
 def _part_state(mgl, ctx, fbo, plan) -> None:

@@ -40,10 +40,13 @@ MIN_FILTER = {9728: ("nearest", "none"), 9729: ("linear", "none"), 9984: ("neare
 _IMAGES: list[Path] = []
 EMISSIVE_STRENGTH = "KHR_materials_emissive_strength"
 TEXTURE_TRANSFORM = "KHR_texture_transform"
-SUPPORTED_EXTENSIONS = frozenset({EMISSIVE_STRENGTH, TEXTURE_TRANSFORM})
+LIGHTS = "KHR_lights_punctual"
+SUPPORTED_EXTENSIONS = frozenset({EMISSIVE_STRENGTH, TEXTURE_TRANSFORM, LIGHTS})
 
 
-def read_gltf(path: Path) -> Mesh:
+def read_gltf(path: Path, animation: str = "", time: float = 0.0) -> Mesh:
+    """The file's triangles in its scene's rest pose, or posed by `animation` (a name or an index, as
+    text) at `time` seconds (vkd20/model/animation.py)."""
     try:
         from pygltflib import GLTF2
     except ImportError:
@@ -56,7 +59,7 @@ def read_gltf(path: Path) -> Mesh:
         raise UserError(f"{path}: not a glTF 2.0 file ({type(exc).__name__}: {str(exc)[:120]})") from None
     if g is None:
         raise UserError(f"{path}: not a glTF 2.0 file")
-    reader = _Reader(g, path)
+    reader = _Reader(g, path, animation, time)
     notes: list[str] = []
     parts = reader.triangles(notes)
     if not parts:
@@ -84,6 +87,7 @@ def read_gltf(path: Path) -> Mesh:
     if normals is not None and all(x["t"] is not None for x in parts):
         mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
     mesh.cameras = [_camera_keys(c, mesh) for c in reader.cameras]
+    mesh.lights = reader.lights
     if any(x["c"] is not None for x in parts):        # white where a primitive has none
         mesh.colors = np.concatenate([x["c"] if x["c"] is not None else np.ones(x["p"].shape[:2] + (4,))
                                       for x in parts]).reshape(-1, 4)
@@ -135,11 +139,18 @@ def _runs(parts: list[dict], materials: dict) -> tuple[MeshPart, ...]:
 
 
 class _Reader:
-    def __init__(self, g, path: Path):
+    def __init__(self, g, path: Path, animation: str = "", time: float = 0.0):
+        """animation, time: the nodes posed by that animation at that time (none: the rest pose)."""
         self.g, self.path = g, path
         self._buffers: dict[int, bytes] = {}
         self.cameras: list[dict] = []         # the scene's perspective camera nodes (_camera)
+        self.lights: list[dict] = []          # the scene's KHR_lights_punctual lights (_light), world units
         self.uv_set = 0                       # the texture coordinate set the base colour texture reads
+        self.pose: dict = {}                  # node -> animated {translation, rotation, scale} (an animation's)
+        if animation != "":
+            from vkd20.model import animation as anim
+
+            self.pose = anim.pose(anim.channels(g, self, anim.find(g, animation, path)), float(time))
 
     # ---- data ------------------------------------------------------------------------------------
     def buffer(self, index: int) -> bytes:
@@ -201,7 +212,7 @@ class _Reader:
             if seen > 100_000:
                 raise UserError(f"{self.path}: the node hierarchy has a cycle")
             node = g.nodes[i]
-            world = parent @ _local(node)
+            world = parent @ _local(node, self.pose.get(i, {}))
             yield node, world
             stack.extend((c, world) for c in reversed(node.children or []))
 
@@ -230,6 +241,8 @@ class _Reader:
         for node, world in self.nodes():
             if node.camera is not None:
                 self._camera(node, world, once)
+            if LIGHTS in (node.extensions or {}) and (light := _light(self.g, node, world, once)) is not None:
+                self.lights.append(light)
             if node.skin is not None:
                 once("skin", "skins are not supported: the mesh is drawn in its bind pose")
             if node.mesh is None:
@@ -247,9 +260,10 @@ class _Reader:
             names = ", ".join(repr(c["name"]) for c in self.cameras)
             once("cameras", f"the file has {len(self.cameras)} camera(s) ({names}): the scene's camera is used "
                             "unless camera.gltf names one")
-        if self.g.animations:
-            once("animations", f"the file's {len(self.g.animations)} animation(s) are not played: the nodes' "
-                               "rest pose is drawn")
+        if self.g.animations and not self.pose:
+            names = ", ".join(repr(a.name or f"animation {i}") for i, a in enumerate(self.g.animations))
+            once("animations", f"the file has {len(self.g.animations)} animation(s) ({names}): the rest pose is "
+                               "drawn unless animation.name picks one (render --animate NAME|INDEX)")
         return parts
 
     def _primitive(self, prim, world: np.ndarray, once) -> dict | None:
@@ -369,6 +383,29 @@ class _Reader:
         return file, (_sampler(self.g.samplers[tex.sampler], notes, self.path) if tex.sampler is not None else {})
 
 
+def _light(g, node, world: np.ndarray, once) -> dict | None:
+    """A KHR_lights_punctual light node: its type, linear colour, intensity (lux for directional, candela
+    for point and spot), range (None: infinite) and cone angles, at the node's position, shining down
+    its -Z, in world units."""
+    try:
+        light = dict(((g.extensions or {})[LIGHTS]["lights"])[int(node.extensions[LIGHTS]["light"])])
+    except (KeyError, IndexError, TypeError, ValueError):
+        once("light-index", f"a node names a {LIGHTS} light the file does not define: ignored")
+        return None
+    kind = light.get("type")
+    if kind not in ("directional", "point", "spot"):
+        once(f"light-{kind}", f"{LIGHTS} light type {kind!r} is not one of directional, point, spot: ignored")
+        return None
+    direction = -world[:3, 2] / max(float(np.linalg.norm(world[:3, 2])), 1e-300)
+    spot = light.get("spot") or {}
+    return {"name": light.get("name") or node.name or "light", "type": kind,
+            "color": tuple(float(c) for c in light.get("color", (1.0, 1.0, 1.0))),
+            "intensity": float(light.get("intensity", 1.0)),
+            "range": float(light["range"]) if light.get("range") else None,
+            "position": tuple(float(x) for x in world[:3, 3]), "direction": tuple(float(x) for x in direction),
+            "inner": float(spot.get("innerConeAngle", 0.0)), "outer": float(spot.get("outerConeAngle", np.pi / 4))}
+
+
 def _surface(mat, path: Path, notes: list[str]) -> dict:
     """Emission (emissiveFactor x KHR_materials_emissive_strength, linear), the base colour's alpha,
     alphaMode MASK's cutoff and BLEND, as MeshMaterial fields."""
@@ -414,17 +451,20 @@ def _camera_keys(c: dict, mesh: Mesh) -> dict:
             "up": tuple(map(float, c["up"])), "fov_y": c["fov_y"], "near": c["near"], "far": c["far"]}
 
 
-def _local(node) -> np.ndarray:
-    if node.matrix is not None:
+def _local(node, animated: dict | None = None) -> np.ndarray:
+    """The node's local matrix: its matrix, or T R S with any of them replaced by an animation's value."""
+    animated = animated or {}
+    if node.matrix is not None and not animated:
         return np.array(node.matrix, np.float64).reshape(4, 4).T      # glTF stores columns
+    rotation, scale, translation = (animated.get(k, getattr(node, k)) for k in ("rotation", "scale", "translation"))
     m = np.eye(4)
-    if node.rotation is not None:          # glTF's quaternion is (x, y, z, w), glm's constructor (w, x, y, z)
-        x, y, z, w = node.rotation
+    if rotation is not None:          # glTF's quaternion is (x, y, z, w), glm's constructor (w, x, y, z)
+        x, y, z, w = (float(c) for c in rotation)
         m[:3, :3] = np.array(glm.mat3_cast(glm.dquat(w, x, y, z)), np.float64)   # row-major through numpy
-    if node.scale is not None:
-        m[:3, :3] = m[:3, :3] @ np.diag(node.scale)
-    if node.translation is not None:
-        m[:3, 3] = node.translation
+    if scale is not None:
+        m[:3, :3] = m[:3, :3] @ np.diag(np.asarray(scale, np.float64))
+    if translation is not None:
+        m[:3, 3] = translation
     return m
 
 

@@ -56,6 +56,7 @@ class Mesh:
     jacobian: np.ndarray | None = None   # (3F, 8): the base surface's dP/du, 0, dP/dv, 0 (vkd20/relief/displaced.py)
     colors: np.ndarray | None = None     # (3F, 4) linear RGBA per corner (glTF COLOR_0), or None
     cameras: list = field(default_factory=list)   # a glTF's cameras as scene camera keys, with "name"
+    lights: list = field(default_factory=list)    # a glTF's KHR_lights_punctual lights (world units), drawn by pbr
     # The runs of triangles by material, in file order, when the mesh has more than one material; () when
     # one material (`material`) covers it all. Each is drawn with its own descriptor set (Frame.parts).
     parts: tuple[MeshPart, ...] = ()
@@ -76,7 +77,7 @@ class Mesh:
         s = slice(pt.start, pt.start + pt.count)
         out = Mesh(self.positions[s], self.normals[s], self.uvs[s], self.face_names[s.start // 3:s.stop // 3],
                    origin=self.origin, unit=self.unit, file_normals=self.file_normals, material=pt.material,
-                   cameras=self.cameras)
+                   cameras=self.cameras, lights=self.lights)
         out._tangents = self._tangents[s] if self._tangents is not None else None
         out.colors = self.colors[s] if self.colors is not None else None
         out.jacobian = self.jacobian[s] if self.jacobian is not None else None

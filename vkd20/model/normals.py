@@ -49,7 +49,7 @@ def shading_normals(mesh, mode: str, crease_deg: float, origin: str = "normals")
     out = mesh.placed_like(mesh.positions, normals, mesh.uvs, mesh.face_names)
     out.file_normals = False
     out.colors = mesh.colors                 # the same corners: their vertex colours and materials stay
-    out.parts, out.cameras = mesh.parts, mesh.cameras
+    out.parts, out.cameras, out.lights = mesh.parts, mesh.cameras, mesh.lights
     return out
 
 

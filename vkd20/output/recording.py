@@ -14,6 +14,7 @@ from vkd20.output.animations import AnimationWriter, animation_kind, check_size
 from vkd20.output.console import report
 from vkd20.progress import Progress
 from vkd20.scene.motion import camera_path, turntable
+from vkd20.scene.schema import with_overrides
 
 DEFAULT_OUTPUT = "d20.webp"
 MAX_FPS = 240.0
@@ -30,8 +31,16 @@ def scenes_of(args: argparse.Namespace, scene) -> tuple[list, str]:
     if args.turntable is not None and args.path is not None:
         raise UserError("--turntable and --path are two ways to make the cameras: give one")
     if args.turntable is not None:
-        return turntable(scene, args.turntable), f"turntable {args.turntable}"
-    return camera_path(scene, Path(args.path)), f"path {args.path}"
+        scenes, source = turntable(scene, args.turntable), f"turntable {args.turntable}"
+    else:
+        scenes, source = camera_path(scene, Path(args.path)), f"path {args.path}"
+    animate = getattr(args, "animate", None)
+    if animate is not None:           # the file's animation played over the frames, frame k at k / fps seconds
+        fps = check_fps(args.fps)
+        scenes = [with_overrides(s, origin="--animate", animation={"name": str(animate), "time": k / fps})
+                  for k, s in enumerate(scenes)]
+        source += f", animation {animate!r} at {fps:g} fps"
+    return scenes, source
 
 
 def render_animation(args: argparse.Namespace, scene, make_renderer) -> int:
@@ -55,7 +64,8 @@ def render_animation(args: argparse.Namespace, scene, make_renderer) -> int:
             for i, (s, result) in enumerate(zip(scenes, r.render_many(scenes, precision=precision), strict=True)):
                 writer.add(result)
                 side = result.sidecar
-                frames.append({"frame": i, "camera": _camera(s), "timings": side["timings"]})
+                frames.append({"frame": i, "camera": _camera(s), "timings": side["timings"],
+                               **({"animation_time": s.animation.time} if s.animation.name else {})})
                 warnings += [w for w in side.get("warnings", []) if w not in warnings]
                 if i == 0:      # what every frame shares: the first frame's sidecar without its timings
                     first = {k: v for k, v in side.items() if k != "timings"}

@@ -55,7 +55,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 25    # the save() calls below, the turntable and the depth plot, for the progress report
+FIGURE_COUNT = 26    # the save() calls below, the turntable and the depth plot, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
@@ -117,6 +117,8 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         save("pbr-spheres.png", pbr_spheres(r, tmpdir))
         written.append(relief_turntable(r, out / "relief-turntable.webp"))
         progress.step("relief-turntable.webp")
+        written.append(animated_truck(r, out / "truck-animated.webp"))
+        progress.step("truck-animated.webp")
     written.append(depth_precision(out / "depth-precision.png"))
     progress.step("depth-precision.png")
     from vkd20.report.diagrams import DIAGRAMS
@@ -149,6 +151,22 @@ def relief_turntable(r, path: Path, size: int = 160, frames: int = 24) -> Path:
             panels = [(label, r.render(row[i], precision="8bit").rgba8[..., :3])
                       for (label, _), row in zip(RELIEF_TECHNIQUES, rows, strict=True)]
             w.add_pixels(_labelled(panels, 5))
+        w.finish(None)
+    return path
+
+
+def animated_truck(r, path: Path, size: int = 200, frames: int = 24, fps: float = 24.0) -> Path:
+    """docs/models.md: the vendored CesiumMilkTruck on a turntable with its own animation played (its wheels
+    turn): `render MODEL --turntable 24 --animate 0`, in its own scene (glTF's BRDF in the room's light)."""
+    from vkd20.output.animations import AnimationWriter
+    from vkd20.scene.motion import turntable
+
+    base = with_overrides(load_scene("model"), mesh=str(REAL_MODELS / "CesiumMilkTruck.glb"), size=[size, size])
+    scenes = [with_overrides(s, animation={"name": "0", "time": k / fps})
+              for k, s in enumerate(turntable(base, frames))]
+    with AnimationWriter(path, "webp", frames, fps) as w:
+        for result in r.render_many(scenes, precision="8bit"):
+            w.add_pixels(result.rgba8[..., :3])
         w.finish(None)
     return path
 

@@ -11,11 +11,12 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
     normals = "auto"           # the file's, else smooth; "file", "smooth" (angle-weighted) or "flat"
     crease_angle = 30.0        # degrees: faces meeting at more stay sharp (the d20's meet at 41.8)
     [camera]   eye, target, up, fov_y, near, far, depth, fit
-    [light]    position, color, intensity, ambient
+    [light]    position, color, intensity, ambient, file_lights
     [material] base_color, specular, shininess, double_sided, emissive, alpha, alpha_cutoff, alpha_blend,
                vertex_colors, uv_transform
                (+ the keys effects declare)
     [sampler]  filter, mipmap, wrap, anisotropy
+    [animation] name (a glTF animation's name or index; "" the rest pose), time (seconds)
     [textures] (only keys effects declare)
 
 Each effect declares its keys in shared tables ([textures], [material]) and may own a table named after it
@@ -93,6 +94,7 @@ class Light:
     color: Vec3 = (1.0, 1.0, 1.0)
     intensity: float = 1.0
     ambient: Vec3 = (0.08, 0.08, 0.09)
+    file_lights: bool = True        # a glTF's KHR_lights_punctual lights are drawn (with pbr), beside this one
 
 
 # double_sided: glTF's doubleSided, filled from a model's material: back faces drawn, lit with the normal reversed
@@ -104,6 +106,15 @@ _MATERIAL = (("base_color", (1.0, 1.0, 1.0)), ("specular", 0.35), ("shininess", 
              ("uv_transform", (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)),
              # glTF's alphaMode BLEND: drawn after the opaque parts, far to near, over what is behind it
              ("alpha_blend", False))
+
+
+@dataclass(frozen=True)
+class Animation:
+    """[animation]: a glTF's node animation, by name or index ("" the rest pose), sampled at `time` seconds
+    (vkd20/model/animation.py); `render --animate NAME --turntable N` plays it over the frames at --fps."""
+
+    name: str = ""
+    time: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -196,6 +207,7 @@ Scene = make_dataclass("Scene", [
     ("material", Material, field(default_factory=Material)),
     ("sampler", SamplerOptions, field(default_factory=SamplerOptions)),
     ("textures", Textures, field(default_factory=Textures)),
+    ("animation", Animation, field(default_factory=Animation)),
     *((name, cls, field(default_factory=cls)) for name, (cls, _) in EFFECT_SECTIONS.items()),
     ("base_dir", str, field(default=str(DATA_DIR), compare=False)),   # relative texture/mesh paths
 ], bases=(_SceneMethods,), frozen=True, namespace={"__module__": __name__})
@@ -218,7 +230,7 @@ _CHECKS = {
                "far": lambda k, v: length_check(k, v, positive=True, infinite=True),
                "depth": lambda k, v: choice_check(k, v, DEPTH_MODES), "fit": bool_check,
                "gltf": lambda k, v: _file_camera_check(k, v)},
-    "light": {"position": point_check, "color": lambda k, v: vec3_check(k, v, 0),
+    "light": {"position": point_check, "color": lambda k, v: vec3_check(k, v, 0), "file_lights": bool_check,
               "intensity": lambda k, v: range_check(k, v, 0), "ambient": lambda k, v: vec3_check(k, v, 0)},
     "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
                  "shininess": lambda k, v: range_check(k, v, 0), "double_sided": bool_check,
@@ -230,11 +242,15 @@ _CHECKS = {
                 "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
                 "anisotropy": lambda k, v: range_check(k, v, 1, 16)},
     "textures": {},
+    "animation": {"name": lambda k, v: str(v) if isinstance(v, int) and not isinstance(v, bool) and v >= 0
+                  else (v if v == "" else string_check(k, v)),
+                  "time": lambda k, v: range_check(k, v, 0, 1e6)},
 }
 for _t, _k, _, _chk in _EFFECT_KEYS:
     _CHECKS[_t][_k] = _chk
 _CHECKS.update({name: checks for name, (_, checks) in EFFECT_SECTIONS.items()})
 _SECTIONS = {"camera": Camera, "light": Light, "material": Material, "sampler": SamplerOptions,
+             "animation": Animation,
              "textures": Textures, **{name: cls for name, (cls, _) in EFFECT_SECTIONS.items()}}
 
 

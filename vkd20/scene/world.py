@@ -51,6 +51,7 @@ class GpuWorld:
     matrices: dict[str, np.ndarray]   # model (a translation), view (a rotation), projection: float64
     unit: float                       # world units per GPU unit: the mesh's size
     origin: tuple[float, float, float]   # the world point at the GPU's origin: the eye
+    lights: tuple = ()                # the file's punctual lights drawn (gpu_lights), at most MAX_FILE_LIGHTS
 
     def describe(self) -> dict:
         """The sidecar's "gpu_space" entry."""
@@ -99,7 +100,29 @@ def to_gpu(scene: Scene, mesh: Mesh, warnings: list[str]) -> GpuWorld:
                                     position=_tuple(light)), **sections)
     model = np.eye(4)
     model[:3, 3] = centre
-    return GpuWorld(gpu_scene, matrices(gpu_cam, *scene.size, model), unit, _tuple(eye))
+    return GpuWorld(gpu_scene, matrices(gpu_cam, *scene.size, model), unit, _tuple(eye),
+                    gpu_lights(scene, mesh, rel, unit, warnings))
+
+
+MAX_FILE_LIGHTS = 4
+
+
+def gpu_lights(scene: Scene, mesh: Mesh, rel, unit: float, warnings: list[str]) -> tuple:
+    """A glTF's KHR_lights_punctual lights as pbr draws them, in GPU units: positions relative to the eye and
+    ranges in mesh sizes; a point or spot light's candela over unit^2, so that I / d^2 with d in mesh sizes
+    is the irradiance at world distance d x unit (a directional light's lux are what they are)."""
+    lights = getattr(mesh, "lights", None) or []
+    if not (lights and scene.light.file_lights and scene.has("pbr")):
+        return ()
+    if len(lights) > MAX_FILE_LIGHTS:
+        warnings.append(f"the model has {len(lights)} punctual lights: the first {MAX_FILE_LIGHTS} are drawn")
+    out = []
+    for light in lights[:MAX_FILE_LIGHTS]:
+        local = light["type"] != "directional"
+        out.append({**light, "position": _tuple(rel(light["position"])),
+                    "intensity": light["intensity"] / (unit * unit) if local else light["intensity"],
+                    "range": light["range"] / unit if light["range"] else None})
+    return tuple(out)
 
 
 def world_matrices(scene: Scene) -> dict[str, np.ndarray]:

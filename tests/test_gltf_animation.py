@@ -1,0 +1,154 @@
+"""glTF node animations (vkd20/model/animation.py): the samplers against the specification's formulas written
+out here, a file's pose at three times against numpy's transform of its rest pose, and the CLI that plays one."""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from tests.test_cli import assert_one_line_error, run_cli
+from vkd20.errors import UserError
+from vkd20.model.animation import Channel, sample
+from vkd20.model.loaders import read_mesh
+
+MODELS = Path(__file__).parent / "models"
+
+
+def _quat_z(deg: float) -> np.ndarray:
+    h = math.radians(deg) / 2
+    return np.array([0.0, 0.0, math.sin(h), math.cos(h)])
+
+
+@pytest.mark.parametrize("t, want", [(0.5, [0.5, 1.0, 0.0]), (1.25, [1.25, 1.0, 0.0]), (3.0, [2.0, 1.0, 0.0]),
+                                     (-1.0, [0.0, 1.0, 0.0])])
+def test_linear_translation_is_the_lerp_and_holds_its_ends(t, want):
+    ch = Channel(0, "translation", "LINEAR", np.array([0.0, 2.0]), np.array([[0.0, 1.0, 0.0], [2.0, 1.0, 0.0]]))
+    np.testing.assert_allclose(sample(ch, t), want, atol=1e-12)
+
+
+def test_step_holds_the_last_key_at_or_before_t():
+    ch = Channel(0, "scale", "STEP", np.array([0.0, 1.0, 2.0]), np.array([[1.0] * 3, [2.0] * 3, [3.0] * 3]))
+    for t, want in ((0.0, 1.0), (0.99, 1.0), (1.0, 2.0), (1.5, 2.0), (2.5, 3.0)):
+        np.testing.assert_allclose(sample(ch, t), [want] * 3)
+
+
+@pytest.mark.parametrize("s", [0.25, 0.5, 0.9])
+def test_linear_rotation_is_the_slerp_along_the_shorter_arc(s):
+    """0 -> 90 degrees about z: at s the rotation of 90 s degrees; the second key given as -q (the same
+    rotation) changes nothing."""
+    times = np.array([0.0, 1.0])
+    for end in (_quat_z(90), -_quat_z(90)):
+        ch = Channel(0, "rotation", "LINEAR", times, np.stack([_quat_z(0), end]))
+        got = sample(ch, s)
+        want = _quat_z(90 * s)
+        assert min(np.abs(got - want).max(), np.abs(got + want).max()) < 1e-12
+
+
+@pytest.mark.parametrize("t", [0.2, 0.5, 0.8])
+def test_cubicspline_is_appendix_cs_hermite(t):
+    """Keys at 0 and 2 with in/out tangents: p(s) of the specification, written out (td = 2)."""
+    v0, b0, a1, v1 = np.array([0.0, 0, 0]), np.array([1.0, 0, -1]), np.array([0.5, 2, 0]), np.array([1.0, 1, 1])
+    values = np.stack([np.stack([np.zeros(3), v0, b0]), np.stack([a1, v1, np.zeros(3)])])
+    ch = Channel(0, "translation", "CUBICSPLINE", np.array([0.0, 2.0]), values)
+    td, s = 2.0, t / 2.0
+    want = ((2 * s**3 - 3 * s**2 + 1) * v0 + td * (s**3 - 2 * s**2 + s) * b0 + (-2 * s**3 + 3 * s**2) * v1
+            + td * (s**3 - s**2) * a1)
+    np.testing.assert_allclose(sample(ch, t), want, atol=1e-12)
+
+
+def _animated_quad(tmp_path: Path) -> Path:
+    """The orientation quad under a node with three channels: translation LINEAR (0, 0, 0) -> (2, 0, 0) over
+    2 s, rotation LINEAR 0 -> 90 degrees about z, scale STEP 1 then 2 from 1 s."""
+    import pygltflib
+
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+
+    path = tmp_path / "slide.gltf"
+    write_gltf(samples.orientation_quad(), path)
+    g = pygltflib.GLTF2().load(str(path))
+    blob = base64.b64decode(g.buffers[0].uri.split(",", 1)[1])
+
+    def accessor(a: np.ndarray, kind: str) -> int:
+        nonlocal blob
+        raw = a.astype(np.float32).tobytes()
+        g.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(raw)))
+        extra = {"min": [float(a.min())], "max": [float(a.max())]} if kind == "SCALAR" else {}
+        g.accessors.append(pygltflib.Accessor(bufferView=len(g.bufferViews) - 1, componentType=5126,
+                                              count=len(a), type=kind, **extra))
+        blob += raw
+        return len(g.accessors) - 1
+
+    t = accessor(np.array([0.0, 2.0]), "SCALAR")
+    t3 = accessor(np.array([0.0, 1.0]), "SCALAR")
+    samplers = [pygltflib.AnimationSampler(input=t, output=accessor(np.array([[0, 0, 0], [2, 0, 0]]), "VEC3")),
+                pygltflib.AnimationSampler(input=t, output=accessor(np.stack([_quat_z(0), _quat_z(90)]), "VEC4")),
+                pygltflib.AnimationSampler(input=t3, output=accessor(np.array([[1, 1, 1], [2, 2, 2]]), "VEC3"),
+                                           interpolation="STEP")]
+    channels = [pygltflib.AnimationChannel(sampler=k, target=pygltflib.AnimationChannelTarget(node=0, path=p))
+                for k, p in enumerate(("translation", "rotation", "scale"))]
+    g.animations = [pygltflib.Animation(name="slide", samplers=samplers, channels=channels)]
+    g.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+    g.buffers[0].byteLength = len(blob)
+    g.save(str(path))
+    return path
+
+
+@pytest.mark.parametrize("t", [0.5, 1.0, 1.5])
+def test_a_files_pose_at_a_time_is_its_nodes_animated_transform(tmp_path, t):
+    """The posed mesh's world positions are T(t) R(t) S(t) of the rest positions, by name and by index."""
+    path = _animated_quad(tmp_path)
+    rest = read_mesh(path).world_positions()
+    a = math.radians(90 * t / 2)
+    rot = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    scale = 2.0 if t >= 1.0 else 1.0
+    want = rest * scale @ rot.T + [t, 0.0, 0.0]
+    for name in ("slide", "0"):
+        np.testing.assert_allclose(read_mesh(path, name, t).world_positions(), want, atol=1e-6)
+
+
+def test_the_milk_trucks_animation_turns_its_wheels_and_nothing_else():
+    """CesiumMilkTruck's one animation rotates its two wheel nodes: posed half-way through, the wheels' vertices
+    move and the body's do not."""
+    path = MODELS / "CesiumMilkTruck.glb"
+    rest, posed = read_mesh(path), read_mesh(path, "0", 0.625)
+    a, b = rest.world_positions(), posed.world_positions()
+    moved = np.linalg.norm(a - b, axis=1) > 1e-6
+    wheels = np.array([n.startswith("Wheels") for n in rest.face_names]).repeat(3)
+    assert moved.any() and not moved[~wheels].any() and moved[wheels].mean() > 0.5
+
+
+def test_an_animation_the_file_does_not_have_or_an_obj_is_a_one_line_error(tmp_path):
+    path = _animated_quad(tmp_path)
+    with pytest.raises(UserError, match=r"no animation 'walk' \(its 1: 'slide'\)"):
+        read_mesh(path, "walk", 0.0)
+    from vkd20.model.mesh import d20, write_obj
+
+    write_obj(d20(), tmp_path / "d20.obj")
+    with pytest.raises(UserError, match="an OBJ, which has no animations"):
+        read_mesh(tmp_path / "d20.obj", "0", 0.0)
+
+
+def test_render_animate_plays_the_animation_over_a_turntables_frames(tmp_path, capsys):
+    """`render MODEL --turntable 3 --animate slide --fps 2`: frame k posed at k / 2 s (the sidecar says so),
+    framed in the rest pose (one camera target for every frame); an unknown name is a one-line error."""
+    path = _animated_quad(tmp_path)
+    out = tmp_path / "frames"
+    code, _, err = run_cli(capsys, "render", str(path), "--turntable", "3", "--animate", "slide", "--fps", "2",
+                           "--size", "48x48", "-o", f"{out}/")
+    assert code == 0, err
+    side = json.loads((out / "animation.json").read_text())
+    assert [f["animation_time"] for f in side["frames"]] == [0.0, 0.5, 1.0]
+    assert side["scene"]["animation"] == {"name": "slide", "time": 0.0}
+    assert "animation 'slide' at 2 fps" in side["animation"]["cameras"]
+    frames = [np.asarray(Image.open(out / f"frame_{k:04d}.png")) for k in range(3)]
+    assert np.abs(frames[0].astype(int) - frames[2].astype(int)).max() > 50       # the quad moved
+    code, _, err = run_cli(capsys, "render", str(path), "--turntable", "2", "--animate", "walk", "--size", "16x16",
+                           "-o", str(tmp_path / "x.webp"))
+    assert_one_line_error(code, err, "no animation 'walk'")
