@@ -152,3 +152,10 @@ def test_render_animate_plays_the_animation_over_a_turntables_frames(tmp_path, c
     code, _, err = run_cli(capsys, "render", str(path), "--turntable", "2", "--animate", "walk", "--size", "16x16",
                            "-o", str(tmp_path / "x.webp"))
     assert_one_line_error(code, err, "no animation 'walk'")
+
+
+def test_animate_without_frames_is_a_one_line_error(tmp_path, capsys):
+    path = _animated_quad(tmp_path)
+    code, _, err = run_cli(capsys, "render", str(path), "--animate", "slide", "-o", str(tmp_path / "x.png"))
+    assert_one_line_error(code, err, "--animate plays an animation over --turntable or --path frames")
+    assert not (tmp_path / "x.png").exists()

@@ -36,7 +36,8 @@ def _fill(mask: np.ndarray) -> float:
     return max(rows[-1] - rows[0] + 1, cols[-1] - cols[0] + 1) / min(mask.shape)
 
 
-@pytest.mark.parametrize("name", ["BoxTextured.glb", "CesiumMilkTruck.glb", "AlphaBlendModeTest.glb"])
+@pytest.mark.parametrize("name", ["BoxTextured.glb", "CesiumMilkTruck.glb", "AlphaBlendModeTest.glb",
+                                  "BoxVertexColors.gltf"])
 def test_render_model_frames_it_in_its_own_scene(tmp_path, capsys, name):
     """Every vendored model: `vkd20 render MODEL` exits 0, its own textures, glTF's BRDF, framed to 40-95% of
     the image's shorter side."""
@@ -47,8 +48,10 @@ def test_render_model_frames_it_in_its_own_scene(tmp_path, capsys, name):
     side = json.loads(Path(f"{out}.json").read_text())
     scene = side["scene"]
     assert "pixelrelief" not in scene["effects"] and "displacement" not in scene["effects"]
-    assert {"texture", "pbr", "ibl"} <= set(scene["effects"])   # (the first part's) a texture, glTF's BRDF
-    assert "numberline" not in scene["textures"]["albedo"]     # the model's own texture, not the die's atlas
+    assert {"pbr", "ibl"} <= set(scene["effects"])              # glTF's BRDF, the texture where there is one
+    assert ("texture" in scene["effects"]) == (name != "BoxVertexColors.gltf")
+    if "texture" in scene["effects"]:
+        assert "numberline" not in scene["textures"]["albedo"]     # the model's own texture, not the die's atlas
     bg = np.round(np.asarray(load_scene("model").background) * 255)     # (sRGB, as the scene says it)
     mask = _coverage(img, img[0, 0])
     assert np.abs(img[0, 0].astype(float) - bg).max() <= 1

@@ -473,3 +473,22 @@ def test_the_gl_twin_draws_the_files_lights_alike(renderer, tmp_path):
                                                                     "ambient": [0.0, 0.0, 0.0]}}), precision="8bit")
     covered = off.rgba8[..., 3] > 0
     assert covered.mean() > 0.2 and off.rgba8[covered][:, :3].max() == 0     # light.file_lights = false: none
+
+
+def test_a_lit_pbr_frame_holds_memory_flat(tmp_path):
+    """The file's lights and the environment through 60 frames: the process's memory stays flat (no table,
+    upload or shader variant is made again per frame)."""
+    from tests.test_memory import _rss_mb
+    from vkd20.renderer import Renderer
+
+    path, _ = _lit_sphere(tmp_path)
+    s = scene_from_dict({"mesh": str(path), "effects": ["pbr", "ibl"], "size": [32, 32], "samples": 1,
+                         "camera": {"eye": [0.0, 0.0, 35.0], "target": [0.0, 0.0, 0.0], "far": 1000.0}})
+    with Renderer() as r:
+        for _ in range(10):
+            r.render(s)
+        before = _rss_mb()
+        for _ in range(60):
+            r.render(s)
+        grown = _rss_mb() - before
+    assert grown < 2.0, f"RSS grew {grown:.1f} MB over 60 lit pbr frames"

@@ -71,6 +71,9 @@ def scene_from_args(args: argparse.Namespace):
     from vkd20.scene.schema import VIEWS, load_scene, parse_background, parse_effects, parse_size, with_overrides
 
     changes = _parse_set(getattr(args, "set", None) or [])
+    if getattr(args, "animate", None) is not None and args.turntable is None and args.path is None:
+        raise UserError("--animate plays an animation over --turntable or --path frames; for one frame: "
+                        "--set animation.name=NAME --set animation.time=SECONDS")
     model = getattr(args, "model", None)
     if model is not None:
         if "mesh" in changes:

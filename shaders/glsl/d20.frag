@@ -180,6 +180,7 @@ layout(location = 0) out vec4 outColor;
 layout(constant_id = 30) const int DOUBLE_SIDED = 0;       // material.double_sided
 layout(constant_id = 31) const float ALPHA_CUTOFF = 0.0;   // material.alpha_cutoff (alphaMode MASK; 0: opaque)
 layout(constant_id = 32) const int ALPHA_BLEND = 0;        // material.alpha_blend (BLEND: the alpha is written)
+layout(constant_id = 33) const int LIGHT_COUNT = 0;        // the model's punctual lights pbr draws (light0..3)
 
 void main() {
     // glTF's doubleSided (material.double_sided): no face is culled, and a back face is lit as the Khronos
@@ -296,7 +297,7 @@ void main() {
     occlusion = 1.0 + u.pbr.z * (orm.r - 1.0);
 #endif
     vec3 color = gltf_brdf(n, v, l, albedo, metallic, roughness) * u.light_color.rgb * max(dot(n, l), 0.0);
-    for (int k = 0; k < u.punctual.x; k++) {      // the file's lights (a loop: none costs nothing)
+    for (int k = 0; k < LIGHT_COUNT; k++) {       // the file's lights (a constant bound: none compiles none)
         mat4 light = k == 0 ? u.light0 : k == 1 ? u.light1 : k == 2 ? u.light2 : u.light3;
         color += punctual_light(light, n, v, P, albedo, metallic, roughness);
     }

@@ -38,7 +38,8 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 sh6;
     vec4 sh7;
     vec4 sh8;
-    ivec4 punctual;       // x the number of a glTF's KHR_lights_punctual lights in light0..light3 (pbr)
+    ivec4 punctual;       // x the number of a glTF's KHR_lights_punctual lights in light0..light3 (pbr; the
+                          // loop's bound is d20.frag's LIGHT_COUNT constant: this is for the sidecar's readers)
     mat4 light0;          // columns: position (world, eye-relative) and type (1 directional, 2 point,
     mat4 light1;          // 3 spot); linear colour x intensity; the direction it shines and its range
     mat4 light2;          // (0: none); the spot cone's scale and offset (vkd20/frame/uniforms.py)

@@ -37,22 +37,16 @@ vec3 gltf_brdf(vec3 n, vec3 v, vec3 l, vec3 base, float metallic, float roughnes
 // A KHR_lights_punctual light's f E (n.l) at P: directional lux, or point and spot candela over d^2 with
 // glTF's recommended range window clamp(1 - (d / range)^4, 0, 1) and the spot's smooth cone (squared).
 vec3 punctual_light(mat4 light, vec3 n, vec3 v, vec3 P, vec3 base, float metallic, float roughness) {
-    vec3 l = -light[2].xyz;
-    float falloff = 1.0;
-    if (light[0].w > 1.5) {                    // point or spot
-        vec3 d = light[0].xyz - P;
-        float dist2 = max(dot(d, d), 1e-12);
-        l = d * inversesqrt(dist2);
-        falloff = 1.0 / dist2;
-        if (light[2].w > 0.0) {
-            float r = dist2 / (light[2].w * light[2].w);
-            falloff *= clamp(1.0 - r * r, 0.0, 1.0);
-        }
-        if (light[0].w > 2.5) {                // spot
-            float cone = clamp(dot(light[2].xyz, -l) * light[3].x + light[3].y, 0.0, 1.0);
-            falloff *= cone * cone;
-        }
-    }
+    // branch-free (a uniform that steers a branch makes lavapipe recompile the shader at every bind):
+    // local = 1 for point and spot, spot = 1 for spot
+    float local = step(1.5, light[0].w), spot = step(2.5, light[0].w);
+    vec3 d = light[0].xyz - P;
+    float dist2 = max(dot(d, d), 1e-12);
+    vec3 l = normalize(mix(-light[2].xyz, d * inversesqrt(dist2), local));
+    float r = dist2 / max(light[2].w * light[2].w, 1e-30);          // range 0: no window
+    float window = mix(1.0, clamp(1.0 - r * r, 0.0, 1.0), step(1e-30, light[2].w));
+    float cone = clamp(dot(light[2].xyz, -l) * light[3].x + light[3].y, 0.0, 1.0);
+    float falloff = mix(1.0, window / dist2 * mix(1.0, cone * cone, spot), local);
     return gltf_brdf(n, v, l, base, metallic, roughness) * light[1].rgb * (falloff * max(dot(n, l), 0.0));
 }
 

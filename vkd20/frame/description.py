@@ -238,7 +238,7 @@ class FramePlanner:
         if with_material is not scene:
             scene, plan = with_material, make_plan(with_material, plan.features)
         gpu = to_gpu(scene, mesh, warnings)
-        plan = respecialized(plan, gpu.scene)      # specialization constants that are lengths, in mesh sizes
+        plan = respecialized(plan, gpu.scene, len(gpu.lights))     # constants that are lengths, in mesh sizes
         files = {e.name: file_key(e.source_paths(scene)) for e in plan.active}
         on_plan(plan, scene, gpu.scene, files)
         builder = next((e for e in plan.active if e.build_mesh is not None), None)

@@ -97,19 +97,23 @@ def make_plan(scene: Scene, extra_features: frozenset[str] = frozenset()) -> Pla
                 bool(scene.material.double_sided), bool(scene.material.alpha_blend))
 
 
-def respecialized(plan: Plan, scene: Scene) -> Plan:
+def respecialized(plan: Plan, scene: Scene, lights: int = 0) -> Plan:
     """The plan with its specialization constants taken from `scene`: the frame's scene in GPU units,
-    whose lengths (parallax.scale) are in mesh sizes (vkd20/scene/world.py)."""
-    special = _merged([*(item for e in plan.active for item in e.specialization(scene)), material_constants(scene)])
+    whose lengths (parallax.scale) are in mesh sizes (vkd20/scene/world.py); lights: how many of the model's
+    punctual lights pbr draws (GpuWorld.lights)."""
+    special = _merged([*(item for e in plan.active for item in e.specialization(scene)),
+                       material_constants(scene, lights)])
     return plan if special == plan.specialization else dataclasses.replace(plan, specialization=special)
 
 
-def material_constants(scene: Scene) -> tuple:
+def material_constants(scene: Scene, lights: int = 0) -> tuple:
     """d20.frag's constants of the material's glTF switches: double-sided (30), the MASK cutoff (31), BLEND
-    (32: the fragment's alpha written, for the blend state to use)."""
+    (32: the fragment's alpha written, for the blend state to use), and the number of the file's punctual
+    lights (33: the bound of pbr's light loop; a constant, as every loop bound here is (see Plan), so that a
+    model without lights compiles no loop at all)."""
     m = scene.material
     return ("fragment", ((30, "i", int(bool(m.double_sided))), (31, "f", float(m.alpha_cutoff)),
-                         (32, "i", int(bool(m.alpha_blend)))))
+                         (32, "i", int(bool(m.alpha_blend))), (33, "i", int(lights))))
 
 
 def _merged(items) -> tuple:

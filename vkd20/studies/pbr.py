@@ -144,7 +144,7 @@ def furnace_study(workdir: Path) -> list[dict]:
 def run(ctx: StudyRun) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        frames = frame_study(work, (256, 256) if ctx.quick else (800, 800), 3 if ctx.quick else 9,
+        frames = frame_study(work, (256, 256) if ctx.quick else (800, 800), 3 if ctx.quick else 15,
                              64 if ctx.quick else 224)
         furnace = furnace_study(work)
     tables = tables_study(((32, 32), (64, 96)) if ctx.quick else tables_study.__defaults__[0])
