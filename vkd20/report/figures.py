@@ -329,10 +329,10 @@ REAL_MODELS = Path(__file__).resolve().parents[2] / "tests" / "models"     # ven
 def real_models(r, size: int = 256) -> np.ndarray:
     """docs/models.md: public glTF sample models as `vkd20 render MODEL` draws them (the `model` preset)."""
     panels = []
-    for name in ("BoxTextured.glb", "CesiumMilkTruck.glb"):
+    for name in ("BoxTextured.glb", "CesiumMilkTruck.glb", "AlphaBlendModeTest.glb", "BoxVertexColors.gltf"):
         scene = with_overrides(load_scene("model"), mesh=str(REAL_MODELS / name), size=[size, size])
         panels.append((name, _u8(r.render(scene).image)))
-    return _labelled(panels, len(panels))
+    return _labelled(panels, 2)
 
 
 def pbr_spheres(r, tmp: Path, size: int = 160) -> np.ndarray:
