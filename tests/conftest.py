@@ -88,3 +88,14 @@ def assert_images_close(name: str, got: np.ndarray, want: np.ndarray, atol: floa
 
 
 os.environ.setdefault("VKD20_TEST", "1")
+
+
+@pytest.fixture(scope="session")
+def built_spirv(tmp_path_factory) -> Path:
+    """Every variant compiled and spirv-val'ed once (`make spv` into a temporary folder), with glslang's
+    reflection of each beside it: the committed-bytes test and the shader-interface tests share it."""
+    from vkd20.frame.spirv import build
+
+    out = tmp_path_factory.mktemp("built-spv")
+    assert build(out_dir=out, reflection=True) == 0
+    return out

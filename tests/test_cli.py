@@ -175,14 +175,10 @@ def test_committed_spirv_is_current():
 
 
 @pytest.mark.skipif(shutil.which("glslangValidator") is None, reason="glslang-tools not installed")
-def test_make_spv_reproduces_the_committed_spirv(tmp_path, capsys):
+def test_make_spv_reproduces_the_committed_spirv(built_spirv):
     """Compiling (and spirv-val'ing) every variant again gives the committed bytes exactly."""
-    from vkd20.frame.spirv import build
-
-    assert build(out_dir=tmp_path) == 0
-    capsys.readouterr()
     committed = json.loads((SPV_DIR / "manifest.json").read_text())
-    fresh = json.loads((tmp_path / "manifest.json").read_text())
+    fresh = json.loads((built_spirv / "manifest.json").read_text())
     assert fresh == committed
 
 

@@ -5,13 +5,12 @@ member's std140 offset."""
 from __future__ import annotations
 
 import re
-import subprocess
 
 import pytest
 
 from vkd20.effects import registry
 from vkd20.frame import uniforms
-from vkd20.frame.spirv import GLSL_DIR, variants
+from vkd20.frame.spirv import variant_name, variants
 from vkd20.gpu.pipeline import STAGE_BITS
 
 _LINE = re.compile(r"^(?P<name>[\w.]+): offset (?P<offset>-?\d+), type \w+, size \d+, index -?\d+, "
@@ -19,21 +18,12 @@ _LINE = re.compile(r"^(?P<name>[\w.]+): offset (?P<offset>-?\d+), type \w+, size
 
 
 @pytest.fixture(scope="module")
-def reflection(tmp_path_factory):
-    """glslang's reflection of every variant, one glslangValidator per core at a time."""
-    import concurrent.futures
-    import os
-
-    folder = tmp_path_factory.mktemp("spv")
-
-    def reflect(k: int, source: str, defines: dict) -> list:
-        cmd = ["glslangValidator", "-V", "-q", "--target-env", "vulkan1.1",
-               *[f"-D{k}={v}" for k, v in sorted(defines.items())], "-o", str(folder / f"{k}.spv"),
-               str(GLSL_DIR / source)]
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
-        assert res.returncode == 0, res.stdout + res.stderr
-        out, section = [], None
-        for line in res.stdout.splitlines():
+def reflection(built_spirv):
+    """glslang's reflection of every variant, from the one build the tests share (conftest.built_spirv)."""
+    out = []
+    for source, defines in variants():
+        section = None
+        for line in (built_spirv / f"{variant_name(source, defines)}.reflection").read_text().splitlines():
             if line.endswith("reflection:"):
                 section = line[:-1]
                 continue
@@ -41,11 +31,7 @@ def reflection(tmp_path_factory):
             if m and section in ("Uniform reflection", "Uniform block reflection"):
                 out.append((source, defines, section, m["name"], int(m["offset"]), int(m["binding"]),
                             int(m["stages"]), line))
-        return out
-
-    with concurrent.futures.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        parts = list(pool.map(lambda kv: reflect(kv[0], *kv[1]), enumerate(variants())))
-    return [r for part in parts for r in part]
+    return out
 
 
 def test_every_frame_member_sits_where_the_packing_puts_it(reflection):

@@ -122,9 +122,12 @@ def stale_variants(manifest: Path = MANIFEST) -> list[str]:
     return bad
 
 
-def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val", out_dir: Path = SPV_DIR) -> int:
+def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val", out_dir: Path = SPV_DIR,
+          reflection: bool = False) -> int:
     """Compile and spirv-val every variant into out_dir, one glslangValidator per core at a time, and write
-    the manifest (the same bytes whatever the order the jobs finish in)."""
+    the manifest (the same bytes whatever the order the jobs finish in). reflection: also write glslang's
+    reflection of each (`-q`, which leaves the SPIR-V's bytes alone) as NAME.reflection beside it (the tests
+    check the shader interface from one build)."""
     import concurrent.futures
 
     if INSTALLED and out_dir == SPV_DIR:
@@ -136,12 +139,14 @@ def build(glslang: str = "glslangValidator", spirv_val: str = "spirv-val", out_d
         """(name, manifest entry) or (name, the failed step's output and command)."""
         name = variant_name(source, defines)
         out = out_dir / name
-        cmd = [glslang, "-V", "--target-env", "vulkan1.1", *[f"-D{k}={v}" for k, v in sorted(defines.items())],
-               "-o", str(out), str(GLSL_DIR / source)]
+        cmd = [glslang, "-V", *(["-q"] if reflection else []), "--target-env", "vulkan1.1",
+               *[f"-D{k}={v}" for k, v in sorted(defines.items())], "-o", str(out), str(GLSL_DIR / source)]
         for step in (cmd, [spirv_val, "--target-env", "vulkan1.1", str(out)]):
             res = subprocess.run(step, capture_output=True, text=True)
             if res.returncode != 0:
                 return name, (res.stdout + res.stderr, " ".join(step))
+            if reflection and step is cmd:
+                (out_dir / f"{name}.reflection").write_text(res.stdout)
         return name, {"source": source, "defines": defines, "source_sha256": source_digest(source),
                       "spv_sha256": _file_digest(out)}
 
