@@ -16,13 +16,15 @@ Scene keys: [ibl] environment, intensity, size, samples. Shader: IBL in d20.frag
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vkd20.checks import in_range, string_check
-from vkd20.effects import Effect, Mode, TextureSource
+from vkd20.effects import Effect, Mode, TextureSource, file_stamp
 from vkd20.effects.pbr import RELIEF
 from vkd20.gpu.spec import BindingSpec
 
@@ -61,10 +63,14 @@ def paths(scene: Scene):
 
 def linear_faces(scene: Scene) -> np.ndarray:
     """(6, n, n, 3) float64 linear radiance of the environment's faces (sRGB decoded)."""
+    return _read_linear(paths(scene))
+
+
+def _read_linear(files: tuple) -> np.ndarray:
     from vkd20.assets.images import read_cube_faces
     from vkd20.colour import srgb_decode
 
-    return np.stack([srgb_decode(f[..., :3] / 255.0) for f in read_cube_faces(list(paths(scene)))])
+    return np.stack([srgb_decode(f[..., :3] / 255.0) for f in read_cube_faces(list(files))])
 
 
 def load(scene: Scene) -> TextureSource:
@@ -94,20 +100,40 @@ def sampler(scene: Scene):
 
 
 def irradiance(scene: Scene) -> np.ndarray:
-    """(9, 3) SH coefficients of E / pi times the intensity, through the disk cache (by the faces' content)."""
+    """(9, 3) SH coefficients of E / pi times the intensity: per process by the faces' stamps (a frame asks
+    for them per part and per coefficient: the faces are found once per frame's [ibl] table), else through
+    the disk cache by their content."""
+    files = _found(scene.ibl, scene.base_dir, str(Path.cwd()), scene)
+    return _irradiance(files, tuple(file_stamp(f) for f in files)) * scene.ibl.intensity
+
+
+def _found(table, base_dir: str, cwd: str, scene: Scene) -> tuple:
+    key = (table, base_dir, cwd)
+    if _FOUND.get("key") != key:
+        _FOUND.update(key=key, files=paths(scene))
+    return _FOUND["files"]
+
+
+_FOUND: dict = {}        # the last [ibl] table's faces, as found (one entry: bounded)
+
+
+@functools.lru_cache(maxsize=8)
+def _irradiance(files: tuple, stamps: tuple) -> np.ndarray:
     from vkd20.textures import diskcache
     from vkd20.textures.ibl import irradiance_sh
 
     def build():
-        return {}, {"sh": irradiance_sh(linear_faces(scene))}
+        faces = _read_linear(files)
+        return {}, {"sh": irradiance_sh(faces)}
 
     cache = diskcache.shared()
     if cache.enabled:
-        key = ("ibl-sh", tuple(diskcache.file_hash(p) for p in paths(scene)))
-        _, arrays = cache.get_or_build(key, build)
+        _, arrays = cache.get_or_build(("ibl-sh", tuple(diskcache.file_hash(p) for p in files)), build)
     else:
         _, arrays = build()
-    return np.asarray(arrays["sh"]) * scene.ibl.intensity
+    out = np.array(arrays["sh"])
+    out.flags.writeable = False
+    return out
 
 
 def _sh(k: int):
