@@ -12,7 +12,7 @@ from PIL import Image
 
 from vkd20.cli import main
 from vkd20.model.loaders import read_mesh
-from vkd20.model.materials import MeshMaterial, map_file, read_obj_material
+from vkd20.model.materials import MeshMaterial, map_file, read_obj_materials
 from vkd20.model.mesh import Mesh, write_obj
 from vkd20.scene.framing import auto_effects
 from vkd20.scene.schema import load_scene, with_overrides
@@ -182,7 +182,7 @@ def test_an_obj_whose_map_kd_names_a_file_with_spaces_gets_it(tmp_path):
     (tmp_path / "m.mtl").write_text("newmtl skin\nKd 1 1 1\nmap_Kd -o 0 0 fuze uv.png\n")
     obj = tmp_path / "m.obj"
     obj.write_bytes(b"mtllib m.mtl\nusemtl skin\n")
-    material = read_obj_material(obj, obj.read_bytes())
+    (material,) = read_obj_materials(obj, obj.read_bytes(), ["skin"]).values()
     assert material.albedo == tmp_path / "fuze uv.png" and not material.warnings
 
 

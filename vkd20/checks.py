@@ -94,6 +94,11 @@ def string_check(key: str, v: Any) -> str:
     return v
 
 
+def optional_string_check(key: str, v: Any) -> str:
+    """A non-empty string, or "" for none (a texture a material may not have, the rest pose)."""
+    return v if v == "" else string_check(key, v)
+
+
 
 
 def choice(*choices):

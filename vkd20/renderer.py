@@ -27,6 +27,7 @@ from vkd20.frame.description import (
     Frame,
     FramePlanner,
     clear_color,
+    joined_draw_lists,
     names_other_version,
     part_plans,
     texture_key,
@@ -249,7 +250,7 @@ class _Device:
         dset = self.descriptor_set(f.plan, textures, samplers, slot)
         self.uniforms.write(slot, uniforms.pack(f.gpu.scene, f.gpu.matrices, f.levels,
                                                 float(self.ctx.limits.maxTessellationGenerationLevel), raw_depth,
-                                                lights=f.gpu.lights))
+                                                lights=f.gpu.lights, files=f.files))
         return _PartDraw(f, passes, dset, vbuf, vcount, base, [textures[b][1] for b in sorted(textures)])
 
     def passes(self, plan: Plan, target: RenderTarget, wireframe: bool) -> list[tuple]:
@@ -335,10 +336,6 @@ class _UniformSlots:
         self.generation = 0
         self.buffer: Buffer | None = None
         self.reserve(1)
-
-    @property
-    def size(self) -> int:
-        return self.buffer.size if self.buffer is not None else 0
 
     def reserve(self, slots: int) -> None:
         if self.buffer is not None and self.buffer.size >= slots * self.stride:
@@ -492,14 +489,12 @@ class Renderer:
         background = dev.background_pipeline(frame.plan, target) if frame.plan.background else None
         parts = frame.draw_parts()   # one per material of the mesh, opaque first (vkd20/frame/description.py)
         dev.uniforms.reserve(len(parts))
-        lists = [f.draws.indices for f in parts if f.draws is not None]
-        ibuf = dev.indices.write(lists[0] if len(lists) == 1 else np.concatenate(lists)) if lists else None
+        indices, bases = joined_draw_lists(parts)
+        ibuf = dev.indices.write(indices) if indices is not None else None
         ahead, self._texels_ahead = self._texels_ahead, {}
         push = (ffi.from_buffer(uniforms.pack_push_mvp(frame.gpu.matrices)) if dev.push_mvp else None)
-        draws, base = [], 0
-        for slot, f in enumerate(parts):
-            draws.append(dev.part_draw(f, slot, target, wireframe, raw_depth, ahead, base))
-            base += len(f.draws.indices) if f.draws is not None else 0
+        draws = [dev.part_draw(f, slot, target, wireframe, raw_depth, ahead, bases[slot])
+                 for slot, f in enumerate(parts)]
         described = {id(up): up.describe() for d in draws for up in d.textures}
         calls = sum((d.frame.draws.draw_count if d.frame.draws is not None else 1) * len(d.passes) for d in draws)
         first = next(d for d in draws if d.frame is frame)     # the background reads its set (its plan's layout)

@@ -129,7 +129,7 @@ class Effect:
     check: Callable[[Scene, str], None] | None = None   # rules across its own keys: raise UserError
     unused: Callable[[Scene], list[str]] | None = None  # keys set that its current mode ignores (warnings)
     # Members (or one component, "material.z") of the Frame uniform block this effect fills:
-    # (scene, frame facts {"tess_levels", "max_level"}) -> value (vkd20/frame/uniforms.py)
+    # (scene, frame facts {"tess_levels", "max_level", "files"}) -> value (vkd20/frame/uniforms.py)
     uniforms: dict[str, Callable[[Scene, dict], Any]] = field(default_factory=dict)
 
     def sampler_settings(self, scene: Scene) -> tuple:

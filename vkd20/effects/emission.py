@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkd20.checks import string_check
+from vkd20.checks import optional_string_check
 from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.effects.pbr import RELIEF
 from vkd20.gpu.spec import BindingSpec
@@ -42,15 +42,11 @@ def check(scene: Scene, origin: str) -> None:
         raise UserError(f"{origin}: emission is glTF's emissiveTexture: add pbr to the effects")
 
 
-def _optional_path(key: str, v):
-    return v if v == "" else string_check(key, v)
-
-
 MODE = Mode.of({"fragment": ("EMISSIVE_MAP",)})
 
 EFFECT = Effect(
     name="emission", order=38, excludes=RELIEF, requires=("pbr",),      # a glTF material's: with its BRDF
     binding=BindingSpec(10, "emissive_map", "sampler2D", ("fragment",)),
-    keys={"textures.emissive": ("", _optional_path)},
+    keys={"textures.emissive": ("", optional_string_check)},
     modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, check=check)

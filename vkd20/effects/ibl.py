@@ -99,28 +99,21 @@ def sampler(scene: Scene):
     return SamplerSettings("linear", "linear", "clamp", 1.0), True
 
 
-def irradiance(scene: Scene) -> np.ndarray:
-    """(9, 3) SH coefficients of E / pi times the intensity: per process by the faces' stamps (a frame asks
-    for them per part and per coefficient: the faces are found once per frame's [ibl] table), else through
-    the disk cache by their content."""
-    files = _found(scene.ibl, scene.base_dir, str(Path.cwd()), scene)
-    return _irradiance(files, tuple(file_stamp(f) for f in files)) * scene.ibl.intensity
-
-
-def _found(table, base_dir: str, cwd: str, scene: Scene) -> tuple:
-    key = (table, base_dir, cwd)
-    if _FOUND.get("key") != key:
-        _FOUND.update(key=key, files=paths(scene))
-    return _FOUND["files"]
-
-
-_FOUND: dict = {}        # the last [ibl] table's faces, as found (one entry: bounded)
+def irradiance(scene: Scene, stamps: tuple | None = None) -> np.ndarray:
+    """(9, 3) SH coefficients of E / pi times the intensity. stamps: the faces' (path, mtime, size), as the
+    frame found them (Frame.files["ibl"]; found here without); computed once per process for them, else
+    through the disk cache by the faces' content."""
+    if stamps is None:
+        stamps = tuple((str(f), *(file_stamp(f) or (None, None))) for f in paths(scene))
+    return _irradiance(stamps) * scene.ibl.intensity
 
 
 @functools.lru_cache(maxsize=8)
-def _irradiance(files: tuple, stamps: tuple) -> np.ndarray:
+def _irradiance(stamps: tuple) -> np.ndarray:
     from vkd20.textures import diskcache
     from vkd20.textures.ibl import irradiance_sh
+
+    files = tuple(Path(path) for path, _, _ in stamps)
 
     def build():
         faces = _read_linear(files)
@@ -140,7 +133,7 @@ def _sh(k: int):
     def value(scene: Scene, frame: dict):
         if not scene.has("ibl"):
             return (0.0, 0.0, 0.0, 0.0)
-        return (*irradiance(scene)[k], 0.0)
+        return (*irradiance(scene, frame["files"].get("ibl"))[k], 0.0)
     return value
 
 

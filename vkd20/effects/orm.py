@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkd20.checks import in_range, string_check
+from vkd20.checks import in_range, optional_string_check
 from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.effects.pbr import RELIEF
 from vkd20.gpu.spec import BindingSpec
@@ -64,17 +64,12 @@ def check(scene: Scene, origin: str) -> None:
         raise UserError(f"{origin}: orm needs textures.metallic_roughness or textures.occlusion")
 
 
-def _optional_path(key: str, v):
-    """A file, or "" for none (the channel reads 1)."""
-    return v if v == "" else string_check(key, v)
-
-
 MODE = Mode.of({"fragment": ("ORM",)})
 
 EFFECT = Effect(
     name="orm", order=37, excludes=RELIEF, requires=("pbr",),
     binding=BindingSpec(9, "orm_map", "sampler2D", ("fragment",)),
-    keys={"textures.metallic_roughness": ("", _optional_path), "textures.occlusion": ("", _optional_path),
+    keys={"textures.metallic_roughness": ("", optional_string_check), "textures.occlusion": ("", optional_string_check),
           "material.occlusion_strength": (1.0, in_range(0, 1))},
     modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, check=check,

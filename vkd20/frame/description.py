@@ -160,6 +160,14 @@ def draw_order(frames: list[Frame]) -> list[Frame]:
     return opaque + sorted((f for f in frames if f.plan.blend), key=depth)
 
 
+def joined_draw_lists(parts: list[Frame]) -> tuple[np.ndarray | None, list[int]]:
+    """The parts' draw lists' indices in one array for the frame's one index buffer (None: no part has
+    any), and each part's first index in it."""
+    lists = [f.draws.indices for f in parts if f.draws is not None]
+    bases = np.cumsum([0] + [len(f.draws.indices) if f.draws is not None else 0 for f in parts[:-1]]).tolist()
+    return (lists[0] if len(lists) == 1 else np.concatenate(lists)) if lists else None, bases
+
+
 def cpu_bytes(value) -> int:
     """Bytes of what the planner keeps: arrays, meshes (their vertex attributes) and whatever says its nbytes
     (PatchGeometry, a relief mesh's ReliefPatches)."""
@@ -273,17 +281,14 @@ class FramePlanner:
         if scene.mesh == "d20":
             return ("d20",), self.meshes.get(("d20",), self.timed("mesh", d20))
         path = scene.resolve(scene.mesh)
-        stamp = file_key([path])
+        stamp, anim = file_key([path]), scene.animation
+        key = stamp if anim.name == "" else (*stamp, ("pose", anim.name, float(anim.time)))   # one mesh per pose
         # The file changed on disk: whatever was made from its old version (parsed, refined, patch
         # info, vertex buffers) can never be asked for again.
-        if not any(k[:1] == stamp[:1] for k in self.meshes.keys()):     # a new stamp: none made from it yet
+        if key not in self.meshes:           # a new stamp (or pose) makes a new key
             stale = lambda k: names_other_version(k, stamp[0])  # noqa: E731
             self.meshes.discard(stale)
             on_stale(stale)
-        anim = scene.animation
-        if anim.name == "":
-            return stamp, self.meshes.get(stamp, self.timed("mesh", lambda: read_mesh(path)))
-        key = (*stamp, ("pose", anim.name, float(anim.time)))        # one posed mesh per animation time
         return key, self.meshes.get(key, self.timed("mesh", lambda: read_mesh(path, anim.name, anim.time)))
 
     def _mesh(self, scene: Scene, owner: Effect | None, on_stale, part: int | None = None) -> tuple[tuple, Mesh]:

@@ -30,26 +30,22 @@ _ZEROS = {name: (0.0, 0.0, 0.0, 0.0) for name, kind in FIELDS if kind != "mat4"}
 
 
 def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, float],
-         max_level: float = 64.0, raw_depth: bool = False, clip_z_signed: bool = False, lights: tuple = ()) -> bytes:
+         max_level: float = 64.0, raw_depth: bool = False, clip_z_signed: bool = False, lights: tuple = (),
+         files: dict | None = None) -> bytes:
     """scene and mats in GPU units (vkd20/scene/world.py: the eye at the origin); raw_depth: the depth view
     writes the eye-space depth itself (Renderer.render(depth=True)) instead of its grey ramp;
     clip_z_signed: clip z runs over [-1, 1] (the GL twin's standard depth), for a shader that writes
-    gl_FragDepth itself (depth_range.w); lights: a model's punctual lights in GPU units (GpuWorld.lights)."""
+    gl_FragDepth itself (depth_range.w); lights: a model's punctual lights in GPU units (GpuWorld.lights);
+    files: the effects' file stamps as the frame found them (Frame.files), for uniforms derived from files."""
     model, view, proj = mats["model"], mats["view"], mats["projection"]
     cam = scene.camera
-    # A view ray through an NDC point (x, y): the eye is the origin, so only the rotation and the
-    # projection's x/y scales matter, whatever the depth mapping (an infinite far plane has no inverse
-    # depth to unproject to).
-    ray = np.zeros((4, 4))
-    ray[:3, :3] = view[:3, :3].T @ np.diag([1 / proj[0, 0], 1 / proj[1, 1], 0.0])
-    ray[:3, 3] = view[:3, :3].T @ [0.0, 0.0, -1.0]
     normal = np.eye(4)
     normal[:3, :3] = np.linalg.inv(model[:3, :3]).T
     m, light = scene.material, scene.light
     values: dict = {
         **_ZEROS,                       # what no core key fills: zero until an effect does
         "model": model, "view": view, "proj": proj, "normal_matrix": normal,
-        "ndc_to_ray": ray,
+        "ndc_to_ray": _ndc_to_ray(view, proj),
         "eye": (*cam.eye, 1.0),
         "light_pos": (*light.position, 1.0),
         "light_color": (*(np.asarray(light.color) * light.intensity), 0.0),
@@ -66,7 +62,7 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         **_gltf_material(m),
         **punctual_lights(lights),
     }
-    frame = {"tess_levels": tess_levels, "max_level": max_level}
+    frame = {"tess_levels": tess_levels, "max_level": max_level, "files": files or {}}
     # Every effect's members, on or off: one block for all variants; the effects that are on come last, so
     # where two fill the same member (displacement's and the relief mesh's depth) the one drawing wins.
     for effect in sorted(registry().values(), key=lambda e: scene.has(e.name)):
@@ -89,6 +85,16 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
             data = v.astype(np.float32).tobytes()
         raw[OFFSETS[name]:OFFSETS[name] + len(data)] = data
     return bytes(raw)
+
+
+def _ndc_to_ray(view: np.ndarray, proj: np.ndarray) -> np.ndarray:
+    """The view ray through an NDC point (x, y): the eye is the origin, so only the rotation and the
+    projection's x/y scales matter, whatever the depth mapping (an infinite far plane has no inverse depth
+    to unproject to)."""
+    ray = np.zeros((4, 4))
+    ray[:3, :3] = view[:3, :3].T @ np.diag([1 / proj[0, 0], 1 / proj[1, 1], 0.0])
+    ray[:3, 3] = view[:3, :3].T @ [0.0, 0.0, -1.0]
+    return ray
 
 
 LIGHT_TYPES = {"directional": 1, "point": 2, "spot": 3}

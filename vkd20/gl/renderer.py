@@ -42,7 +42,7 @@ from vkd20 import limits
 from vkd20.errors import RenderError, UserError
 from vkd20.frame import uniforms
 from vkd20.frame.cache import Cache
-from vkd20.frame.description import Frame, FramePlanner, clear_color, part_plans
+from vkd20.frame.description import Frame, FramePlanner, clear_color, joined_draw_lists, part_plans
 from vkd20.frame.inflight import one_in_flight
 from vkd20.gl.shaders import to_gl
 from vkd20.gl.textures import GLTextures, declare
@@ -228,16 +228,15 @@ class GLRenderer:
     def _part_arrays(self, parts: list[Frame]) -> list[tuple]:
         """(frame, vertex array, flat-patch vertex array or None, first index) per part, over one index
         buffer of all their draw lists."""
-        lists = [f.draws.indices for f in parts if f.draws is not None]
-        ibo = self._indices(lists[0] if len(lists) == 1 else np.concatenate(lists)) if lists else None
-        draws, base = [], 0
-        for f in parts:
+        indices, bases = joined_draw_lists(parts)
+        ibo = self._indices(indices) if indices is not None else None
+        draws = []
+        for f, base in zip(parts, bases, strict=True):
             vbo = self._geometry(f)
             vao = self._vertex_array(self._program(f.plan.shaders, f.plan), f, vbo, ibo)
             flat = (self._vertex_array(self._program(f.plan.flat_shaders, f.plan), f, vbo, ibo)
                     if f.plan.flat_shaders else None)
             draws.append((f, vao, flat, base))
-            base += len(f.draws.indices) if f.draws is not None else 0
         return draws
 
     def _bind(self, frame: Frame) -> None:
@@ -371,7 +370,7 @@ def _gl_uniforms(frame: Frame, max_level: float) -> bytes:
     mats, reversed_depth = frame.gpu.matrices, frame.plan.reversed_depth
     gl_mats = mats if reversed_depth else {**mats, "projection": Z_TO_GL @ mats["projection"]}
     return uniforms.pack(frame.gpu.scene, gl_mats, frame.levels, max_level, clip_z_signed=not reversed_depth,
-                         lights=frame.gpu.lights)
+                         lights=frame.gpu.lights, files=frame.files)
 
 
 def _part_state(mgl, ctx, fbo, plan) -> None:

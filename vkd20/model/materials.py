@@ -72,12 +72,6 @@ def read_obj_materials(obj_path: Path, raw: bytes, uses: list[str]) -> dict[str 
     return {u: _parse_mtl(path, text, [u] if u is not None else []) for u in uses or [None]}
 
 
-def read_obj_material(obj_path: Path, raw: bytes) -> MeshMaterial | None:
-    """The material of the first `usemtl` (or the MTL's first) from the OBJ's `mtllib`, or None."""
-    uses = used_materials(raw)
-    return read_obj_materials(obj_path, raw, uses[:1]).get(uses[0] if uses else None)
-
-
 def _parse_mtl(path: Path, text: str, uses: list[str]) -> MeshMaterial:
     wanted = uses[0] if uses else None
     blocks: dict[str, dict[str, list[str]]] = {}

@@ -39,6 +39,7 @@ from vkd20.checks import (
     bool_check,
     choice_check,
     length_check,
+    optional_string_check,
     point_check,
     range_check,
     string_check,
@@ -243,7 +244,7 @@ _CHECKS = {
                 "anisotropy": lambda k, v: range_check(k, v, 1, 16)},
     "textures": {},
     "animation": {"name": lambda k, v: str(v) if isinstance(v, int) and not isinstance(v, bool) and v >= 0
-                  else (v if v == "" else string_check(k, v)),
+                  else optional_string_check(k, v),
                   "time": lambda k, v: range_check(k, v, 0, 1e6)},
 }
 for _t, _k, _, _chk in _EFFECT_KEYS:
