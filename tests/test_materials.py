@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tests.oracle import interior, pixel_rays, polygon_mask, project, raycast, srgb_encode
+from vkd20.colour import srgb_decode
 from vkd20.model.loaders import read_mesh
 from vkd20.scene.schema import load_scene, with_overrides
 
@@ -100,12 +101,6 @@ def test_each_primitive_is_drawn_in_its_own_material(renderer, tmp_path):
     assert {0, 1, 2, 3} <= slots
 
 
-def srgb_decode(c):
-    from vkd20.colour import srgb_decode as decode
-
-    return decode(np.asarray(c, np.float64))
-
-
 def _stack(tmp_path: Path) -> tuple[Path, list[dict]]:
     """An opaque red quad at z = 0 behind two BLEND quads (green at z = 0.5, blue at z = 1, alpha 0.5),
     listed front first in the file: drawn in file order the green would be blended over the blue."""
@@ -190,7 +185,7 @@ def test_the_milk_truck_draws_each_part_in_its_material(renderer, truck_oracle):
     # one sample per pixel, at its centre: the ray caster's pixel (a centre on an edge may go either way)
     inside = interior(part, 0)
     for k in (1, 2):                             # glass and trim: their factor alone
-        want = np.round(srgb_encode(srgb_decode(mesh.parts[k].material.base_color)) * 255)
+        want = np.round(srgb_encode(srgb_decode(np.asarray(mesh.parts[k].material.base_color))) * 255)
         mask = inside & (part == k)
         assert mask.sum() > 20, names[k]
         close = np.abs(rgb[mask] - want).max(axis=1) <= 2

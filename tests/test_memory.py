@@ -19,17 +19,22 @@ def _rss_mb() -> float:
     return int(open("/proc/self/statm").read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+def rss_growth_mb(scene, warm_up: int = 10, frames: int = 60) -> float:
+    """How much the process's resident memory grows over `frames` renders of scene after `warm_up` ones."""
+    with Renderer() as r:
+        for _ in range(warm_up):
+            r.render(scene)
+        before = _rss_mb()
+        for _ in range(frames):
+            r.render(scene)
+        return _rss_mb() - before
+
+
 def test_displacement_frames_do_not_grow_native_memory():
     """lavapipe 22.3 re-compiled the TES at every descriptor bind while its sampling mode and kernel were
     uniforms (+0.34 MB per frame, about 20 MB here); as specialization constants nothing grows."""
     scene = load_scene("lab3-4-displacement").replace(size=(32, 32), samples=1, displacement_inner=4)
-    with Renderer() as r:
-        for _ in range(10):
-            r.render(scene)
-        before = _rss_mb()
-        for _ in range(60):
-            r.render(scene)
-        grown = _rss_mb() - before
+    grown = rss_growth_mb(scene)
     assert grown < 2.0, f"RSS grew {grown:.1f} MB over 60 displacement frames"
 
 

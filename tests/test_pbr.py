@@ -28,24 +28,29 @@ def sphere(tmp_path_factory) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def sphere_hits(sphere):
-    """The numpy ray cast of the sphere's triangles through every pixel of _scene's camera (one for all
-    the BRDF cases): hit point, interpolated unit normal, view direction, and which pixels to compare."""
-    from vkd20.model.normals import shading_normals
-    from vkd20.scene.camera import matrices
-
-    s = scene_from_dict(_scene(sphere))
-    side = {"size": list(s.size), "matrices": {k: v.tolist() for k, v in matrices(s.camera, *s.size).items()}}
-    mesh = shading_normals(read_mesh(sphere), "smooth", 30.0)
+def shaded_hits(mesh, side: dict) -> tuple:
+    """A numpy ray cast of mesh's triangles through every pixel of the sidecar's camera: which pixels to
+    compare (off the rim: a sample at the centre may fall either side), their hit points, unit normals
+    interpolated as the rasteriser does, and view directions."""
     origin, direction = pixel_rays(side)
     hit = raycast(mesh.world_positions(), origin, direction)
-    inside = interior(np.where(hit["face"] >= 0, 0, -1), 1)      # one sample at the centre: off the rim
+    inside = interior(np.where(hit["face"] >= 0, 0, -1), 1)
     normals = mesh.normals.reshape(-1, 3, 3)[hit["face"][inside]]
     n = np.einsum("nk,nkc->nc", hit["bary"][inside], normals)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     p = origin[inside] + direction[inside] * hit["t"][inside][:, None]
     return inside, p, n, -direction[inside]
+
+
+@pytest.fixture(scope="module")
+def sphere_hits(sphere):
+    """shaded_hits of the sphere through _scene's camera (one ray cast for all the BRDF cases)."""
+    from vkd20.model.normals import shading_normals
+    from vkd20.scene.camera import matrices
+
+    s = scene_from_dict(_scene(sphere))
+    side = {"size": list(s.size), "matrices": {k: v.tolist() for k, v in matrices(s.camera, *s.size).items()}}
+    return shaded_hits(shading_normals(read_mesh(sphere), "smooth", 30.0), side)
 
 
 def _cube(folder: Path, name: str, faces: list[np.ndarray]) -> Path:
@@ -419,14 +424,7 @@ def test_a_files_punctual_lights_are_drawn_as_gltf_defines_them(renderer, tmp_pa
                          "light": {"intensity": 0.0, "ambient": [0, 0, 0]},
                          "material": {"base_color": [0.9, 0.7, 0.5], "metallic": 0.3, "roughness": 0.45}})
     res = renderer.render(s)
-    origin, direction = pixel_rays(res.sidecar)
-    hit = raycast(mesh.world_positions(), origin, direction)
-    inside = interior(np.where(hit["face"] >= 0, 0, -1), 1)
-    normals = mesh.normals.reshape(-1, 3, 3)[hit["face"][inside]]
-    n = np.einsum("nk,nkc->nc", hit["bary"][inside], normals)
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    p = origin[inside] + direction[inside] * hit["t"][inside][:, None]
-    v = -direction[inside]
+    inside, p, n, v = shaded_hits(mesh, res.sidecar)
     from vkd20.colour import srgb_decode
 
     base = srgb_decode(np.array([0.9, 0.7, 0.5]))
@@ -478,17 +476,10 @@ def test_the_gl_twin_draws_the_files_lights_alike(renderer, tmp_path):
 def test_a_lit_pbr_frame_holds_memory_flat(tmp_path):
     """The file's lights and the environment through 60 frames: the process's memory stays flat (no table,
     upload or shader variant is made again per frame)."""
-    from tests.test_memory import _rss_mb
-    from vkd20.renderer import Renderer
+    from tests.test_memory import rss_growth_mb
 
     path, _ = _lit_sphere(tmp_path)
     s = scene_from_dict({"mesh": str(path), "effects": ["pbr", "ibl"], "size": [32, 32], "samples": 1,
                          "camera": {"eye": [0.0, 0.0, 35.0], "target": [0.0, 0.0, 0.0], "far": 1000.0}})
-    with Renderer() as r:
-        for _ in range(10):
-            r.render(s)
-        before = _rss_mb()
-        for _ in range(60):
-            r.render(s)
-        grown = _rss_mb() - before
+    grown = rss_growth_mb(s)
     assert grown < 2.0, f"RSS grew {grown:.1f} MB over 60 lit pbr frames"
