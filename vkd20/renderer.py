@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vkd20 import limits
+from vkd20.colour import COLOR_VIEWS
 from vkd20.effects import STREAM, Effect, TextureSource
 from vkd20.errors import RenderError, UserError
 from vkd20.frame import uniforms
@@ -43,6 +44,7 @@ from vkd20.gpu.queries import FrameQueries
 from vkd20.gpu.target import RenderTarget
 from vkd20.gpu.vk import ffi, vk
 from vkd20.gpu.warmup import WarmUp
+from vkd20.output import tonemap
 from vkd20.output.result import RenderResult
 from vkd20.output.sidecar import FrameFacts
 from vkd20.output.sidecar import build as build_sidecar
@@ -57,7 +59,6 @@ LAVAPIPE_TES_VERTICES = 65535
 # Stated limit, checked before any work: a frame's memory (colour and depth per sample, resolve, readback
 # and its host copy). The tessellation budgets are the frame description's (vkd20/frame/description.py).
 FRAME_BUDGET = 2 << 30
-COLOR_VIEWS = ("shaded", "albedo")   # everything else is data: written raw, never sRGB-encoded
 PRECISIONS = ("float", "8bit")
 
 
@@ -444,7 +445,8 @@ class Renderer:
         _check_precision(precision)
         scene = validated(scene)        # a Scene built directly in Python skips the file checks otherwise
         with _vulkan_errors(scene):
-            result, _ = self._render(scene, precision, wireframe)
+            result, _ = self._render(scene, tonemap.target_precision(scene, precision), wireframe)
+            result = tonemap.finish(result, scene, precision)
             if depth:
                 result.depth = self._depth(scene)
             return result
@@ -464,11 +466,11 @@ class Renderer:
         def start(ready) -> _InFlight:
             frame, dev, t0 = ready
             with _vulkan_errors(frame.scene):
-                return self._start(frame, dev, precision, False, False, t0)
+                return self._start(frame, dev, tonemap.target_precision(frame.scene, precision), False, False, t0)
 
         def finish(f: _InFlight) -> RenderResult:
             with _vulkan_errors(f.frame.scene):
-                return self._finish(f)
+                return tonemap.finish(self._finish(f), f.frame.scene, precision)
 
         return one_in_flight(scenes, prepare, start, finish, lambda f: f.dev.ctx.wait())
 

@@ -15,6 +15,11 @@ from vkd20.resources import searched
 # bomb" PNG of 40000x40000 is a few kB on disk and 6 GB in memory). lavapipe's maxImageDimension2D is 16384.
 MAX_IMAGE_SIDE = 16384
 MAX_IMAGE_PIXELS = 16384 * 8192
+HDR_SUFFIXES = (".hdr", ".exr")     # equirectangular HDR panoramas (vkd20/assets/hdr.py), not Pillow's
+
+
+def is_hdr(path: Path | str) -> bool:
+    return Path(path).suffix.lower() in HDR_SUFFIXES
 
 
 def _open(path: Path) -> Image.Image:
@@ -69,8 +74,11 @@ def read_gray16(path: Path) -> np.ndarray:
 
 
 def cube_face_paths(source: Path) -> list[Path]:
-    """A folder holding posx.png ... (or NAME_posx.png), or a prefix like data/cube-room."""
+    """A folder holding posx.png ... (or NAME_posx.png), a prefix like data/cube-room, or one HDR panorama
+    (.hdr, .exr: vkd20/assets/hdr.py), which is its own one path."""
     source = Path(source)
+    if is_hdr(source):
+        return [source]
     if source.is_dir():
         plain = [source / f"{f}.png" for f in FACES]
         if all(p.is_file() for p in plain):
@@ -83,13 +91,15 @@ def cube_face_paths(source: Path) -> list[Path]:
 
 
 def cube_exists(source: Path) -> bool:
-    """Whether a folder or prefix names a cube map (its +X face is there), for path lookup."""
+    """Whether a folder, prefix or panorama names a cube map (its +X face is there), for path lookup."""
     return Path(source).is_dir() or cube_face_paths(source)[0].is_file()
 
 
 def read_cube_faces(paths: list[Path]) -> list[np.ndarray]:
     """Six faces, each square and all one size, each in any mode read_rgba8 takes (converted to one: RGBA);
     errors name the face and what is wrong."""
+    if len(paths) == 1 and is_hdr(paths[0]):
+        raise UserError(f"{paths[0]} is an HDR panorama: this effect reads 8-bit cube faces")
     if len(paths) != 6:
         raise UserError(f"a cube map needs 6 face images, got {len(paths)}")
     faces, first = [], None

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from vkd20.assets.images import cube_exists, cube_face_paths, read_cube_faces
+import numpy as np
+
+from vkd20.assets.hdr import float_mip_chain
+from vkd20.assets.images import cube_exists, cube_face_paths, is_hdr, read_cube_faces
 from vkd20.checks import in_range, six_paths_check, string_check
 from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.gpu.spec import BindingSpec
@@ -28,9 +31,19 @@ def paths(scene: Scene):
 
 
 def load(scene: Scene) -> TextureSource:
+    """Six 8-bit faces as R8G8B8A8_SRGB, or an HDR panorama's cube as R32G32B32A32_SFLOAT with its chain
+    (radiance above 1 kept: the sun in a reflection stays brighter than white until the tone mapping)."""
     from vkd20.gpu.vk import vk
 
     files = paths(scene)
+    if len(files) == 1 and is_hdr(files[0]):
+        from vkd20.textures.environment import hdr_cube
+
+        cube = hdr_cube(files[0])
+        faces = np.concatenate([cube, np.ones(cube.shape[:3] + (1,), np.float32)], axis=3)
+        chain = float_mip_chain(faces)
+        return TextureSource("environment", files, tuple(faces), vk.VK_FORMAT_R32G32B32A32_SFLOAT, cube=True,
+                             mipmaps=True, chain=tuple(tuple(lv[f] for lv in chain) for f in range(6)))
     faces = read_cube_faces(list(files))   # not flipped: the cube face table indexes t from the top row
     return TextureSource("environment", files, tuple(faces), vk.VK_FORMAT_R8G8B8A8_SRGB, cube=True,
                          mipmaps=True)
@@ -52,7 +65,7 @@ MODE = Mode.of({"fragment": ("ENVMAP",)})
 EFFECT = Effect(
     name="envmap", order=20, default_on=True, background="environment",
     binding=BindingSpec(2, "environment", "samplerCube", ("fragment",)),
-    keys={"textures.environment": ("cube-room", _environment),      # a prefix, a folder, or 6 files
+    keys={"textures.environment": ("cube-room", _environment),      # a prefix, a folder, 6 files, a .hdr/.exr
           "material.reflectivity": (0.25, in_range(0, 1))},       # r in r*env + (1-r)*brdf
     modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, sampler=sampler,

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 class Ibl:
     """The [ibl] table."""
 
-    environment: str = "cube-room"      # a cube's prefix or folder (as textures.environment)
+    environment: str = "cube-room"      # a cube's prefix or folder (as textures.environment), or a .hdr/.exr
     intensity: float = 1.0              # scales the environment's radiance
     size: int = 64                      # the prefiltered cube's level-0 face (level m: roughness m / log2 size)
     samples: int = 96                   # GGX samples per prefiltered texel
@@ -67,10 +67,9 @@ def linear_faces(scene: Scene) -> np.ndarray:
 
 
 def _read_linear(files: tuple) -> np.ndarray:
-    from vkd20.assets.images import read_cube_faces
-    from vkd20.colour import srgb_decode
+    from vkd20.textures.environment import linear_cube
 
-    return np.stack([srgb_decode(f[..., :3] / 255.0) for f in read_cube_faces(list(files))])
+    return linear_cube(list(files))
 
 
 def load(scene: Scene) -> TextureSource:

@@ -39,6 +39,7 @@ import time
 import numpy as np
 
 from vkd20 import limits
+from vkd20.colour import COLOR_VIEWS
 from vkd20.errors import RenderError, UserError
 from vkd20.frame import uniforms
 from vkd20.frame.cache import Cache
@@ -46,12 +47,12 @@ from vkd20.frame.description import Frame, FramePlanner, clear_color, joined_dra
 from vkd20.frame.inflight import one_in_flight
 from vkd20.gl.shaders import to_gl
 from vkd20.gl.textures import GLTextures, declare
+from vkd20.output import tonemap
 from vkd20.output.result import RenderResult
 from vkd20.output.sidecar import frame_part
 from vkd20.scene.schema import Scene, validated
 
 GL_PACKAGES = "libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri"
-COLOR_VIEWS = ("shaded", "albedo")
 ATTRIBUTE_NAMES = {0: "Position", 1: "Normal", 2: "TexCoord", 3: "Tangent", 4: "PatchInfo", 5: "JacU", 6: "JacV",
                    7: "Color"}
 GL_SRGB8_ALPHA8, GL_RGBA8 = 0x8C43, 0x8058
@@ -151,7 +152,8 @@ class GLRenderer:
         self._check_open()
         scene = validated(scene)
         with self.ctx:            # EGL contexts are current per thread: make ours current for the frame
-            return self._collect(self._issue(self._prepare(scene), precision))
+            result = self._collect(self._issue(self._prepare(scene), tonemap.target_precision(scene, precision)))
+            return tonemap.finish(result, scene, precision)
 
     def render_many(self, scenes, *, precision: str = "float"):
         """render() of each scene in turn, as vkd20.Renderer.render_many (vkd20/frame/inflight.py): frame i+1's
@@ -160,7 +162,10 @@ class GLRenderer:
         self._check_open()
         current = functools.partial(_current, self.ctx)     # each GL step with our context current
         return one_in_flight(scenes, current(lambda scene: self._prepare(validated(scene))),
-                             current(lambda ready: self._issue(ready, precision)), current(self._collect),
+                             current(lambda ready: self._issue(ready, tonemap.target_precision(ready[0].scene,
+                                                                                               precision))),
+                             current(lambda issued: tonemap.finish(self._collect(issued), issued["frame"].scene,
+                                                                   precision)),
                              current(self._abandon))
 
     def _check_open(self) -> None:

@@ -21,7 +21,8 @@ class RenderResult:
     `sidecar` the JSON-ready facts; `save(path)` writes PNG/NPY plus OUT.png.json atomically."""
 
     def __init__(self, *, sidecar: dict | Callable[[], dict], srgb: bool, image: np.ndarray | None = None,
-                 pixels: np.ndarray | None = None, depth: np.ndarray | None = None):
+                 pixels: np.ndarray | None = None, depth: np.ndarray | None = None,
+                 display: Callable[[np.ndarray], np.ndarray] | None = None):
         if (image is None) == (pixels is None):
             raise ValueError("a RenderResult holds either a float image or 8-bit pixels")
         self._image = image
@@ -29,6 +30,7 @@ class RenderResult:
         self._sidecar = sidecar       # or a callable that builds it: paid only when read
         self.srgb = srgb               # colour views are sRGB-encoded at 8 bits; data views never
         self.depth = depth
+        self.display = display         # float frame -> its 8-bit RGBA ([output] tonemap), None: encode as is
 
     @property
     def sidecar(self) -> dict:
@@ -44,7 +46,9 @@ class RenderResult:
 
     @property
     def rgba8(self) -> np.ndarray:
-        return self.pixels if self.pixels is not None else encode_rgba8(self._image, self.srgb)
+        if self.pixels is not None:
+            return self.pixels
+        return self.display(self._image) if self.display is not None else encode_rgba8(self._image, self.srgb)
 
     @property
     def size(self) -> tuple[int, int]:

@@ -55,7 +55,7 @@ def grazing_camera(face: int, angle_deg: float, dist: float = 1.6) -> dict:
             "camera.fov_y": 40.0}
 
 
-FIGURE_COUNT = 26    # the save() calls below, the turntable and the depth plot, for the progress report
+FIGURE_COUNT = 27    # the save() calls below, the turntable and the depth plot, for the progress report
 WRAPS = ("repeat", "mirror", "clamp", "border")
 
 
@@ -115,6 +115,7 @@ def make_figures(out: Path, size: int = 512) -> list[Path]:
         save("models.png", own_models(r, tmpdir))
         save("real-models.png", real_models(r))
         save("pbr-spheres.png", pbr_spheres(r, tmpdir))
+        save("hdr-tonemaps.png", hdr_tonemaps(r, tmpdir))
         written.append(relief_turntable(r, out / "relief-turntable.webp"))
         progress.step("relief-turntable.webp")
         written.append(animated_truck(r, out / "truck-animated.webp"))
@@ -353,6 +354,30 @@ def pbr_spheres(r, tmp: Path, size: int = 160) -> np.ndarray:
                                  "camera": {"eye": [0.0, 0.0, 3.4], "target": [0.0, 0.0, 0.0], "fov_y": 40.0}})
             panels.append((f"metallic {metallic:g}, roughness {roughness:g}", _u8(r.render(s).image)))
     return _labelled(panels, 5)
+
+
+def hdr_tonemaps(r, tmp: Path, size: int = 192) -> np.ndarray:
+    """docs/models.md: a polished metal and a rough dielectric sphere lit by the room as an HDR panorama
+    (its lamp 8, the sun 10: unclipped, so their highlights carry that light), the PNG through each
+    [output] tonemap."""
+    from vkd20.assets import cubes, hdr, samples
+    from vkd20.model.mesh import write_obj
+    from vkd20.scene.schema import scene_from_dict
+
+    env = hdr.write_panorama(tmp / "room.exr", cubes.room_radiance(hdr.panorama_directions(1024)))
+    write_obj(samples.sphere(48, 96), tmp / "hdr-sphere.obj", normals=False)
+    panels = []
+    for op in ("none", "pbr-neutral", "aces"):
+        for metallic, roughness in ((1.0, 0.15), (0.0, 0.6)):
+            s = scene_from_dict({"mesh": str(tmp / "hdr-sphere.obj"), "effects": ["pbr", "ibl"],
+                                 "size": [size, size], "normals": "smooth", "light": {"intensity": 0.0},
+                                 "ibl": {"environment": str(env)}, "output": {"tonemap": op},
+                                 "material": {"base_color": [0.95, 0.93, 0.88], "metallic": metallic,
+                                              "roughness": roughness},
+                                 "camera": {"eye": [0.0, 0.4, 3.4], "target": [0.0, 0.0, 0.0], "fov_y": 40.0}})
+            kind = "metal 0.15" if metallic else "dielectric 0.6"
+            panels.append((f"{op}: {kind}", r.render(s, precision="8bit").rgba8[..., :3]))
+    return _labelled(panels, 6)
 
 
 def own_models(r, tmp: Path, size: int = 224) -> np.ndarray:

@@ -17,6 +17,7 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
                (+ the keys effects declare)
     [sampler]  filter, mipmap, wrap, anisotropy
     [animation] name (a glTF animation's name or index; "" the rest pose), time (seconds)
+    [output]   tonemap ("none", "pbr-neutral", "aces"), exposure: how the PNG shows radiance above 1
     [textures] (only keys effects declare)
 
 Each effect declares its keys in shared tables ([textures], [material]) and may own a table named after it
@@ -45,6 +46,7 @@ from vkd20.checks import (
     string_check,
     vec3_check,
 )
+from vkd20.colour import TONEMAPS
 from vkd20.effects import registry
 from vkd20.errors import UserError, show
 from vkd20.model.normals import DEFAULT_CREASE, NORMAL_MODES
@@ -116,6 +118,16 @@ class Animation:
 
     name: str = ""
     time: float = 0.0
+
+
+@dataclass(frozen=True)
+class Output:
+    """[output]: how an 8-bit image shows the frame's linear radiance (vkd20/output/tonemap.py): scaled by
+    `exposure`, then "none" (clipped at 1, the default), "pbr-neutral" (Khronos PBR Neutral) or "aces"
+    (Hill's fit, as the glTF Sample Viewer). A .npy frame stays the radiance; the sidecar says what was done."""
+
+    tonemap: str = "none"
+    exposure: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -209,6 +221,7 @@ Scene = make_dataclass("Scene", [
     ("sampler", SamplerOptions, field(default_factory=SamplerOptions)),
     ("textures", Textures, field(default_factory=Textures)),
     ("animation", Animation, field(default_factory=Animation)),
+    ("output", Output, field(default_factory=Output)),
     *((name, cls, field(default_factory=cls)) for name, (cls, _) in EFFECT_SECTIONS.items()),
     ("base_dir", str, field(default=str(DATA_DIR), compare=False)),   # relative texture/mesh paths
 ], bases=(_SceneMethods,), frozen=True, namespace={"__module__": __name__})
@@ -246,12 +259,14 @@ _CHECKS = {
     "animation": {"name": lambda k, v: str(v) if isinstance(v, int) and not isinstance(v, bool) and v >= 0
                   else optional_string_check(k, v),
                   "time": lambda k, v: range_check(k, v, 0, 1e6)},
+    "output": {"tonemap": lambda k, v: choice_check(k, v, TONEMAPS),
+               "exposure": lambda k, v: range_check(k, v, 1e-6, 1e6)},
 }
 for _t, _k, _, _chk in _EFFECT_KEYS:
     _CHECKS[_t][_k] = _chk
 _CHECKS.update({name: checks for name, (_, checks) in EFFECT_SECTIONS.items()})
 _SECTIONS = {"camera": Camera, "light": Light, "material": Material, "sampler": SamplerOptions,
-             "animation": Animation,
+             "animation": Animation, "output": Output,
              "textures": Textures, **{name: cls for name, (cls, _) in EFFECT_SECTIONS.items()}}
 
 
