@@ -236,3 +236,16 @@ def test_a_moving_camera_holds_the_cpu_meshes_within_their_budget(monkeypatch):
         planner.prepare(with_overrides(base, camera=close_up_camera(a, 1.2)), max_level=64.0)
         held.append(planner.meshes.total_cost)
     assert planner.meshes.evicted >= 2 and max(held) <= 24 << 20 and held[-1] > 12 << 20
+
+
+def test_the_vertex_buffer_key_tells_a_stream_with_the_jacobian_from_one_without():
+    """A back end caches vertex buffers by Frame.vertex_key: two frames of one mesh whose streams differ only
+    in the Jacobian (two attributes more per vertex) must not share one, or the second reads the first's
+    stride. Both keys from the same frame, its plan with and without the need (the relief mesh is the one
+    mesh that carries a Jacobian today, under a key of its own: this is what keeps a future one apart)."""
+    import dataclasses
+
+    frame = FramePlanner().prepare(with_overrides(load_scene("full"), effects=["texture"]), max_level=64.0)
+    with_jacobian = dataclasses.replace(frame.plan, vertex_needs=frame.plan.vertex_needs | {"jacobian"})
+    other = dataclasses.replace(frame, plan=with_jacobian)
+    assert other.vertex_key != frame.vertex_key and other.vertex_key[:-1] == frame.vertex_key[:-1]

@@ -117,8 +117,10 @@ class Frame:
 
     @property
     def vertex_key(self) -> tuple:
-        """What decides the vertex stream: the mesh, tangents, and the patch info's own key."""
-        return (self.mesh_key, self.plan.needs_tangents, self.patch_info_key, "colors" in self.plan.vertex_needs)
+        """What decides the vertex stream: the mesh, which attributes it carries (vertex_data's), and the patch
+        info's own key."""
+        needs = self.plan.vertex_needs
+        return (self.mesh_key, self.plan.needs_tangents, self.patch_info_key, "colors" in needs, "jacobian" in needs)
 
     def vertex_data(self) -> np.ndarray:
         needs = self.plan.vertex_needs
