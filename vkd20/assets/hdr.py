@@ -110,17 +110,6 @@ def equirect_to_cube(image: np.ndarray, size: int | None = None) -> np.ndarray:
     return faces
 
 
-def float_mip_chain(faces: np.ndarray) -> list[np.ndarray]:
-    """Levels 1.. of float (6, n, n, C) power-of-two faces: each the mean of 2x2 (as a linear blit halves
-    an even side)."""
-    chain, level = [], faces
-    while level.shape[1] > 1:
-        s = level.shape[1] // 2
-        level = level.reshape(6, s, 2, s, 2, -1).mean(axis=(2, 4)).astype(np.float32)
-        chain.append(level)
-    return chain
-
-
 def panorama_directions(width: int) -> np.ndarray:
     """Unit directions through the texel centres of a width x width/2 panorama (this module's mapping)."""
     h = width // 2

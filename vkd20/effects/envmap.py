@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkd20.assets.hdr import float_mip_chain
 from vkd20.assets.images import cube_exists, cube_face_paths, is_hdr, read_cube_faces
 from vkd20.checks import in_range, six_paths_check, string_check
 from vkd20.effects import Effect, Mode, TextureSource
@@ -38,10 +37,11 @@ def load(scene: Scene) -> TextureSource:
     files = paths(scene)
     if len(files) == 1 and is_hdr(files[0]):
         from vkd20.textures.environment import hdr_cube
+        from vkd20.textures.ibl import box_pyramid
 
         cube = hdr_cube(files[0])
         faces = np.concatenate([cube, np.ones(cube.shape[:3] + (1,), np.float32)], axis=3)
-        chain = float_mip_chain(faces)
+        chain = box_pyramid(faces, np.float32)[1:]
         return TextureSource("environment", files, tuple(faces), vk.VK_FORMAT_R32G32B32A32_SFLOAT, cube=True,
                              mipmaps=True, chain=tuple(tuple(lv[f] for lv in chain) for f in range(6)))
     faces = read_cube_faces(list(files))   # not flipped: the cube face table indexes t from the top row

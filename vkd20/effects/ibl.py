@@ -62,14 +62,10 @@ def paths(scene: Scene):
 
 
 def linear_faces(scene: Scene) -> np.ndarray:
-    """(6, n, n, 3) float64 linear radiance of the environment's faces (sRGB decoded)."""
-    return _read_linear(paths(scene))
-
-
-def _read_linear(files: tuple) -> np.ndarray:
+    """(6, n, n, 3) linear radiance of the environment: six faces sRGB-decoded, or a panorama converted."""
     from vkd20.textures.environment import linear_cube
 
-    return linear_cube(list(files))
+    return linear_cube(list(paths(scene)))
 
 
 def load(scene: Scene) -> TextureSource:
@@ -115,7 +111,9 @@ def _irradiance(stamps: tuple) -> np.ndarray:
     files = tuple(Path(path) for path, _, _ in stamps)
 
     def build():
-        faces = _read_linear(files)
+        from vkd20.textures.environment import linear_cube
+
+        faces = linear_cube(list(files))
         return {}, {"sh": irradiance_sh(faces)}
 
     cache = diskcache.shared()

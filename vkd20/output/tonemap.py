@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vkd20.colour import COLOR_VIEWS, tonemap
+from vkd20.colour import COLOR_VIEWS, encode_rgba8, tonemap
 from vkd20.output.result import RenderResult
 
 
@@ -30,8 +30,6 @@ def display(scene):
     op, exposure = scene.output.tonemap, scene.output.exposure
 
     def encode(image: np.ndarray) -> np.ndarray:
-        from vkd20.colour import encode_rgba8
-
         shown = np.concatenate([tonemap(image[..., :3], op, exposure), image[..., 3:]], axis=-1)
         return encode_rgba8(shown, True)
     return encode
@@ -45,12 +43,8 @@ def finish(result: RenderResult, scene, precision: str) -> RenderResult:
         return result
     facts = {"operator": scene.output.tonemap, "exposure": scene.output.exposure,
              "applied_to": "the 8-bit pixels" if precision == "8bit" else "the 8-bit preview (.rgba8), not .image"}
-    base = result._sidecar
-
-    def sidecar() -> dict:
-        s = dict(base() if callable(base) else base)
-        s["tonemap"] = facts
-        return s
+    def sidecar() -> dict:       # still built only when read: result.sidecar is
+        return {**result.sidecar, "tonemap": facts}
     if precision == "8bit":
         return RenderResult(pixels=encode(result.image), sidecar=sidecar, srgb=True, depth=result.depth)
     return RenderResult(image=result.image, sidecar=sidecar, srgb=True, depth=result.depth, display=encode)

@@ -79,9 +79,10 @@ def texel_solid_angles(size: int) -> np.ndarray:
     return a[1:, 1:] - a[:-1, 1:] - a[1:, :-1] + a[:-1, :-1]
 
 
-def box_pyramid(faces: np.ndarray) -> list[np.ndarray]:
-    """The cube's mip levels (6, s, s, c) by 2x2 means of linear radiance, down to 1 texel a face."""
-    levels = [np.asarray(faces, np.float64)]
+def box_pyramid(faces: np.ndarray, dtype=np.float64) -> list[np.ndarray]:
+    """The cube's mip levels (6, s, s, c) by 2x2 means of linear radiance, down to 1 texel a face (as a linear
+    blit halves an even side): float64 for the prefilter's sums, float32 for an upload (envmap's HDR cube)."""
+    levels = [np.asarray(faces, dtype)]
     while levels[-1].shape[1] > 1:
         f = levels[-1]
         s = f.shape[1] // 2
