@@ -8,8 +8,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from vkd20.checks import optional_string_check
 from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.effects.pbr import RELIEF
@@ -24,13 +22,10 @@ def paths(scene: Scene):
 
 
 def load(scene: Scene) -> TextureSource:
-    from vkd20.assets.images import read_rgba8
-    from vkd20.gpu.vk import vk
+    from vkd20.effects.texture import srgb_image
 
     (path,) = paths(scene)
-    texels = np.ascontiguousarray(read_rgba8(path)[::-1])      # v = 0 at the bottom row, as the albedo's
-    return TextureSource("emissive", (path,), (texels,), vk.VK_FORMAT_R8G8B8A8_SRGB,
-                         mipmaps=scene.sampler.mipmap != "none")
+    return srgb_image("emissive", path, scene)
 
 
 def check(scene: Scene, origin: str) -> None:

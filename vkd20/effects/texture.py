@@ -28,13 +28,18 @@ def paths(scene: Scene):
 
 
 def load(scene: Scene) -> TextureSource:
+    (path,) = paths(scene)
+    return srgb_image("albedo", path, scene)
+
+
+def srgb_image(name: str, path, scene: Scene) -> TextureSource:
+    """A colour image as R8G8B8A8_SRGB (the sampler decodes it to linear), mipmapped as the scene's sampler
+    asks: the albedo's, and glTF's emissive texture's."""
     from vkd20.gpu.vk import vk
 
-    (path,) = paths(scene)
     # Rows reversed so that v = 0 is the image's bottom row, as OBJ's and GL's texture coordinates say.
     texels = np.ascontiguousarray(read_rgba8(path)[::-1])
-    return TextureSource("albedo", (path,), (texels,), vk.VK_FORMAT_R8G8B8A8_SRGB,
-                         mipmaps=scene.sampler.mipmap != "none")
+    return TextureSource(name, (path,), (texels,), vk.VK_FORMAT_R8G8B8A8_SRGB, mipmaps=scene.sampler.mipmap != "none")
 
 
 def features(scene: Scene) -> frozenset[str]:
