@@ -224,6 +224,66 @@ def test_the_depth_buffer_sees_the_engraving_as_the_tessellated_surface(renderer
         assert np.median((got - flat)[engraved]) > 0.02        # behind the face, as deep as the reference
 
 
+def test_rays_entering_a_flat_cell_take_no_turn_of_the_loop(render, renderer):
+    """The entry test before the loop: a ray whose first cell has four heights 0 is the face at once (0 turns,
+    its uv the face's own), and every hit in a cell with relief came through the loop (at least 1 turn)."""
+    scene = {"effects": ["texture", "pixelrelief"], "samples": 1, "size": [128, 128]}
+    s = scene_from_dict(scene)
+    turns = np.rint(render({**scene, "view": "steps"}).image[..., 0] * s.pixelrelief.max_steps)
+    uv = render({**scene, "view": "uv"}).image[..., :2].astype(np.float64)
+    die = np.isfinite(renderer.render(s, depth=True).depth)
+    depth = relief_height(s)                      # engraved: the depth below the face is the height itself
+    h, w = depth.shape
+    cell = np.floor(uv * [w, h] - 0.5).astype(int)
+    x0, x1 = np.clip(cell[..., 0], 0, w - 1), np.clip(cell[..., 0] + 1, 0, w - 1)
+    y0, y1 = np.clip(cell[..., 1], 0, h - 1), np.clip(cell[..., 1] + 1, 0, h - 1)
+    flat_cell = (depth[y0, x0] == 0) & (depth[y0, x1] == 0) & (depth[y1, x0] == 0) & (depth[y1, x1] == 0)
+    no_turn = die & (turns == 0)
+    relief = die & ~flat_cell
+    assert no_turn.sum() > 0.4 * die.sum() and relief.sum() > 300, (no_turn.sum(), relief.sum(), die.sum())
+    assert flat_cell[no_turn].mean() > 0.995          # (a few uvs on a cell's border round to its neighbour)
+    assert (turns[relief] >= 1).mean() > 0.995
+
+
+@pytest.mark.parametrize("depth_mode", ["reversed", "standard"])
+def test_the_depth_buffer_holds_the_hit_a_surface_inside_the_engraving_shows_through(render, tmp_path, depth_mode):
+    """gl_FragDepth itself, through the depth test: a second square lies under the relief square, half as deep as
+    the engraving's floor. It must show exactly where the ray's hit (the numpy oracle's) lies behind it, which it
+    cannot where the depth buffer holds the face (as parallax leaves it) or a wrong depth."""
+    depth = np.zeros((64, 64))
+    depth[20:44, 16:48] = 1.0                                     # one engraved box, blurred by the load
+    _write_map(tmp_path / "box.png", (depth * 65535).astype(np.uint16))
+    a = [(-1, -1, 0, 0), (1, -1, 1, 0), (1, 1, 1, 1), (-1, -1, 0, 0), (1, 1, 1, 1), (-1, 1, 0, 1)]
+    b = [(0.8 * x, 0.8 * y, 0.02, 0.02) for x, y, _, _ in a]      # one uv where the map is 0: a flat square
+    lines = [f"v {x} {y} 0" for x, y, _, _ in a] + [f"v {x} {y} -0.1" for x, y, _, _ in b]
+    lines += [f"vt {u} {v}" for _, _, u, v in a + b]
+    lines += [f"f {i}/{i} {i + 1}/{i + 1} {i + 2}/{i + 2}" for i in (1, 4, 7, 10)]
+    (tmp_path / "two.obj").write_text("\n".join(lines) + "\n")
+    mesh = read_mesh(tmp_path / "two.obj")
+    positions = mesh.world_positions()
+    gap = positions[0, 2] - positions[6, 2]                     # the second square's depth under the first
+    centre, half = positions[6:, :2].mean(axis=0), 0.95 * np.abs(positions[6:, :2] - positions[6:, :2].mean(0)).max()
+    scene = {"effects": ["pixelrelief"], "samples": 1, "size": [112, 112], "mesh": str(tmp_path / "two.obj"),
+             "textures": {"pixel_relief": str(tmp_path / "box.png")}, "pixelrelief": {"scale": float(-2 * gap)},
+             "camera": {"eye": [0.5, -0.7, 2.6], "target": [0.0, 0.0, 0.0], "fov_y": 50.0, "depth": depth_mode}}
+    s = scene_from_dict(scene)
+    uvs = render({**scene, "view": "uv"})
+    shows = (np.abs(uvs.image[..., :2] - 0.02) < 0.004).all(axis=-1).ravel()      # the second square's uv
+    o, d = pixel_rays(uvs.sidecar)
+    hmap = relief_height(s).astype(np.float64) / 65535
+    behind = np.zeros(shows.shape, bool)
+    sure = np.zeros(shows.shape, bool)
+    for f in (0, 1):
+        face = Face(positions[3 * f:3 * f + 3], mesh.uvs[3 * f:3 * f + 3], hmap, s.pixelrelief.scale)
+        hit, _, x, _ = face.hit(o.reshape(-1, 3), d.reshape(-1, 3))
+        inside = (np.abs(x[:, :2] - centre) < half).all(axis=1)     # the ray's hit over the second square
+        below = positions[0, 2] - x[:, 2]                      # how deep the hit lies under the face
+        behind |= hit & inside & (below > gap)
+        sure |= hit & inside & (np.abs(below - gap) > 0.1 * gap)   # not where the wall crosses the square's plane
+    assert behind.sum() > 400 and (sure & ~behind).sum() > 2000, (behind.sum(), (sure & ~behind).sum())
+    assert (shows[sure] == behind[sure]).mean() > 0.995, (shows[sure] != behind[sure]).sum()
+
+
 def test_the_declared_depth_direction_follows_the_relief_and_the_depth_mapping():
     def defines(scale, depth):
         s = with_overrides(load_scene("pixelrelief"), camera={"depth": depth}, pixelrelief={"scale": scale})

@@ -44,4 +44,6 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     mat4 light1;          // 3 spot); linear colour x intensity; the direction it shines and its range
     mat4 light2;          // (0: none); the spot cone's scale and offset (vkd20/frame/uniforms.py)
     mat4 light3;
+    vec4 eye_clip;        // proj * view * eye: the eye's clip position (pixelrelief's hit depth, from the
+                          // fragment's own: clip space is affine along the view ray)
 } u;

@@ -8,7 +8,9 @@
 //
 // Written for llvmpipe, where an `if` does not branch (every lane pays for both sides) and a loop ends once
 // all 16 lanes of a 4x4 block are done: one loop whose every turn does the same work, the test in the ray's
-// current cell and one node of the quadtree; the root of the hit cell's quadratic once, after it.
+// current cell and one node of the quadtree; the root of the hit cell's quadratic once, after it. Before it,
+// an engraving's ray that enters a cell of four zero heights is done: blocks of the flat face skip the loop.
+// (What each part costs, counted per rasterizer thread: docs/tessellation.md, "Counted per thread".)
 
 // RGBA16_UNORM with a mip chain made on the CPU: level 0 r height, g b its gradient (as displacement's map,
 // so the same per-pixel normals), a the least depth of the cell's bilinear patch; level k > 0, a: the least
@@ -53,7 +55,9 @@ ReliefHit pixel_relief(vec3 n) {
         pu = (dpx * duy.y - dpy * dux.y) / det;       // [Pu Pv] [dux duy] = [dpx dpy], exact on a flat face
         pv = (dpy * dux.x - dpx * duy.x) / det;
     }
-    vec3 v = normalize(fWorldPos - u.eye.xyz);
+    vec3 to_face = fWorldPos - u.eye.xyz;
+    float inv_len = inversesqrt(dot(to_face, to_face));
+    vec3 v = to_face * inv_len;
     float vn = min(dot(v, n), -1e-4);                 // edge-on or from behind: the steepest ray there is
     float g11 = dot(pu, pu), g12 = dot(pu, pv), g22 = dot(pv, pv);
     float gdet = g11 * g22 - g12 * g12;
@@ -63,7 +67,7 @@ ReliefHit pixel_relief(vec3 n) {
     vec2 duv_dz = gdet > 0.0 ? vec2(g22 * rhs.x - g12 * rhs.y, g11 * rhs.y - g12 * rhs.x) / (gdet * vn) : vec2(0.0);
     float top = max(PR_SCALE, 0.0), height = abs(PR_SCALE);
     // z(d) = top - height d, uv(d) = uv + duv_dz z(d): in cell space X(d) = X0 + dX d
-    vec2 size = vec2(textureSize(relief_map, 0));
+    vec2 size = vec2(textureSize(relief_map, 0)), inv_size = 1.0 / size;
     vec2 X0 = (fTexCoord + duv_dz * top) * size - 0.5;
     vec2 dX = -duv_dz * height * size;
     vec2 nudge = sign(dX) * (1.0 / 512.0);            // a point on a cell's border belongs to the cell ahead
@@ -71,8 +75,15 @@ ReliefHit pixel_relief(vec3 n) {
     vec2 inv = mix(vec2(PR_FAR), 1.0 / dX, notEqual(dX, vec2(0.0)));
     int top_level = textureQueryLevels(relief_map) - 1;
     int level = min(PR_START_LEVEL, top_level);
-    float d = 0.0, hit = 1.0;
+    float d = 0.0;
     bool done = height == 0.0, flat_hit = done;
+    // An engraving's ray that starts in a cell whose four heights are 0 is on the face at once: the flat
+    // frame's fragment, decided before the loop, which whole blocks of such pixels then skip (a gather
+    // instead of the first turn's gather, node fetch and arithmetic).
+    vec2 c_entry = clamp(floor(X0 + nudge), vec2(-1.0), size - 1.0);
+    vec4 g_entry = textureGather(relief_map, (c_entry + 1.0) * inv_size, 0);
+    flat_hit = flat_hit || (PR_SCALE < 0.0 && max(max(g_entry.x, g_entry.y), max(g_entry.z, g_entry.w)) == 0.0);
+    done = flat_hit;
     vec4 quad = vec4(1.0, 0.0, 0.0, 0.0);             // the hit cell's f(t) = z t^2 + y t + x over [0, w]
     int i = 0;
     for (; i < PR_MAX_STEPS && !done; ++i) {
@@ -83,7 +94,7 @@ ReliefHit pixel_relief(vec3 n) {
         float exit0 = min((cell.x + ahead.x - X0.x) * inv.x, (cell.y + ahead.y - X0.y) * inv.y);
         vec2 c = clamp(cell, vec2(-1.0), size - 1.0);
         // the exact test: the bilinear patch over the cell, along the ray from d to where it leaves the cell
-        vec4 g = textureGather(relief_map, (c + 1.0) / size, 0);   // x (c, c+1), y (c+1, c+1), z (c+1, c), w c
+        vec4 g = textureGather(relief_map, (c + 1.0) * inv_size, 0);   // x (c, c+1), y (c+1, c+1), z (c+1, c), w c
         vec4 D = PR_SCALE < 0.0 ? g : 1.0 - g;
         vec2 x0 = X - c;
         float k1 = D.z - D.w, k2 = D.x - D.w, k3 = D.w - D.z - D.x + D.y;
@@ -93,17 +104,19 @@ ReliefHit pixel_relief(vec3 n) {
         float tmax = min(exit0, 1.0) - d;
         // Below the surface at the cell's entry or exit, or at the ray's lowest point over the patch: it
         // meets the patch in this cell (the root itself is solved once, after the loop).
-        float tm = c2 > 0.0 ? clamp(-c1 / (2.0 * c2), 0.0, tmax) : 0.0;
-        bool found = c0 <= 0.0 || (c2 * tmax + c1) * tmax + c0 <= 0.0 || (c2 * tm + c1) * tm + c0 <= 0.0;
+        // (the lowest point: -c1 / 2 c2 inside (0, tmax) and the quadratic's least value c0 - c1^2 / 4 c2 <= 0,
+        // tested without a division)
+        bool dip = c2 > 0.0 && c1 < 0.0 && -c1 < 2.0 * c2 * tmax && 4.0 * c2 * c0 <= c1 * c1;
+        bool found = c0 <= 0.0 || (c2 * tmax + c1) * tmax + c0 <= 0.0 || dip;
         quad = found ? vec4(c0, c1, c2, tmax) : quad;
-        hit = found ? d : hit;
-        flat_hit = found && all(equal(g, vec4(0.0)));
+        flat_hit = found && max(max(g.x, g.y), max(g.z, g.w)) == 0.0;
         // The quadtree: a node whose least depth the ray stays above is passed whole. Done by every ray, also
         // one that just met the surface: a loop of 0 or 1 turns around it, which blocks whose rays all hit
         // could skip, measured slower.
-        float scale = exp2(float(level));
-        vec2 lsize = max(floor(size / scale), vec2(1.0));            // the level's size, as a mip chain's
-        vec2 node = clamp(floor(max(cell, vec2(0.0)) / scale), vec2(0.0), lsize - 1.0);
+        float scale = uintBitsToFloat(uint(level + 127) << 23u);     // 2^level, exactly, by its exponent
+        float iscale = uintBitsToFloat(uint(127 - level) << 23u);
+        vec2 lsize = max(floor(size * iscale), vec2(1.0));           // the level's size, as a mip chain's
+        vec2 node = clamp(floor(max(cell, vec2(0.0)) * iscale), vec2(0.0), lsize - 1.0);
         float dmin = texelFetch(relief_map, ivec2(node), level).a;
         // where the ray leaves the node; the first and last nodes of a row reach beyond (conservative: the
         // walk then goes on cell by cell)
@@ -113,11 +126,11 @@ ReliefHit pixel_relief(vec3 n) {
         // met the node's floor inside it: finer; passed over all of it: coarser
         level = clamp(above && dmin >= exitL ? level + 1 : level - 1, 0, top_level);
         done = found || next >= 1.0;
-        hit = found ? hit : next >= 1.0 ? 1.0 : hit;
-        d = next;
+        d = found ? d : next;                           // a hit keeps the cell's entry; the root is after the loop
     }
-    if (!done) hit = d;                                 // out of steps: where the walk got to
-    else if (quad.x > 0.0) hit += pr_first_root(quad.z, quad.y, quad.x, quad.w);
+    // found: d is the hit cell's entry; through the floor: d >= 1; out of steps: where the walk got to
+    float hit = min(d, 1.0);
+    if (quad.x > 0.0) hit += pr_first_root(quad.z, quad.y, quad.x, quad.w);
     r.steps = float(i);
     float z = top - height * clamp(hit, 0.0, 1.0);
     r.uv = fTexCoord + duv_dz * z;
@@ -130,8 +143,13 @@ ReliefHit pixel_relief(vec3 n) {
     m = len2 > 0.0 ? m * inversesqrt(len2) : n;
     m = dot(m, n) < 0.0 ? -m : m;                       // a mirrored UV map flips the cross product
     // the depth buffer sees the hit: Vulkan's clip z is [0, 1]; the GL twin's standard depth [-1, 1]
-    vec4 clip = u.proj * (u.view * vec4(r.pos, 1.0));
-    float ndc = clip.z / clip.w;
+    // Clip space is affine in the point and r.pos - eye = (1 + k) (fWorldPos - eye): the hit's clip z and w
+    // from the fragment's own (gl_FragCoord) and the eye's (u.eye_clip, from the CPU: proj * view * eye in
+    // the shader, 32 uniform reads, was 0.05x of the flat frame on llvmpipe, which reads uniforms per block)
+    float w_face = 1.0 / gl_FragCoord.w;
+    float z_face = (u.depth_range.w > 0.5 ? 2.0 * gl_FragCoord.z - 1.0 : gl_FragCoord.z) * w_face;
+    float k = (z / vn) * inv_len;
+    float ndc = (z_face + k * (z_face - u.eye_clip.z)) / (w_face + k * (w_face - u.eye_clip.w));
     // Where the ray met a cell whose four heights are 0 (the face itself, most of the die), the fragment is
     // the hit: the flat frame's normal and depth exactly (a select: llvmpipe's `if`s do not branch, and a
     // loop of 0 or 1 turns around the work above measured slower than doing it everywhere).

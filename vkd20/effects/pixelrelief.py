@@ -6,8 +6,10 @@ The ray walks a min-depth quadtree of the map (Tevs et al. 2008, "maximum mipmap
 displacement mapping"): level 0 holds, per cell between four texel centres, the least depth of the bilinear
 patch over it; each coarser level the least of its children, so a node the ray passes above can be skipped
 whole. Inside a cell the ray meets the bilinear patch where a quadratic in the ray parameter has its first
-root (no bisection, no misses at rims). Depth is normalised to the relief's height |scale|, measured down from
-the relief's top plane: D = h for an engraving (scale < 0), 1 - h for bumps.
+root (no bisection, no misses at rims); an engraved ray that enters a cell whose four heights are 0 is on the
+face before the loop starts (most of the die: whole 4x4 blocks skip the loop). Depth is normalised to the
+relief's height |scale|, measured down from the relief's top plane: D = h for an engraving (scale < 0), 1 - h
+for bumps.
 
 Why, on lavapipe: tessellated or meshed relief shades every 4x4 block that each of its ~24 k small triangles
 touches (7x the flat die's fragment invocations, docs/tessellation.md); this keeps the 20 big triangles and
@@ -15,8 +17,9 @@ their invocations. What it cannot do: the silhouette stays the flat face's (an o
 face must map affinely to uv (flat faces: the frame comes from screen derivatives).
 
 GL -> Vulkan: one texture with a hand-made mip chain read with texelFetch per level and textureGather (the
-four corners of a cell in one fetch), gl_FragDepth with a conservative-depth layout (SPIR-V's DepthLess /
-DepthGreater execution mode), the loop bounds as specialization constants.
+four corners of a cell in one fetch), gl_FragDepth (from gl_FragCoord and the eye's clip position u.eye_clip:
+clip space is affine along the ray) with a conservative-depth layout (SPIR-V's DepthLess / DepthGreater
+execution mode), the loop bounds as specialization constants.
 Scene keys: textures.pixel_relief, [pixelrelief]. Shader: PIXELRELIEF in d20.frag (pixelrelief.glsl).
 """
 

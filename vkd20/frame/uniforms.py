@@ -21,7 +21,7 @@ FIELDS = (("model", "mat4"), ("view", "mat4"), ("proj", "mat4"), ("normal_matrix
           ("tess", "vec4"), ("disp_kernel", "vec4"), ("viewport", "vec4"), ("modes", "ivec4"),
           ("emission", "vec4"), ("coverage", "vec4"), ("albedo_u", "vec4"), ("albedo_v", "vec4"),
           ("pbr", "vec4"), ("ibl", "vec4"), *((f"sh{k}", "vec4") for k in range(9)),
-          ("punctual", "ivec4"), *((f"light{k}", "mat4") for k in range(4)))
+          ("punctual", "ivec4"), *((f"light{k}", "mat4") for k in range(4)), ("eye_clip", "vec4"))
 _SIZES = {"mat4": 64, "vec4": 16, "ivec4": 16}
 OFFSETS = dict(zip((n for n, _ in FIELDS), np.cumsum([0] + [_SIZES[t] for _, t in FIELDS[:-1]]).tolist(),
                    strict=True))
@@ -46,6 +46,7 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         **_ZEROS,                       # what no core key fills: zero until an effect does
         "model": model, "view": view, "proj": proj, "normal_matrix": normal,
         "ndc_to_ray": _ndc_to_ray(view, proj),
+        "eye_clip": proj @ view @ np.array([*cam.eye, 1.0]),
         "eye": (*cam.eye, 1.0),
         "light_pos": (*light.position, 1.0),
         "light_color": (*(np.asarray(light.color) * light.intensity), 0.0),
