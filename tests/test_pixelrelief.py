@@ -202,9 +202,11 @@ def test_the_frame_is_the_flat_die_s_draw(render):
     assert [t["name"] for t in s["textures"]] == ["albedo", "environment", "pixel relief"]
 
 
-def test_the_depth_buffer_sees_the_engraving_as_the_tessellated_surface(renderer):
-    """The depth readback at a close-up and at the default camera against the converged tessellated surface
-    (the reference of every study): the same engraving, within a small fraction of its depth."""
+def test_the_depth_readback_sees_the_engraving_as_the_tessellated_surface(renderer):
+    """The depth readback (render(depth=True): the depth view of the shaded point, not the depth buffer, which
+    the test with a square under the relief checks) at a close-up and at the default camera against the
+    converged tessellated surface (the reference of every study): the same engraving, within a small fraction
+    of its depth."""
     from vkd20.studies.common import converged
 
     for cam in (close_up_camera(60, 1.2, FACE), None):
