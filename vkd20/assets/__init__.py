@@ -1,1 +1,2 @@
-"""Procedural generation of everything in data/, and loading of image files with one-line errors."""
+"""Procedural generation of everything in data/, loading of image files with one-line errors, and files'
+stamps for the caches' keys."""

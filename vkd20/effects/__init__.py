@@ -28,7 +28,6 @@ import dataclasses
 import functools
 import importlib
 import itertools
-import os
 import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -146,16 +145,6 @@ class Effect:
         """Every scene key this effect reads: its shared keys and its own table's."""
         own = tuple(f"{self.name}.{k}" for k in self.section[1]) if self.section else ()
         return (*self.keys, *own)
-
-
-def file_stamp(path: Path) -> tuple[int, int] | None:
-    """(mtime_ns, size) of a file, None if it cannot be read: part of a decoded-texel cache key, so an
-    edited file is decoded again."""
-    try:
-        st = os.stat(path)
-    except OSError:
-        return None
-    return st.st_mtime_ns, st.st_size
 
 
 @functools.cache

@@ -24,8 +24,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vkd20.assets.files import file_stamp
 from vkd20.checks import MIN_SIGMA, choice, in_range, length_check, range_check, string_check
-from vkd20.effects import Effect, Mode, Tessellation, TextureSource, file_stamp
+from vkd20.effects import Effect, Mode, Tessellation, TextureSource
 from vkd20.gpu.spec import BindingSpec
 from vkd20.relief.heightfield import with_gradient
 

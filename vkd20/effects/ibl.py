@@ -23,8 +23,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vkd20.assets.files import file_key
 from vkd20.checks import in_range, string_check
-from vkd20.effects import Effect, Mode, TextureSource, file_stamp
+from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.effects.pbr import RELIEF
 from vkd20.gpu.spec import BindingSpec
 
@@ -99,7 +100,7 @@ def irradiance(scene: Scene, stamps: tuple | None = None) -> np.ndarray:
     frame found them (Frame.files["ibl"]; found here without); computed once per process for them, else
     through the disk cache by the faces' content."""
     if stamps is None:
-        stamps = tuple((str(f), *(file_stamp(f) or (None, None))) for f in paths(scene))
+        stamps = file_key(paths(scene))
     return _irradiance(stamps) * scene.ibl.intensity
 
 

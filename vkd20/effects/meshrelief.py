@@ -17,8 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from vkd20.assets.files import file_stamp
 from vkd20.checks import choice, in_range, length_check, string_check
-from vkd20.effects import Effect, Mode, TextureSource, file_stamp
+from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.gpu.spec import BindingSpec
 
 if TYPE_CHECKING:

@@ -19,8 +19,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vkd20.assets.files import file_stamp
 from vkd20.checks import in_range, length_check, string_check
-from vkd20.effects import Effect, Mode, TextureSource, file_stamp
+from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.errors import UserError
 from vkd20.gpu.spec import BindingSpec
 

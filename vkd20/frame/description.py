@@ -14,7 +14,6 @@ the keys it carries (`mesh_key`, `patch_info_key`). CPU meshes are cached here, 
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -23,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vkd20 import limits
+from vkd20.assets.files import file_key
 from vkd20.colour import srgb_decode
 from vkd20.effects import Effect, unused_keys
 from vkd20.errors import UserError
@@ -42,19 +42,6 @@ from vkd20.scene.world import GpuWorld, to_gpu, world_matrices
 from vkd20.textures import derived
 
 DEFAULT_SCENE = Scene()     # what a scene key left alone is: a mesh's material fills those (vkd20/model/materials.py)
-
-
-def file_key(paths) -> tuple:
-    """((path, mtime_ns, size), ...) of files, (path, None, None) for one that cannot be read: part of a
-    cache key, so an edited file makes a new entry."""
-    out = []
-    for p in paths:
-        try:
-            st = os.stat(p)
-            out.append((str(p), st.st_mtime_ns, st.st_size))
-        except OSError:
-            out.append((str(p), None, None))
-    return tuple(out)
 
 
 def names_other_version(key, stamp: tuple) -> bool:

@@ -4,11 +4,11 @@ panorama (.hdr, .exr) converted (vkd20/assets/hdr.py) and kept in the disk cache
 from __future__ import annotations
 
 import functools
-import os
 from pathlib import Path
 
 import numpy as np
 
+from vkd20.assets.files import file_stamp
 from vkd20.assets.hdr import equirect_to_cube, read_equirect
 from vkd20.assets.images import is_hdr, read_cube_faces
 from vkd20.textures import diskcache
@@ -27,12 +27,7 @@ def linear_cube(paths: list[Path]) -> np.ndarray:
 
 def hdr_cube(path: Path) -> np.ndarray:
     """A panorama's cube, read-only, through a small memo by (path, mtime, size) and the disk cache."""
-    try:
-        st = os.stat(path)
-        stamp = (st.st_mtime_ns, st.st_size)
-    except OSError:
-        stamp = (None, None)       # read_equirect says what is wrong
-    return _cube(str(path), *stamp)
+    return _cube(str(path), *(file_stamp(path) or (None, None)))     # unreadable: read_equirect says why
 
 
 @functools.lru_cache(maxsize=4)
