@@ -45,6 +45,11 @@ float pr_first_root(float a, float b, float c, float tmax) {
     return clamp(t, 0.0, tmax);      // a root there is, whatever rounding says
 }
 
+// The four heights at the corners of cell c (clamped to [-1, size - 1]) in one gather:
+// x (c, c+1), y (c+1, c+1), z (c+1, c), w c; a cell whose four are 0 is the flat face
+vec4 pr_corners(vec2 c, vec2 inv_size) { return textureGather(relief_map, (c + 1.0) * inv_size, 0); }
+bool pr_flat(vec4 g) { return max(max(g.x, g.y), max(g.z, g.w)) == 0.0; }
+
 ReliefHit pixel_relief(vec3 n) {
     ReliefHit r = ReliefHit(fTexCoord, fWorldPos, n, 0.0);
     vec3 dpx = dFdx(fWorldPos), dpy = dFdy(fWorldPos);
@@ -81,8 +86,7 @@ ReliefHit pixel_relief(vec3 n) {
     // frame's fragment, decided before the loop, which whole blocks of such pixels then skip (a gather
     // instead of the first turn's gather, node fetch and arithmetic).
     vec2 c_entry = clamp(floor(X0 + nudge), vec2(-1.0), size - 1.0);
-    vec4 g_entry = textureGather(relief_map, (c_entry + 1.0) * inv_size, 0);
-    flat_hit = flat_hit || (PR_SCALE < 0.0 && max(max(g_entry.x, g_entry.y), max(g_entry.z, g_entry.w)) == 0.0);
+    flat_hit = flat_hit || (PR_SCALE < 0.0 && pr_flat(pr_corners(c_entry, inv_size)));
     done = flat_hit;
     vec4 quad = vec4(1.0, 0.0, 0.0, 0.0);             // the hit cell's f(t) = z t^2 + y t + x over [0, w]
     int i = 0;
@@ -94,7 +98,7 @@ ReliefHit pixel_relief(vec3 n) {
         float exit0 = min((cell.x + ahead.x - X0.x) * inv.x, (cell.y + ahead.y - X0.y) * inv.y);
         vec2 c = clamp(cell, vec2(-1.0), size - 1.0);
         // the exact test: the bilinear patch over the cell, along the ray from d to where it leaves the cell
-        vec4 g = textureGather(relief_map, (c + 1.0) * inv_size, 0);   // x (c, c+1), y (c+1, c+1), z (c+1, c), w c
+        vec4 g = pr_corners(c, inv_size);
         vec4 D = PR_SCALE < 0.0 ? g : 1.0 - g;
         vec2 x0 = X - c;
         float k1 = D.z - D.w, k2 = D.x - D.w, k3 = D.w - D.z - D.x + D.y;
@@ -109,7 +113,7 @@ ReliefHit pixel_relief(vec3 n) {
         bool dip = c2 > 0.0 && c1 < 0.0 && -c1 < 2.0 * c2 * tmax && 4.0 * c2 * c0 <= c1 * c1;
         bool found = c0 <= 0.0 || (c2 * tmax + c1) * tmax + c0 <= 0.0 || dip;
         quad = found ? vec4(c0, c1, c2, tmax) : quad;
-        flat_hit = found && max(max(g.x, g.y), max(g.z, g.w)) == 0.0;
+        flat_hit = found && pr_flat(g);
         // The quadtree: a node whose least depth the ray stays above is passed whole. Done by every ray, also
         // one that just met the surface: a loop of 0 or 1 turns around it, which blocks whose rays all hit
         // could skip, measured slower.
