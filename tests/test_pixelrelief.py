@@ -87,12 +87,20 @@ def _write_map(path, height: np.ndarray) -> None:
     Image.fromarray(np.ascontiguousarray(height[::-1])).save(path)     # row 0 of the file at v = 1
 
 
+SQUARE = [(-1, -1, 0, 0), (1, -1, 1, 0), (1, 1, 1, 1), (-1, -1, 0, 0), (1, 1, 1, 1), (-1, 1, 0, 1)]   # x y u v
+
+
+def _squares(path, squares) -> None:
+    """An OBJ of squares facing +z, two triangles each: squares is [(six corners (x, y, u, v), z), ...]."""
+    corners = [(x, y, z, u, v) for six, z in squares for x, y, u, v in six]
+    lines = [f"v {x} {y} {z}" for x, y, z, _, _ in corners] + [f"vt {u} {v}" for *_, u, v in corners]
+    lines += [f"f {i}/{i} {i + 1}/{i + 1} {i + 2}/{i + 2}" for i in range(1, len(corners) + 1, 3)]
+    path.write_text("\n".join(lines) + "\n")
+
+
 def _quad(path) -> None:
     """A 2 x 2 square facing +z, uv [0, 1]^2: a user's map reaches every edge of it."""
-    corners = [(-1, -1, 0, 0), (1, -1, 1, 0), (1, 1, 1, 1), (-1, -1, 0, 0), (1, 1, 1, 1), (-1, 1, 0, 1)]
-    lines = [f"v {x} {y} 0" for x, y, _, _ in corners] + [f"vt {u} {v}" for _, _, u, v in corners]
-    lines += ["f 1/1 2/2 3/3", "f 4/4 5/5 6/6"]
-    path.write_text("\n".join(lines) + "\n")
+    _squares(path, [(SQUARE, 0)])
 
 
 def _hits_against_the_oracle(render, scene: dict, faces: list[int]):
@@ -255,16 +263,13 @@ def test_the_depth_buffer_holds_the_hit_a_surface_inside_the_engraving_shows_thr
     depth = np.zeros((64, 64))
     depth[20:44, 16:48] = 1.0                                     # one engraved box, blurred by the load
     _write_map(tmp_path / "box.png", (depth * 65535).astype(np.uint16))
-    a = [(-1, -1, 0, 0), (1, -1, 1, 0), (1, 1, 1, 1), (-1, -1, 0, 0), (1, 1, 1, 1), (-1, 1, 0, 1)]
-    b = [(0.8 * x, 0.8 * y, 0.02, 0.02) for x, y, _, _ in a]      # one uv where the map is 0: a flat square
-    lines = [f"v {x} {y} 0" for x, y, _, _ in a] + [f"v {x} {y} -0.1" for x, y, _, _ in b]
-    lines += [f"vt {u} {v}" for _, _, u, v in a + b]
-    lines += [f"f {i}/{i} {i + 1}/{i + 1} {i + 2}/{i + 2}" for i in (1, 4, 7, 10)]
-    (tmp_path / "two.obj").write_text("\n".join(lines) + "\n")
+    under = [(0.8 * x, 0.8 * y, 0.02, 0.02) for x, y, _, _ in SQUARE]   # one uv where the map is 0: a flat square
+    _squares(tmp_path / "two.obj", [(SQUARE, 0), (under, -0.1)])
     mesh = read_mesh(tmp_path / "two.obj")
     positions = mesh.world_positions()
     gap = positions[0, 2] - positions[6, 2]                     # the second square's depth under the first
-    centre, half = positions[6:, :2].mean(axis=0), 0.95 * np.abs(positions[6:, :2] - positions[6:, :2].mean(0)).max()
+    centre = positions[6:, :2].mean(axis=0)
+    half = 0.95 * np.abs(positions[6:, :2] - centre).max()
     scene = {"effects": ["pixelrelief"], "samples": 1, "size": [112, 112], "mesh": str(tmp_path / "two.obj"),
              "textures": {"pixel_relief": str(tmp_path / "box.png")}, "pixelrelief": {"scale": float(-2 * gap)},
              "camera": {"eye": [0.5, -0.7, 2.6], "target": [0.0, 0.0, 0.0], "fov_y": 50.0, "depth": depth_mode}}
