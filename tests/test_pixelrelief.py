@@ -185,6 +185,26 @@ def test_a_map_of_zeros_is_the_flat_frame(render, renderer, tmp_path):
     assert np.abs(d_flat[fin] - d_got[fin]).max() < 1e-5
 
 
+@pytest.mark.parametrize("effect", ["pixelrelief", "displacement", "meshrelief"])
+def test_a_level_map_leaves_the_face_s_normal_exactly(render, tmp_path, effect):
+    """A map of one height has a zero gradient everywhere: each technique's per-pixel normal (read from the
+    map's encoded gradient, vkd20.relief.heightfield.with_gradient) is the face's own, to float rounding.
+    A decode half a 16-bit code off (0.5 for the 32768 that encodes zero) tilts it by ~1e-4 at this size."""
+    obj = tmp_path / "square.obj"
+    _quad(obj)
+    _write_map(tmp_path / "level.png", np.full((1024, 1024), 20000, np.uint16))
+    key = {"pixelrelief": "pixel_relief", "displacement": "displacement", "meshrelief": "relief_mesh"}[effect]
+    res = render({"mesh": str(obj), "effects": [effect], "view": "normal", "samples": 1, "size": [64, 64],
+                  "textures": {key: str(tmp_path / "level.png")},
+                  "camera": {"eye": [1.0, -1.5, 2.5], "target": [0.0, 0.0, 0.0], "fov_y": 60.0}})
+    covered = res.image[..., 3] > 0.5
+    n = res.image[..., :3][covered] * 2.0 - 1.0
+    assert covered.sum() > 1000
+    err = np.abs(n - [0.0, 0.0, 1.0])
+    # pixelrelief's frame is the screen derivatives' Jacobian: float rounding up to ~1.2e-5 at single pixels
+    assert err.max() < 3e-5 and err.mean() < 3e-6, (err.max(), err.mean())
+
+
 def test_scale_zero_is_the_flat_frame(render):
     flat = render(FLAT, precision="8bit").pixels
     got = render({**FLAT, "effects": ["texture", "envmap", "pixelrelief"], "pixelrelief": {"scale": 0.0}},

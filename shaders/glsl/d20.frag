@@ -28,13 +28,18 @@ layout(location = 7) in vec3 fTanView;
 #ifdef VERTEX_COLOR
 layout(location = 8) in vec4 fColor;       // glTF COLOR_0: multiplies the base colour and its alpha
 #endif
+// A relief map's gradient (G and B of its RGBA16 texel, vkd20/relief/heightfield.py with_gradient), as dh per
+// texel: the encoder writes 32768 + 2 (h[x+1] - h[x-1]), so zero is 32768 / 65535, not 0.5 (half a code off
+// tilted every per-pixel normal by ~1e-4 on a 1024-texel map, the same way on every flat face).
+vec2 relief_gradient(vec4 texel) { return (texel.gb - 32768.0 / 65535.0) * 0.25; }
+
 #ifdef PIXEL_NORMALS
 #ifndef JACOBIAN_DERIVATIVES
 layout(location = 4) in vec3 fJacU;       // d(world position)/du of the base surface, from the TES
 layout(location = 5) in vec3 fJacV;
 #endif
 // RGBA16_UNORM: r height (Gaussian-filtered at load), g and b its gradient per texel, encoded at load
-// (vkd20/effects/displacement.py with_gradient: 0.5 + 4 dh).
+// (vkd20/relief/heightfield.py with_gradient: 32768 / 65535 + 4 dh, read by relief_gradient).
 layout(set = 0, binding = 4) uniform sampler2D displacement_map;
 
 // The displaced surface is S(u, v) = P(u, v) + s h(u, v) N, so dS/du = Pu + s h_u N and dS/dv = Pv + s h_v N:
@@ -51,7 +56,7 @@ vec3 displaced_normal(vec3 n, vec2 uv) {
     vec3 fJacV = det != 0.0 ? (dpy * dux.x - dpx * duy.x) / det : vec3(0.0);
 #endif
     vec2 size = vec2(textureSize(displacement_map, 0));
-    vec2 g = (textureLod(displacement_map, uv, 0.0).gb - 0.5) * 0.25;   // dh per texel
+    vec2 g = relief_gradient(textureLod(displacement_map, uv, 0.0));    // dh per texel
     float hu = g.x * size.x;                                            // dh per unit of u
     float hv = g.y * size.y;
     float s = u.tess.z;    // the model is rigid (identity here), so object units are world units

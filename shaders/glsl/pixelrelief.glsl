@@ -141,7 +141,7 @@ ReliefHit pixel_relief(vec3 n) {
     r.pos = fWorldPos + v * (z / vn);
     // the surface normal at the hit, from the map's gradient, as displacement's per-pixel normals
     // (the bilinear patch's own gradient, at no fetch, was measured: facets, 1.5x the FLIP close up)
-    vec2 grad = (textureLod(relief_map, r.uv, 0.0).gb - 0.5) * 0.25 * size;     // dh per unit of u and v
+    vec2 grad = relief_gradient(textureLod(relief_map, r.uv, 0.0)) * size;     // dh per unit of u and v
     vec3 m = cross(pu + PR_SCALE * grad.x * n, pv + PR_SCALE * grad.y * n);
     float len2 = dot(m, m);
     m = len2 > 0.0 ? m * inversesqrt(len2) : n;

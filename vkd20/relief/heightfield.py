@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 # Per-pixel normals read the map's gradient, precomputed at load beside the height (one tap per fragment
-# instead of four): G and B hold 0.5 + GRADIENT_GAIN * dh per texel (central differences), A is unused.
+# instead of four): G and B hold 32768 + GRADIENT_GAIN * 65535 * dh per texel (central differences), so a zero
+# gradient is a code of its own (the shaders' relief_gradient subtracts 32768 / 65535, not 0.5); A is unused.
 GRADIENT_GAIN = 4.0
 
 
@@ -34,8 +35,9 @@ def height_gradient(height: np.ndarray, dtype=np.float64, at=None) -> tuple[np.n
 def with_gradient(height: np.ndarray) -> np.ndarray:
     """uint16 heights (H, W) -> RGBA16: height, encoded d/dx and d/dy in texel units, 0xffff.
 
-    (0.5 + GRADIENT_GAIN * dh) * 65535 with dh = (h[x+1] - h[x-1]) / (2 * 65535) is 32767.5 + 2 (h[x+1] -
-    h[x-1]) for GAIN 4: exact in int32 arithmetic, halves rounded up, clamped to the 16 bits.
+    32768 + GRADIENT_GAIN * 65535 * dh with dh = (h[x+1] - h[x-1]) / (2 * 65535) is 32768 + 2 (h[x+1] - h[x-1])
+    for GAIN 4: exact in int32 arithmetic, clamped to the 16 bits; zero is 32768, which the shaders decode as
+    zero (d20.frag relief_gradient), so a flat face keeps its own normal.
     """
     assert GRADIENT_GAIN == 4.0        # the integer form below is that gain's
     out = np.empty(height.shape + (4,), np.uint16)
