@@ -95,7 +95,11 @@ def _camera_rows(renderer, base, cam_name: str, cfgs, rounds: int, warmup: int) 
     for name, s in scenes:
         res = last[name]
         ss = name == SUPERSAMPLED
-        test = srgb(downsample(renderer.render(s).image, 2)) if ss else res.rgba8[..., :3].astype("float32") / 255.0
+        # the supersampled row rounded to 8 bits like every other row: against the float reference the rounding
+        # is most of an 8-bit image's FLIP (it takes the supersampled 0.0028 to 0.0129 at the 80-degree close-up
+        # at 800x800, where one ray per pixel is 0.0148)
+        test = (np.round(srgb(downsample(renderer.render(s).image, 2)) * 255.0) / 255.0 if ss
+                else res.rgba8[..., :3].astype("float32") / 255.0)
         row = {"camera": cam_name, "size": f"{size[0]}x{size[1]}", "config": name,
                "gpu_ms": statistics.median(gpu[name]), "over_flat": statistics.median(ratio[name]),
                "fragments_over_flat": res.sidecar["pipeline_statistics"]["fragment_shader_invocations"] / frags_flat,
