@@ -15,6 +15,7 @@ import statistics
 
 import numpy as np
 
+from vkd20.colour import to_u8
 from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import (
     StudyRun,
@@ -98,8 +99,8 @@ def _camera_rows(renderer, base, cam_name: str, cfgs, rounds: int, warmup: int) 
         # the supersampled row rounded to 8 bits like every other row: against the float reference the rounding
         # is most of an 8-bit image's FLIP (it takes the supersampled 0.0028 to 0.0129 at the 80-degree close-up
         # at 800x800, where one ray per pixel is 0.0148)
-        test = (np.round(srgb(downsample(renderer.render(s).image, 2)) * 255.0) / 255.0 if ss
-                else res.rgba8[..., :3].astype("float32") / 255.0)
+        eight_bit = to_u8(srgb(downsample(renderer.render(s).image, 2))) if ss else res.rgba8[..., :3]
+        test = eight_bit.astype("float32") / 255.0
         row = {"camera": cam_name, "size": f"{size[0]}x{size[1]}", "config": name,
                "gpu_ms": statistics.median(gpu[name]), "over_flat": statistics.median(ratio[name]),
                "fragments_over_flat": res.sidecar["pipeline_statistics"]["fragment_shader_invocations"] / frags_flat,
