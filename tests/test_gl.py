@@ -54,6 +54,21 @@ def test_gl_float_path_and_msaa_agree_too(gl, renderer):
     assert flip_error(b.rgba8[..., :3] / 255.0, a.rgba8[..., :3] / 255.0) <= 0.01
 
 
+def test_gl_draws_pixelrelief_s_rim_rays_as_vulkan_does(gl, renderer):
+    """The rim rays' loop (d20.frag main()) from the same GLSL: at a close-up that magnifies the map the two
+    APIs agree as closely as without them, and both change the same image the same way."""
+    from vkd20.studies.convergence import close_up_camera
+
+    base = with_overrides(load_scene("full"), size=[256, 256], samples=1, camera=close_up_camera(80, 1.2))
+    rim = with_overrides(base, **{"pixelrelief.rim_rays": True})
+    a, b = gl.render(rim, precision="8bit"), renderer.render(rim, precision="8bit")
+    assert flip_error(b.rgba8[..., :3] / 255.0, a.rgba8[..., :3] / 255.0) <= 0.005
+    changed_vk = np.abs(b.rgba8.astype(int) - renderer.render(base, precision="8bit").rgba8).max(axis=-1) > 0
+    changed_gl = np.abs(a.rgba8.astype(int) - gl.render(base, precision="8bit").rgba8).max(axis=-1) > 0
+    assert changed_vk.sum() > 100
+    assert (changed_vk == changed_gl).mean() > 0.999, ((changed_vk != changed_gl).sum(), changed_vk.sum())
+
+
 def test_the_lab_texture_unit_question_in_gl(gl):
     # GL_MAX_TEXTURE_IMAGE_UNITS per stage, GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS over all stages
     assert gl.get_integer(GL_MAX_TEXTURE_IMAGE_UNITS) >= 16

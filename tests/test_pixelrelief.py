@@ -343,3 +343,40 @@ def test_the_effect_is_in_the_registry_and_excludes_the_other_relief_techniques(
 ])
 def test_bad_pixelrelief_keys_are_one_line_errors(tmp_path, capsys, toml, expect):
     assert_scene_fails(tmp_path, capsys, toml, expect)
+
+
+def test_rim_rays_change_only_pixels_at_occluding_rims_of_magnified_views(renderer):
+    """pixelrelief.rim_rays: four more rays only where the hit's distance jumps inside a 2x2 quad and the view
+    magnifies the map. At the default camera (no pixel magnifies it) the image is the one without them, bit for
+    bit; at two close-ups some pixels change, every one of them next to a jump in the depth readback (several
+    times the die's median step between neighbours), and the depth readback itself does not change (the pixel's
+    own ray alone writes it)."""
+    for cam in (None, 0, 80):
+        base = with_overrides(load_scene("full"), size=[256, 256])
+        if cam is not None:
+            base = with_overrides(base, camera=close_up_camera(cam, 1.2))
+        rim = with_overrides(base, **{"pixelrelief.rim_rays": True})
+        off = renderer.render(base, precision="8bit").rgba8.astype(int)
+        on = renderer.render(rim, precision="8bit").rgba8.astype(int)
+        depth, depth_rim = renderer.render(base, depth=True).depth, renderer.render(rim, depth=True).depth
+        assert np.array_equal(np.isfinite(depth), np.isfinite(depth_rim))
+        die = np.isfinite(depth)
+        assert np.array_equal(depth[die], depth_rim[die])
+        changed = np.abs(on - off).max(axis=-1) > 0
+        if cam is None:
+            assert not changed.any(), changed.sum()
+            continue
+        assert changed.sum() > 100, (cam, changed.sum())
+        d = np.where(die, depth, 0.0)
+        step = np.zeros_like(d)                     # the largest depth step to a 4-neighbour, then widened by 1 px
+        for axis in (0, 1):
+            g = np.abs(np.diff(d, axis=axis))
+            lo = [slice(None)] * 2
+            hi = [slice(None)] * 2
+            lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+            step[tuple(lo)] = np.maximum(step[tuple(lo)], g)
+            step[tuple(hi)] = np.maximum(step[tuple(hi)], g)
+        near = step.copy()
+        for shift in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            near = np.maximum(near, np.roll(step, shift, axis=(0, 1)))
+        assert near[changed].min() > 2.5 * np.median(step[die]), (cam, near[changed].min(), np.median(step[die]))

@@ -187,7 +187,43 @@ layout(constant_id = 31) const float ALPHA_CUTOFF = 0.0;   // material.alpha_cut
 layout(constant_id = 32) const int ALPHA_BLEND = 0;        // material.alpha_blend (BLEND: the alpha is written)
 layout(constant_id = 33) const int LIGHT_COUNT = 0;        // the model's punctual lights pbr draws (light0..3)
 
-void main() {
+// Lookups whose footprint comes from screen derivatives of what the relief moved (the reflection vector, the
+// shifted uv). With rim rays (pixelrelief.rim_rays) a pixel's later rays run inside a loop that only some lanes
+// of a block take, where derivatives are undefined: those rays use the footprint the pixel's own (first) ray
+// measured. Without rim rays the plain implicit lookups compile (a constant decides).
+#ifdef PIXELRELIEF
+vec3 pr_env_dx = vec3(0.0), pr_env_dy = vec3(0.0);
+vec2 pr_uv_dx = vec2(0.0), pr_uv_dy = vec2(0.0);
+#endif
+#ifdef ENVMAP
+vec3 environment_at(vec3 r, bool first) {
+#ifdef PIXELRELIEF
+    if (PR_RIM_RAYS > 0) {
+        vec3 rx = dFdx(r), ry = dFdy(r);
+        pr_env_dx = first ? rx : pr_env_dx;
+        pr_env_dy = first ? ry : pr_env_dy;
+        return textureGrad(environment, r, pr_env_dx, pr_env_dy).rgb;
+    }
+#endif
+    return texture(environment, r).rgb;
+}
+#endif
+vec4 shifted_texture(sampler2D map, vec2 uv, bool first) {
+#ifdef PIXELRELIEF
+    if (PR_RIM_RAYS > 0) {
+        vec2 ux = dFdx(uv), uy = dFdy(uv);
+        pr_uv_dx = first ? ux : pr_uv_dx;
+        pr_uv_dy = first ? uy : pr_uv_dy;
+        return textureGrad(map, uv, pr_uv_dx, pr_uv_dy);
+    }
+#endif
+    return texture(map, uv);
+}
+
+// One shaded point of the pixel: what main() was before rim rays. offset: the ray's place in the pixel, in
+// pixels from its centre (pixelrelief's rim rays; 0 everywhere else); first: the pixel's own ray, which alone
+// writes the depth and decides a masked material's discard.
+vec4 shade(vec2 offset, bool first) {
     // glTF's doubleSided (material.double_sided): no face is culled, and a back face is lit as the Khronos
     // Sample Viewer lights it, its normal and tangent frame reversed.
     float side = (DOUBLE_SIDED == 0 || gl_FrontFacing) ? 1.0 : -1.0;
@@ -203,10 +239,11 @@ void main() {
     n = relief.normal;
 #endif
 #ifdef PIXELRELIEF
-    ReliefHit relief = pixel_relief(n);      // writes gl_FragDepth
+    ReliefHit relief = pixel_relief(n, offset, first);      // the first ray writes gl_FragDepth
     uv = relief.uv;
     P = relief.pos;
     n = relief.normal;
+    if (first) pr_first_distance = length(P - u.eye.xyz);
 #endif
     vec3 tangent = vec3(0.0);
 #ifdef NORMALMAP
@@ -263,31 +300,29 @@ void main() {
     albedo *= fColor.rgb;
     alpha *= fColor.a;
 #endif
-    if (ALPHA_CUTOFF > 0.0 && alpha < ALPHA_CUTOFF) discard;      // glTF alphaMode MASK
+    if (first && ALPHA_CUTOFF > 0.0 && alpha < ALPHA_CUTOFF) discard;      // glTF alphaMode MASK (the pixel's own ray decides)
     // BLEND: the pipeline's blend state mixes by this alpha; every other mode is opaque (glTF ignores alpha)
     float coverage = ALPHA_BLEND != 0 ? alpha : 1.0;
 
     int view = u.modes.x;
-    if (view == 1) { outColor = vec4(albedo, coverage); return; }
-    if (view == 2) { outColor = vec4(n * 0.5 + 0.5, 1.0); return; }
-    if (view == 3) { outColor = vec4(uv, 0.0, 1.0); return; }
+    if (view == 1) return vec4(albedo, coverage);
+    if (view == 2) return vec4(n * 0.5 + 0.5, 1.0);
+    if (view == 3) return vec4(uv, 0.0, 1.0);
     if (view == 4) {
         float z = -(u.view * vec4(P, 1.0)).z;
         // linear from near (0) to far (1); with an infinite far plane 1 - near / z, 1 at infinity
         float d = u.modes.z != 0 ? z : u.depth_range.z > 0.5 ? 1.0 - u.depth_range.x / z
                 : (z - u.depth_range.x) / (u.depth_range.y - u.depth_range.x);
-        outColor = vec4(d, d, d, 1.0);
-        return;
+        return vec4(d, d, d, 1.0);
     }
-    if (view == 5) { outColor = vec4(tangent * 0.5 + 0.5, 1.0); return; }
+    if (view == 5) return vec4(tangent * 0.5 + 0.5, 1.0);
     if (view == 6) {          // the relief ray's loop turns over pixelrelief.max_steps (1: it ran out); 0 without
 #ifdef PIXELRELIEF
         float steps = relief.steps / float(PR_MAX_STEPS);
 #else
         float steps = 0.0;
 #endif
-        outColor = vec4(steps, steps, steps, 1.0);
-        return;
+        return vec4(steps, steps, steps, 1.0);
     }
 
     vec3 v = normalize(u.eye.xyz - P);
@@ -296,7 +331,7 @@ void main() {
     // glTF's BRDF under the scene's light (irradiance light_color, no falloff), world space
     float metallic = u.pbr.x, roughness = u.pbr.y, occlusion = 1.0;
 #ifdef ORM
-    vec3 orm = texture(orm_map, uv).rgb;      // glTF's factors times the maps; occlusion for indirect light only
+    vec3 orm = shifted_texture(orm_map, uv, first).rgb;      // glTF's factors times the maps; occlusion for indirect light only
     metallic *= orm.b;
     roughness *= orm.g;
     occlusion = 1.0 + u.pbr.z * (orm.r - 1.0);
@@ -327,12 +362,42 @@ void main() {
 #ifdef ENVMAP        // (with PBR the environment is ibl's light, not a mirror mix)
     // World-space reflection of the view ray: the environment stays put while the camera orbits.
     vec3 r = reflect(-v, n);
-    color = mix(color, texture(environment, r).rgb, u.material.z);
+    color = mix(color, environment_at(r, first), u.material.z);
 #endif
 #endif
     vec3 emission = u.emission.rgb;
 #ifdef EMISSIVE_MAP
-    emission *= texture(emissive_map, uv).rgb;            // emissiveFactor x strength x the texture
+    emission *= shifted_texture(emissive_map, uv, first).rgb;            // emissiveFactor x strength x the texture
 #endif
-    outColor = vec4(color + emission, coverage);     // glTF's emission, added after the lighting
+    return vec4(color + emission, coverage);     // glTF's emission, added after the lighting
+}
+
+void main() {
+#ifdef PIXELRELIEF
+    // pixelrelief.rim_rays: where the hit's distance jumps between the pixels of a 2x2 quad by more than
+    // PR_RIM_JUMP pixel widths (an occluding rim inside the pixel's footprint) and the view magnifies the map,
+    // the pixel is the mean of PR_RIM_RAYS more rays at (+-1/4, +-1/4) px: the antialiasing MSAA gives the
+    // tessellated surface's rims. On llvmpipe a loop ends once every lane of a 4x4 block is done, but its body
+    // always runs once: so the pixel's own ray is the first turn of a do-while loop, and a block with no rim
+    // pixel pays nothing for the rim rays (a `for` of 0 or 4 turns after it ran one masked turn everywhere:
+    // docs/tessellation.md, "Rim rays").
+    vec4 own = vec4(0.0), sum = vec4(0.0);
+    int k = 0, rays = 1;
+    do {
+        vec2 o = vec2((k & 1) != 0 ? 0.25 : -0.25, (k & 2) != 0 ? 0.25 : -0.25);
+        vec4 c = shade(k == 0 ? vec2(0.0) : o, k == 0);
+        if (k == 0) {
+            float jump = max(abs(dFdx(pr_first_distance)), abs(dFdy(pr_first_distance)));
+            bool rim = PR_RIM_RAYS > 0 && u.modes.x == 0 && pr_magnified && jump > PR_RIM_JUMP * pr_pixel_width;
+            own = c;
+            rays = rim ? 1 + PR_RIM_RAYS : 1;
+        } else {
+            sum += c;
+        }
+        ++k;
+    } while (k < rays);
+    outColor = rays > 1 ? sum / float(PR_RIM_RAYS) : own;
+#else
+    outColor = shade(vec2(0.0), true);
+#endif
 }

@@ -19,6 +19,13 @@ layout(set = 0, binding = 6) uniform sampler2D relief_map;
 layout(constant_id = 20) const float PR_SCALE = -0.1;     // s, world units (GPU units here; negative: engraved)
 layout(constant_id = 21) const int PR_START_LEVEL = 3;    // the level a ray starts at
 layout(constant_id = 22) const int PR_MAX_STEPS = 96;     // loop turns at most
+layout(constant_id = 23) const int PR_RIM_RAYS = 0;       // more rays where a rim crosses the pixel: 0 or 4 (main())
+const float PR_RIM_JUMP = 4.0;                             // the jump in the hit's distance that is a rim, in pixels
+
+// What the pixel's own ray leaves for main()'s rim test: its hit's distance from the eye, the pixel's width
+// across the view ray (world units) and whether the view magnifies the map (a texel wider than a pixel)
+float pr_first_distance = 0.0, pr_pixel_width = 0.0;
+bool pr_magnified = false;
 
 #if defined(RELIEF_DEPTH_LESS)
 layout(depth_less) out float gl_FragDepth;
@@ -50,17 +57,22 @@ float pr_first_root(float a, float b, float c, float tmax) {
 vec4 pr_corners(vec2 c, vec2 inv_size) { return textureGather(relief_map, (c + 1.0) * inv_size, 0); }
 bool pr_flat(vec4 g) { return max(max(g.x, g.y), max(g.z, g.w)) == 0.0; }
 
-ReliefHit pixel_relief(vec3 n) {
-    ReliefHit r = ReliefHit(fTexCoord, fWorldPos, n, 0.0);
+// The ray through the pixel at `offset` pixels from its centre (0: the pixel's own ray, which writes the depth:
+// `first`). The frame comes from screen derivatives of the interpolants, the same in every lane of a quad
+// whatever a loop around this does.
+ReliefHit pixel_relief(vec3 n, vec2 offset, bool first) {
     vec3 dpx = dFdx(fWorldPos), dpy = dFdy(fWorldPos);
     vec2 dux = dFdx(fTexCoord), duy = dFdy(fTexCoord);
+    vec3 face_pos = fWorldPos + dpx * offset.x + dpy * offset.y;      // on the face; at the offset to first order
+    vec2 face_uv = fTexCoord + dux * offset.x + duy * offset.y;
+    ReliefHit r = ReliefHit(face_uv, face_pos, n, 0.0);
     float det = dux.x * duy.y - dux.y * duy.x;
     vec3 pu = vec3(0.0), pv = vec3(0.0);
     if (abs(det) > 1e-20) {
         pu = (dpx * duy.y - dpy * dux.y) / det;       // [Pu Pv] [dux duy] = [dpx dpy], exact on a flat face
         pv = (dpy * dux.x - dpx * duy.x) / det;
     }
-    vec3 to_face = fWorldPos - u.eye.xyz;
+    vec3 to_face = face_pos - u.eye.xyz;
     float inv_len = inversesqrt(dot(to_face, to_face));
     vec3 v = to_face * inv_len;
     float vn = min(dot(v, n), -1e-4);                 // edge-on or from behind: the steepest ray there is
@@ -73,7 +85,7 @@ ReliefHit pixel_relief(vec3 n) {
     float top = max(PR_SCALE, 0.0), height = abs(PR_SCALE);
     // z(d) = top - height d, uv(d) = uv + duv_dz z(d): in cell space X(d) = X0 + dX d
     vec2 size = vec2(textureSize(relief_map, 0)), inv_size = 1.0 / size;
-    vec2 X0 = (fTexCoord + duv_dz * top) * size - 0.5;
+    vec2 X0 = (face_uv + duv_dz * top) * size - 0.5;
     vec2 dX = -duv_dz * height * size;
     vec2 nudge = sign(dX) * (1.0 / 512.0);            // a point on a cell's border belongs to the cell ahead
     vec2 ahead = step(0.0, dX);                       // 1 where the ray moves towards +X
@@ -137,8 +149,8 @@ ReliefHit pixel_relief(vec3 n) {
     if (quad.x > 0.0) hit += pr_first_root(quad.z, quad.y, quad.x, quad.w);
     r.steps = float(i);
     float z = top - height * clamp(hit, 0.0, 1.0);
-    r.uv = fTexCoord + duv_dz * z;
-    r.pos = fWorldPos + v * (z / vn);
+    r.uv = face_uv + duv_dz * z;
+    r.pos = face_pos + v * (z / vn);
     // the surface normal at the hit, from the map's gradient, as displacement's per-pixel normals
     // (the bilinear patch's own gradient, at no fetch, was measured: facets, 1.5x the FLIP close up)
     vec2 grad = relief_gradient(textureLod(relief_map, r.uv, 0.0)) * size;     // dh per unit of u and v
@@ -158,6 +170,10 @@ ReliefHit pixel_relief(vec3 n) {
     // the hit: the flat frame's normal and depth exactly (a select: llvmpipe's `if`s do not branch, and a
     // loop of 0 or 1 turns around the work above measured slower than doing it everywhere).
     r.normal = flat_hit ? n : m;
-    gl_FragDepth = flat_hit ? gl_FragCoord.z : u.depth_range.w > 0.5 ? 0.5 * ndc + 0.5 : ndc;
+    if (first) {
+        gl_FragDepth = flat_hit ? gl_FragCoord.z : u.depth_range.w > 0.5 ? 0.5 * ndc + 0.5 : ndc;
+        pr_pixel_width = max(length(dpx - dot(dpx, v) * v), length(dpy - dot(dpy, v) * v));
+        pr_magnified = min(length(dux * size), length(duy * size)) < 1.0;
+    }
     return r;
 }

@@ -20,6 +20,9 @@ GL -> Vulkan: one texture with a hand-made mip chain read with texelFetch per le
 four corners of a cell in one fetch), gl_FragDepth (from gl_FragCoord and the eye's clip position u.eye_clip:
 clip space is affine along the ray) with a conservative-depth layout (SPIR-V's DepthLess / DepthGreater
 execution mode), the loop bounds as specialization constants.
+With rim_rays, a pixel where an occluding rim crosses a magnified view casts four more rays (main() in
+d20.frag): on llvmpipe they are the later turns of a do-while loop whose first turn is the pixel's own ray, so a
+4x4 block without a rim pixel pays nothing for them (docs/tessellation.md, "Rim rays").
 Scene keys: textures.pixel_relief, [pixelrelief]. Shader: PIXELRELIEF in d20.frag (pixelrelief.glsl).
 """
 
@@ -31,7 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vkd20.assets.files import file_stamp
-from vkd20.checks import in_range, length_check, string_check
+from vkd20.checks import bool_check, in_range, length_check, string_check
 from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.gpu.spec import BindingSpec
 
@@ -39,6 +42,7 @@ if TYPE_CHECKING:
     from vkd20.scene.schema import Scene
 
 MAX_STEPS = 1024
+RIM_RAYS = 4               # pixelrelief.glsl PR_RIM_RAYS with rim_rays on (main() in d20.frag places them)
 
 
 @dataclass(frozen=True)
@@ -49,10 +53,15 @@ class PixelRelief:
     sigma: float = 1.0         # texels: the Gaussian applied at load, as displacement's default
     start_level: int = 3       # the quadtree level a ray starts at (8 x 8 cells); bench --study pixelrelief
     max_steps: int = 96        # loop turns at most (one cell and one node each); --view steps shows them
+    # Four more rays per pixel where an occluding rim crosses it and the view magnifies the map (close-ups):
+    # the rims' antialiasing that 4x MSAA gives the tessellated surface. Off by default: it buys FLIP at the
+    # close-ups at 0.1-0.4x of the flat frame's time there (bench --study pixelrelief), nothing at the default
+    # camera, where no pixel magnifies the map.
+    rim_rays: bool = False
 
 
 CHECKS = {"scale": length_check, "sigma": in_range(0, 64), "start_level": in_range(0, 15, integer=True),
-          "max_steps": in_range(1, MAX_STEPS, integer=True)}
+          "max_steps": in_range(1, MAX_STEPS, integer=True), "rim_rays": bool_check}
 
 
 def paths(scene: Scene):
@@ -149,7 +158,8 @@ def sampler(scene: Scene):
 
 def specialization(scene: Scene):
     p = scene.pixelrelief
-    return (("fragment", ((20, "f", p.scale), (21, "i", p.start_level), (22, "i", p.max_steps))),)
+    return (("fragment", ((20, "f", p.scale), (21, "i", p.start_level), (22, "i", p.max_steps),
+                          (23, "i", RIM_RAYS if p.rim_rays else 0))),)
 
 
 def check(scene: Scene, origin: str) -> None:

@@ -48,6 +48,7 @@ def configs(quick: bool) -> list[tuple[str, dict]]:
         out.append((f"pixelrelief start_level {start}", {"effects": PIXEL, "pixelrelief.start_level": start}))
     for steps in (16,) if quick else (8, 16, 32, 256):
         out.append((f"pixelrelief max_steps {steps}", {"effects": PIXEL, "pixelrelief.max_steps": steps}))
+    out.append(("pixelrelief rim_rays", {"effects": PIXEL, "pixelrelief.rim_rays": True}))
     out += [("relief mesh (CPU)", {"effects": ["texture", "envmap", "meshrelief"]}),
             ("displacement (tessellated)", {"effects": ["texture", "envmap", "displacement"]}),
             # every pixel's ray and shading at 2 x 2 points (rendered at twice the size, averaged down): what
