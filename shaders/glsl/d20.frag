@@ -300,7 +300,8 @@ vec4 shade(vec2 offset, bool first) {
     albedo *= fColor.rgb;
     alpha *= fColor.a;
 #endif
-    if (first && ALPHA_CUTOFF > 0.0 && alpha < ALPHA_CUTOFF) discard;      // glTF alphaMode MASK (the pixel's own ray decides)
+    // glTF alphaMode MASK; the pixel's own ray decides
+    if (first && ALPHA_CUTOFF > 0.0 && alpha < ALPHA_CUTOFF) discard;
     // BLEND: the pipeline's blend state mixes by this alpha; every other mode is opaque (glTF ignores alpha)
     float coverage = ALPHA_BLEND != 0 ? alpha : 1.0;
 
@@ -331,7 +332,8 @@ vec4 shade(vec2 offset, bool first) {
     // glTF's BRDF under the scene's light (irradiance light_color, no falloff), world space
     float metallic = u.pbr.x, roughness = u.pbr.y, occlusion = 1.0;
 #ifdef ORM
-    vec3 orm = shifted_texture(orm_map, uv, first).rgb;      // glTF's factors times the maps; occlusion for indirect light only
+    // glTF's factors times the maps; occlusion for indirect light only
+    vec3 orm = shifted_texture(orm_map, uv, first).rgb;
     metallic *= orm.b;
     roughness *= orm.g;
     occlusion = 1.0 + u.pbr.z * (orm.r - 1.0);
@@ -376,15 +378,17 @@ void main() {
 #ifdef PIXELRELIEF
     // pixelrelief.rim_rays: where the hit's distance jumps between the pixels of a 2x2 quad by more than
     // PR_RIM_JUMP pixel widths (an occluding rim inside the pixel's footprint) and the view magnifies the map,
-    // the pixel is the mean of PR_RIM_RAYS more rays at (+-1/4, +-1/4) px: the antialiasing MSAA gives the
-    // tessellated surface's rims. On llvmpipe a loop ends once every lane of a 4x4 block is done, but its body
-    // always runs once: so the pixel's own ray is the first turn of a do-while loop, and a block with no rim
-    // pixel pays nothing for the rim rays (a `for` of 0 or 4 turns after it ran one masked turn everywhere:
-    // docs/tessellation.md, "Rim rays").
+    // the pixel is the mean of PR_RIM_RAYS more rays at 4x MSAA's sample positions: the antialiasing that MSAA
+    // gives the tessellated surface's rims. On llvmpipe a loop ends once every lane of a 4x4 block is done, but
+    // its body always runs once: so the pixel's own ray is the first turn of a do-while loop, and a block with
+    // no rim pixel pays nothing for the rim rays (a `for` of 0 or 4 turns after it ran one masked turn
+    // everywhere: docs/tessellation.md, "Rim rays").
     vec4 own = vec4(0.0), sum = vec4(0.0);
     int k = 0, rays = 1;
     do {
-        vec2 o = vec2((k & 1) != 0 ? 0.25 : -0.25, (k & 2) != 0 ? 0.25 : -0.25);
+        // the rotated grid of 4x MSAA's standard sample positions, from the pixel's centre
+        vec2 o = k == 1 ? vec2(-0.125, -0.375) : k == 2 ? vec2(0.375, -0.125) : k == 3 ? vec2(-0.375, 0.125)
+               : vec2(0.125, 0.375);
         vec4 c = shade(k == 0 ? vec2(0.0) : o, k == 0);
         if (k == 0) {
             float jump = max(abs(dFdx(pr_first_distance)), abs(dFdy(pr_first_distance)));

@@ -54,9 +54,10 @@ class PixelRelief:
     start_level: int = 3       # the quadtree level a ray starts at (8 x 8 cells); bench --study pixelrelief
     max_steps: int = 96        # loop turns at most (one cell and one node each); --view steps shows them
     # Four more rays per pixel where an occluding rim crosses it and the view magnifies the map (close-ups):
-    # the rims' antialiasing that 4x MSAA gives the tessellated surface. Off by default: it buys FLIP at the
-    # close-ups at 0.1-0.4x of the flat frame's time there (bench --study pixelrelief), nothing at the default
-    # camera, where no pixel magnifies the map.
+    # the rims' antialiasing that 4x MSAA gives the tessellated surface. Off by default: it buys FLIP below the
+    # tessellated surface's at every close-up for up to 0.6x more of the flat frame's time (the 80-degree one;
+    # bench --study pixelrelief), over the 1.6x target there, and changes nothing at the default camera, where
+    # no pixel magnifies the map.
     rim_rays: bool = False
 
 
