@@ -383,6 +383,10 @@ void main() {
     // its body always runs once: so the pixel's own ray is the first turn of a do-while loop, and a block with
     // no rim pixel pays nothing for the rim rays (a `for` of 0 or 4 turns after it ran one masked turn
     // everywhere: docs/tessellation.md, "Rim rays").
+    if (PR_RIM_RAYS == 0) {      // a constant: without rim rays no loop is compiled (it counted 2% at 80 degrees)
+        outColor = shade(vec2(0.0), true);
+        return;
+    }
     vec4 own = vec4(0.0), sum = vec4(0.0);
     int k = 0, rays = 1;
     do {
