@@ -339,6 +339,7 @@ def test_the_effect_is_in_the_registry_and_excludes_the_other_relief_techniques(
     ("[pixelrelief]\nmax_steps = 0", "pixelrelief.max_steps: must be >= 1"),
     ("[pixelrelief]\nstart_level = 2.5", "pixelrelief.start_level: expected an integer"),
     ("[pixelrelief]\nscale = nan", "pixelrelief.scale: must be finite"),
+    ("[pixelrelief]\nrim_rays = 4", "pixelrelief.rim_rays: expected true or false"),
     ('effects = ["pixelrelief"]\n[textures]\npixel_relief = "missing.png"', "missing.png"),
 ])
 def test_bad_pixelrelief_keys_are_one_line_errors(tmp_path, capsys, toml, expect):
@@ -369,13 +370,11 @@ def test_rim_rays_change_only_pixels_at_occluding_rims_of_magnified_views(render
         assert changed.sum() > 100, (cam, changed.sum())
         d = np.where(die, depth, 0.0)
         step = np.zeros_like(d)                     # the largest depth step to a 4-neighbour, then widened by 1 px
-        for axis in (0, 1):
-            g = np.abs(np.diff(d, axis=axis))
-            lo = [slice(None)] * 2
-            hi = [slice(None)] * 2
-            lo[axis], hi[axis] = slice(None, -1), slice(1, None)
-            step[tuple(lo)] = np.maximum(step[tuple(lo)], g)
-            step[tuple(hi)] = np.maximum(step[tuple(hi)], g)
+        dx, dy = np.abs(np.diff(d, axis=1)), np.abs(np.diff(d, axis=0))
+        step[:, :-1] = np.maximum(step[:, :-1], dx)      # (one by one: the slices overlap)
+        step[:, 1:] = np.maximum(step[:, 1:], dx)
+        step[:-1] = np.maximum(step[:-1], dy)
+        step[1:] = np.maximum(step[1:], dy)
         near = step.copy()
         for shift in ((1, 0), (-1, 0), (0, 1), (0, -1)):
             near = np.maximum(near, np.roll(step, shift, axis=(0, 1)))
