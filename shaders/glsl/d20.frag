@@ -382,30 +382,29 @@ void main() {
     // gives the tessellated surface's rims. On llvmpipe a loop ends once every lane of a 4x4 block is done, but
     // its body always runs once: so the pixel's own ray is the first turn of a do-while loop, and a block with
     // no rim pixel pays nothing for the rim rays (a `for` of 0 or 4 turns after it ran one masked turn
-    // everywhere: docs/tessellation.md, "Rim rays").
-    if (PR_RIM_RAYS == 0) {      // a constant: without rim rays no loop is compiled (it counted 2% at 80 degrees)
-        outColor = shade(vec2(0.0), true);
+    // everywhere: docs/tessellation.md, "Rim rays"). A constant: without rim rays no loop is compiled (a loop of
+    // one turn counted 2% more at 80 degrees).
+    if (PR_RIM_RAYS > 0) {
+        vec4 own = vec4(0.0), sum = vec4(0.0);
+        int k = 0, rays = 1;
+        do {
+            // the pixel's centre, then the rotated grid of 4x MSAA's standard sample positions
+            vec2 o = k == 0 ? vec2(0.0) : k == 1 ? vec2(-0.125, -0.375) : k == 2 ? vec2(0.375, -0.125)
+                   : k == 3 ? vec2(-0.375, 0.125) : vec2(0.125, 0.375);
+            vec4 c = shade(o, k == 0);
+            if (k == 0) {
+                float jump = max(abs(dFdx(pr_first_distance)), abs(dFdy(pr_first_distance)));
+                bool rim = u.modes.x == 0 && pr_magnified && jump > PR_RIM_JUMP * pr_pixel_width;
+                own = c;
+                rays = rim ? 1 + PR_RIM_RAYS : 1;
+            } else {
+                sum += c;
+            }
+            ++k;
+        } while (k < rays);
+        outColor = rays > 1 ? sum / float(PR_RIM_RAYS) : own;
         return;
     }
-    vec4 own = vec4(0.0), sum = vec4(0.0);
-    int k = 0, rays = 1;
-    do {
-        // the rotated grid of 4x MSAA's standard sample positions, from the pixel's centre
-        vec2 o = k == 1 ? vec2(-0.125, -0.375) : k == 2 ? vec2(0.375, -0.125) : k == 3 ? vec2(-0.375, 0.125)
-               : vec2(0.125, 0.375);
-        vec4 c = shade(k == 0 ? vec2(0.0) : o, k == 0);
-        if (k == 0) {
-            float jump = max(abs(dFdx(pr_first_distance)), abs(dFdy(pr_first_distance)));
-            bool rim = PR_RIM_RAYS > 0 && u.modes.x == 0 && pr_magnified && jump > PR_RIM_JUMP * pr_pixel_width;
-            own = c;
-            rays = rim ? 1 + PR_RIM_RAYS : 1;
-        } else {
-            sum += c;
-        }
-        ++k;
-    } while (k < rays);
-    outColor = rays > 1 ? sum / float(PR_RIM_RAYS) : own;
-#else
-    outColor = shade(vec2(0.0), true);
 #endif
+    outColor = shade(vec2(0.0), true);
 }
