@@ -12,6 +12,7 @@ from PIL import Image
 from tests.heightfield import Face, bilinear_height
 from tests.oracle import interior, pixel_rays, raycast
 from tests.test_cli import assert_scene_fails
+from vkd20.colour import srgb_decode
 from vkd20.effects.pixelrelief import EFFECT, cell_min, hierarchy, mode, relief_texels
 from vkd20.effects.pixelrelief import height_texels as relief_height
 from vkd20.frame.plan import make_plan
@@ -347,11 +348,12 @@ def test_bad_pixelrelief_keys_are_one_line_errors(tmp_path, capsys, toml, expect
 
 
 def test_rim_rays_change_only_pixels_at_occluding_rims_of_magnified_views(renderer):
-    """pixelrelief.rim_rays: four more rays only where the hit's distance jumps inside a 2x2 quad and the view
-    magnifies the map. At the default camera (no pixel magnifies it) the image is the one without them, bit for
-    bit; at two close-ups some pixels change, every one of them next to a jump in the depth readback (several
-    times the die's median step between neighbours), and the depth readback itself does not change (the pixel's
-    own ray alone writes it)."""
+    """pixelrelief.rim_rays: four more rays only where the hit's distance jumps inside a 2x2 quad, the colour
+    steps there (PR_RIM_CONTRAST, 0.02 linear) and the view magnifies the map. At the default camera (no pixel
+    magnifies it) the image is the one without them, bit for bit; at two close-ups some pixels change, every one
+    of them next to a jump in the depth readback (several times the die's median step between neighbours) and
+    in a quad whose colours, without rim rays, step by more than the gate less 8-bit rounding; the depth readback
+    itself does not change (the pixel's own ray alone writes it)."""
     for cam in (None, 0, 80):
         base = with_overrides(load_scene("full"), size=[256, 256])
         if cam is not None:
@@ -379,3 +381,9 @@ def test_rim_rays_change_only_pixels_at_occluding_rims_of_magnified_views(render
         for shift in ((1, 0), (-1, 0), (0, 1), (0, -1)):
             near = np.maximum(near, np.roll(step, shift, axis=(0, 1)))
         assert near[changed].min() > 2.5 * np.median(step[die]), (cam, near[changed].min(), np.median(step[die]))
+        # the colour gate: the step to the pixel's neighbours in its 2x2 quad (x ^ 1, y ^ 1), linear, as dFdx
+        # and dFdy see it; two 8-bit roundings move it by up to 0.009 near white
+        lin = srgb_decode(off[..., :3] / 255.0)
+        ys, xs = np.indices(changed.shape)
+        contrast = np.maximum(np.abs(lin - lin[ys, xs ^ 1]), np.abs(lin - lin[ys ^ 1, xs])).max(axis=-1)
+        assert contrast[changed].min() > 0.02 - 0.01, (cam, contrast[changed].min())

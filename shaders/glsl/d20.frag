@@ -377,9 +377,10 @@ vec4 shade(vec2 offset, bool first) {
 void main() {
 #ifdef PIXELRELIEF
     // pixelrelief.rim_rays: where the hit's distance jumps between the pixels of a 2x2 quad by more than
-    // PR_RIM_JUMP pixel widths (an occluding rim inside the pixel's footprint) and the view magnifies the map,
-    // the pixel is the mean of PR_RIM_RAYS more rays at 4x MSAA's sample positions: the antialiasing that MSAA
-    // gives the tessellated surface's rims. On llvmpipe a loop ends once every lane of a 4x4 block is done, but
+    // PR_RIM_JUMP pixel widths (an occluding rim inside the pixel's footprint), the colour steps there by more
+    // than PR_RIM_CONTRAST (a rim that shows; at the 0 and 80 degree close-ups fewer than half the blocks then
+    // fire) and the view magnifies the map, the pixel is the mean of PR_RIM_RAYS more rays at 4x MSAA's sample
+    // positions: the antialiasing that MSAA gives the tessellated surface's rims. On llvmpipe a loop ends once every lane of a 4x4 block is done, but
     // its body always runs once: so the pixel's own ray is the first turn of a do-while loop, and a block with
     // no rim pixel pays nothing for the rim rays (a `for` of 0 or 4 turns after it ran one masked turn
     // everywhere: docs/tessellation.md, "Rim rays"). A constant: without rim rays no loop is compiled (a loop of
@@ -394,7 +395,10 @@ void main() {
             vec4 c = shade(o, k == 0);
             if (k == 0) {
                 float jump = max(abs(dFdx(pr_first_distance)), abs(dFdy(pr_first_distance)));
-                bool rim = u.modes.x == 0 && pr_magnified && jump > PR_RIM_JUMP * pr_pixel_width;
+                vec3 step3 = max(abs(dFdx(c.rgb)), abs(dFdy(c.rgb)));       // linear: what the resolve averages
+                float contrast = max(max(step3.r, step3.g), step3.b);
+                bool rim = u.modes.x == 0 && pr_magnified && jump > PR_RIM_JUMP * pr_pixel_width
+                        && contrast > PR_RIM_CONTRAST;
                 own = c;
                 rays = rim ? 1 + PR_RIM_RAYS : 1;
             } else {

@@ -21,6 +21,7 @@ layout(constant_id = 21) const int PR_START_LEVEL = 3;    // the level a ray sta
 layout(constant_id = 22) const int PR_MAX_STEPS = 96;     // loop turns at most
 layout(constant_id = 23) const int PR_RIM_RAYS = 0;       // more rays where a rim crosses the pixel: 0 or 4 (main())
 const float PR_RIM_JUMP = 4.0;                             // the jump in the hit's distance that is a rim, in pixels
+const float PR_RIM_CONTRAST = 0.02;                        // and the least colour step there that shows (linear)
 
 // What the pixel's own ray leaves for main()'s rim test: its hit's distance from the eye, the pixel's width
 // across the view ray (world units) and whether the view magnifies the map (a texel wider than a pixel)

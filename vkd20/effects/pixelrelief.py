@@ -20,9 +20,10 @@ GL -> Vulkan: one texture with a hand-made mip chain read with texelFetch per le
 four corners of a cell in one fetch), gl_FragDepth (from gl_FragCoord and the eye's clip position u.eye_clip:
 clip space is affine along the ray) with a conservative-depth layout (SPIR-V's DepthLess / DepthGreater
 execution mode), the loop bounds as specialization constants.
-With rim_rays, a pixel where an occluding rim crosses a magnified view casts four more rays (main() in
-d20.frag): on llvmpipe they are the later turns of a do-while loop whose first turn is the pixel's own ray, so a
-4x4 block without a rim pixel pays nothing for them (docs/tessellation.md, "Rim rays").
+With rim_rays, a pixel where an occluding rim that shows (a colour step in the 2x2 quad) crosses a magnified
+view casts four more rays (main() in d20.frag): on llvmpipe they are the later turns of a do-while loop whose
+first turn is the pixel's own ray, so a 4x4 block without a rim pixel pays nothing for them
+(docs/tessellation.md, "Rim rays").
 Scene keys: textures.pixel_relief, [pixelrelief]. Shader: PIXELRELIEF in d20.frag (pixelrelief.glsl).
 """
 
