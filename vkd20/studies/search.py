@@ -28,8 +28,9 @@ BUDGETS_MS = (50, 100, 200, 400)
 
 def grid(quick: bool) -> list[tuple[str, dict]]:
     """(name, scene changes) for the joint search around the tessellated scene (its displacement's knobs), the
-    relief mesh and the ray-cast relief."""
-    out = []
+    relief mesh and the ray-cast relief, and the flat die without relief: the floor every relief adds to."""
+    out = [(f"flat die (no relief) {samples}x", {"effects": ["texture", "envmap"], "samples": samples})
+           for samples in (1, 4)]
     adaptive = {"displacement.levels": "adaptive", "displacement.patches_per_draw": 64}
     subs, ppss = ((8, 16), (2, 4, 8)) if not quick else ((16,), (4, 8))
     for sub, pps, normals, samples, mip in itertools.product(subs, ppss, ("pixel", "vertex"), (1, 4),
