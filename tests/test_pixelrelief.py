@@ -18,7 +18,7 @@ from vkd20.effects.pixelrelief import height_texels as relief_height
 from vkd20.frame.plan import make_plan
 from vkd20.model.loaders import read_mesh
 from vkd20.model.mesh import d20
-from vkd20.scene.schema import load_scene, scene_from_dict, with_overrides
+from vkd20.scene.schema import VIEWS, load_scene, scene_from_dict, with_overrides
 from vkd20.studies.convergence import close_up_camera
 
 FACE = 19
@@ -345,6 +345,19 @@ def test_the_effect_is_in_the_registry_and_excludes_the_other_relief_techniques(
 ])
 def test_bad_pixelrelief_keys_are_one_line_errors(tmp_path, capsys, toml, expect):
     assert_scene_fails(tmp_path, capsys, toml, expect)
+
+
+@pytest.mark.parametrize("view", [v for v in VIEWS if v != "shaded"])
+def test_rim_rays_leave_the_data_views_alone(renderer, view):
+    """A view other than the shaded one is data (or, for albedo, the material alone): rim rays, which average
+    four rays' shading across a rim, are for the shaded view only, so at a close-up where they change the
+    shaded image every other view is the one without them, bit for bit."""
+    base = with_overrides(load_scene("full"), size=[256, 256], camera=close_up_camera(80, 1.2))
+    rim = with_overrides(base, **{"pixelrelief.rim_rays": True})
+    off = renderer.render(with_overrides(base, view=view)).image
+    on = renderer.render(with_overrides(rim, view=view)).image
+    assert np.isfinite(off).all() and np.isfinite(on).all()
+    assert np.array_equal(off, on), (view, int((off != on).any(axis=-1).sum()))
 
 
 def test_rim_rays_change_only_pixels_at_occluding_rims_of_magnified_views(renderer):
