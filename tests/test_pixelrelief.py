@@ -19,6 +19,7 @@ from vkd20.frame.plan import make_plan
 from vkd20.model.loaders import read_mesh
 from vkd20.model.mesh import d20
 from vkd20.scene.schema import VIEWS, load_scene, scene_from_dict, with_overrides
+from vkd20.studies.common import downsample
 from vkd20.studies.convergence import close_up_camera
 
 FACE = 19
@@ -345,6 +346,22 @@ def test_the_effect_is_in_the_registry_and_excludes_the_other_relief_techniques(
 ])
 def test_bad_pixelrelief_keys_are_one_line_errors(tmp_path, capsys, toml, expect):
     assert_scene_fails(tmp_path, capsys, toml, expect)
+
+
+def test_rim_rays_move_rim_pixels_towards_the_supersampled_image(renderer):
+    """Where rim rays change a pixel, it is closer to the same view rendered at twice the size and averaged
+    2x2 (the ray cast supersampled) than one ray per pixel is: mean error at those pixels at most 0.7x (about
+    0.47x at the 0 and 80 degree close-ups; sampling outside the pixel or dropping rays raises it)."""
+    for cam in (0, 80):
+        base = with_overrides(load_scene("full"), size=[256, 256], camera=close_up_camera(cam, 1.2))
+        one = renderer.render(base).image[..., :3]
+        rim = renderer.render(with_overrides(base, **{"pixelrelief.rim_rays": True})).image[..., :3]
+        ss = downsample(renderer.render(with_overrides(base, size=[512, 512])).image, 2)[..., :3]
+        assert np.isfinite(one).all() and np.isfinite(rim).all() and np.isfinite(ss).all()
+        changed = np.abs(rim - one).max(axis=-1) > 1e-6
+        assert changed.sum() > 100, (cam, changed.sum())
+        ratio = np.abs(rim - ss)[changed].mean() / np.abs(one - ss)[changed].mean()
+        assert ratio < 0.7, (cam, ratio)
 
 
 @pytest.mark.parametrize("view", [v for v in VIEWS if v != "shaded"])
