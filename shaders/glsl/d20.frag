@@ -380,11 +380,11 @@ void main() {
     // PR_RIM_JUMP pixel widths (an occluding rim inside the pixel's footprint), the colour steps there by more
     // than PR_RIM_CONTRAST (a rim that shows; at the 0 and 80 degree close-ups fewer than half the blocks then
     // fire) and the view magnifies the map, the pixel is the mean of PR_RIM_RAYS more rays at 4x MSAA's sample
-    // positions: the antialiasing that MSAA gives the tessellated surface's rims. On llvmpipe a loop ends once every lane of a 4x4 block is done, but
-    // its body always runs once: so the pixel's own ray is the first turn of a do-while loop, and a block with
-    // no rim pixel pays nothing for the rim rays (a `for` of 0 or 4 turns after it ran one masked turn
-    // everywhere: docs/tessellation.md, "Rim rays"). A constant: without rim rays no loop is compiled (a loop of
-    // one turn counted 2% more at 80 degrees).
+    // positions: the antialiasing that MSAA gives the tessellated surface's rims. On llvmpipe a loop ends once
+    // every lane of a 4x4 block is done, but its body always runs once: so the pixel's own ray is the first turn
+    // of a do-while loop, and a block with no rim pixel pays nothing for the rim rays (a `for` of 0 or 4 turns
+    // after it ran one masked turn everywhere: docs/tessellation.md, "Rim rays"). A constant: without rim rays
+    // no loop is compiled (a loop of one turn counted 2% more at 80 degrees).
     if (PR_RIM_RAYS > 0) {
         vec4 own = vec4(0.0), sum = vec4(0.0);
         int k = 0, rays = 1;
