@@ -54,11 +54,11 @@ class PixelRelief:
     sigma: float = 1.0         # texels: the Gaussian applied at load, as displacement's default
     start_level: int = 3       # the quadtree level a ray starts at (8 x 8 cells); bench --study pixelrelief
     max_steps: int = 96        # loop turns at most (one cell and one node each); --view steps shows them
-    # Four more rays per pixel where an occluding rim crosses it and the view magnifies the map (close-ups):
-    # the rims' antialiasing that 4x MSAA gives the tessellated surface. Off by default: it buys FLIP below the
-    # tessellated surface's at every close-up for up to 0.6x more of the flat frame's time (the 80-degree one;
-    # bench --study pixelrelief), over the 1.6x target there, and changes nothing at the default camera, where
-    # no pixel magnifies the map.
+    # Four more rays per pixel where an occluding rim that shows crosses it and the view magnifies the map
+    # (close-ups): the rims' antialiasing that 4x MSAA gives the tessellated surface. Off by default: it buys
+    # FLIP below the tessellated surface's at every close-up for up to about a quarter more of the flat frame's
+    # time (the 60- and 80-degree ones at 512x512; bench --study pixelrelief), over the 1.6x target there, and
+    # changes nothing at the default camera, where no pixel magnifies the map.
     rim_rays: bool = False
 
 
