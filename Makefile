@@ -6,7 +6,7 @@ APT_PKGS := mesa-vulkan-drivers libvulkan1 glslang-tools spirv-tools vulkan-vali
             libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
 SUDO     := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: deps venv spv spv-if-stale render test lint mutate assets bench figures tess-sheet docs clean
+.PHONY: deps venv spv spv-if-stale render test lint fuzz mutate assets bench figures tess-sheet docs clean
 
 deps:  ## the apt packages, installing only the missing ones
 	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -39,6 +39,9 @@ test: $(STAMP)  ## the committed SPIR-V must be current (no silent rebuild): `ma
 lint: $(STAMP)
 	$(PY) -m ruff check vkd20 tests tools
 
+fuzz: $(STAMP) spv-if-stale  ## the loaders' long fuzz run: 2000 mutated glTF, GLB and OBJ files through `vkd20 render` (about 5 min); tally in fuzz-report.tsv
+	VKD20_FUZZ_EXAMPLES=$${VKD20_FUZZ_EXAMPLES:-2000} VKD20_FUZZ_REPORT=fuzz-report.tsv $(PY) -m pytest -q -p no:cacheprovider tests/test_fuzz.py
+
 mutate: $(STAMP) spv-if-stale  ## mutation testing of the geometry, loaders and writers: lists the surviving mutants (about 30 min)
 	$(PY) tools/mutate.py $(MUTATE_ARGS)
 
@@ -59,4 +62,4 @@ docs: $(STAMP) spv-if-stale  ## regenerate the committed docs/bench, docs/img an
 	$(PY) -m vkd20.report.docs
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache d20.png d20.png.json tests/failures
+	rm -rf $(VENV) .pytest_cache .ruff_cache d20.png d20.png.json tests/failures fuzz-report.tsv

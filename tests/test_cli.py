@@ -14,7 +14,8 @@ from PIL import Image
 
 from vkd20.cli import main
 from vkd20.frame.spirv import SPV_DIR, stale_variants
-from vkd20.model.mesh import d20, read_obj
+from vkd20.model.mesh import d20
+from vkd20.model.obj import read_obj
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,7 +10,8 @@ from tests.heightfield import Face, bilinear_height
 from tests.oracle import convex_hull, interior, pixel_rays, polygon_mask, project, raycast
 from tests.test_cli import assert_scene_fails
 from vkd20.effects.displacement import gaussian_filtered, height_texels
-from vkd20.model.mesh import d20, icosahedron_vertices, refine, subdivide, write_obj
+from vkd20.model.mesh import d20, icosahedron_vertices, refine, subdivide
+from vkd20.model.obj import write_obj
 from vkd20.scene.camera import orbit_eye
 from vkd20.scene.schema import load_scene
 from vkd20.studies.convergence import close_up_camera

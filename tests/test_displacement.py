@@ -198,7 +198,8 @@ def test_sidecar_reports_tessellation(render):
 
 def test_big_tessellated_draws_are_split_below_lavapipes_limit(render, tmp_path):
     """80 patches at level 64 in one draw would be 253 520 TES vertices: lavapipe garbles that."""
-    from vkd20.model.mesh import subdivide, write_obj
+    from vkd20.model.mesh import subdivide
+    from vkd20.model.obj import write_obj
 
     obj = tmp_path / "split.obj"
     write_obj(subdivide(d20()), obj)

@@ -160,9 +160,9 @@ def test_a_scene_can_name_an_obj_mesh(render, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("text,expect", [
-    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "without a vt index"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", "vertex index 0 (OBJ counts from 1"),
     ("v 0 0\n", "v needs 3 numbers"),
-    ("v 0 0 0\nvt 0 0\nf 1/1 2/1 9/1\n", "index out of range"),
+    ("v 0 0 0\nvt 0 0\nf 1/1 2/1 9/1\n", "vertex index 2 is out of range (1 v lines before this one)"),
     ("# nothing\n", "no faces"),
     ("v a b c\n", "bad OBJ line"),
 ])
@@ -196,7 +196,8 @@ def _dialects(m) -> dict[str, str]:
 
 @pytest.mark.parametrize("dialect", ["v/vt", "v/vt/vn", "crlf+comments", "inline-comment", "relative", "vt-uvw"])
 def test_obj_dialects_read_the_same(tmp_path, dialect):
-    from vkd20.model.mesh import d20, read_obj
+    from vkd20.model.mesh import d20
+    from vkd20.model.obj import read_obj
 
     m = d20()
     path = tmp_path / "m.obj"
@@ -207,7 +208,8 @@ def test_obj_dialects_read_the_same(tmp_path, dialect):
 
 
 def test_obj_groups_name_the_faces(tmp_path):
-    from vkd20.model.mesh import d20, read_obj, write_obj
+    from vkd20.model.mesh import d20
+    from vkd20.model.obj import read_obj, write_obj
 
     path = tmp_path / "d20.obj"
     write_obj(d20(), path)

@@ -128,7 +128,8 @@ def test_an_animation_the_file_does_not_have_or_an_obj_is_a_one_line_error(tmp_p
     path = _animated_quad(tmp_path)
     with pytest.raises(UserError, match=r"no animation 'walk' \(its 1: 'slide'\)"):
         read_mesh(path, "walk", 0.0)
-    from vkd20.model.mesh import d20, write_obj
+    from vkd20.model.mesh import d20
+    from vkd20.model.obj import write_obj
 
     write_obj(d20(), tmp_path / "d20.obj")
     with pytest.raises(UserError, match="an OBJ, which has no animations"):

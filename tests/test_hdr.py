@@ -141,7 +141,7 @@ def test_the_cli_refuses_a_corrupt_panorama_in_one_line(tmp_path):
 @pytest.fixture(scope="module")
 def sphere(tmp_path_factory) -> Path:
     from vkd20.assets import samples
-    from vkd20.model.mesh import write_obj
+    from vkd20.model.obj import write_obj
 
     path = tmp_path_factory.mktemp("hdr") / "sphere.obj"
     write_obj(samples.sphere(20, 40), path, normals=False)

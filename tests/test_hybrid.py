@@ -11,7 +11,8 @@ from PIL import Image
 
 from tests.conftest import save_failure
 from tests.test_convergence import CRACK_POSES, _holes
-from vkd20.model.mesh import Mesh, write_obj
+from vkd20.model.mesh import Mesh
+from vkd20.model.obj import write_obj
 from vkd20.relief import adaptive, drawlists
 from vkd20.scene.camera import orbit_eye
 from vkd20.scene.schema import load_scene, with_overrides

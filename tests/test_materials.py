@@ -267,9 +267,12 @@ def test_alpha_blend_mode_test_shows_what_its_readme_says(renderer, tmp_path):
         for i in blend:
             g.materials[i].alphaMode = "OPAQUE"
 
-    def removed(g, blend):
+    def removed(g, blend):          # (a glTF mesh has at least one primitive: an emptied one's nodes let go of it)
         for m in g.meshes:
-            m.primitives = [p for p in m.primitives if p.material not in blend]
+            m.primitives = [p for p in m.primitives if p.material not in blend] or m.primitives
+        for n in g.nodes:
+            if n.mesh is not None and all(p.material in blend for p in g.meshes[n.mesh].primitives):
+                n.mesh = None
 
     solid, bed = variant("opaque.glb", opaque), variant("removed.glb", removed)
     m = inside & (part == names.index("MatBlend"))

@@ -79,7 +79,8 @@ def test_a_new_output_size_per_frame_keeps_a_bounded_number_of_targets(renderer)
 
 def test_a_refined_obj_is_parsed_refined_and_uploaded_once(renderer, tmp_path):
     """Frames after the first reuse the OBJ's parse, its refinement, patch info and vertex buffer."""
-    from vkd20.model.mesh import d20, write_obj
+    from vkd20.model.mesh import d20
+    from vkd20.model.obj import write_obj
 
     obj = tmp_path / "die.obj"
     write_obj(d20(), obj)

@@ -15,8 +15,9 @@ from vkd20.assets import samples
 from vkd20.errors import UserError
 from vkd20.model.gltf import read_gltf, write_gltf
 from vkd20.model.loaders import read_mesh
-from vkd20.model.mesh import Mesh, d20, read_obj, refine, write_obj
+from vkd20.model.mesh import Mesh, d20, refine
 from vkd20.model.normals import shading_normals, smooth_normals, vertex_tangents
+from vkd20.model.obj import read_obj, write_obj
 from vkd20.model.tangents import tangent_frames
 from vkd20.resources import DATA_DIR
 from vkd20.scene.schema import load_scene, scene_from_dict, with_overrides
@@ -227,7 +228,7 @@ def test_gltf_samplers_and_unsupported_features_are_said(renderer, tmp_path):
     text = path.read_text().replace('"asset"', '"extensionsUsed": ["KHR_materials_sheen"], "asset"', 1)
     path.write_text(text)
     res = renderer.render(scene_from_dict({"mesh": str(path), "effects": ["texture"], **SMALL}))
-    assert sum("KHR_materials_sheen is not supported" in w for w in res.sidecar["warnings"]) == 1
+    assert sum("extensionsUsed" in w and "KHR_materials_sheen" in w for w in res.sidecar["warnings"]) == 1
 
 
 @pytest.mark.parametrize("content,message", [(b"not json", "not a glTF 2.0 file"),

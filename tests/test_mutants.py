@@ -241,7 +241,7 @@ def test_an_index_beyond_lines_the_file_has_stays_an_error(tmp_path, extra, face
 
     obj = tmp_path / "beyond.obj"
     _triangle_obj(obj, extra, face)
-    with pytest.raises(UserError, match=rf"{obj.name}:{len(extra) + 4}: bad OBJ line .*index out of range"):
+    with pytest.raises(UserError, match=rf"{obj.name}:{len(extra) + 4}: bad OBJ line .*index \d+ is out of range"):
         read_mesh(obj)
 
 
@@ -330,7 +330,7 @@ def test_placement_is_the_bounding_box_centre_and_the_farthest_vertex():
 
 
 def test_an_obj_with_line_continuations_reads_like_the_joined_lines(tmp_path):
-    from vkd20.model.mesh import read_obj
+    from vkd20.model.obj import read_obj
 
     plain = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n"
     continued = "v 0 0 0\nv 1 \\\n 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 \\\n2/2 3/3\n"
@@ -343,7 +343,7 @@ def test_an_obj_with_line_continuations_reads_like_the_joined_lines(tmp_path):
 
 
 def test_obj_groups_name_the_faces_that_follow_them(tmp_path):
-    from vkd20.model.mesh import read_obj
+    from vkd20.model.obj import read_obj
 
     v = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvt 1 1\n"
     text = v + "f 1/1 2/2 3/3\ng top\nf 2/2 4/4 3/3\nf 1/1 2/2 4/4\ng bottom\nf 1/1 4/4 3/3\n"
@@ -556,7 +556,11 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
     g.cameras = [pygltflib.Camera(type="perspective", perspective=pygltflib.Perspective(yfov=0.8, znear=0.1))]
     g.nodes.append(pygltflib.Node(camera=0, name="eye", translation=[0.0, 0.0, 4.0]))
     g.scenes[0].nodes.append(len(g.nodes) - 1)
-    g.animations = [pygltflib.Animation(channels=[], samplers=[])]
+    g.accessors.append(pygltflib.Accessor(bufferView=0, componentType=5126, count=3, type="SCALAR"))   # key times
+    g.animations = [pygltflib.Animation(
+        channels=[pygltflib.AnimationChannel(sampler=0, target=pygltflib.AnimationChannelTarget(
+            node=len(g.nodes) - 1, path="translation"))],
+        samplers=[pygltflib.AnimationSampler(input=len(g.accessors) - 1, output=0)])]
     g.save(str(path))
     material = read_gltf(path).material
     assert material.double_sided and material.emissive == (3.0, 1.5, 0.0) and material.alpha_cutoff == 0.25
@@ -572,7 +576,7 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
     assert blend.alpha_blend and not [w for w in blend.warnings if "alphaMode" in w]
     g.materials[0].alphaMode = "ADDITIVE"          # not glTF's: one warning, drawn opaque
     g.save(str(path))
-    assert len([w for w in read_gltf(path).material.warnings if "alphaMode 'ADDITIVE'" in w]) == 1
+    assert len([w for w in read_gltf(path).material.warnings if "'ADDITIVE' is not a glTF alphaMode" in w]) == 1
     write_gltf(d20(), path)                                       # none of them: none of those warnings
     plain = read_gltf(path).material
     assert plain.emissive is None and plain.alpha_cutoff is None and not plain.double_sided

@@ -11,7 +11,8 @@ from tests.oracle import interior, pixel_rays, raycast
 from vkd20.assets import atlas
 from vkd20.assets.images import read_rgba8
 from vkd20.model import layout
-from vkd20.model.mesh import Mesh, d20, write_obj
+from vkd20.model.mesh import Mesh, d20
+from vkd20.model.obj import write_obj
 from vkd20.scene.schema import DATA_DIR
 
 NMAP = read_rgba8(DATA_DIR / "numberline_nmap_hires.png")[..., :3].astype(np.float64) / 255

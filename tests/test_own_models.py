@@ -13,7 +13,8 @@ from PIL import Image
 from vkd20.cli import main
 from vkd20.model.loaders import read_mesh
 from vkd20.model.materials import MeshMaterial, map_file, read_obj_materials
-from vkd20.model.mesh import Mesh, write_obj
+from vkd20.model.mesh import Mesh
+from vkd20.model.obj import write_obj
 from vkd20.scene.framing import auto_effects
 from vkd20.scene.schema import load_scene, with_overrides
 

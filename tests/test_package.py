@@ -190,7 +190,8 @@ def test_every_option_has_help():
 
 
 def test_set_reaches_top_level_keys(tmp_path, capsys):
-    from vkd20.model.mesh import d20, write_obj
+    from vkd20.model.mesh import d20
+    from vkd20.model.obj import write_obj
 
     obj = tmp_path / "die.obj"
     write_obj(d20(), obj)

@@ -21,7 +21,7 @@ FACES = ("posx", "negx", "posy", "negy", "posz", "negz")
 @pytest.fixture(scope="module")
 def sphere(tmp_path_factory) -> Path:
     from vkd20.assets import samples
-    from vkd20.model.mesh import write_obj
+    from vkd20.model.obj import write_obj
 
     path = tmp_path_factory.mktemp("pbr") / "sphere.obj"
     write_obj(samples.sphere(20, 40), path, normals=False)      # 1 600 triangles, smooth-shaded
@@ -252,7 +252,7 @@ def test_bad_pbr_scenes_are_one_line_errors(keys, message):
 @pytest.fixture(scope="module")
 def quad(tmp_path_factory) -> Path:
     from vkd20.assets import samples
-    from vkd20.model.mesh import write_obj
+    from vkd20.model.obj import write_obj
 
     path = tmp_path_factory.mktemp("orm") / "quad.obj"
     write_obj(samples.orientation_quad(), path)

@@ -15,7 +15,8 @@ from tests.conftest import save_failure
 from tests.oracle import interior, pixel_rays, raycast
 from vkd20.errors import UserError
 from vkd20.frame.description import FramePlanner
-from vkd20.model.mesh import Mesh, d20, read_obj, write_obj
+from vkd20.model.mesh import Mesh, d20
+from vkd20.model.obj import read_obj, write_obj
 from vkd20.scene.camera import depth_of, projection_matrix
 from vkd20.scene.schema import Camera, load_scene, scene_from_dict, with_overrides
 

@@ -36,7 +36,10 @@ TARGETS: dict[str, list[str]] = {
     "vkd20/model/normals.py": ["tests/test_frames.py", "tests/test_mutants.py", "tests/test_models.py"],
     "vkd20/model/tangents.py": ["tests/test_frames.py", "tests/test_mutants.py"],
     "vkd20/model/mesh.py": ["tests/test_models.py", "tests/test_mutants.py", "tests/test_own_models.py"],
-    "vkd20/model/gltf.py": ["tests/test_models.py", "tests/test_mutants.py"],
+    "vkd20/model/obj.py": ["tests/test_models.py", "tests/test_malformed.py", "tests/test_hard_cases.py"],
+    "vkd20/model/gltf/nodes.py": ["tests/test_models.py", "tests/test_mutants.py", "tests/test_malformed.py"],
+    "vkd20/model/gltf/references.py": ["tests/test_malformed.py", "tests/test_models.py"],
+    "vkd20/model/gltf/buffers.py": ["tests/test_malformed.py", "tests/test_models.py"],
     "vkd20/relief/tessellator.py": ["tests/test_displacement.py"],
     "vkd20/textures/mipmaps.py": ["tests/test_startup.py", "tests/test_mutants.py"],     # (the CPU chain vs the GPU's)
     "vkd20/output/animations.py": ["tests/test_animation.py", "tests/test_mutants.py"],

@@ -13,6 +13,18 @@ import numpy as np
 from PIL import Image
 
 
+def output_folder_is_dir(folder: Path, out: Path) -> bool:
+    """folder.is_dir() for an output `out` inside it. A folder the user may not enter (no x bit on it or
+    above it) makes Python 3.11's is_dir raise PermissionError rather than answer: that is the write's own
+    failure, "cannot write OUT: Permission denied" (exit 1), as a read-only folder's is."""
+    from vkd20.errors import RenderError
+
+    try:
+        return Path(folder).is_dir()
+    except OSError as exc:
+        raise RenderError(f"cannot write {out}: {exc.strerror or exc}") from None
+
+
 def temporary_path(path: Path) -> Path:
     """A hidden name beside `path` (same folder, so the rename is atomic), unique to this process."""
     path = Path(path)

@@ -235,11 +235,12 @@ def _render_gl(args: argparse.Namespace, scene, out: Path, kind: str) -> int:
 def cmd_export_mesh(args: argparse.Namespace) -> int:
     """The die, or any model vkd20 reads (--mesh), as OBJ or glTF 2.0 with its material: a .glb embeds its
     images (self-contained), a .gltf references the images beside it and embeds the others."""
-    from vkd20.model.mesh import write_obj
+    from vkd20.atomic import output_folder_is_dir
+    from vkd20.model.obj import write_obj
     from vkd20.output.console import report
 
     out = Path(args.output)
-    if not out.parent.is_dir():
+    if not output_folder_is_dir(out.parent, out):
         raise UserError(f"output folder does not exist: {out.parent}")
     suffix = out.suffix.lower()
     if suffix not in (".obj", ".gltf", ".glb"):
@@ -579,6 +580,9 @@ def _main(argv: list[str] | None) -> int:
     except BrokenPipeError:          # `vkd20 info --keys | head`: the reader left; say nothing more
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except PermissionError as exc:     # a path under a folder the user may not enter, met where no check was
+        print(f"error: cannot access {exc.filename or exc}: {exc.strerror or 'Permission denied'}", file=sys.stderr)
+        return 1
     except MemoryError:
         print("error: out of memory (try a smaller --size or --samples 1)", file=sys.stderr)
         return 1

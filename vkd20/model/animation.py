@@ -79,28 +79,28 @@ def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
 
 
 def channels(g, reader, index: int) -> list[Channel]:
-    """Animation `index` of a pygltflib document as Channels (weights channels, the morph targets', left
-    out: morph targets are not drawn)."""
+    """Animation `index` of a checked document (vkd20/model/gltf/references.py: indices, types and paths) as
+    Channels (weights channels, the morph targets', left out: morph targets are not drawn). What needs the
+    accessors' data is checked here, each failure naming the sampler's JSON pointer."""
     anim = g.animations[index]
     out = []
     for ch in anim.channels:
         if ch.target is None or ch.target.node is None or ch.target.path not in PATHS:
             continue
         smp = anim.samplers[ch.sampler]
+        where = f"{reader.path}: /animations/{index}/samplers/{ch.sampler}"
         times = reader.accessor(smp.input)[:, 0]
         values = reader.accessor(smp.output)
         interp = smp.interpolation or "LINEAR"
-        if interp not in ("LINEAR", "STEP", "CUBICSPLINE"):
-            raise UserError(f"{reader.path}: animation {index}: interpolation {interp!r} is not glTF's")
         if interp == "CUBICSPLINE":
             if len(values) != 3 * len(times):
-                raise UserError(f"{reader.path}: animation {index}: a CUBICSPLINE sampler needs 3 values per key")
+                raise UserError(f"{where}: a CUBICSPLINE sampler needs 3 values per key ({len(values)} for "
+                                f"{len(times)} keys)")
             values = values.reshape(len(times), 3, -1)
         elif len(values) != len(times):
-            raise UserError(f"{reader.path}: animation {index}: a sampler has {len(values)} values for "
-                            f"{len(times)} keys")
+            raise UserError(f"{where}: {len(values)} values for {len(times)} keys")
         if len(times) == 0 or np.any(np.diff(times) <= 0):
-            raise UserError(f"{reader.path}: animation {index}: a sampler's key times do not increase")
+            raise UserError(f"{where}/input: the key times do not increase")
         out.append(Channel(int(ch.target.node), ch.target.path, interp, times, values))
     return out
 

@@ -1,11 +1,12 @@
-"""A mesh file by its format: OBJ (vkd20/model/mesh.py) or glTF 2.0 (vkd20/model/gltf.py)."""
+"""A mesh file by its format: OBJ (vkd20/model/obj.py) or glTF 2.0 (vkd20/model/gltf/)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from vkd20.errors import UserError
-from vkd20.model.mesh import Mesh, read_obj
+from vkd20.model.mesh import Mesh
+from vkd20.model.obj import read_obj
 
 MESH_FORMATS = (".obj", ".gltf", ".glb")
 

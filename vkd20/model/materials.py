@@ -74,9 +74,9 @@ def read_obj_materials(obj_path: Path, raw: bytes, uses: list[str]) -> dict[str 
 
 def _parse_mtl(path: Path, text: str, uses: list[str]) -> MeshMaterial:
     wanted = uses[0] if uses else None
-    blocks: dict[str, dict[str, list[str]]] = {}
+    blocks: dict[str, dict[str, tuple[list[str], int, str]]] = {}   # name -> key -> (words, line, keyword)
     current = None
-    for line in text.splitlines():
+    for lineno, line in enumerate(text.splitlines(), 1):
         parts = line.split("#", 1)[0].split()
         if not parts:
             continue
@@ -84,7 +84,7 @@ def _parse_mtl(path: Path, text: str, uses: list[str]) -> MeshMaterial:
             current = " ".join(parts[1:])
             blocks.setdefault(current, {})
         elif current is not None:
-            blocks[current][parts[0].lower()] = parts[1:]
+            blocks[current][parts[0].lower()] = (parts[1:], lineno, parts[0])
     if not blocks:
         return MeshMaterial(path.name, warnings=(f"{path}: no materials (newmtl) in the MTL file",))
     name = wanted if wanted in blocks else next(iter(blocks))
@@ -94,21 +94,25 @@ def _parse_mtl(path: Path, text: str, uses: list[str]) -> MeshMaterial:
 
     def texture(*names: str) -> Path | None:
         for key in names:
-            if keys.get(key):
-                name = map_file(keys[key])
+            if key in keys and keys[key][0]:
+                words, lineno, keyword = keys[key]
+                name = map_file(words).replace("\\", "/")          # (Windows exporters write tex\a.png)
                 file = path.parent / name
                 if name and file.is_file():
                     return file
-                notes.append(f"{path}: {key} {name!r} is missing: the scene's texture is used")
+                notes.append(f"{path}:{lineno}: {keyword} {name!r} is missing: material {current_name!r} is drawn "
+                             "without it")
                 return None
         return None
 
+    current_name = name
     kd = None
-    if len(keys.get("kd", [])) >= 3:
+    kd_words, kd_line, _ = keys.get("kd", ([], 0, "Kd"))
+    if len(kd_words) >= 3:
         try:
-            kd = tuple(min(1.0, max(0.0, float(x))) for x in keys["kd"][:3])
+            kd = tuple(min(1.0, max(0.0, float(x))) for x in kd_words[:3])
         except ValueError:
-            notes.append(f"{path}: Kd {' '.join(keys['kd'])} is not three numbers: ignored")
+            notes.append(f"{path}:{kd_line}: Kd {' '.join(kd_words)} is not three numbers: ignored")
     return MeshMaterial(name, texture("map_kd"), texture("map_bump", "bump", "norm"), kd,  # type: ignore[arg-type]
                         warnings=tuple(notes))
 

@@ -7,22 +7,17 @@ Opposite faces carry numbers that sum to 21, as on a real die.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from vkd20.atomic import atomic_write_text
 from vkd20.errors import UserError
 from vkd20.model import layout
-from vkd20.model.materials import read_obj_materials, used_materials
 from vkd20.model.normals import face_normals, is_flat, vertex_tangents
 from vkd20.model.tangents import tangent_frames
-from vkd20.resources import searched
 
 # The face the default camera looks at most directly gets 20; its opposite gets 1.
 FRONT_DIRECTION = np.array([math.sin(math.radians(25)), math.sin(math.radians(20)), math.cos(math.radians(25))])
@@ -296,30 +291,6 @@ def lex_less(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x | (y & ((a[:, 1] < b[:, 1]) | ((a[:, 1] == b[:, 1]) & (a[:, 2] < b[:, 2]))))
 
 
-# ---- OBJ ------------------------------------------------------------------------------------------
-def write_obj(mesh: Mesh, path: Path, normals: bool = True, mtllib: str | None = None) -> None:
-    """v, vt, vn (unless normals=False) and one group per face name run (`g n1` ... `g n20`); mtllib: an
-    MTL file to name (its first material is used). OBJ's vt has v up, like ours."""
-    n = len(mesh.positions)
-    parts = ["# vkd20 mesh: faces CCW from outside\n",
-             *([f"mtllib {mtllib}\nusemtl {Path(mtllib).stem}\n"] if mtllib else []),
-             ("v %.17g %.17g %.17g\n" * n) % tuple(mesh.world_positions().ravel()),
-             ("vt %.9f %.9f\n" * n) % tuple(mesh.uvs.ravel()),
-             ("vn %.9f %.9f %.9f\n" * n) % tuple(mesh.normals.ravel()) if normals else ""]
-    names = mesh.face_names
-    starts = [f for f in range(len(names)) if f == 0 or names[f] != names[f - 1]] + [len(names)]
-    for lo, hi in zip(starts, starts[1:], strict=False):
-        i = 3 * np.arange(lo, hi) + 1
-        if normals:
-            idx = np.stack([i, i, i, i + 1, i + 1, i + 1, i + 2, i + 2, i + 2], axis=1).ravel()
-            face = "f %d/%d/%d %d/%d/%d %d/%d/%d\n"
-        else:
-            idx = np.stack([i, i, i + 1, i + 1, i + 2, i + 2], axis=1).ravel()
-            face = "f %d/%d %d/%d %d/%d\n"
-        parts.append(f"g {names[lo]}\n" + (face * (hi - lo)) % tuple(idx.tolist()))
-    atomic_write_text(path, "".join(parts))
-
-
 # Positions stay float64 until the mesh's centre is subtracted and its size divided out, so any scale
 # float64 holds renders: MAX_COORDINATE keeps every squared distance finite (1e150^2 = 1e300 < 1.8e308)
 # and MIN_SIZE every squared size normal (1e-150^2 > 2.2e-308). (Far from the origin the file's own
@@ -329,68 +300,6 @@ def write_obj(mesh: Mesh, path: Path, normals: bool = True, mtllib: str | None =
 MAX_COORDINATE = 1e150
 MIN_SIZE = 1e-150
 MAX_TEXCOORD = 1e4
-
-def read_obj(path: Path) -> Mesh:
-    """Triangles (polygons fan-split) with vt required; the file's vn where every corner has one (else flat
-    face normals, smoothed later as the scene asks: vkd20/model/normals.py); the MTL material
-    (vkd20/model/materials.py).
-
-    Vectorised: a regular file (every face a triangle with positive v/vt or v/vt/vn indices, every v three
-    numbers, every vt two or three) is parsed by numpy in one pass, about a second per million triangles;
-    anything else takes the line-by-line reader, which also names the line of any error. Comments may hold
-    any bytes (the file is read as Latin-1; only ASCII means anything in OBJ).
-    """
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise UserError(f"cannot read mesh {path}: {exc.strerror}{searched(path)}") from exc
-    uses = used_materials(raw)
-    # (a file of several materials takes the line reader, which knows each face's `usemtl`)
-    parsed = _read_obj_fast(raw) if len(uses) < 2 else None
-    parsed = (*parsed, None) if parsed is not None else _read_obj_lines(path, raw.decode("latin-1"))
-    p, uv, names, file_normals, notes, face_materials = parsed
-    if len(p) == 0:
-        raise UserError(f"{path}: no faces in OBJ file")
-    for what, arr, limit in (("vertex position", p, MAX_COORDINATE), ("texture coordinate", uv, MAX_TEXCOORD)):
-        if not np.isfinite(arr).all():
-            raise UserError(f"{path}: non-finite {what} (nan or inf)")
-        big = float(np.abs(arr).max())
-        if big > limit:
-            raise UserError(f"{path}: {what} {big:.3g} is beyond the supported range +-{limit:g}")
-    origin, unit = placement(path, p.reshape(-1, 3))
-    normals = None
-    if file_normals is not None:
-        length = np.linalg.norm(file_normals, axis=2, keepdims=True)
-        if np.isfinite(file_normals).all() and (length > 0).all():
-            normals = (file_normals / length).reshape(-1, 3)
-    by_name = read_obj_materials(path, raw, uses)
-    runs = _material_runs(face_materials, by_name) if len(uses) > 1 else ()
-    material = runs[0].material if runs else by_name.get(uses[0] if uses else None)
-    if notes:          # said with the frame's warnings, as an MTL's are
-        from vkd20.model.materials import MeshMaterial
-
-        m = material or MeshMaterial(path.name)
-        material = dataclasses.replace(m, warnings=(*m.warnings, *notes))
-        runs = (dataclasses.replace(runs[0], material=material), *runs[1:]) if runs else ()
-    mesh = placed(p, uv, names, origin, unit, normals, material)
-    mesh.parts = runs
-    return mesh
-
-
-def _material_runs(face_materials: list, by_name: dict) -> tuple[MeshPart, ...]:
-    """Runs of consecutive triangles of one `usemtl` each, in file order (faces before any usemtl: none)."""
-    runs: list[list] = []
-    for name in face_materials:
-        if runs and runs[-1][0] == name:
-            runs[-1][1] += 1
-        else:
-            runs.append([name, 1])
-    out, start = [], 0
-    for name, count in runs:
-        out.append(MeshPart(3 * start, 3 * count, by_name.get(name)))
-        start += count
-    return tuple(out)
 
 
 def placed(p: np.ndarray, uv: np.ndarray, names: list[str], origin: np.ndarray, unit: float,
@@ -413,194 +322,3 @@ def placement(path: Path, p: np.ndarray) -> tuple[np.ndarray, float]:
     if not unit >= MIN_SIZE:
         raise UserError(f"{path}: the mesh has no size (every vertex within {MIN_SIZE:g} of one point)")
     return origin, unit
-
-
-class _Lines:
-    """The lines of an OBJ file sorted by their keyword, found with numpy over the bytes (no Python loop)."""
-
-    def __init__(self, raw: bytes):
-        buf = np.frombuffer(raw + b"\n  ", np.uint8)          # padding: every line has two bytes to look at
-        ends = np.flatnonzero(buf[:len(raw) + 1] == 10)
-        starts = np.concatenate([[0], ends[:-1] + 1])
-        self.buf, self.starts, self.lengths = buf[:len(raw) + 1], starts, ends - starts + 1
-        c0, c1 = buf[starts], buf[starts + 1]
-        blank = (c1 == 32) | (c1 == 9)
-        self.kind = np.zeros(len(starts), np.uint8)          # 0 other, 1 v, 2 vt, 3 f, 4 g, 5 vn
-        self.kind[(c0 == ord("v")) & blank] = 1
-        c2_blank = (buf[starts + 2] == 32) | (buf[starts + 2] == 9)
-        self.kind[(c0 == ord("v")) & (c1 == ord("t")) & c2_blank] = 2
-        self.kind[(c0 == ord("v")) & (c1 == ord("n")) & c2_blank] = 5
-        self.kind[(c0 == ord("f")) & blank] = 3
-        self.kind[(c0 == ord("g")) & (blank | (c1 == 10) | (c1 == 13))] = 4
-
-    def text(self, kind: int) -> bytes:
-        """All lines of one kind, concatenated, keyword included."""
-        mask = np.repeat(self.kind == kind, self.lengths)
-        return self.buf[mask].tobytes()
-
-    def count(self, kind: int) -> int:
-        return int(np.count_nonzero(self.kind == kind))
-
-
-def _table(text: bytes, key: bytes, lines: int, per_line: int, dtype) -> np.ndarray | None:
-    """Lines 'KEY n1 .. nk' as an (lines, k) array, or None if any line has another count or a bad token.
-
-    numpy's C parser reads the numbers once the keyword is blanked out (a number never contains it).
-    """
-    if lines == 0:
-        return np.zeros((0, per_line), dtype)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")   # numpy warns, then stops, at a bad token: make that a failure
-        try:
-            values = np.fromstring(text.replace(key, b" " * len(key)), dtype=dtype, sep=" ")
-        except (ValueError, DeprecationWarning):
-            return None
-    if values.size != per_line * lines:
-        return None
-    return values.reshape(lines, per_line)
-
-
-def _read_obj_fast(raw: bytes):
-    if b"\\" in raw:                  # line continuations: the line reader handles them
-        return None
-    lines = _Lines(raw)
-    vs = _table(lines.text(1), b"v", lines.count(1), 3, np.float64)
-    n_vt = lines.count(2)
-    vt_text = lines.text(2)
-    vts = _table(vt_text, b"vt", n_vt, 2, np.float64)
-    if vts is None:                      # u v w: keep u v
-        three = _table(vt_text, b"vt", n_vt, 3, np.float64)
-        vts = None if three is None else three[:, :2]
-    n_f = lines.count(3)
-    if vs is None or vts is None or n_f == 0:
-        return None
-    f_text = lines.text(3)
-    first = f_text.split(maxsplit=2)[1]
-    per_corner = first.count(b"/") + 1
-    if per_corner not in (2, 3) or b"//" in f_text:
-        return None
-    idx = _table(f_text.replace(b"/", b" "), b"f", n_f, 3 * per_corner, np.int64)
-    if (idx is None or idx.min() < 1 or idx[:, 0::per_corner].max() > len(vs)
-            or idx[:, 1::per_corner].max() > len(vts)):
-        return None                      # polygons, relative indices, missing vt, out of range: line by line
-    normals = None
-    if per_corner == 3:
-        vns = _table(lines.text(5), b"vn", lines.count(5), 3, np.float64)
-        if vns is None or idx[:, 2::3].max() > len(vns):
-            return None
-        normals = vns[idx[:, 2::3] - 1]
-    names = _group_names(lines)
-    return vs[idx[:, 0::per_corner] - 1], vts[idx[:, 1::per_corner] - 1], names, normals, []
-
-
-def _group_names(lines: _Lines) -> list[str]:
-    """The group ('g NAME') each face line falls under, in face order ('g0' before any group)."""
-    faces_or_groups = np.flatnonzero((lines.kind == 3) | (lines.kind == 4))
-    is_group = lines.kind[faces_or_groups] == 4
-    names, current, run = [], "g0", 0
-    for line, group in zip(faces_or_groups[is_group], np.flatnonzero(is_group), strict=True):
-        names += [current] * (group - run)
-        start, length = lines.starts[line], lines.lengths[line]
-        words = lines.buf[start:start + length].tobytes().split()
-        current = words[1].decode("latin-1") if len(words) > 1 else current
-        run = group + 1
-    names += [current] * (len(faces_or_groups) - run)
-    return names
-
-
-def _joined(lines: list[str]) -> list[tuple[int, str]]:
-    """(line number, text) with OBJ's line continuations (a trailing backslash) joined to the next line; the
-    number is the first line's."""
-    out: list[tuple[int, str]] = []
-    pending: tuple[int, str] | None = None
-    for lineno, line in enumerate(lines, 1):
-        if pending is not None:
-            lineno, line = pending[0], pending[1] + " " + line
-            pending = None
-        if line.rstrip().endswith("\\"):
-            pending = (lineno, line.rstrip()[:-1])
-            continue
-        out.append((lineno, line))
-    if pending is not None:
-        out.append(pending)
-    return out
-
-
-def _face_corner(corner: str, counts: tuple[int, int, int], present: tuple[bool, bool], dangling: dict[str, int],
-                 lineno: int) -> tuple[int, int | None, int | None]:
-    """One `v/vt[/vn]` corner of an f line as 0-based indices; a vt or vn index into a file without any such
-    line becomes None and is noted in `dangling` (the kind -> the first line naming one)."""
-    idx = corner.split("/")
-    if len(idx) < 2 or not idx[1]:
-        raise ValueError("face corner without a vt index")
-    nv, nt, nn = counts
-    vi, ti = int(idx[0]), int(idx[1])
-    vi = vi - 1 if vi > 0 else nv + vi
-    ti = ti - 1 if ti > 0 else nt + ti
-    ni = int(idx[2]) if len(idx) > 2 and idx[2] else None
-    ni = None if ni is None else ni - 1 if ni > 0 else nn + ni
-    if ni is not None and not present[1]:
-        dangling.setdefault("vn", lineno)
-        ni = None
-    if not present[0]:
-        dangling.setdefault("vt", lineno)
-        ti = None
-    if not (0 <= vi < nv and (ti is None or 0 <= ti < nt) and (ni is None or 0 <= ni < nn)):
-        raise ValueError("index out of range")
-    return vi, ti, ni
-
-
-def _read_obj_lines(path: Path, text: str):
-    """The general reader: any polygon, relative indices; errors name the line. Faces that name vn (or vt)
-    indices in a file without any vn (vt) line, as some exporters write them, get computed normals (texture
-    coordinates 0) and one warning naming the first such line; an index beyond lines the file does have
-    stays an error."""
-    vs, vts, vns = [], [], []
-    pos, uv, nrm, names, materials = [], [], [], [], []
-    group, material = "g0", None
-    lines = _joined(text.splitlines())
-    has_vt = any(line.lstrip().startswith("vt") and line.lstrip()[2:3] in (" ", "\t") for _, line in lines)
-    has_vn = any(line.lstrip().startswith("vn") and line.lstrip()[2:3] in (" ", "\t") for _, line in lines)
-    dangling: dict[str, int] = {}              # "vn" / "vt" -> the first line naming one the file lacks
-    for lineno, line in lines:
-        parts = line.split("#", 1)[0].split()
-        if not parts:
-            continue
-        try:
-            if parts[0] == "v":
-                vs.append([float(x) for x in parts[1:4]])
-                if len(vs[-1]) != 3:
-                    raise ValueError("v needs 3 numbers")
-            elif parts[0] == "vt":
-                vts.append([float(x) for x in parts[1:3]])
-                if len(vts[-1]) != 2:
-                    raise ValueError("vt needs 2 numbers")
-            elif parts[0] == "vn":
-                vns.append([float(x) for x in parts[1:4]])
-                if len(vns[-1]) != 3:
-                    raise ValueError("vn needs 3 numbers")
-            elif parts[0] == "g":
-                group = parts[1] if len(parts) > 1 else group
-            elif parts[0] == "usemtl":
-                material = " ".join(parts[1:]) or None
-            elif parts[0] == "f":
-                corners = [_face_corner(c, (len(vs), len(vts), len(vns)), (has_vt, has_vn), dangling, lineno)
-                           for c in parts[1:]]
-                if len(corners) < 3:
-                    raise ValueError("face with fewer than 3 corners")
-                for k in range(1, len(corners) - 1):
-                    tri = [corners[0], corners[k], corners[k + 1]]
-                    pos.append([vs[i] for i, _, _ in tri])
-                    uv.append([vts[t] if t is not None else [0.0, 0.0] for _, t, _ in tri])
-                    nrm.append([vns[n] if n is not None else [np.nan] * 3 for _, _, n in tri])
-                    names.append(group)
-                    materials.append(material)
-        except ValueError as exc:
-            raise UserError(f"{path}:{lineno}: bad OBJ line {line.strip()!r}: {exc}") from exc
-    normals = np.array(nrm, dtype=np.float64).reshape(-1, 3, 3)
-    what = {"vn": "normals are computed", "vt": "texture coordinates are 0"}
-    notes = [f"{path}:{line}: faces name {kind} indices but the file has no {kind} lines: {what[kind]}"
-             for kind, line in dangling.items()]
-    # the file's normals only where every corner has one (a file that gives some is treated as giving none)
-    return (np.array(pos, dtype=np.float64).reshape(-1, 3, 3), np.array(uv, dtype=np.float64).reshape(-1, 3, 2),
-            names, normals if len(normals) and not np.isnan(normals).any() else None, notes, materials)

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from vkd20.atomic import json_text, png_bytes, remove_quietly
+from vkd20.atomic import json_text, output_folder_is_dir, png_bytes, remove_quietly
 from vkd20.errors import RenderError, UserError, show
 from vkd20.output.images import commit_files
 
@@ -33,17 +33,17 @@ SIDECAR = "animation.json"    # a folder output's sidecar, inside it
 def animation_kind(path: Path) -> str:
     """webp, apng, gif, npy, or folder (a name ending in a slash or without a suffix, or an empty folder)."""
     text, path = str(path), Path(path)
-    if text.endswith(("/", os.sep)) or path.is_dir() or not path.suffix:
+    if text.endswith(("/", os.sep)) or output_folder_is_dir(path, path) or not path.suffix:
         if path.exists() and (not path.is_dir() or any(path.iterdir())):
             raise UserError(f"cannot write frames into {path}: it exists and is not an empty folder")
-        if not path.parent.is_dir():
+        if not output_folder_is_dir(path.parent, path):
             raise UserError(f"output folder does not exist: {path.parent}")
         return "folder"
     kind = KINDS.get(path.suffix.lower())
     if kind is None or not path.stem:
         raise UserError(f"an animation is written as {', '.join(KINDS)} or a folder (a name ending in /), "
                         f"got {show(text)}")
-    if not path.parent.is_dir():
+    if not output_folder_is_dir(path.parent, path):
         raise UserError(f"output folder does not exist: {path.parent}")
     return kind
 

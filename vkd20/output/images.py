@@ -11,18 +11,26 @@ from pathlib import Path
 
 import numpy as np
 
-from vkd20.atomic import json_text, npy_bytes, png_bytes, remove_quietly, temporary_path, write_file
+from vkd20.atomic import (
+    json_text,
+    npy_bytes,
+    output_folder_is_dir,
+    png_bytes,
+    remove_quietly,
+    temporary_path,
+    write_file,
+)
 from vkd20.errors import RenderError, UserError, show
 
 
 def output_kind(path: Path) -> str:
     path = Path(path)
-    if path.is_dir():
+    if output_folder_is_dir(path, path):
         raise UserError(f"cannot write {path}: it is a directory (name a file ending in .png or .npy)")
     suffix = path.suffix.lower()
     if suffix not in (".png", ".npy") or not path.stem:
         raise UserError(f"output must end in .png or .npy, got {show(str(path))}")
-    if not path.parent.is_dir():
+    if not output_folder_is_dir(path.parent, path):
         raise UserError(f"output folder does not exist: {path.parent}")
     return suffix[1:]
 

@@ -61,7 +61,8 @@ WRAPS = ("repeat", "mirror", "clamp", "border")
 
 def wrap_quad(path: Path, lo: float = -1.0, hi: float = 2.0) -> Path:
     """A unit square facing +Z with UVs from lo to hi: the lab's "texels outside [0, 1]"."""
-    from vkd20.model.mesh import Mesh, write_obj
+    from vkd20.model.mesh import Mesh
+    from vkd20.model.obj import write_obj
 
     p = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float64)
     uv = (p[:, :2] + 1) / 2 * (hi - lo) + lo
@@ -340,7 +341,7 @@ def pbr_spheres(r, tmp: Path, size: int = 160) -> np.ndarray:
     """docs/models.md: glTF's BRDF with the environment's light (pbr + ibl, no other light) on spheres of
     one base colour, dielectric (top) and metal (bottom), roughness 0 to 1 left to right."""
     from vkd20.assets import samples
-    from vkd20.model.mesh import write_obj
+    from vkd20.model.obj import write_obj
     from vkd20.scene.schema import scene_from_dict
 
     write_obj(samples.sphere(48, 96), tmp / "pbr-sphere.obj", normals=False)
@@ -361,7 +362,7 @@ def hdr_tonemaps(r, tmp: Path, size: int = 192) -> np.ndarray:
     (its lamp 8, the sun 10: unclipped, so their highlights carry that light), the PNG through each
     [output] tonemap."""
     from vkd20.assets import cubes, hdr, samples
-    from vkd20.model.mesh import write_obj
+    from vkd20.model.obj import write_obj
     from vkd20.scene.schema import scene_from_dict
 
     env = hdr.write_panorama(tmp / "room.exr", cubes.room_radiance(hdr.panorama_directions(1024)))
@@ -385,7 +386,8 @@ def own_models(r, tmp: Path, size: int = 224) -> np.ndarray:
     beside what it is meant to show."""
     from vkd20.assets import samples
     from vkd20.model.gltf import write_gltf
-    from vkd20.model.mesh import d20, write_obj
+    from vkd20.model.mesh import d20
+    from vkd20.model.obj import write_obj
     from vkd20.scene.schema import scene_from_dict
 
     write_obj(samples.sphere(16, 32), tmp / "sphere.obj", normals=False)

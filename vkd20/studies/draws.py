@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vkd20.model.mesh import d20, subdivide, write_obj
+from vkd20.model.mesh import d20, subdivide
+from vkd20.model.obj import write_obj
 from vkd20.renderer import Renderer
 from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table, measure, progress

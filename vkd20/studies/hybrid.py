@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from vkd20.model.mesh import d20, refine, write_obj
+from vkd20.model.mesh import d20, refine
+from vkd20.model.obj import write_obj
 from vkd20.scene.schema import load_scene, with_overrides
 from vkd20.studies.common import StudyRun, markdown_table, progress
 

@@ -33,8 +33,8 @@ SHADINGS = {"Blinn-Phong (the lab's)": [], "Blinn-Phong + envmap's mirror mix (t
 
 def frame_study(workdir: Path, size=(800, 800), repeats: int = 9, segments: int = 224) -> list[dict]:
     from vkd20.assets.samples import sphere
-    from vkd20.model.mesh import write_obj
     from vkd20.model.normals import shading_normals
+    from vkd20.model.obj import write_obj
     from vkd20.renderer import Renderer
     from vkd20.scene.schema import scene_from_dict
 
@@ -117,7 +117,7 @@ def furnace_study(workdir: Path) -> list[dict]:
     from PIL import Image
 
     from vkd20.assets import samples
-    from vkd20.model.mesh import write_obj
+    from vkd20.model.obj import write_obj
     from vkd20.renderer import Renderer
     from vkd20.scene.schema import scene_from_dict
 
