@@ -17,7 +17,7 @@ deps:  ## the apt packages, installing only the missing ones
 $(STAMP): pyproject.toml | deps
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test,bench,gl,hdr]'
+	$(PY) -m pip install -q -e '.[test,bench,gl,hdr,draco]'
 	touch $@
 
 venv: $(STAMP)

@@ -163,16 +163,16 @@ def test_a_glb_is_checked_against_its_own_header(tmp_path):
 
 def test_required_extensions_are_refused_by_name_and_used_ones_are_one_warning(tmp_path):
     doc = fuzzing.synthetic_gltf()
-    doc["extensionsUsed"] += ["KHR_draco_mesh_compression", "KHR_materials_sheen"]
-    doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
-    assert ("/extensionsRequired: the file needs KHR_draco_mesh_compression (Draco-compressed geometry), which vkd20 "
-            "does not read") in _refused(tmp_path, doc)
+    doc["extensionsUsed"] += ["EXT_meshopt_compression", "KHR_materials_sheen"]
+    doc["extensionsRequired"] = ["EXT_meshopt_compression"]
+    assert "/extensionsRequired: the file needs EXT_meshopt_compression, which vkd20 does not read" in _refused(
+        tmp_path, doc)
     del doc["extensionsRequired"]
     path = tmp_path / "used.gltf"
     path.write_text(json.dumps(doc))
     warnings = read_gltf(path).material.warnings
     said = [w for w in warnings if "extensionsUsed" in w]
-    assert len(said) == 1 and "KHR_draco_mesh_compression, KHR_materials_sheen" in said[0], warnings
+    assert len(said) == 1 and "EXT_meshopt_compression, KHR_materials_sheen" in said[0], warnings
     doc["extensionsRequired"] = ["KHR_lights_punctual", "KHR_texture_basisu"]
     assert "/extensionsRequired/1: KHR_texture_basisu is required but not in extensionsUsed" in _refused(tmp_path, doc)
 

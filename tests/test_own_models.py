@@ -64,6 +64,9 @@ def test_render_model_names_its_output_after_the_model(tmp_path, capsys, monkeyp
     code, err = _render_cli(capsys, "render", str(MODELS / "BoxTextured.glb"), "--size", "32x32")
     assert code == 0, err
     assert (tmp_path / "BoxTextured.png").exists() and (tmp_path / "BoxTextured.png.json").exists()
+    code, err = _render_cli(capsys, "render", str(MODELS / "BoxTextured.glb"), "--size", "24x24", "--turntable", "2")
+    assert code == 0, err               # a turntable too: a second model's must not overwrite the first's
+    assert (tmp_path / "BoxTextured.webp").exists() and not (tmp_path / "d20.webp").exists()
 
 
 def test_set_mesh_without_a_scene_is_the_models_scene_and_a_named_scene_is_kept(tmp_path, capsys):

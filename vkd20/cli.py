@@ -175,9 +175,9 @@ def _render_animation(args: argparse.Namespace) -> int:
     from vkd20.effects import registry
     from vkd20.output.animations import animation_kind
     from vkd20.output.images import refuse_inputs_as_output
-    from vkd20.output.recording import DEFAULT_OUTPUT, render_animation
+    from vkd20.output.recording import animation_output, render_animation
 
-    out = Path(args.output or DEFAULT_OUTPUT)
+    out = animation_output(args)
     animation_kind(out)                          # the output's error before the scene's
     scene = scene_from_args(args)
     inputs = [p for e in scene.effects if e in registry() for p in registry()[e].source_paths(scene)]
@@ -447,7 +447,8 @@ def _add_render(sub) -> None:
                         "(default: d20.png)")
     r.add_argument("--turntable", type=int, metavar="N",
                    help="N frames orbiting the camera's target through 360 degrees at its distance and elevation; "
-                        "-o then names .webp (default d20.webp), .png (APNG), .gif, .npy or a folder DIR/")
+                        "-o then names .webp (default d20.webp; MODEL.webp for `render MODEL`), .png (APNG), .gif, "
+                        ".npy or a folder DIR/")
     r.add_argument("--path", metavar="CAMERAS.toml", help="frames from a list of [[camera]] tables (see "
                    "vkd20/scene/motion.py; frames_between = K interpolates)")
     r.add_argument("--fps", type=float, default=24.0, help="frames per second of an animated file")

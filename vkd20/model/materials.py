@@ -66,8 +66,8 @@ def read_obj_materials(obj_path: Path, raw: bytes, uses: list[str]) -> dict[str 
     try:
         text = path.read_text(encoding="latin-1")
     except OSError as exc:
-        missing = MeshMaterial(name, warnings=(f"{obj_path}: mtllib {name}: {exc.strerror}: the scene's textures "
-                                               "are used",))
+        missing = MeshMaterial(name, warnings=(f"{obj_path}: mtllib {name}: {exc.strerror}: drawn in the scene's "
+                                               "own colour, without the file's materials",))
         return {u: missing for u in uses or [None]}
     return {u: _parse_mtl(path, text, [u] if u is not None else []) for u in uses or [None]}
 

@@ -43,10 +43,17 @@ def scenes_of(args: argparse.Namespace, scene) -> tuple[list, str]:
     return scenes, source
 
 
+def animation_output(args: argparse.Namespace) -> Path:
+    """-o, else MODEL-stem.webp for `render MODEL` (a second model's turntable must not overwrite the first's),
+    else d20.webp."""
+    model = getattr(args, "model", None)
+    return Path(args.output or (Path(model).stem + Path(DEFAULT_OUTPUT).suffix if model else DEFAULT_OUTPUT))
+
+
 def render_animation(args: argparse.Namespace, scene, make_renderer) -> int:
     """make_renderer(): the Renderer or GLRenderer, made once the frames, the path and the output are
     checked (the CLI picks the API)."""
-    out = Path(args.output or DEFAULT_OUTPUT)
+    out = animation_output(args)
     kind = animation_kind(out)
     fps = check_fps(args.fps)
     scenes, source = scenes_of(args, scene)

@@ -29,7 +29,7 @@ from vkd20.errors import UserError
 from vkd20.model.gltf.buffers import Buffers
 from vkd20.model.gltf.document import Document, read_document
 from vkd20.model.gltf.material import MIN_FILTER, WRAP, gltf_sampler, uv_transform
-from vkd20.model.gltf.nodes import SUPPORTED_EXTENSIONS, Reader, camera_keys
+from vkd20.model.gltf.nodes import DRACO, Reader, camera_keys, supported_extensions
 from vkd20.model.gltf.references import check_references
 from vkd20.model.gltf.writer import write_gltf
 from vkd20.model.materials import MeshMaterial
@@ -54,11 +54,13 @@ def load(path: Path) -> tuple[object, Buffers]:
 
 
 def refuse_required_extensions(doc: Document) -> None:
-    required = [e for e in doc.json.get("extensionsRequired") or [] if e not in SUPPORTED_EXTENSIONS]
+    required = [e for e in doc.json.get("extensionsRequired") or [] if e not in supported_extensions()]
+    if required == [DRACO]:
+        raise doc.fail("/extensionsRequired", f"the file needs {DRACO} (Draco-compressed geometry): install the "
+                                              "decoder with pip install 'vkd20[draco]'")
     if required:
-        draco = " (Draco-compressed geometry)" if "KHR_draco_mesh_compression" in required else ""
-        raise doc.fail("/extensionsRequired", f"the file needs {', '.join(required)}{draco}, which vkd20 does "
-                                              "not read")
+        raise doc.fail("/extensionsRequired", f"the file needs {', '.join(required)}, which vkd20 does not read"
+                       + (f" ({DRACO}: pip install 'vkd20[draco]')" if DRACO in required else ""))
 
 
 def read_gltf(path: Path, animation: str = "", time: float = 0.0) -> Mesh:

@@ -111,6 +111,42 @@ class Buffers:
         self._accessors[index] = out
         return out
 
+    def draco(self, pointer: str, ext: dict) -> dict[str, np.ndarray]:
+        """A KHR_draco_mesh_compression primitive decoded by DracoPy: {semantic: (N, k) float64, "indices":
+        (3F,) int64}, the attributes found by the unique ids the extension gives (Draco may reorder the
+        vertices: its own indices go with its own attributes)."""
+        import DracoPy
+
+        view = ext.get("bufferView")
+        attributes = ext.get("attributes")
+        if not isinstance(view, int) or isinstance(view, bool) or not 0 <= view < len(self.doc.json.get(
+                "bufferViews") or []):
+            raise self.doc.fail(f"{pointer}/bufferView", f"{view!r} is not a bufferView of the file")
+        if not isinstance(attributes, dict) or not all(isinstance(v, int) for v in attributes.values()):
+            raise self.doc.fail(f"{pointer}/attributes", "not an object of attribute ids")
+        try:
+            mesh = DracoPy.decode(bytes(self.view_bytes(view)))
+        except Exception as exc:              # DracoPy raises its own and ValueError/RuntimeError by cause
+            raise self.doc.fail(pointer, f"the Draco data does not decode ({type(exc).__name__})") from None
+        faces = getattr(mesh, "faces", None)          # (a DracoPointCloud has none)
+        faces = None if faces is None else np.asarray(faces)
+        if faces is None or faces.ndim != 2 or faces.shape[1] != 3:
+            raise self.doc.fail(pointer, "the Draco data is a point cloud, not a triangle mesh")
+        by_id = {a["unique_id"]: np.asarray(a["data"], np.float64) for a in mesh.attributes}
+        out: dict[str, np.ndarray] = {}
+        for semantic, uid in attributes.items():
+            if uid not in by_id:
+                raise self.doc.fail(f"{pointer}/attributes/{semantic}", f"the Draco data has no attribute {uid}")
+            data = by_id[uid]
+            out[semantic] = data.reshape(len(data), -1)
+        if "POSITION" not in out:
+            raise self.doc.fail(f"{pointer}/attributes", "no POSITION attribute")
+        idx = faces.astype(np.int64).ravel()
+        if len(idx) and (idx.min() < 0 or idx.max() >= len(out["POSITION"])):
+            raise self.doc.fail(pointer, "the Draco faces name vertices it does not have")
+        out["indices"] = idx
+        return out
+
     def indices(self, pointer: str, index: int, vertices: int) -> np.ndarray:
         """A primitive's indices as int64, each below its vertex count."""
         idx = self.accessor(index).astype(np.int64).ravel()

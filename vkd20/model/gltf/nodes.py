@@ -24,7 +24,19 @@ LIGHTS = "KHR_lights_punctual"
 QUANTIZATION = "KHR_mesh_quantization"
 EMISSIVE_STRENGTH = "KHR_materials_emissive_strength"
 TEXTURE_TRANSFORM = "KHR_texture_transform"
+DRACO = "KHR_draco_mesh_compression"
 SUPPORTED_EXTENSIONS = frozenset({EMISSIVE_STRENGTH, TEXTURE_TRANSFORM, LIGHTS, QUANTIZATION})
+
+
+def draco_available() -> bool:
+    """KHR_draco_mesh_compression is read where the `draco` extra (DracoPy, Google's decoder) is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("DracoPy") is not None
+
+
+def supported_extensions() -> frozenset[str]:
+    return SUPPORTED_EXTENSIONS | ({DRACO} if draco_available() else frozenset())
 
 
 def triangle_list(idx: np.ndarray, mode: int) -> np.ndarray | None:
@@ -126,7 +138,7 @@ class Reader:
         if skipped:
             listed = ", ".join(f"{n} of {MODE_NAMES.get(m, f'mode {m}')}" for m, n in sorted(skipped.items()))
             once("modes", f"primitives not drawn (vkd20 draws triangles, strips and fans): {listed}")
-        unsupported = [e for e in self.g.extensionsUsed or [] if e not in SUPPORTED_EXTENSIONS]
+        unsupported = [e for e in self.g.extensionsUsed or [] if e not in supported_extensions()]
         if unsupported:
             once("extensions", f"extensionsUsed names what vkd20 does not draw, ignored: {', '.join(unsupported)}")
         if self.cameras:
@@ -145,9 +157,20 @@ class Reader:
         a = prim.attributes
         if a.POSITION is None:
             return None
-        pos = self.accessor(a.POSITION)
-        idx = (self.buffers.indices(f"{pointer}/indices", prim.indices, len(pos)) if prim.indices is not None
-               else np.arange(len(pos)))
+        draco = (prim.extensions or {}).get(DRACO)
+        if draco is not None and draco_available():
+            decoded = self.buffers.draco(f"{pointer}/extensions/{DRACO}", draco)
+            idx = decoded.pop("indices")
+        else:
+            decoded = {}
+
+        def read(semantic: str) -> np.ndarray:          # an attribute: Draco's decoded data, or its accessor
+            return decoded[semantic] if semantic in decoded else self.accessor(getattr(a, semantic))
+
+        pos = read("POSITION")
+        if not decoded:
+            idx = (self.buffers.indices(f"{pointer}/indices", prim.indices, len(pos)) if prim.indices is not None
+                   else np.arange(len(pos)))
         tri = triangle_list(idx, 4 if prim.mode is None else prim.mode)
         if tri is None:
             raise self.buffers.doc.fail(pointer, f"{len(idx)} indices are not whole triangles (mode TRIANGLES "
@@ -158,23 +181,23 @@ class Reader:
             tri = tri[:, [0, 2, 1]]            # keep the triangles counter-clockwise seen from outside
         p = pos @ m3.T + world[:3, 3]
         if a.TEXCOORD_0 is not None:
-            uv = self.accessor(a.TEXCOORD_0)[:, :2] * [1.0, -1.0] + [0.0, 1.0]     # glTF's v is down
+            uv = read("TEXCOORD_0")[:, :2] * [1.0, -1.0] + [0.0, 1.0]     # glTF's v is down
         else:                    # (said where its material has a texture: read_gltf)
             uv = None
         out = {"p": p[tri], "uv": uv[tri] if uv is not None else np.zeros(tri.shape + (2,)), "n": None, "t": None,
                "material": prim.material, "c": None, "uv1": None, "no_uv": uv is None}
         if getattr(a, "TEXCOORD_1", None) is not None:       # read where the base colour texture names it
-            out["uv1"] = (self.accessor(a.TEXCOORD_1)[:, :2] * [1.0, -1.0] + [0.0, 1.0])[tri]
+            out["uv1"] = (read("TEXCOORD_1")[:, :2] * [1.0, -1.0] + [0.0, 1.0])[tri]
         if getattr(a, "COLOR_0", None) is not None:        # linear RGB or RGBA (normalized integers read as 0..1)
-            c = self.accessor(a.COLOR_0).astype(np.float64)
+            c = read("COLOR_0").astype(np.float64)
             out["c"] = np.concatenate([c[:, :4], np.ones((len(c), 4 - min(c.shape[1], 4)))], axis=1)[tri]
         if a.NORMAL is not None:
             normal_matrix = np.linalg.inv(m3).T
-            n = self.accessor(a.NORMAL) @ normal_matrix.T
+            n = read("NORMAL") @ normal_matrix.T
             n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
             out["n"] = n[tri]
             if a.TANGENT is not None:
-                t4 = self.accessor(a.TANGENT)
+                t4 = read("TANGENT")
                 t = t4[:, :3] @ m3.T
                 t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
                 w = np.where(t4[:, 3] < 0, -1.0, 1.0) * (-1.0 if mirrored else 1.0)

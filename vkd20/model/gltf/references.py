@@ -211,6 +211,10 @@ class _Checker:
                 self.one_of(f"{p}/mode", prim.get("mode", 4), MODES, "primitive mode", "not drawn")
                 if "material" in prim:
                     self.ref(f"{p}/material", prim["material"], "materials")
+                draco = (prim.get("extensions") or {}).get("KHR_draco_mesh_compression")
+                if isinstance(draco, dict) and isinstance(draco.get("bufferView"), int):
+                    self.ref(f"{p}/extensions/KHR_draco_mesh_compression/bufferView", draco["bufferView"],
+                             "bufferViews")
                 counts = {}
                 sets = [(f"{p}/attributes", prim["attributes"])]
                 sets += [(f"{p}/targets/{t}", target) for t, target in enumerate(prim.get("targets") or [])]
