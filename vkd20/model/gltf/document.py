@@ -211,8 +211,9 @@ def _message(error) -> str:
         return f"{value:g} is not an integer{' below 2^53' if value.is_integer() else ''}"
     if error.validator == "type":
         return f"{show(value)} is not of type {error.validator_value!r}"
-    if error.validator == "required":
-        return error.message.replace("'", "", 0)
+    consts = [x["const"] for x in error.validator_value if "const" in x] if error.validator == "anyOf" else []
+    if consts:                 # glTF's enumerations: a const per value, and a bare type open for extensions
+        return f"{show(value)} is not one of {', '.join(map(repr, consts))}"
     if error.validator in ("oneOf", "anyOf", "not"):
         return f"{show(value)} does not match the glTF schema here ({error.validator})"
     text = error.message
