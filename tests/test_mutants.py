@@ -568,7 +568,7 @@ def test_what_a_gltf_asks_for_and_is_not_drawn_is_one_warning_each(tmp_path):
     warnings = material.warnings
     assert not [w for w in warnings if any(k in w for k in ("doubleSided", "emissive", "alphaMode", "extension",
                                                             "COLOR_0"))]
-    for what in ("the file has 1 camera(s) ('eye'): the scene's camera is used unless camera.gltf", "1 animation(s)"):
+    for what in ("the file has 1 camera(s) ('eye'): camera.gltf = INDEX or NAME picks one", "1 animation(s)"):
         assert len([w for w in warnings if what in w]) == 1, (what, warnings)
     g.materials[0].alphaMode = "BLEND"
     g.save(str(path))

@@ -446,7 +446,7 @@ def test_a_camera_the_model_does_not_have_is_a_one_line_error(tmp_path, capsys):
     path = _die_with_cameras(tmp_path)
     code = main(["render", str(path), "--set", "camera.gltf=7", "--size", "32x32", "-o", str(tmp_path / "x.png")])
     err = capsys.readouterr().err
-    assert code == 2 and "camera.gltf: the model has no camera 7 (its 2: 'front', 'side')" in err
+    assert code == 2 and "camera.gltf: the model has no camera 7 placed by a node (its 2: 0: 'front', 1: 'side')" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()
 
 
@@ -536,3 +536,23 @@ def test_a_base_colour_texture_that_names_texcoord_1_is_read_through_it(renderer
     flat = renderer.render(with_overrides(_face_on(two), view="albedo"), precision="8bit").rgba8
     cover = flat[..., 3] > 0
     assert flat[..., :3][cover].std(axis=0).max() < 1.0                  # every pixel reads uv (0, 0)
+
+
+def test_camera_gltf_indexes_the_files_own_cameras_array_and_refuses_an_orthographic_one(renderer, tmp_path,
+                                                                                       capsys):
+    """Cameras.gltf's case: camera 0 orthographic, camera 1 perspective. `camera.gltf = 1` is the file's camera
+    1 (not the second perspective one), and 0 says it is orthographic instead of "no camera 0"."""
+    import pygltflib
+
+    path = _die_with_cameras(tmp_path)
+    g = pygltflib.GLTF2().load(str(path))
+    g.cameras[0] = pygltflib.Camera(type="orthographic", name="plan",
+                                    orthographic=pygltflib.Orthographic(xmag=2.0, ymag=2.0, znear=0.1, zfar=50.0))
+    g.save(str(path))
+    base = with_overrides(load_scene("model"), mesh=str(path), size=[32, 32], samples=1)
+    got = renderer.render(with_overrides(base, camera={"gltf": 1}), precision="8bit")
+    np.testing.assert_allclose(got.sidecar["scene"]["camera"]["eye"], (5.0, 0.0, 0.0), atol=1e-9)
+    assert any("/cameras/0 is orthographic" in w for w in got.sidecar["warnings"]), got.sidecar["warnings"]
+    code = main(["render", str(path), "--set", "camera.gltf=0", "--size", "32x32", "-o", str(tmp_path / "x.png")])
+    err = capsys.readouterr().err
+    assert code == 2 and "camera.gltf: camera 0 ('plan') is orthographic: vkd20 draws perspective cameras only" in err

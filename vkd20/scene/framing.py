@@ -58,17 +58,21 @@ def fitted_camera(scene: Scene, mesh: Mesh) -> dict:
 
 
 def file_camera(scene: Scene, mesh: Mesh) -> dict:
-    """`camera.gltf`: the model's own camera, by index or name, as scene keys (world units; no fit)."""
+    """`camera.gltf`: the model's own camera, by its index in the file's `cameras` array or by name, as scene
+    keys (world units; no fit). A camera vkd20 cannot draw (orthographic) is refused as such."""
     wanted = scene.camera.gltf
-    names = [c["name"] for c in mesh.cameras]
     if isinstance(wanted, int):
-        found = mesh.cameras[wanted] if wanted < len(mesh.cameras) else None
+        found = next((c for c in mesh.cameras if c["index"] == wanted), None)
     else:
         found = next((c for c in mesh.cameras if c["name"] == wanted), None)
     if found is None:
-        has = f"its {len(names)}: {', '.join(map(repr, names))}" if names else "it has none"
-        raise UserError(f"camera.gltf: the model has no camera {wanted!r} ({has})")
-    return {**{f"camera_{k}": v for k, v in found.items() if k != "name"}, "camera_fit": False}
+        names = [f"{c['index']}: {c['name']!r}" for c in mesh.cameras]
+        has = f"its {len(names)}: {', '.join(names)}" if names else "it places none"
+        raise UserError(f"camera.gltf: the model has no camera {wanted!r} placed by a node ({has})")
+    if "type" in found:
+        raise UserError(f"camera.gltf: camera {found['index']} ({found['name']!r}) is {found['type']}: vkd20 "
+                        "draws perspective cameras only")
+    return {**{f"camera_{k}": v for k, v in found.items() if k not in ("name", "index")}, "camera_fit": False}
 
 
 def model_scene(scene: Scene, mesh: Mesh, material: MeshMaterial | None = None) -> Scene:

@@ -96,7 +96,7 @@ def read_gltf(path: Path, animation: str = "", time: float = 0.0) -> Mesh:
     mesh.parts = runs if len(runs) > 1 else ()
     if normals is not None and all(x["t"] is not None for x in parts):
         mesh._tangents = np.concatenate([x["t"] for x in parts]).reshape(-1, 4)
-    mesh.cameras = [camera_keys(c, mesh) for c in reader.cameras]
+    mesh.cameras = [camera_keys(c, mesh) for c in reader.cameras] + reader.unusable_cameras
     mesh.lights = reader.lights
     if any(x["c"] is not None for x in parts):        # white where a primitive has none
         mesh.colors = np.concatenate([x["c"] if x["c"] is not None else np.ones(x["p"].shape[:2] + (4,))

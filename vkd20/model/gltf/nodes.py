@@ -64,6 +64,7 @@ class Reader:
         self.g, self.buffers, self.path = g, buffers, buffers.doc.path
         self.materials = Materials(g, buffers)
         self.cameras: list[dict] = []         # the scene's perspective camera nodes (_camera)
+        self.unusable_cameras: list[dict] = []   # its other camera nodes: index, name, type
         self.lights: list[dict] = []          # the scene's KHR_lights_punctual lights (_light), world units
         self.pose: dict = {}                  # node -> animated {translation, rotation, scale} (an animation's)
         if animation != "":
@@ -94,15 +95,20 @@ class Reader:
             stack.extend((c, world) for c in reversed(node.children or []))
 
     def _camera(self, node, world: np.ndarray, once) -> None:
-        """A perspective camera node as the scene's camera keys: the eye at the node, looking down its -Z
-        with its +Y up (glTF's convention), yfov in degrees, znear, zfar (none: an infinite far plane)."""
+        """A camera node as the scene's camera keys: the eye at the node, looking down its -Z with its +Y up
+        (glTF's convention), yfov in degrees, znear, zfar (none: an infinite far plane); "index" is its
+        place in the file's `cameras` array, which camera.gltf names. Orthographic ones are listed by index
+        and name (not drawn) so that picking one says so."""
         cam = self.g.cameras[node.camera]
+        name = cam.name or node.name or f"camera {node.camera}"
         if cam.type != "perspective" or cam.perspective is None:
-            once(f"camera{node.camera}", f"camera {node.camera} is {cam.type}: only perspective cameras are used")
+            once(f"camera{node.camera}", f"/cameras/{node.camera} is {cam.type}: vkd20 draws perspective cameras "
+                                         "only")
+            self.unusable_cameras.append({"index": node.camera, "name": name, "type": cam.type})
             return
         axes = world[:3, :3] / np.maximum(np.linalg.norm(world[:3, :3], axis=0), 1e-300)   # scale left out
         p = cam.perspective
-        self.cameras.append({"name": cam.name or node.name or f"camera {len(self.cameras)}",
+        self.cameras.append({"name": name, "index": node.camera,
                              "eye": world[:3, 3].copy(), "forward": -axes[:, 2], "up": axes[:, 1],
                              "fov_y": float(np.degrees(p.yfov)), "near": float(p.znear),
                              "far": float(p.zfar) if p.zfar is not None else float("inf")})
@@ -143,8 +149,8 @@ class Reader:
             once("extensions", f"extensionsUsed names what vkd20 does not draw, ignored: {', '.join(unsupported)}")
         if self.cameras:
             names = ", ".join(repr(c["name"]) for c in self.cameras)
-            once("cameras", f"the file has {len(self.cameras)} camera(s) ({names}): the scene's camera is used "
-                            "unless camera.gltf names one")
+            once("cameras", f"the file has {len(self.cameras)} camera(s) ({names}): camera.gltf = INDEX or NAME "
+                            "picks one, the scene's camera otherwise")
         if self.g.animations and not self.pose:
             names = ", ".join(repr(a.name or f"animation {i}") for i, a in enumerate(self.g.animations))
             once("animations", f"the file has {len(self.g.animations)} animation(s) ({names}): the rest pose is "
@@ -234,7 +240,8 @@ def camera_keys(c: dict, mesh: Mesh) -> dict:
     --camera and turntables orbit), or one unit ahead where the model is behind it."""
     depth = float(np.dot(np.asarray(mesh.origin) - c["eye"], c["forward"]))
     target = c["eye"] + c["forward"] * (depth if depth > 0 else 1.0)
-    return {"name": c["name"], "eye": tuple(map(float, c["eye"])), "target": tuple(map(float, target)),
+    return {"name": c["name"], "index": c["index"], "eye": tuple(map(float, c["eye"])),
+            "target": tuple(map(float, target)),
             "up": tuple(map(float, c["up"])), "fov_y": c["fov_y"], "near": c["near"], "far": c["far"]}
 
 
