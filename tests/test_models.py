@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from tests.oracle import interior, pixel_rays, raycast
 from vkd20.assets import samples
@@ -351,3 +352,48 @@ def test_gltf_node_translation_rotation_and_scale_compose(tmp_path):
     p = d20().positions
     want = np.stack([2 * p[:, 2], 2 * p[:, 1], -2 * p[:, 0]], axis=1) + [5.0, 0.0, 0.0]
     np.testing.assert_allclose(read_gltf(path).world_positions(), want, atol=1e-6)
+
+
+def _checker_quad(tmp_path, sampler: dict | None, repeats: float = 1.0, texels: int = 1) -> Path:
+    """A face-on quad with a 4x4 black-and-white checker (each cell `texels` texels), its uvs 0..repeats."""
+    img = (((np.indices((4 * texels, 4 * texels)) // texels).sum(0) % 2) * 255).astype(np.uint8)
+    Image.fromarray(np.repeat(img[..., None], 3, axis=2)).save(tmp_path / "checker.png")
+    quad = samples.orientation_quad()
+    quad.uvs = quad.uvs * repeats
+    path = tmp_path / "checker.gltf"
+    write_gltf(quad, path, albedo=tmp_path / "checker.png", sampler=sampler, metallic=0.0, roughness=1.0)
+    return path
+
+
+def _face_on(renderer, path: Path) -> np.ndarray:
+    """The quad's middle in a 64x64 view of its albedo (the sampled texture itself), 8-bit."""
+    scene = scene_from_dict({"mesh": str(path), "effects": ["texture"], "size": [64, 64], "samples": 1,
+                             "view": "albedo", "camera": {"eye": [0, 0, 2.2], "fov_y": 40.0}})
+    return renderer.render(scene, precision="8bit").rgba8[..., :3].astype(np.float64)[12:52, 12:52].mean(-1)
+
+
+def test_a_magnified_texture_is_filtered_by_its_mag_filter_not_its_min_filter(renderer, tmp_path):
+    """Duck.glb's eye: magFilter LINEAR with minFilter NEAREST_MIPMAP_LINEAR was magnified with nearest texels
+    (the min filter was used for both). A 4x4 checker filling the view: bilinear magnification puts at least a
+    quarter of the pixels between the two colours; nearest puts almost none there."""
+    linear = _face_on(renderer, _checker_quad(tmp_path, {"magFilter": 9729, "minFilter": 9986}))
+    lo, hi = np.percentile(linear, 2), np.percentile(linear, 98)
+    between = ((linear > lo + 0.1 * (hi - lo)) & (linear < hi - 0.1 * (hi - lo))).mean()
+    assert between >= 0.25, between
+    nearest = _face_on(renderer, _checker_quad(tmp_path, {"magFilter": 9728, "minFilter": 9987}))
+    lo, hi = np.percentile(nearest, 2), np.percentile(nearest, 98)
+    assert ((nearest > lo + 0.1 * (hi - lo)) & (nearest < hi - 0.1 * (hi - lo))).mean() < 0.1
+
+
+def test_a_texture_without_a_sampler_repeats_and_wraps_follow_each_axis(renderer, tmp_path):
+    """glTF's default sampler wraps REPEAT (the scene's clamp drew the edge texel instead); wrapS and wrapT are
+    each axis's own."""
+    img = _face_on(renderer, _checker_quad(tmp_path, None, repeats=2.0, texels=16))
+    half = img.shape[1] // 2
+    left, right = img[:, :half], img[:, half:]
+    assert np.abs(left - right).mean() < 4 and left.std() > 40       # the checker again, not one smeared texel
+    mesh = read_gltf(_checker_quad(tmp_path, {"wrapS": 10497, "wrapT": 33071, "magFilter": 9728}, 2.0, 16))
+    assert (mesh.material.sampler["wrap"], mesh.material.sampler["wrap_t"]) == ("repeat", "clamp")
+    img = _face_on(renderer, _checker_quad(tmp_path, {"wrapS": 10497, "wrapT": 33071, "magFilter": 9728}, 2.0, 16))
+    top, bottom = img[:img.shape[0] // 2], img[img.shape[0] // 2:]       # v > 1 at the top: clamped there
+    assert np.abs(top - bottom).mean() > 20 and top.std(axis=0).mean() < 0.5 * bottom.std(axis=0).mean()

@@ -95,7 +95,7 @@ def test_every_gltf_min_filter_code_reads_as_its_gl_name(tmp_path, code):
     write_gltf(samples.orientation_quad(), path, albedo=tmp_path / "four.png",
                sampler={"wrapS": 33071, "wrapT": 33071, "minFilter": code})
     s = read_gltf(path).material.sampler
-    assert (s["filter"], s["mipmap"]) == GL_MIN_FILTERS[code]
+    assert (s["min_filter"], s["mipmap"]) == GL_MIN_FILTERS[code]       # (magnification: magFilter, apart)
 
 
 # ---- 5. a file's TANGENT under a mirroring node transform ---------------------------------------------

@@ -138,7 +138,7 @@ class Effect:
         from vkd20.gpu.memory import SamplerSettings
 
         s = scene.sampler
-        return SamplerSettings(s.filter, s.mipmap, s.wrap, s.anisotropy), False
+        return SamplerSettings(s.filter, s.mipmap, s.wrap, s.anisotropy, s.min_filter, s.wrap_t), False
 
     @property
     def scene_keys(self) -> tuple[str, ...]:

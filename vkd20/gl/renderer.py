@@ -479,11 +479,11 @@ def _new_sampler(ctx, gl, s, cube: bool, mipmapped: bool):
     smp = ctx.sampler()
     glo = smp._glo        # moderngl exposes no mirror wrap: set the GL object directly
     mip = s.mipmap if mipmapped else "none"
-    gl.glSamplerParameteri(glo, GL_TEXTURE_MIN_FILTER, GL_MIN[(s.filter, mip)])
+    gl.glSamplerParameteri(glo, GL_TEXTURE_MIN_FILTER, GL_MIN[(s.minification, mip)])
     gl.glSamplerParameteri(glo, GL_TEXTURE_MAG_FILTER, GL_LINEAR if s.filter == "linear" else GL_NEAREST)
-    wrap = GL_WRAP["clamp"] if cube else GL_WRAP[s.wrap]
-    for axis in (GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R):
-        gl.glSamplerParameteri(glo, axis, wrap)
+    wraps = ("clamp",) * 3 if cube else (s.wrap, s.wrap_v, s.wrap)
+    for axis, wrap in zip((GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R), wraps, strict=True):
+        gl.glSamplerParameteri(glo, axis, GL_WRAP[wrap])
     black = (ctypes.c_float * 4)(0.0, 0.0, 0.0, 1.0)          # VK_BORDER_COLOR_FLOAT_OPAQUE_BLACK
     gl.glSamplerParameterfv(glo, GL_TEXTURE_BORDER_COLOR, black)
     gl.glSamplerParameterf(glo, GL_TEXTURE_MAX_ANISOTROPY, float(s.anisotropy))

@@ -353,6 +353,16 @@ class SamplerSettings:
     mipmap: str = "linear"        # none | nearest | linear    (the *_MIPMAP_* part of MIN_FILTER)
     wrap: str = "clamp"           # repeat | mirror | clamp | border   (GL_TEXTURE_WRAP_S/T)
     anisotropy: float = 1.0       # 1 = off
+    min_filter: str = ""          # minification's filter where it is not `filter` (glTF's minFilter)
+    wrap_t: str = ""              # v's wrap where it is not `wrap` (glTF's wrapT)
+
+    @property
+    def minification(self) -> str:
+        return self.min_filter or self.filter
+
+    @property
+    def wrap_v(self) -> str:
+        return self.wrap_t or self.wrap
 
 
 _WRAP = {"repeat": vk.VK_SAMPLER_ADDRESS_MODE_REPEAT, "mirror": vk.VK_SAMPLER_ADDRESS_MODE_MIRRORED_REPEAT,
@@ -365,11 +375,12 @@ class Sampler:
         self.ctx = ctx
         # Cube maps are sampled seamlessly in Vulkan whatever the address mode; clamp is the honest one.
         wrap = vk.VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE if cube else _WRAP[s.wrap]
+        wrap_v = vk.VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE if cube else _WRAP[s.wrap_v]
         info = vk.VkSamplerCreateInfo(
-            magFilter=_FILTER[s.filter], minFilter=_FILTER[s.filter],
+            magFilter=_FILTER[s.filter], minFilter=_FILTER[s.minification],
             mipmapMode=(vk.VK_SAMPLER_MIPMAP_MODE_LINEAR if s.mipmap == "linear"
                         else vk.VK_SAMPLER_MIPMAP_MODE_NEAREST),
-            addressModeU=wrap, addressModeV=wrap, addressModeW=wrap,
+            addressModeU=wrap, addressModeV=wrap_v, addressModeW=wrap,
             anisotropyEnable=vk.VK_TRUE if s.anisotropy > 1 else vk.VK_FALSE,
             maxAnisotropy=float(s.anisotropy),
             minLod=0.0, maxLod=0.0 if s.mipmap == "none" else 1000.0,

@@ -15,7 +15,7 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
     [material] base_color, specular, shininess, double_sided, emissive, alpha, alpha_cutoff, alpha_blend,
                vertex_colors, uv_transform
                (+ the keys effects declare)
-    [sampler]  filter, mipmap, wrap, anisotropy
+    [sampler]  filter, min_filter, mipmap, wrap, wrap_t, anisotropy
     [animation] name (a glTF animation's name or index; "" the rest pose), time (seconds)
     [output]   tonemap ("none", "pbr-neutral", "aces"), exposure: how the PNG shows radiance above 1
     [textures] (only keys effects declare)
@@ -139,6 +139,10 @@ class SamplerOptions:
     mipmap: str = "none"
     wrap: str = "clamp"
     anisotropy: float = 1.0
+    # glTF's samplers set minification and magnification, and the two axes' wraps, apart (Vulkan's
+    # VkSamplerCreateInfo has minFilter/magFilter and addressModeU/V too): "" is `filter` and `wrap`.
+    min_filter: str = ""
+    wrap_t: str = ""
 
 
 # ---- what the effects declare (vkd20/effects/): their keys in shared tables, their own tables -------
@@ -254,7 +258,9 @@ _CHECKS = {
     "sampler": {"filter": lambda k, v: choice_check(k, v, ("nearest", "linear")),
                 "mipmap": lambda k, v: choice_check(k, v, ("none", "nearest", "linear")),
                 "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
-                "anisotropy": lambda k, v: range_check(k, v, 1, 16)},
+                "anisotropy": lambda k, v: range_check(k, v, 1, 16),
+                "min_filter": lambda k, v: choice_check(k, v, ("", "nearest", "linear")),
+                "wrap_t": lambda k, v: choice_check(k, v, ("", "repeat", "mirror", "clamp", "border"))},
     "textures": {},
     "animation": {"name": lambda k, v: str(v) if isinstance(v, int) and not isinstance(v, bool) and v >= 0
                   else optional_string_check(k, v),

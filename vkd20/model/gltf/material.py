@@ -89,7 +89,7 @@ class Materials:
         file = self.image(tex.source, what, notes)
         if file is None:
             return None, None
-        return file, (_sampler(self.g.samplers[tex.sampler], notes, self.path) if tex.sampler is not None else {})
+        return file, (_sampler(self.g.samplers[tex.sampler]) if tex.sampler is not None else dict(DEFAULT_SAMPLER))
 
     def image(self, index: int, what: str, notes: list[str]) -> Path | None:
         """Image `index` as a file: the one beside the model, or the embedded bytes written out (checked)."""
@@ -159,32 +159,35 @@ def uv_transform(ext: dict | None) -> tuple[float, ...] | None:
     return tuple(float(x) for x in m[:2].ravel())
 
 
-def _sampler(s, notes: list[str], path: Path) -> dict:
-    out = {}
-    wrap_s, wrap_t = WRAP.get(s.wrapS or 10497), WRAP.get(s.wrapT or 10497)
-    if wrap_s != wrap_t:
-        notes.append(f"{path}: wrapS {wrap_s} and wrapT {wrap_t} differ: vkd20's sampler has one wrap, "
-                     f"{wrap_s} is used")
-    if wrap_s:
-        out["wrap"] = wrap_s
-    if s.minFilter in MIN_FILTER:
-        out["filter"], out["mipmap"] = MIN_FILTER[s.minFilter]
-    elif s.magFilter in (9728, 9729):
+# glTF 2.0 section 5.26: a texture without a sampler repeats, its filtering left to the viewer (as viewers do:
+# linear, trilinear when minified).
+DEFAULT_SAMPLER = {"filter": "linear", "min_filter": "linear", "mipmap": "linear", "wrap": "repeat", "wrap_t": "repeat"}
+
+
+def _sampler(s) -> dict:
+    """A glTF sampler as sampler settings: magFilter the magnification filter, minFilter the minification
+    filter and its mip mode, wrapS and wrapT each axis's wrap; what it leaves out, glTF's default."""
+    out = dict(DEFAULT_SAMPLER)
+    out["wrap"], out["wrap_t"] = WRAP.get(s.wrapS or 10497, "repeat"), WRAP.get(s.wrapT or 10497, "repeat")
+    if s.magFilter in (9728, 9729):
         out["filter"] = "nearest" if s.magFilter == 9728 else "linear"
+    if s.minFilter in MIN_FILTER:
+        out["min_filter"], out["mipmap"] = MIN_FILTER[s.minFilter]
     return out
 
 
 def gltf_sampler(settings: dict) -> dict:
-    """A material's sampler settings (wrap, filter, mipmap: what the reader made of a glTF sampler) back in
-    glTF's numbers, for write_gltf."""
+    """A material's sampler settings (what the reader made of a glTF sampler) back in glTF's numbers, for
+    write_gltf."""
     out = {}
-    if "wrap" in settings:
-        wrap = {v: k for k, v in WRAP.items()}.get(settings["wrap"])
-        if wrap is not None:
-            out["wrapS"] = out["wrapT"] = wrap
+    to_wrap = {v: k for k, v in WRAP.items()}
+    if "wrap" in settings and settings["wrap"] in to_wrap:
+        out["wrapS"] = out["wrapT"] = to_wrap[settings["wrap"]]
+        if settings.get("wrap_t") in to_wrap:
+            out["wrapT"] = to_wrap[settings["wrap_t"]]
     if "filter" in settings:
         out["magFilter"] = 9728 if settings["filter"] == "nearest" else 9729
-        key = (settings["filter"], settings.get("mipmap", "linear"))
+        key = (settings.get("min_filter") or settings["filter"], settings.get("mipmap", "linear"))
         out["minFilter"] = {v: k for k, v in MIN_FILTER.items()}.get(key, out["magFilter"])
     return out
 
