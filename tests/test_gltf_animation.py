@@ -146,7 +146,7 @@ def test_render_animate_plays_the_animation_over_a_turntables_frames(tmp_path, c
     assert code == 0, err
     side = json.loads((out / "animation.json").read_text())
     assert [f["animation_time"] for f in side["frames"]] == [0.0, 0.5, 1.0]
-    assert side["scene"]["animation"] == {"name": "slide", "time": 0.0}
+    assert side["scene"]["animation"] == {"name": "slide", "time": 0.0, "span": [0.0, 1.0]}   # framed over [0, 1] s
     assert "animation 'slide' at 2 fps" in side["animation"]["cameras"]
     frames = [np.asarray(Image.open(out / f"frame_{k:04d}.png")) for k in range(3)]
     assert np.abs(frames[0].astype(int) - frames[2].astype(int)).max() > 50       # the quad moved
@@ -160,3 +160,61 @@ def test_animate_without_frames_is_a_one_line_error(tmp_path, capsys):
     code, _, err = run_cli(capsys, "render", str(path), "--animate", "slide", "-o", str(tmp_path / "x.png"))
     assert_one_line_error(code, err, "--animate plays an animation over --turntable or --path frames")
     assert not (tmp_path / "x.png").exists()
+
+
+def _inside(png: Path) -> tuple[bool, float]:
+    """(the model lies inside the image, its extent over the shorter side)."""
+    a = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    m = np.abs(a - a[0, 0]).sum(-1) > 3
+    rows, cols = np.flatnonzero(m.any(1)), np.flatnonzero(m.any(0))
+    touches = m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any()
+    return not touches and len(rows) > 0, max(rows[-1] - rows[0] + 1, cols[-1] - cols[0] + 1) / min(m.shape)
+
+
+def test_an_animation_run_is_framed_once_over_its_poses(tmp_path, capsys):
+    """The slide quad moves 2 units and doubles in size over 2 s. Framed in its rest pose (before), frames
+    1-4 of a fixed camera left the image; framed once over the poses the run draws (animation.span, set by
+    --animate), every frame lies inside it, with one camera for the run."""
+    path = _animated_quad(tmp_path)
+    (tmp_path / "cams.toml").write_text('[[camera]]\neye = [0.0, 0.0, 3.8]\n' * 5)
+    out = tmp_path / "frames"
+    code, _, err = run_cli(capsys, "render", str(path), "--path", str(tmp_path / "cams.toml"), "--animate", "slide",
+                           "--fps", "2", "--size", "48x48", "-o", f"{out}/")
+    assert code == 0, err
+    side = json.loads((out / "animation.json").read_text())
+    assert side["scene"]["animation"]["span"] == [0.0, 2.0]
+    for k in range(5):
+        inside, _ = _inside(out / f"frame_{k:04d}.png")
+        assert inside, k
+
+
+def test_a_posed_still_is_framed_on_its_pose(tmp_path, capsys):
+    """animation.time = 2 (the quad 2 units to the right, twice its size): framed on that pose, inside the image
+    and 40-95% of its shorter side (framed on the rest pose it left the image)."""
+    path = _animated_quad(tmp_path)
+    out = tmp_path / "still.png"
+    code, _, err = run_cli(capsys, "render", str(path), "--set", "animation.name=slide", "--set", "animation.time=2.0",
+                           "--size", "64x64", "-o", str(out))
+    assert code == 0, err
+    inside, fill = _inside(out)
+    assert inside and 0.40 <= fill <= 0.95, fill
+
+
+def test_all_of_a_files_animations_play_together(tmp_path):
+    """BoxAnimated's case: its channels split over two animations. "all" (what --animate plays by default)
+    poses the nodes by both; one of them alone moves only its own channels."""
+    import pygltflib
+
+    path = _animated_quad(tmp_path)
+    g = pygltflib.GLTF2().load(str(path))
+    a = g.animations[0]
+    g.animations = [pygltflib.Animation(name="move", samplers=a.samplers, channels=[a.channels[0]]),
+                    pygltflib.Animation(name="turn", samplers=a.samplers, channels=a.channels[1:])]
+    g.save(str(path))
+    both = read_mesh(path, "all", 1.5).world_positions()
+    move = read_mesh(path, "move", 1.5).world_positions()
+    rest = read_mesh(path).world_positions()
+    (tmp_path / "whole").mkdir()
+    whole = _animated_quad(tmp_path / "whole")          # the same channels as one animation
+    np.testing.assert_allclose(both, read_mesh(whole, "slide", 1.5).world_positions(), atol=1e-9)
+    np.testing.assert_allclose(move - rest, np.tile([1.5, 0.0, 0.0], (len(rest), 1)), atol=1e-9)

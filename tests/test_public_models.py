@@ -77,3 +77,35 @@ def test_textured_tetrahedron_obj_keeps_its_uvs_and_normals():
     mesh = read_mesh(MODELS / "textured_tetrahedron.obj")
     assert mesh.face_count == 4 and mesh.file_normals
     assert mesh.uvs.min() >= 0 and mesh.uvs.max() <= 1 and len(np.unique(mesh.uvs, axis=0)) == 6
+
+
+def _turned(text: str, r: np.ndarray) -> str:
+    """An OBJ's text with every v and vn rotated by r."""
+    out = []
+    for line in text.splitlines():
+        words = line.split()
+        if words and words[0] in ("v", "vn"):
+            x = r @ np.array([float(w) for w in words[1:4]])
+            line = f"{words[0]} {x[0]:.9f} {x[1]:.9f} {x[2]:.9f}"
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+@pytest.mark.parametrize("up", ["+Z", "-X"])
+def test_a_z_up_file_named_so_renders_as_the_y_up_one(renderer, tmp_path, up):
+    """rabbit.obj written as a CAD tool would (its up along +Z, or -X): with `[model] up` it renders the
+    pixels of the Y-up original, framed alike; without it, the rabbit lies on its side."""
+    from vkd20.model.up import up_rotation
+    from vkd20.scene.schema import load_scene, with_overrides
+
+    (tmp_path / "rabbit.mtl").write_text((MODELS / "rabbit.mtl").read_text())
+    turned = tmp_path / "rabbit.obj"
+    turned.write_text(_turned((MODELS / "rabbit.obj").read_text(), up_rotation(up).T))
+    base = with_overrides(load_scene("model"), size=(64, 64), samples=1)
+    want = renderer.render(with_overrides(base, mesh=str(MODELS / "rabbit.obj")), precision="8bit")
+    got = renderer.render(with_overrides(base, mesh=str(turned), model={"up": up}), precision="8bit")
+    lying = renderer.render(with_overrides(base, mesh=str(turned)), precision="8bit")
+    assert got.sidecar["scene"]["model"]["up"] == up
+    diff = np.abs(got.rgba8.astype(int) - want.rgba8.astype(int))
+    assert diff.max() <= 3 and (diff > 1).mean() < 0.002, (diff.max(), (diff > 1).mean())
+    assert np.abs(lying.rgba8.astype(int) - want.rgba8.astype(int)).mean() > 5

@@ -93,6 +93,8 @@ def scene_from_args(args: argparse.Namespace):
         value = getattr(args, name, None)
         if value is not None:
             scene = with_overrides(scene, origin=flag, **{name: parse(flag, value)})
+    if getattr(args, "up", None) is not None:
+        scene = with_overrides(scene, origin="--up", model={"up": args.up})
     if getattr(args, "camera", None):
         az, el, dist = _parse_camera(args.camera)
         scene = with_overrides(scene, origin="--camera", camera_eye=orbit_eye(az, el, dist),
@@ -452,8 +454,12 @@ def _add_render(sub) -> None:
     r.add_argument("--path", metavar="CAMERAS.toml", help="frames from a list of [[camera]] tables (see "
                    "vkd20/scene/motion.py; frames_between = K interpolates)")
     r.add_argument("--fps", type=float, default=24.0, help="frames per second of an animated file")
-    r.add_argument("--animate", metavar="NAME|INDEX", help="with --turntable or --path: play the glTF's animation "
-                   "of this name or index over the frames, frame k at k / FPS seconds (animation.name, .time)")
+    r.add_argument("--up", metavar="AXIS", help="the model file's up axis (+Y, -Y, +Z, -Z, +X, -X; CAD and many "
+                                               "OBJ exports are +Z): turned to +Y before framing ([model] up)")
+    r.add_argument("--animate", metavar="all|NAME|INDEX", nargs="?", const="all",
+                   help="with --turntable or --path: play the glTF's animations over the frames, frame k at k / FPS "
+                        "seconds (animation.name, .time): all of them at once (the default), or the one of this "
+                        "name or index")
     r.add_argument("--size", metavar="WxH", help=f"image size in pixels {SCENE}")
     r.add_argument("--samples", choices=["1", "4"], help=f"MSAA samples {SCENE}")
     r.add_argument("--camera", metavar="AZ,EL,DIST",

@@ -18,6 +18,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -30,8 +31,9 @@ from vkd20.frame.cache import Cache
 from vkd20.frame.plan import Plan, make_plan, respecialized
 from vkd20.model.loaders import read_mesh
 from vkd20.model.materials import applied
-from vkd20.model.mesh import Mesh, d20, refine
+from vkd20.model.mesh import Mesh, d20, placement, refine
 from vkd20.model.normals import shading_normals
+from vkd20.model.up import made_y_up
 from vkd20.relief import drawlists
 from vkd20.relief.adaptive import PatchGeometry
 from vkd20.relief.drawlists import DrawLists
@@ -168,6 +170,10 @@ def cpu_bytes(value) -> int:
     return int(getattr(value, "nbytes", 0))
 
 
+FRAMING_POSES = 9       # poses sampled across an animation run to frame it once
+MAX_FRAMINGS = 8
+
+
 class FramePlanner:
     """Scene -> Frame, with the CPU meshes (parsed, refined, patch info) kept for the next frame."""
 
@@ -176,6 +182,7 @@ class FramePlanner:
                                    cost=cpu_bytes, close=lambda m: None)
         self.phases: Counter = Counter()      # one-time work (ms) the last frame paid for: see timed()
         self._own_scene_phases: Counter = Counter()    # own_scene's (the model's parse), for the next prepare
+        self._framings: dict[tuple, Mesh] = {}         # an animation run's placement over its poses (bounded)
 
     def timed(self, phase: str, create: Callable):
         return timed(self.phases, phase, create)
@@ -218,7 +225,8 @@ class FramePlanner:
             return [resolved]
         if scene.effects != (AUTO_EFFECTS,):
             return [resolved] * len(mesh.parts)
-        return [model_scene(scene, mesh, part.material) for part in mesh.parts]
+        framing = self.framing_mesh(scene, on_stale)        # every part framed as the whole
+        return [model_scene(scene, framing, part.material) for part in mesh.parts]
 
     def _prepare_part(self, scene: Scene, plan: Plan | None, part: int | None, max_level: float,
                       vertex_cap: int | None, on_stale, on_plan) -> Frame:
@@ -262,23 +270,45 @@ class FramePlanner:
         if scene.effects != (AUTO_EFFECTS,) and not scene.camera.fit and scene.camera.gltf == "":
             return scene
         self.phases = self._own_scene_phases = Counter()        # prepare() carries them into the frame's
-        rest = dataclasses.replace(scene, animation=type(scene.animation)())   # framed in the rest pose
-        return model_scene(scene, self._file_mesh(rest, on_stale)[1])
+        return model_scene(scene, self.framing_mesh(scene, on_stale))
+
+    def framing_mesh(self, scene: Scene, on_stale=lambda stale: None) -> Mesh:
+        """The mesh a model's camera is fitted to: the scene's own pose for a still; for an animation run
+        (animation.span), one placement over the poses sampled across the run (FRAMING_POSES times), so every
+        frame of it, and every part, is framed by one camera."""
+        anim = scene.animation
+        if anim.name == "" or not anim.span:
+            return self._file_mesh(scene, on_stale)[1]
+        rest_key, rest = self._file_mesh(dataclasses.replace(scene, animation=type(anim)()), on_stale)
+        key = (*rest_key, ("framing", anim.name, anim.span, scene.model.up))
+        if key not in self._framings:
+            points = []
+            for t in np.linspace(anim.span[0], anim.span[1], FRAMING_POSES):
+                posed = self._file_mesh(dataclasses.replace(scene, animation=type(anim)(anim.name, float(t))),
+                                        on_stale)[1]
+                points.append(posed.world_positions())
+            origin, unit = placement(Path(scene.mesh), np.concatenate(points))
+            while len(self._framings) >= MAX_FRAMINGS:
+                self._framings.pop(next(iter(self._framings)))
+            self._framings[key] = dataclasses.replace(rest, origin=origin, unit=unit)
+        return self._framings[key]
 
     def _file_mesh(self, scene: Scene, on_stale) -> tuple[tuple, Mesh]:
         """The scene's mesh as its file has it (parsed, not refined or re-normalled), cached by the file's stamp."""
         if scene.mesh == "d20":
             return ("d20",), self.meshes.get(("d20",), self.timed("mesh", d20))
         path = scene.resolve(scene.mesh)
-        stamp, anim = file_key([path]), scene.animation
+        stamp, anim, up = file_key([path]), scene.animation, scene.model.up
         key = stamp if anim.name == "" else (*stamp, ("pose", anim.name, float(anim.time)))   # one mesh per pose
+        key = key if up == "+Y" else (*key, ("up", up))
         # The file changed on disk: whatever was made from its old version (parsed, refined, patch
         # info, vertex buffers) can never be asked for again.
         if key not in self.meshes:           # a new stamp (or pose) makes a new key
             stale = lambda k: names_other_version(k, stamp[0])  # noqa: E731
             self.meshes.discard(stale)
             on_stale(stale)
-        return key, self.meshes.get(key, self.timed("mesh", lambda: read_mesh(path, anim.name, anim.time)))
+        return key, self.meshes.get(key, self.timed("mesh", lambda: made_y_up(read_mesh(path, anim.name, anim.time),
+                                                                              up)))
 
     def _mesh(self, scene: Scene, owner: Effect | None, on_stale, part: int | None = None) -> tuple[tuple, Mesh]:
         key, mesh = self._file_mesh(scene, on_stale)

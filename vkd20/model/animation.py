@@ -105,6 +105,20 @@ def channels(g, reader, index: int) -> list[Channel]:
     return out
 
 
+ALL = "all"     # every animation of the file at once, as viewers play them (BoxAnimated needs both of its)
+
+
+def selected(g, wanted: str | int, path) -> list[int]:
+    """The animations `wanted` names: "all" (unless one is named so) every one, else the one find() finds."""
+    anims = g.animations or []
+    names = [a.name or f"animation {i}" for i, a in enumerate(anims)]
+    if wanted == ALL and ALL not in names:
+        if not anims:
+            raise UserError(f"animation.name: {path} has no animations to play")
+        return list(range(len(anims)))
+    return [find(g, wanted, path)]
+
+
 def find(g, wanted: str | int, path) -> int:
     """The index of the animation named `wanted` (or with that index); a one-line error naming those there are."""
     anims = g.animations or []

@@ -37,7 +37,9 @@ def scenes_of(args: argparse.Namespace, scene) -> tuple[list, str]:
     animate = getattr(args, "animate", None)
     if animate is not None:           # the file's animation played over the frames, frame k at k / fps seconds
         fps = check_fps(args.fps)
-        scenes = [with_overrides(s, origin="--animate", animation={"name": str(animate), "time": k / fps})
+        span = [0.0, (len(scenes) - 1) / fps]          # framed once over the poses the run draws
+        scenes = [with_overrides(s, origin="--animate", animation={"name": str(animate), "time": k / fps,
+                                                                   "span": span})
                   for k, s in enumerate(scenes)]
         source += f", animation {animate!r} at {fps:g} fps"
     return scenes, source

@@ -17,6 +17,7 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
                (+ the keys effects declare)
     [sampler]  filter, min_filter, mipmap, wrap, wrap_t, anisotropy
     [animation] name (a glTF animation's name or index; "" the rest pose), time (seconds)
+    [model]    up: the mesh file's up axis ("+Y", "+Z", ...), turned to +Y before anything frames it
     [output]   tonemap ("none", "pbr-neutral", "aces"), exposure: how the PNG shows radiance above 1
     [textures] (only keys effects declare)
 
@@ -50,6 +51,7 @@ from vkd20.colour import TONEMAPS
 from vkd20.effects import registry
 from vkd20.errors import UserError, show
 from vkd20.model.normals import DEFAULT_CREASE, NORMAL_MODES
+from vkd20.model.up import UP_AXES
 from vkd20.resources import DATA_DIR, PRESET_DIR, record_search
 
 VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent", "steps")
@@ -62,6 +64,18 @@ def _uv_transform_check(key: str, v: Any) -> tuple[float, ...]:
     if not isinstance(v, list | tuple) or len(v) != 6:
         raise UserError(f"{key}: expected 6 numbers (the rows of a 2x3 uv transform), got {show(v)}")
     return tuple(range_check(f"{key}[{i}]", x) for i, x in enumerate(v))
+
+
+def _span_check(key: str, value) -> tuple:
+    """animation.span: [] or [t0, t1] seconds, 0 <= t0 <= t1 <= 1e6."""
+    if isinstance(value, list | tuple) and len(value) == 0:
+        return ()
+    ok = (isinstance(value, list | tuple) and len(value) == 2
+          and all(isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t) for t in value)
+          and 0 <= value[0] <= value[1] <= 1e6)
+    if not ok:
+        raise UserError(f"{key}: expected [] or [t0, t1] seconds with 0 <= t0 <= t1 <= 1e6, got {show(value)}")
+    return (float(value[0]), float(value[1]))
 
 
 def _file_camera_check(key: str, v: Any):
@@ -118,6 +132,17 @@ class Animation:
 
     name: str = ""
     time: float = 0.0
+    # the times an animation run draws ([t0, t1]; set by --animate): the model is framed once over its poses
+    # across them, so every frame has one camera; () a still, framed on its own pose
+    span: tuple = ()
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """[model]: how the mesh file is read. up: the file's up axis (most CAD and many OBJ exports are "+Z"),
+    rotated to the scene's +Y before framing (vkd20/model/up.py)."""
+
+    up: str = "+Y"
 
 
 @dataclass(frozen=True)
@@ -225,6 +250,7 @@ Scene = make_dataclass("Scene", [
     ("sampler", SamplerOptions, field(default_factory=SamplerOptions)),
     ("textures", Textures, field(default_factory=Textures)),
     ("animation", Animation, field(default_factory=Animation)),
+    ("model", ModelOptions, field(default_factory=ModelOptions)),
     ("output", Output, field(default_factory=Output)),
     *((name, cls, field(default_factory=cls)) for name, (cls, _) in EFFECT_SECTIONS.items()),
     ("base_dir", str, field(default=str(DATA_DIR), compare=False)),   # relative texture/mesh paths
@@ -264,7 +290,8 @@ _CHECKS = {
     "textures": {},
     "animation": {"name": lambda k, v: str(v) if isinstance(v, int) and not isinstance(v, bool) and v >= 0
                   else optional_string_check(k, v),
-                  "time": lambda k, v: range_check(k, v, 0, 1e6)},
+                  "time": lambda k, v: range_check(k, v, 0, 1e6), "span": lambda k, v: _span_check(k, v)},
+    "model": {"up": lambda k, v: choice_check(k, v, UP_AXES)},
     "output": {"tonemap": lambda k, v: choice_check(k, v, TONEMAPS),
                "exposure": lambda k, v: range_check(k, v, 1e-6, 1e6)},
 }
@@ -272,7 +299,7 @@ for _t, _k, _, _chk in _EFFECT_KEYS:
     _CHECKS[_t][_k] = _chk
 _CHECKS.update({name: checks for name, (_, checks) in EFFECT_SECTIONS.items()})
 _SECTIONS = {"camera": Camera, "light": Light, "material": Material, "sampler": SamplerOptions,
-             "animation": Animation, "output": Output,
+             "animation": Animation, "model": ModelOptions, "output": Output,
              "textures": Textures, **{name: cls for name, (cls, _) in EFFECT_SECTIONS.items()}}
 
 

@@ -70,7 +70,8 @@ class Reader:
         if animation != "":
             from vkd20.model import animation as anim
 
-            self.pose = anim.pose(anim.channels(g, self, anim.find(g, animation, self.path)), float(time))
+            chs = [ch for i in anim.selected(g, animation, self.path) for ch in anim.channels(g, self, i)]
+            self.pose = anim.pose(chs, float(time))
 
     def accessor(self, index: int) -> np.ndarray:
         return self.buffers.accessor(index)
