@@ -146,12 +146,12 @@ def test_a_model_without_a_material_is_drawn_in_its_colour_without_the_dies_text
 @pytest.mark.parametrize("metallic,roughness,pbr", [
     (0.0, 0.5, True), (1.0, 1.0, True), (1.0, 0.0, True), (None, None, False)])
 def test_a_gltf_material_is_shaded_by_gltfs_brdf_in_the_environments_light(metallic, roughness, pbr):
-    """Every glTF material is metallic-roughness: pbr and ibl, the scene's light off (the file names none);
-    an MTL's material (no metallic, no roughness) keeps the lab's Blinn-Phong under the scene's light."""
+    """Every glTF material is metallic-roughness: pbr and ibl; an MTL's material (no metallic, no roughness) keeps
+    the lab's Blinn-Phong; both under the scene's key light (the model preset's: the light is not the
+    material's to choose)."""
     got = auto_effects(MeshMaterial("m", metallic=metallic, roughness=roughness))
     assert ("pbr" in got["effects"] and "ibl" in got["effects"]) == pbr
-    assert "envmap" not in got["effects"]
-    assert got.get("light_intensity", 1.0) == (0.0 if pbr else 1.0)
+    assert "envmap" not in got["effects"] and "light_intensity" not in got
 
 
 def test_a_users_own_light_is_kept_in_a_pbr_model_scene(tmp_path):
@@ -160,9 +160,18 @@ def test_a_users_own_light_is_kept_in_a_pbr_model_scene(tmp_path):
     path = MODELS / "BoxTextured.glb"
     planner = FramePlanner()
     (lit,) = planner.frame_scenes(with_overrides(load_scene("model"), mesh=str(path), light={"intensity": 2.0}))
-    (dark,) = planner.frame_scenes(with_overrides(load_scene("model"), mesh=str(path)))
-    assert lit.light.intensity == 2.0 and dark.light.intensity == 0.0
-    assert lit.effects == dark.effects == ("texture", "pbr", "ibl")
+    (keyed,) = planner.frame_scenes(with_overrides(load_scene("model"), mesh=str(path)))
+    assert lit.light.intensity == 2.0 and keyed.light.intensity == 0.6          # the preset's key light
+    assert lit.effects == keyed.effects == ("texture", "pbr", "ibl")
+    import json
+
+    from tests import fuzzing
+
+    own = tmp_path / "lit.gltf"                   # a file with its own KHR_lights_punctual point light
+    own.write_text(json.dumps(fuzzing.synthetic_gltf()))
+    (by_file,) = planner.frame_scenes(with_overrides(load_scene("model"), mesh=str(own)))
+    (both,) = planner.frame_scenes(with_overrides(load_scene("model"), mesh=str(own), light={"intensity": 2.0}))
+    assert by_file.light.intensity == 0.0 and both.light.intensity == 2.0
 
 
 def test_material_textures_choose_the_effects(tmp_path):

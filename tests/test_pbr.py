@@ -366,7 +366,8 @@ def test_the_emissive_texture_times_the_factor_is_what_a_dark_quad_shows(rendere
     g.save(str(path))
     s = with_overrides(load_scene("model"), mesh=str(path), size=[64, 64], samples=1, background=[0.0, 0.0, 0.0],
                        camera={"fit": False, "eye": [0.0, 0.0, 3.0], "target": [0.0, 0.0, 0.0], "fov_y": 60.0},
-                       light={"ambient": [0.0, 0.0, 0.0]}, ibl={"intensity": 0.0}, sampler={"mipmap": "none"})
+                       light={"ambient": [0.0, 0.0, 0.0], "intensity": 0.0}, ibl={"intensity": 0.0},
+                       sampler={"mipmap": "none"})
     res = renderer.render(s)
     assert "emission" in res.sidecar["scene"]["effects"]
     side, image = res.sidecar, res.image

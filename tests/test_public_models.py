@@ -25,18 +25,17 @@ def _render(tmp_path, capsys, name: str) -> tuple[np.ndarray, np.ndarray, str]:
     return img, mask, err
 
 
-# textured_tetrahedron.obj: a white flat face under the model scene's Blinn-Phong light clips 11.9% of its
-# pixels (diffuse + ambient + specular above 1): the neutral model light of issue 48 is not built yet.
-@pytest.mark.parametrize("name,clip_checked", [("cube.OBJ", True), ("polygonfaces.obj", True),
-                                               ("textured_tetrahedron.obj", False), ("rabbit.obj", True)])
-def test_a_public_obj_renders_framed_inside_the_image_without_clipping(tmp_path, capsys, name, clip_checked):
+@pytest.mark.parametrize("name", ["cube.OBJ", "polygonfaces.obj", "textured_tetrahedron.obj", "rabbit.obj"])
+def test_a_public_obj_renders_framed_inside_the_image_without_clipping(tmp_path, capsys, name):
+    """(textured_tetrahedron.obj's white face clipped 11.9% of its pixels under the die's light at intensity 1;
+    the model scene's key light is 0.6)"""
     img, mask, _ = _render(tmp_path, capsys, name)
     rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
     fill = max(rows[-1] - rows[0] + 1, cols[-1] - cols[0] + 1) / min(mask.shape)
     assert 0.40 <= fill <= 0.95, fill
     assert not (mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())     # inside
     clipped = float((img[mask] == 255).all(-1).mean())
-    assert clipped <= 0.02 or not clip_checked, clipped
+    assert clipped <= 0.02, clipped
 
 
 def test_rabbit_obj_is_magenta_from_its_mtl(tmp_path, capsys):
@@ -109,3 +108,30 @@ def test_a_z_up_file_named_so_renders_as_the_y_up_one(renderer, tmp_path, up):
     diff = np.abs(got.rgba8.astype(int) - want.rgba8.astype(int))
     assert diff.max() <= 3 and (diff > 1).mean() < 0.002, (diff.max(), (diff > 1).mean())
     assert np.abs(lying.rgba8.astype(int) - want.rgba8.astype(int)).mean() > 5
+
+
+@pytest.mark.parametrize("kind", ["glb", "obj"])
+def test_a_white_matte_sphere_in_the_model_scene_is_white_bright_and_unclipped(renderer, tmp_path, kind):
+    """The model scene's light (a neutral studio and a white key light): a white Lambertian sphere, as glTF
+    (metallic 0, roughness 1) and as an OBJ with `Kd 1 1 1`, shows a median display value of 0.55-0.95, a
+    median chroma (max - min of the display RGB) of at most 0.04, and at most 2% of its pixels at white.
+    In the die's room (the previous model light) its chroma was 0.043 and its colours warm and cold by side."""
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+    from vkd20.model.obj import write_obj
+    from vkd20.scene.schema import load_scene, with_overrides
+
+    sphere = samples.sphere(48, 96)
+    path = tmp_path / f"white.{kind}"
+    if kind == "glb":
+        write_gltf(sphere, path, metallic=0.0, roughness=1.0)
+    else:
+        (tmp_path / "white.mtl").write_text("newmtl white\nKd 1 1 1\n")
+        write_obj(sphere, path, normals=False, mtllib="white.mtl")
+    res = renderer.render(with_overrides(load_scene("model"), mesh=str(path), size=(128, 128)), precision="8bit")
+    img = res.rgba8[..., :3].astype(np.float64) / 255
+    v = img[np.abs(img - img[0, 0]).sum(-1) > 3 / 255]
+    assert len(v) > 4000
+    assert 0.55 <= np.median(v.max(-1)) <= 0.95, np.median(v.max(-1))
+    assert np.median(v.max(-1) - v.min(-1)) <= 0.04
+    assert (v >= 1.0).all(-1).mean() <= 0.02

@@ -186,3 +186,34 @@ def cube_room_faces(size: int = 512, supersample: int = 2) -> dict[str, np.ndarr
         lin = np.clip(lin, 0, 1).reshape(size, supersample, size, supersample, 3).mean(axis=(1, 3))
         out[name] = to_u8(srgb_encode(lin))
     return out
+
+
+# The model scene's environment (data/scenes/model.toml): a neutral photo studio, as model-viewer's and the
+# glTF Sample Viewer's "neutral" environments are: grey, brighter above, three white soft boxes (key, fill,
+# top) and no colour anywhere, so that a model's own colours are what its surfaces show.
+SOFT_BOXES = (  # (centre direction, angular radius in radians, radiance)
+    (np.array([-0.55, 0.55, 0.63]), 0.50, 1.0),     # key: in front, up and to the left of the default eye
+    (np.array([0.85, 0.25, 0.10]), 0.40, 0.8),      # fill: to the right
+    (np.array([0.0, 1.0, 0.0]), 0.55, 1.0),         # top
+)
+
+
+def studio_radiance(d: np.ndarray) -> np.ndarray:
+    """Linear grey (R = G = B) radiance along directions d (..., 3): 0.12 below the horizon rising to 0.40
+    overhead, and the soft boxes with smooth edges."""
+    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    t = np.clip((d[..., 1] + 0.35) / 1.1, 0, 1)
+    value = 0.12 + 0.28 * t * t * (3 - 2 * t)
+    for centre, radius, radiance in SOFT_BOXES:
+        angle = np.arccos(np.clip(d @ (centre / np.linalg.norm(centre)), -1, 1))
+        edge = np.clip((radius - angle) / (0.25 * radius), 0, 1)
+        value = np.maximum(value, radiance * edge * edge * (3 - 2 * edge))
+    return np.repeat(value[..., None], 3, axis=-1)
+
+
+def cube_studio_faces(size: int = 256, supersample: int = 2) -> dict[str, np.ndarray]:
+    out = {}
+    for i, name in enumerate(FACES):
+        lin = np.clip(studio_radiance(face_directions(i, size, supersample)), 0, 1)
+        out[name] = to_u8(srgb_encode(lin.reshape(size, supersample, size, supersample, 3).mean(axis=(1, 3))))
+    return out

@@ -29,6 +29,7 @@ def generated() -> dict[str, Callable[[], np.ndarray]]:
     for face in cubes.FACES:
         out[f"cube-test_{face}.png"] = lambda face=face: group("test", cubes.cube_test_faces)[face]
         out[f"cube-room_{face}.png"] = lambda face=face: group("room", cubes.cube_room_faces)[face]
+        out[f"cube-studio_{face}.png"] = lambda face=face: group("studio", cubes.cube_studio_faces)[face]
     return out
 
 

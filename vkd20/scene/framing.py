@@ -6,9 +6,9 @@ module resolves once the mesh is loaded, before the frame is planned:
 
 - `effects = "auto"`: `texture` where the material has a base-colour texture, `normalmap` where it has a
   normal texture; a glTF material (every glTF material is metallic-roughness) adds `pbr` and `ibl`: glTF's
-  BRDF lit by the environment alone (the scene's light off, unless the scene sets its intensity), an MTL
-  material keeps the lab's Blinn-Phong under the scene's light. Nothing of the die's: no atlas, no
-  engraving.
+  BRDF lit by the preset's neutral studio environment and its white key light (a file's own
+  KHR_lights_punctual lights replace the key light), an MTL material keeps the lab's Blinn-Phong under the
+  same key light. Nothing of the die's: no atlas, no engraving, no room.
 - `camera.fit = true`: the eye, target, near and far planes and the light's position are measured from the
   centre of the mesh's bounding sphere (`Mesh.origin`, the centre of its bounding box) in units of its radius
   (`Mesh.unit`), so `--camera AZ,EL,DIST` orbits the model with DIST in radii and a turntable orbits its
@@ -20,14 +20,28 @@ The resolved scene has world coordinates and a list of effects, so the sidecar s
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from vkd20.errors import UserError
 from vkd20.model.materials import MeshMaterial
 from vkd20.model.mesh import Mesh
-from vkd20.scene.schema import AUTO_EFFECTS, Light, Scene, with_overrides
+from vkd20.scene.schema import AUTO_EFFECTS, Scene, with_overrides
 
-DEFAULT_LIGHT = Light()
+DEFAULT_IBL_ENVIRONMENT = Scene().ibl.environment
+
+
+MODEL_ENVIRONMENT = "cube-studio"     # a model's image-based light: a neutral studio, not the die's room
+
+
+@functools.cache
+def preset_light_intensity() -> float:
+    """The model preset's key light (data/scenes/model.toml): a scene that keeps it lets a file's own
+    KHR_lights_punctual lights replace it; any other intensity is the user's, and stays."""
+    from vkd20.scene.schema import load_scene
+
+    return load_scene("model").light.intensity
 
 
 def auto_effects(material: MeshMaterial | None) -> dict:
@@ -37,12 +51,12 @@ def auto_effects(material: MeshMaterial | None) -> dict:
     effects = [name for name, has in (("texture", material.albedo is not None),
                                       ("normalmap", material.normal is not None)) if has]
     if material.metallic is not None or material.roughness is not None:
-        # a glTF material: glTF's BRDF, lit by the environment alone (the file names no light)
+        # a glTF material: glTF's BRDF, lit by the environment and the scene's key light
         orm = {f"textures_{k}": str(getattr(material, k)) for k in ("metallic_roughness", "occlusion")
                if getattr(material, k) is not None}      # (the maps' files, named now: the scene checks them)
         glow = {"textures_emissive": str(material.emissive_map)} if material.emissive_map is not None else {}
         return {"effects": (*effects, "pbr", "ibl", *(("orm",) if orm else ()), *(("emission",) if glow else ())),
-                "light_intensity": 0.0, **orm, **glow}
+                **orm, **glow}
     return {"effects": tuple(effects)}          # an MTL's: the lab's Blinn-Phong under the scene's light
 
 
@@ -81,8 +95,10 @@ def model_scene(scene: Scene, mesh: Mesh, material: MeshMaterial | None = None) 
     changes: dict = {}
     if scene.effects == (AUTO_EFFECTS,):
         changes.update(auto_effects(material if material is not None else mesh.material))
-        if scene.light.intensity != DEFAULT_LIGHT.intensity:        # the user's own light stays
-            changes.pop("light_intensity", None)
+        if mesh.lights and scene.light.intensity == preset_light_intensity():
+            changes["light_intensity"] = 0.0         # a file lit by its own lights: the key light steps aside
+        if "ibl" in changes["effects"] and scene.ibl.environment == DEFAULT_IBL_ENVIRONMENT:
+            changes["ibl_environment"] = MODEL_ENVIRONMENT          # (a scene's own environment stays)
     if scene.camera.gltf != "":
         changes.update(file_camera(scene, mesh))
         if scene.camera.fit:              # the light as fitted; the file's camera replaces the fitted one
