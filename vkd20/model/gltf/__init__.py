@@ -49,8 +49,19 @@ def load(path: Path) -> tuple[object, Buffers]:
     refuse_required_extensions(doc)
     with warnings.catch_warnings():          # dataclasses_json warns of fields glTF leaves out
         warnings.simplefilter("ignore")
-        g = GLTF2.gltf_from_json(json.dumps(doc.json))     # (from_dict leaves attributes as dicts)
+        g = GLTF2.gltf_from_json(json.dumps(_without_payloads(doc.json)))   # (from_dict leaves attributes as dicts)
     return g, Buffers(doc)
+
+
+def _without_payloads(data: dict) -> dict:
+    """The document without its buffers' and images' URIs, for pygltflib's structure: the bytes are read from
+    the checked document itself (buffers.py, material.py), and a .gltf's base64 payloads (megabytes) would
+    otherwise be serialised and parsed again."""
+    out = dict(data)
+    for key in ("buffers", "images"):
+        if key in out:
+            out[key] = [{k: v for k, v in item.items() if k != "uri"} for item in out[key]]
+    return out
 
 
 def refuse_required_extensions(doc: Document) -> None:
