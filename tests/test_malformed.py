@@ -254,3 +254,14 @@ def test_an_output_under_a_folder_the_user_may_not_enter_is_cannot_write(tmp_pat
     finally:
         locked.chmod(0o700)
     assert not list((locked / "dir").iterdir())
+
+
+def test_a_channel_without_a_target_node_is_one_warning_naming_it(tmp_path):
+    """AnimatedTriangle as an early exporter wrote it: `"target": {"id": 0, ...}` (glTF 1.0's key) animates
+    nothing in glTF 2.0; said, not silently ignored."""
+    doc = fuzzing.synthetic_gltf()
+    doc["animations"][0]["channels"][0]["target"] = {"id": 0, "path": "rotation"}
+    path = tmp_path / "old.gltf"
+    path.write_text(json.dumps(doc))
+    said = [w for w in read_gltf(path).material.warnings if "/animations/0/channels/0/target" in w]
+    assert len(said) == 1 and "glTF 1.0's \"id\"" in said[0] and "ignored" in said[0], said

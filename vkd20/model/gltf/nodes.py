@@ -156,6 +156,12 @@ class Reader:
             names = ", ".join(repr(a.name or f"animation {i}") for i, a in enumerate(self.g.animations))
             once("animations", f"the file has {len(self.g.animations)} animation(s) ({names}): the rest pose is "
                                "drawn unless animation.name picks one (render --animate NAME|INDEX)")
+        for i, anim in enumerate(self.buffers.doc.json.get("animations") or []):
+            for k, ch in enumerate(anim["channels"]):
+                if "node" not in ch["target"]:     # (glTF 1.0 named it "id"; 2.0 leaves it to extensions)
+                    old = " (glTF 1.0's \"id\" is not glTF 2.0's \"node\")" if "id" in ch["target"] else ""
+                    once(f"target{i}.{k}", f"/animations/{i}/channels/{k}/target has no node{old}: the channel is "
+                                           "ignored")
         return parts
 
     def _primitive(self, prim, world: np.ndarray, once, pointer: str) -> dict | None:
