@@ -397,3 +397,24 @@ def test_a_texture_without_a_sampler_repeats_and_wraps_follow_each_axis(renderer
     img = _face_on(renderer, _checker_quad(tmp_path, {"wrapS": 10497, "wrapT": 33071, "magFilter": 9728}, 2.0, 16))
     top, bottom = img[:img.shape[0] // 2], img[img.shape[0] // 2:]       # v > 1 at the top: clamped there
     assert np.abs(top - bottom).mean() > 20 and top.std(axis=0).mean() < 0.5 * bottom.std(axis=0).mean()
+
+
+def test_a_sampler_key_the_user_names_overrides_the_files_and_a_presets_yields_to_it(renderer, tmp_path, capsys):
+    """`--set sampler.filter=linear` wins over a file's magFilter NEAREST although linear is the default (the
+    file used to win: only keys that differ from the defaults counted as the user's); the model preset's own
+    trilinear mipmap yields to a file whose minFilter has no mips."""
+    import json
+
+    from vkd20.cli import main
+
+    path = _checker_quad(tmp_path, {"magFilter": 9728, "minFilter": 9729})
+    for extra, want in (([], ("nearest", "none")), (["--set", "sampler.filter=linear"], ("linear", "none")),
+                        (["--set", "sampler.mipmap=linear"], ("nearest", "linear"))):
+        out = tmp_path / "s.png"
+        assert main(["render", str(path), "--size", "16x16", "--samples", "1", "-o", str(out), *extra]) == 0
+        sampler = json.loads(out.with_name("s.png.json").read_text())["scene"]["sampler"]
+        assert (sampler["filter"], sampler["mipmap"]) == want, (extra, sampler)
+    capsys.readouterr()
+    scene = load_scene("model")
+    assert scene.given == frozenset()                           # a preset names nothing of the user's
+    assert "sampler.filter" in with_overrides(scene, sampler={"filter": "linear"}).given

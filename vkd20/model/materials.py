@@ -148,7 +148,9 @@ def linear_to_srgb(rgb) -> tuple[float, float, float]:
 
 def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str]):
     """The scene with the file's material in the keys the scene leaves at their defaults (`defaults`: a
-    Scene() to compare with); the material's warnings added."""
+    Scene() to compare with), and the file's sampler in every [sampler] key the user did not name
+    (Scene.given: a preset's sampler, the model preset's trilinear one, yields to the file's); the
+    material's warnings added."""
     if material is None:
         return scene
     warnings.extend(material.warnings)
@@ -172,8 +174,8 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
         value = getattr(material, key)
         if value is not None and getattr(scene.material, key) == getattr(defaults.material, key):
             mat[key] = value
-    for key, value in material.sampler.items():
-        if getattr(scene.sampler, key) == getattr(defaults.sampler, key):
+    for key, value in material.sampler.items():       # the file's sampler, unless the user named the key
+        if f"sampler.{key}" not in scene.given:
             sampler[key] = value
     changes = {}
     if textures:

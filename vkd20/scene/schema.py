@@ -229,6 +229,7 @@ class _SceneMethods:
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d.pop("base_dir")
+        d.pop("given")
         return _listify(d)
 
 
@@ -254,6 +255,9 @@ Scene = make_dataclass("Scene", [
     ("output", Output, field(default_factory=Output)),
     *((name, cls, field(default_factory=cls)) for name, (cls, _) in EFFECT_SECTIONS.items()),
     ("base_dir", str, field(default=str(DATA_DIR), compare=False)),   # relative texture/mesh paths
+    # the dotted keys the user gave (a scene file of theirs, flags, --set, with_overrides), not a preset's: a
+    # model file's own sampler fills every [sampler] key but these (vkd20/model/materials.py)
+    ("given", frozenset, field(default=frozenset(), compare=False)),
 ], bases=(_SceneMethods,), frozen=True, namespace={"__module__": __name__})
 Scene.__doc__ = "A validated scene: see the module docstring for its tables and vkd20/effects/ for the rest."
 
@@ -364,10 +368,14 @@ _TOP = {
 }
 
 
-def scene_from_dict(data: dict[str, Any], origin: str = "scene", base_dir: Path | None = None) -> Scene:
-    """Validate a (TOML-shaped) dict into a Scene; keys absent take the defaults."""
+def scene_from_dict(data: dict[str, Any], origin: str = "scene", base_dir: Path | None = None,
+                    given: frozenset | None = None) -> Scene:
+    """Validate a (TOML-shaped) dict into a Scene; keys absent take the defaults. given: the keys the user
+    named (None: every key of data, a scene of the user's own)."""
     if not isinstance(data, dict):
         raise UserError(f"{origin}: expected a table of keys")
+    if given is None:
+        given = dotted_keys(data)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key in _TOP:
@@ -388,7 +396,7 @@ def scene_from_dict(data: dict[str, Any], origin: str = "scene", base_dir: Path 
         else:
             known = sorted([*_TOP, *_SECTIONS])
             raise UserError(f"{origin}: unknown key {show(key)}{_suggest(key, known)} (known: {', '.join(known)})")
-    scene = Scene(**kwargs, base_dir=str(base_dir or DATA_DIR))
+    scene = Scene(**kwargs, base_dir=str(base_dir or DATA_DIR), given=frozenset(given))
     check(scene, origin)
     object.__setattr__(scene, "_checked", True)     # not a field: equality and replace() ignore it
     return scene
@@ -423,7 +431,7 @@ def validated(scene: Scene) -> Scene:
         raise UserError(f"expected a vkd20 Scene, got {type(scene).__name__}")
     if getattr(scene, "_checked", False):          # made by scene_from_dict: checked already
         return scene
-    return scene_from_dict(scene.as_dict(), origin="scene", base_dir=Path(scene.base_dir))
+    return scene_from_dict(scene.as_dict(), origin="scene", base_dir=Path(scene.base_dir), given=scene.given)
 
 
 def preset_names() -> list[str]:
@@ -452,8 +460,17 @@ def load_scene(source: str | Path | None = None) -> Scene:
         raise UserError(f"{path}: TOML nested too deeply to be a scene") from None
     except OSError as exc:
         raise UserError(f"cannot read scene {path}: {exc.strerror}") from None
-    base = path.parent if path.parent.resolve() != PRESET_DIR.resolve() else DATA_DIR
-    return scene_from_dict(data, origin=str(path), base_dir=base)
+    preset = path.parent.resolve() == PRESET_DIR.resolve()
+    base = DATA_DIR if preset else path.parent
+    return scene_from_dict(data, origin=str(path), base_dir=base, given=frozenset() if preset else None)
+
+
+def dotted_keys(data: dict) -> frozenset[str]:
+    """A TOML-shaped dict's keys as `key` and `section.key`."""
+    if not isinstance(data, dict):
+        return frozenset()
+    return frozenset(f"{k}.{sub}" if isinstance(v, dict) else str(k)
+                     for k, v in data.items() for sub in (v if isinstance(v, dict) else [None]))
 
 
 def _suggest(word, options) -> str:
@@ -462,6 +479,10 @@ def _suggest(word, options) -> str:
 
     close = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=0.6)
     return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+# with_overrides origins that resolve a scene rather than take a user's word (vkd20/scene/framing.py)
+RESOLVED_ORIGINS = frozenset({"the model's scene"})
 
 
 def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> Scene:
@@ -473,6 +494,7 @@ def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> 
     unless one is given.
     """
     data = scene.as_dict()
+    named: set[str] = set()
     for key, value in changes.items():
         sect, dot, k = key.partition(".")
         if not dot and key not in _TOP and key not in _SECTIONS:
@@ -486,15 +508,19 @@ def with_overrides(scene: Scene, *, origin: str = "options", **changes: Any) -> 
             if sect not in _SECTIONS:
                 raise UserError(f"{origin}: unknown section {sect!r} in {show(key)}{_suggest(sect, _SECTIONS)}")
             data[sect][k] = value
+            named.add(f"{sect}.{k}")
         elif key in _SECTIONS:
             table = _listify(asdict(value)) if is_dataclass(value) else value
             if not isinstance(table, dict):
                 raise UserError(f"{origin}: {key}: expected a table (dict) of keys or a {_SECTIONS[key].__name__}")
             data[key].update(table)
+            named.update(f"{key}.{k}" for k in table)
         else:
             data[key] = value
-    named = data["background"] if isinstance(data["background"], str) else None
-    if "effects" in changes and "background" not in changes and named in BACKGROUNDS:
-        if BACKGROUNDS[named] not in parse_effects(f"{origin}: effects", data["effects"]):
+            named.add(key)
+    background = data["background"] if isinstance(data["background"], str) else None
+    if "effects" in changes and "background" not in changes and background in BACKGROUNDS:
+        if BACKGROUNDS[background] not in parse_effects(f"{origin}: effects", data["effects"]):
             data["background"] = list(DEFAULT_BACKGROUND)
-    return scene_from_dict(data, origin=origin, base_dir=Path(scene.base_dir))
+    given = scene.given if origin in RESOLVED_ORIGINS else scene.given | named
+    return scene_from_dict(data, origin=origin, base_dir=Path(scene.base_dir), given=given)
