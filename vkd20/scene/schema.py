@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields, is_dataclass, make_dataclass
+from dataclasses import asdict, field, fields, is_dataclass, make_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -53,65 +53,21 @@ from vkd20.errors import UserError, show
 from vkd20.model.normals import DEFAULT_CREASE, NORMAL_MODES
 from vkd20.model.up import UP_AXES
 from vkd20.resources import DATA_DIR, PRESET_DIR, record_search
+from vkd20.scene.sections import (  # noqa: F401 - the tables re-exported: `from vkd20.scene.schema import Camera`
+    Animation,
+    Camera,
+    Light,
+    ModelOptions,
+    Output,
+    SamplerOptions,
+    file_camera_check,
+    span_check,
+    uv_transform_check,
+)
 
 VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent", "steps")
 DEPTH_MODES = ("reversed", "standard")
 DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
-
-
-def _uv_transform_check(key: str, v: Any) -> tuple[float, ...]:
-    """material.uv_transform: six numbers, the rows (a, b, c), (d, e, f) of u' = a u + b v + c, v' = d u + e v + f."""
-    if not isinstance(v, list | tuple) or len(v) != 6:
-        raise UserError(f"{key}: expected 6 numbers (the rows of a 2x3 uv transform), got {show(v)}")
-    return tuple(range_check(f"{key}[{i}]", x) for i, x in enumerate(v))
-
-
-def _span_check(key: str, value) -> tuple:
-    """animation.span: [] or [t0, t1] seconds, 0 <= t0 <= t1 <= 1e6."""
-    if isinstance(value, list | tuple) and len(value) == 0:
-        return ()
-    ok = (isinstance(value, list | tuple) and len(value) == 2
-          and all(isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t) for t in value)
-          and 0 <= value[0] <= value[1] <= 1e6)
-    if not ok:
-        raise UserError(f"{key}: expected [] or [t0, t1] seconds with 0 <= t0 <= t1 <= 1e6, got {show(value)}")
-    return (float(value[0]), float(value[1]))
-
-
-def _file_camera_check(key: str, v: Any):
-    """camera.gltf: "" (none), an index (an integer from 0) or a camera's name."""
-    if isinstance(v, bool) or not (isinstance(v, str) or (isinstance(v, int) and v >= 0)):
-        raise UserError(f"{key}: expected a camera's index (0, 1, ...) or name, got {show(v)}")
-    return v
-
-
-@dataclass(frozen=True)
-class Camera:
-    eye: Vec3 = (1.6, 1.25, 3.45)
-    target: Vec3 = (0.0, 0.0, 0.0)
-    up: Vec3 = (0.0, 1.0, 0.0)
-    fov_y: float = 35.0     # degrees
-    near: float = 0.1
-    far: float = 20.0       # or inf (TOML `inf`): an infinite far plane, with reversed depth
-    # "reversed": 1 at the near plane, 0 at the far one, in a float depth buffer (nearly uniform relative
-    # precision); "standard": 0 at near, 1 at far, as GL and most tutorials do (vkd20/scene/camera.py).
-    depth: str = "reversed"
-    # true: eye, target, near and far (and the light's position) are measured from the centre of the
-    # mesh's bounding sphere in units of its radius, so a model of any size and place is framed alike
-    # (the `model` preset; vkd20/scene/framing.py)
-    fit: bool = False
-    # a glTF model's own camera, by index (0, 1, ...) or name: its eye, direction, up, field of view and
-    # planes replace these (and fit); "" for none (vkd20/scene/framing.py)
-    gltf: Any = ""
-
-
-@dataclass(frozen=True)
-class Light:
-    position: Vec3 = (3.0, 4.0, 4.0)
-    color: Vec3 = (1.0, 1.0, 1.0)
-    intensity: float = 1.0
-    ambient: Vec3 = (0.08, 0.08, 0.09)
-    file_lights: bool = True        # a glTF's KHR_lights_punctual lights are drawn (with pbr), beside this one
 
 
 # double_sided: glTF's doubleSided, filled from a model's material: back faces drawn, lit with the normal reversed
@@ -123,51 +79,6 @@ _MATERIAL = (("base_color", (1.0, 1.0, 1.0)), ("specular", 0.35), ("shininess", 
              ("uv_transform", (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)),
              # glTF's alphaMode BLEND: drawn after the opaque parts, far to near, over what is behind it
              ("alpha_blend", False))
-
-
-@dataclass(frozen=True)
-class Animation:
-    """[animation]: a glTF's node animation, by name or index ("" the rest pose), sampled at `time` seconds
-    (vkd20/model/animation.py); `render --animate NAME --turntable N` plays it over the frames at --fps."""
-
-    name: str = ""
-    time: float = 0.0
-    # the times an animation run draws ([t0, t1]; set by --animate): the model is framed once over its poses
-    # across them, so every frame has one camera; () a still, framed on its own pose
-    span: tuple = ()
-
-
-@dataclass(frozen=True)
-class ModelOptions:
-    """[model]: how the mesh file is read. up: the file's up axis (most CAD and many OBJ exports are "+Z"),
-    rotated to the scene's +Y before framing (vkd20/model/up.py)."""
-
-    up: str = "+Y"
-
-
-@dataclass(frozen=True)
-class Output:
-    """[output]: how an 8-bit image shows the frame's linear radiance (vkd20/output/tonemap.py): scaled by
-    `exposure`, then "none" (clipped at 1, the default), "pbr-neutral" (Khronos PBR Neutral) or "aces"
-    (Hill's fit, as the glTF Sample Viewer). A .npy frame stays the radiance; the sidecar says what was done."""
-
-    tonemap: str = "none"
-    exposure: float = 1.0
-
-
-@dataclass(frozen=True)
-class SamplerOptions:
-    filter: str = "linear"
-    # The full scene's choice (docs/accuracy.md): at its camera the textures are minified about 2x, where
-    # trilinear filtering blurs the digits more than one bilinear tap aliases them. The lab presets that
-    # minify more ask for mipmap = "linear".
-    mipmap: str = "none"
-    wrap: str = "clamp"
-    anisotropy: float = 1.0
-    # glTF's samplers set minification and magnification, and the two axes' wraps, apart (Vulkan's
-    # VkSamplerCreateInfo has minFilter/magFilter and addressModeU/V too): "" is `filter` and `wrap`.
-    min_filter: str = ""
-    wrap_t: str = ""
 
 
 # ---- what the effects declare (vkd20/effects/): their keys in shared tables, their own tables -------
@@ -277,14 +188,14 @@ _CHECKS = {
                "near": lambda k, v: length_check(k, v, positive=True),
                "far": lambda k, v: length_check(k, v, positive=True, infinite=True),
                "depth": lambda k, v: choice_check(k, v, DEPTH_MODES), "fit": bool_check,
-               "gltf": lambda k, v: _file_camera_check(k, v)},
+               "gltf": lambda k, v: file_camera_check(k, v)},
     "light": {"position": point_check, "color": lambda k, v: vec3_check(k, v, 0), "file_lights": bool_check,
               "intensity": lambda k, v: range_check(k, v, 0), "ambient": lambda k, v: vec3_check(k, v, 0)},
     "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
                  "shininess": lambda k, v: range_check(k, v, 0), "double_sided": bool_check,
                  "emissive": lambda k, v: vec3_check(k, v, 0), "alpha": lambda k, v: range_check(k, v, 0, 1),
                  "alpha_cutoff": lambda k, v: range_check(k, v, 0, 1), "vertex_colors": bool_check,
-                 "uv_transform": _uv_transform_check, "alpha_blend": bool_check},
+                 "uv_transform": uv_transform_check, "alpha_blend": bool_check},
     "sampler": {"filter": lambda k, v: choice_check(k, v, ("nearest", "linear")),
                 "mipmap": lambda k, v: choice_check(k, v, ("none", "nearest", "linear")),
                 "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
@@ -294,7 +205,7 @@ _CHECKS = {
     "textures": {},
     "animation": {"name": lambda k, v: str(v) if isinstance(v, int) and not isinstance(v, bool) and v >= 0
                   else optional_string_check(k, v),
-                  "time": lambda k, v: range_check(k, v, 0, 1e6), "span": lambda k, v: _span_check(k, v)},
+                  "time": lambda k, v: range_check(k, v, 0, 1e6), "span": lambda k, v: span_check(k, v)},
     "model": {"up": lambda k, v: choice_check(k, v, UP_AXES)},
     "output": {"tonemap": lambda k, v: choice_check(k, v, TONEMAPS),
                "exposure": lambda k, v: range_check(k, v, 1e-6, 1e6)},
