@@ -29,8 +29,8 @@ from vkd20.errors import UserError
 from vkd20.model.gltf.buffers import Buffers
 from vkd20.model.gltf.document import Document, read_document
 from vkd20.model.gltf.material import MIN_FILTER, WRAP, gltf_sampler, uv_transform
-from vkd20.model.gltf.nodes import DRACO, Reader, camera_keys, supported_extensions
-from vkd20.model.gltf.references import check_references
+from vkd20.model.gltf.nodes import Reader, camera_keys, supported_extensions
+from vkd20.model.gltf.references import DRACO, check_references
 from vkd20.model.gltf.writer import write_gltf
 from vkd20.model.materials import MeshMaterial
 from vkd20.model.mesh import MAX_COORDINATE, Mesh, MeshPart, placed, placement

@@ -14,17 +14,13 @@ import numpy as np
 from pyglm import glm
 
 from vkd20.model.gltf.buffers import Buffers
-from vkd20.model.gltf.material import Materials
+from vkd20.model.gltf.material import EMISSIVE_STRENGTH, TEXTURE_TRANSFORM, Materials
+from vkd20.model.gltf.references import DRACO, LIGHTS, QUANTIZATION
 from vkd20.model.mesh import Mesh
 
 MODE_NAMES = {0: "POINTS", 1: "LINES", 2: "LINE_LOOP", 3: "LINE_STRIP", 4: "TRIANGLES", 5: "TRIANGLE_STRIP",
               6: "TRIANGLE_FAN"}
 DRAWN_MODES = (4, 5, 6)
-LIGHTS = "KHR_lights_punctual"
-QUANTIZATION = "KHR_mesh_quantization"
-EMISSIVE_STRENGTH = "KHR_materials_emissive_strength"
-TEXTURE_TRANSFORM = "KHR_texture_transform"
-DRACO = "KHR_draco_mesh_compression"
 SUPPORTED_EXTENSIONS = frozenset({EMISSIVE_STRENGTH, TEXTURE_TRANSFORM, LIGHTS, QUANTIZATION})
 
 

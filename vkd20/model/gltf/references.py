@@ -36,6 +36,7 @@ INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")
 PATHS = ("translation", "rotation", "scale", "weights")
 LIGHTS = "KHR_lights_punctual"
 QUANTIZATION = "KHR_mesh_quantization"
+DRACO = "KHR_draco_mesh_compression"
 # An accessor with no buffer view is zeros (or sparse): its size is the file's word alone, so it is bounded.
 MAX_ZERO_ELEMENTS = 1 << 24
 
@@ -211,10 +212,9 @@ class _Checker:
                 self.one_of(f"{p}/mode", prim.get("mode", 4), MODES, "primitive mode", "not drawn")
                 if "material" in prim:
                     self.ref(f"{p}/material", prim["material"], "materials")
-                draco = (prim.get("extensions") or {}).get("KHR_draco_mesh_compression")
+                draco = (prim.get("extensions") or {}).get(DRACO)
                 if isinstance(draco, dict) and isinstance(draco.get("bufferView"), int):
-                    self.ref(f"{p}/extensions/KHR_draco_mesh_compression/bufferView", draco["bufferView"],
-                             "bufferViews")
+                    self.ref(f"{p}/extensions/{DRACO}/bufferView", draco["bufferView"], "bufferViews")
                 counts = {}
                 sets = [(f"{p}/attributes", prim["attributes"])]
                 sets += [(f"{p}/targets/{t}", target) for t, target in enumerate(prim.get("targets") or [])]
