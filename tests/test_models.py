@@ -418,3 +418,19 @@ def test_a_sampler_key_the_user_names_overrides_the_files_and_a_presets_yields_t
     scene = load_scene("model")
     assert scene.given == frozenset()                           # a preset names nothing of the user's
     assert "sampler.filter" in with_overrides(scene, sampler={"filter": "linear"}).given
+
+
+def test_a_scene_built_in_python_keeps_the_sampler_it_sets(renderer, tmp_path):
+    """Scene(...) made directly names no keys; what it sets to other than the defaults counts as the user's,
+    so a file's sampler does not replace it."""
+    import dataclasses
+
+    from vkd20.scene.schema import SamplerOptions, Scene
+
+    path = _checker_quad(tmp_path, {"magFilter": 9729, "minFilter": 9729})
+    scene = dataclasses.replace(Scene(), mesh=str(path), effects=("texture",), background=(0.0, 0.0, 0.0),
+                                size=(16, 16), samples=1,
+                                sampler=SamplerOptions(filter="nearest"))
+    res = renderer.render(scene)
+    assert res.sidecar["scene"]["sampler"]["filter"] == "nearest"
+    assert res.sidecar["scene"]["sampler"]["wrap"] == "repeat"            # (what it left alone: the file's)

@@ -342,7 +342,12 @@ def validated(scene: Scene) -> Scene:
         raise UserError(f"expected a vkd20 Scene, got {type(scene).__name__}")
     if getattr(scene, "_checked", False):          # made by scene_from_dict: checked already
         return scene
-    return scene_from_dict(scene.as_dict(), origin="scene", base_dir=Path(scene.base_dir), given=scene.given)
+    # a Scene built in Python names what it sets to other than the defaults (its `given` is empty)
+    data, defaults = scene.as_dict(), Scene().as_dict()
+    differ = {f"{k}.{s}" if isinstance(v, dict) else k for k, v in data.items()
+              for s in (v if isinstance(v, dict) else [None])
+              if (v.get(s) != defaults[k].get(s) if isinstance(v, dict) else v != defaults[k])}
+    return scene_from_dict(data, origin="scene", base_dir=Path(scene.base_dir), given=scene.given | differ)
 
 
 def preset_names() -> list[str]:
