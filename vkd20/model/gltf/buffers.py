@@ -95,7 +95,6 @@ class Buffers:
         else:
             out = np.zeros((a["count"], width))
         if "sparse" in a:
-            out = out.copy() if "bufferView" in a else out
             s = a["sparse"]
             ind, val = s["indices"], s["values"]
             where = self._rows(ind["bufferView"], ind.get("byteOffset", 0), s["count"], ind["componentType"], 1,

@@ -76,7 +76,7 @@ class Materials:
             maps["emissive_map"], _ = self._texture(mat.emissiveTexture, "emissiveTexture", notes)
         return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
                             roughness=roughness, double_sided=bool(mat.doubleSided), uv_transform=transform,
-                            **maps, **_surface(mat, self.path, notes)), self.uv_set
+                            **maps, **_surface(mat)), self.uv_set
 
     def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:
         if (info.texCoord or 0) not in (0, 1) or (info.texCoord or 0) != self.uv_set:
@@ -125,7 +125,7 @@ def _check_image(doc, pointer: str, data: bytes) -> None:
         raise doc.fail(pointer, f"the embedded image does not decode ({text})") from None
 
 
-def _surface(mat, path: Path, notes: list[str]) -> dict:
+def _surface(mat) -> dict:
     """Emission (emissiveFactor x KHR_materials_emissive_strength, linear), the base colour's alpha,
     alphaMode MASK's cutoff and BLEND, as MeshMaterial fields."""
     out: dict = {}
