@@ -220,3 +220,50 @@ def test_package_face_selection_agrees_with_the_spec_table():
     sc, tc = rng.uniform(-1, 1, (2, 500))
     for face in range(6):
         assert np.allclose(direction(face, sc, tc), cube_direction(face, sc, tc))
+
+
+def test_one_environment_flag_lights_and_backs_a_model_and_backs_a_die_without_reflection(tmp_path, capsys,
+                                                                                        coded_cube):
+    """`--environment DIR`: a model's ibl light and its background (envmap added as the backdrop: every
+    background pixel shows the cube face the spec selects for its ray), and a die scene without envmap gets
+    the backdrop only (material.reflectivity 0: no reflection compiled; the die's pixels are unchanged)."""
+    import json
+
+    from tests.test_cli import run_cli
+    from tests.test_public_models import MODELS
+
+    def box(*extra: str) -> np.ndarray:
+        out = tmp_path / "box.png"
+        code, _, err = run_cli(capsys, "render", str(MODELS / "BoxTextured.glb"), "--environment", str(coded_cube),
+                               "--size", "96x96", "--samples", "1", "-o", str(out), *extra)
+        assert code == 0, err
+        return np.asarray(Image.open(out))[..., :3].astype(int)
+
+    magenta, img = box("--background", "1,0,1"), box()
+    side = json.loads((tmp_path / "box.png.json").read_text())
+    scene = side["scene"]
+    assert (scene["ibl"]["environment"], scene["textures"]["environment"]) == (str(coded_cube), str(coded_cube))
+    assert scene["background"] == "environment" and {"pbr", "ibl", "envmap"} <= set(scene["effects"])
+    behind = (magenta == [255, 0, 255]).all(-1)          # the same light, the background alone differs
+    assert 0.3 < behind.mean() < 0.9 and (img[~behind] == magenta[~behind]).all()
+    _, d = pixel_rays(side)
+    face, s, t = cube_select(d)
+    inside = interior(np.where(behind, 0, -1), 1) & (np.minimum(np.minimum(s, 1 - s), np.minimum(t, 1 - t)) > 2 / N)
+    assert inside.sum() > 2000
+    assert np.mean(np.abs(img[..., 2][inside] - (40 * face[inside] + 20)) <= 3) > 0.99
+
+    def die(*extra: str) -> np.ndarray:
+        code, _, err = run_cli(capsys, "render", "--scene", "lab3-1-texture", "--size", "64x64", "--samples", "1",
+                               "-o", str(tmp_path / "die.png"), *extra)
+        assert code == 0, err
+        return np.asarray(Image.open(tmp_path / "die.png")).astype(int)
+
+    plain, backed = die(), die("--environment", str(coded_cube))
+    side = json.loads((tmp_path / "die.png.json").read_text())
+    assert side["scene"]["effects"] == ["texture", "envmap"] and side["scene"]["material"]["reflectivity"] == 0.0
+    assert side["shaders"] == ["d20.vert.spv", "d20.frag.TEXTURE.spv"]          # no ENVMAP variant
+    hit = raycast(d20().positions, *pixel_rays(side))["face"] >= 0
+    drawn = interior(np.where(hit, 0, -1), 1)
+    assert np.abs(plain[drawn] - backed[drawn]).max() <= 1                  # the die as without it
+    behind = interior(np.where(hit, -1, 0), 1)
+    assert np.abs(plain[behind] - backed[behind]).mean() > 20               # the cube behind it

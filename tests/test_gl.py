@@ -47,6 +47,17 @@ def test_gl_and_vulkan_draw_the_same_preset(gl, renderer, preset):
         np.mean((a.rgba8[..., 3] > 0) != (b.rgba8[..., 3] > 0)) < 0.002      # coverage: a few edge pixels
 
 
+@pytest.mark.parametrize("depth", ["reversed", "standard"])
+def test_gl_and_vulkan_draw_an_orthographic_view_alike(gl, renderer, depth):
+    """camera.projection = "orthographic" (a glTF file's orthographic camera): the same matrices in both APIs,
+    the view vector the direction to the eye (eye.w = 0) in the shared GLSL, GL's depth remap affine too."""
+    scene = with_overrides(load_scene("lab3-2-envmap"), size=[96, 96], samples=1,
+                           camera={"projection": "orthographic", "ymag": 1.3, "depth": depth})
+    a, b = gl.render(scene, precision="8bit"), renderer.render(scene, precision="8bit")
+    assert flip_error(b.rgba8[..., :3] / 255.0, a.rgba8[..., :3] / 255.0) <= 0.005
+    assert np.mean((a.rgba8[..., 3] > 0) != (b.rgba8[..., 3] > 0)) < 0.002
+
+
 def test_gl_float_path_and_msaa_agree_too(gl, renderer):
     scene = with_overrides(load_scene("full"), size=[128, 128])                       # 4x MSAA
     a, b = gl.render(scene), renderer.render(scene)

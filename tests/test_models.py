@@ -434,3 +434,34 @@ def test_a_scene_built_in_python_keeps_the_sampler_it_sets(renderer, tmp_path):
     res = renderer.render(scene)
     assert res.sidecar["scene"]["sampler"]["filter"] == "nearest"
     assert res.sidecar["scene"]["sampler"]["wrap"] == "repeat"            # (what it left alone: the file's)
+
+
+def test_each_texture_is_sampled_by_its_own_sampler(renderer, tmp_path):
+    """glTF gives every texture its own sampler: the emissive checker's NEAREST is kept beside the base colour's
+    LINEAR (every map used to take the base colour texture's). A black, emissive quad face-on: its pixels are the
+    emissive texture magnified, hard-edged with its own sampler, a quarter or more between with the albedo's."""
+    import json
+
+    def quad(emissive_sampler: dict) -> Path:
+        path = _checker_quad(tmp_path, {"magFilter": 9729, "minFilter": 9729})
+        g = json.loads(path.read_text())
+        g["samplers"].append(emissive_sampler)
+        g["textures"].append({"source": 0, "sampler": 1})
+        g["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = [0.0, 0.0, 0.0, 1.0]
+        g["materials"][0]["emissiveTexture"] = {"index": len(g["textures"]) - 1}
+        g["materials"][0]["emissiveFactor"] = [1.0, 1.0, 1.0]
+        path.write_text(json.dumps(g))
+        return path
+
+    def between(sampler: dict) -> float:
+        scene = with_overrides(load_scene("model"), mesh=str(quad(sampler)), size=(64, 64), samples=1,
+                               camera={"fit": False, "eye": [0, 0, 2.2], "target": [0, 0, 0], "fov_y": 40.0})
+        img = renderer.render(scene, precision="8bit").rgba8[..., :3].astype(np.float64)[12:52, 12:52].mean(-1)
+        lo, hi = np.percentile(img, 2), np.percentile(img, 98)
+        assert hi - lo > 100, (lo, hi)                     # the checker, its light over the faint reflection
+        return float(((img > lo + 0.1 * (hi - lo)) & (img < hi - 0.1 * (hi - lo))).mean())
+
+    mesh = read_gltf(quad({"magFilter": 9728, "minFilter": 9728}))
+    assert mesh.material.sampler["filter"] == "linear" and mesh.material.map_samplers["emission"]["filter"] == "nearest"
+    assert between({"magFilter": 9728, "minFilter": 9728}) < 0.1
+    assert between({"magFilter": 9729, "minFilter": 9729}) >= 0.25

@@ -547,21 +547,46 @@ def test_a_base_colour_texture_that_names_texcoord_1_is_read_through_it(renderer
     assert flat[..., :3][cover].std(axis=0).max() < 1.0                  # every pixel reads uv (0, 0)
 
 
-def test_camera_gltf_indexes_the_files_own_cameras_array_and_refuses_an_orthographic_one(renderer, tmp_path,
-                                                                                       capsys):
+def test_camera_gltf_indexes_the_files_own_cameras_array_and_draws_an_orthographic_one(renderer, tmp_path):
     """Cameras.gltf's case: camera 0 orthographic, camera 1 perspective. `camera.gltf = 1` is the file's camera
-    1 (not the second perspective one), and 0 says it is orthographic instead of "no camera 0"."""
+    1 (not the second perspective one), and 0 is drawn orthographic: a sphere of radius 1 under ymag 2 covers
+    a disc of radius H/4 pixels however far the camera is (a perspective one's shrinks with distance), with
+    depth linear in the distance (znear 0, which glTF allows for these, included)."""
     import pygltflib
 
-    path = _die_with_cameras(tmp_path)
+    from vkd20.assets import samples
+    from vkd20.model.gltf import write_gltf
+
+    path = tmp_path / "sphere-cameras.gltf"
+    write_gltf(samples.sphere(48, 96), path)
     g = pygltflib.GLTF2().load(str(path))
-    g.cameras[0] = pygltflib.Camera(type="orthographic", name="plan",
-                                    orthographic=pygltflib.Orthographic(xmag=2.0, ymag=2.0, znear=0.1, zfar=50.0))
+    g.cameras = [pygltflib.Camera(type="orthographic", name="plan",
+                                  orthographic=pygltflib.Orthographic(xmag=2.0, ymag=2.0, znear=0.0, zfar=50.0)),
+                 pygltflib.Camera(type="perspective", name="side",
+                                  perspective=pygltflib.Perspective(yfov=0.6, znear=0.1, zfar=100.0)),
+                 pygltflib.Camera(type="orthographic", name="far plan",
+                                  orthographic=pygltflib.Orthographic(xmag=2.0, ymag=2.0, znear=0.1, zfar=50.0))]
+    g.nodes += [pygltflib.Node(camera=0, translation=[0.0, 0.0, 5.0]),
+                pygltflib.Node(camera=1, translation=[5.0, 0.0, 0.0], rotation=[0.0, 0.7071068, 0.0, 0.7071068]),
+                pygltflib.Node(camera=2, translation=[0.0, 0.0, 20.0])]
+    g.scenes[0].nodes = [0, 1, 2, 3]
     g.save(str(path))
-    base = with_overrides(load_scene("model"), mesh=str(path), size=[32, 32], samples=1)
+    base = with_overrides(load_scene("model"), mesh=str(path), size=[96, 96], samples=1)
     got = renderer.render(with_overrides(base, camera={"gltf": 1}), precision="8bit")
-    np.testing.assert_allclose(got.sidecar["scene"]["camera"]["eye"], (5.0, 0.0, 0.0), atol=1e-9)
-    assert any("/cameras/0 is orthographic" in w for w in got.sidecar["warnings"]), got.sidecar["warnings"]
-    code = main(["render", str(path), "--set", "camera.gltf=0", "--size", "32x32", "-o", str(tmp_path / "x.png")])
-    err = capsys.readouterr().err
-    assert code == 2 and "camera.gltf: camera 0 ('plan') is orthographic: vkd20 draws perspective cameras only" in err
+    np.testing.assert_allclose(got.sidecar["scene"]["camera"]["eye"], (5.0, 0.0, 0.0), atol=1e-6)
+    assert got.sidecar["scene"]["camera"]["projection"] == "perspective"
+    discs = []
+    for pick, eye_z in ((0, 5.0), ("far plan", 20.0)):
+        res = renderer.render(with_overrides(base, camera={"gltf": pick}), precision="8bit", depth=True)
+        assert (res.sidecar["scene"]["camera"]["projection"], res.sidecar["scene"]["camera"]["ymag"]) == (
+            "orthographic", 2.0)
+        covered = res.rgba8[..., 3] > 127
+        discs.append(covered)
+        assert abs(covered.sum() - np.pi * 24.0 ** 2) < 0.02 * np.pi * 24.0 ** 2, covered.sum()   # r = 96 / 2 / 2
+        assert np.isfinite(res.depth[covered]).all() and np.isinf(res.depth[~covered]).all()   # (inf: no surface)
+        ys, xs = np.nonzero(covered)
+        r2 = ((xs + 0.5 - 48) ** 2 + (ys + 0.5 - 48) ** 2) / 24.0 ** 2
+        inner = r2 < 0.8
+        # orthographic: the sphere's depth at (x, y) is eye_z - sqrt(1 - x^2 - y^2), exactly
+        np.testing.assert_allclose(res.depth[ys[inner], xs[inner]], eye_z - np.sqrt(1 - r2[inner]), atol=0.03)
+    assert (discs[0] != discs[1]).mean() < 0.002                    # the same disc at 5 and at 20

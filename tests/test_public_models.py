@@ -1,8 +1,9 @@
-"""Public OBJ files as a user brings them (tests/models/README.md): `vkd20 render MODEL` with nothing else
+"""Public OBJ and glTF files as a user brings them (tests/models/README.md): `vkd20 render MODEL` with nothing else
 exits 0, frames the model inside the image, clips at most 2% of it to white, and shows what the file says."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -25,10 +26,12 @@ def _render(tmp_path, capsys, name: str) -> tuple[np.ndarray, np.ndarray, str]:
     return img, mask, err
 
 
-@pytest.mark.parametrize("name", ["cube.OBJ", "polygonfaces.obj", "textured_tetrahedron.obj", "rabbit.obj"])
+@pytest.mark.parametrize("name", ["cube.OBJ", "polygonfaces.obj", "textured_tetrahedron.obj", "rabbit.obj",
+                                  "quadknot.obj", "fuze.obj", "mode5.gltf", "SimpleSparseAccessor.gltf",
+                                  "Cameras.gltf"])
 def test_a_public_obj_renders_framed_inside_the_image_without_clipping(tmp_path, capsys, name):
-    """(textured_tetrahedron.obj's white face clipped 11.9% of its pixels under the die's light at intensity 1;
-    the model scene's key light is 0.6)"""
+    """(textured_tetrahedron.obj's white face clipped 11.9% of its pixels under the die's light at intensity 1,
+    quadknot.obj's white knot 21%; the model scene's key light is 0.6)"""
     img, mask, _ = _render(tmp_path, capsys, name)
     rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
     fill = max(rows[-1] - rows[0] + 1, cols[-1] - cols[0] + 1) / min(mask.shape)
@@ -135,3 +138,108 @@ def test_a_white_matte_sphere_in_the_model_scene_is_white_bright_and_unclipped(r
     assert 0.55 <= np.median(v.max(-1)) <= 0.95, np.median(v.max(-1))
     assert np.median(v.max(-1) - v.min(-1)) <= 0.04
     assert (v >= 1.0).all(-1).mean() <= 0.02
+
+
+def _as_triangle_list(path: Path, out: Path) -> int:
+    """The glTF with every TRIANGLE_STRIP primitive rewritten as the TRIANGLES it stands for (glTF 2.0 3.7.2.1:
+    triangle i is (i, i + 1, i + 2), every odd one (i + 1, i, i + 2) to keep the winding), in a new buffer;
+    the number of triangles."""
+    import base64
+    import json
+
+    g = json.loads(path.read_text())
+    blobs = [base64.b64decode(b["uri"].split(",", 1)[1]) for b in g["buffers"]]
+    extra, total = bytearray(), 0
+    for mesh in g["meshes"]:
+        for prim in mesh["primitives"]:
+            if prim.get("mode") != 5:
+                continue
+            acc = g["accessors"][prim["indices"]]
+            view = g["bufferViews"][acc["bufferView"]]
+            start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+            strip = np.frombuffer(blobs[view["buffer"]], {5121: np.uint8, 5123: np.uint16, 5125: np.uint32}[
+                acc["componentType"]], acc["count"], start).astype(np.uint32)
+            tris = [(strip[i + 1], strip[i], strip[i + 2]) if i % 2 else tuple(strip[i:i + 3])
+                    for i in range(len(strip) - 2)]
+            data = np.asarray(tris, np.uint32).tobytes()
+            g["bufferViews"].append({"buffer": len(g["buffers"]), "byteOffset": len(extra), "byteLength": len(data)})
+            g["accessors"].append({"bufferView": len(g["bufferViews"]) - 1, "componentType": 5125,
+                                   "count": 3 * len(tris), "type": "SCALAR"})
+            prim["indices"], prim["mode"] = len(g["accessors"]) - 1, 4
+            extra += data
+            total += len(tris)
+    g["buffers"].append({"byteLength": len(extra),
+                         "uri": "data:application/octet-stream;base64," + base64.b64encode(bytes(extra)).decode()})
+    out.write_text(json.dumps(g))
+    return total
+
+
+def test_mode5_gltf_strips_cover_what_the_same_triangles_as_a_list_cover(tmp_path, capsys):
+    """trimesh's mode5.gltf (412 TRIANGLE_STRIP primitives of a CAD bracket) was "no triangle primitives"; drawn
+    as strips it covers the pixels its triangles written as a list cover, in the same shading."""
+    count = _as_triangle_list(MODELS / "mode5.gltf", tmp_path / "list.gltf")
+    assert count > 1000
+    assert len(read_mesh(MODELS / "mode5.gltf").positions) == len(read_mesh(tmp_path / "list.gltf").positions)
+    strips, strip_mask, _ = _render(tmp_path, capsys, "mode5.gltf")
+    out = tmp_path / "l.png"
+    assert main(["render", str(tmp_path / "list.gltf"), "--size", "128x128", "-o", str(out)]) == 0
+    capsys.readouterr()
+    listed = np.asarray(Image.open(out).convert("RGB"))
+    assert strip_mask.mean() > 0.1
+    assert np.abs(strips.astype(int) - listed.astype(int)).max() <= 2
+
+
+def test_simple_sparse_accessor_raises_its_three_vertices():
+    """Khronos' SimpleSparseAccessor: 14 vertices in two rows (y 0 and 1), a sparse accessor substitutes
+    vertices 8, 10 and 12 with y 2, 3 and 4: three peaks over the strip's top row."""
+    p = read_mesh(MODELS / "SimpleSparseAccessor.gltf").world_positions()
+    top = {tuple(np.round(v, 6)) for v in p if v[1] > 0.5}
+    assert {(1.0, 2.0, 0.0), (3.0, 3.0, 0.0), (5.0, 4.0, 0.0)} <= top
+    assert {(0.0, 1.0, 0.0), (2.0, 1.0, 0.0), (4.0, 1.0, 0.0), (6.0, 1.0, 0.0)} <= top
+    assert not {(1.0, 1.0, 0.0), (3.0, 1.0, 0.0), (5.0, 1.0, 0.0)} & top          # the substituted ones
+
+
+def test_cameras_gltf_draws_its_orthographic_camera_by_its_index(tmp_path, capsys):
+    """Khronos' Cameras.gltf: camera 1 is orthographic (ymag 1, at z = 3) looking at a unit quad turned 45
+    degrees about x: 1 by cos 45 units, so 64 by 45 pixels of a 128-pixel view 2 units high, centred at the
+    quad's (0.5, 0.35) offset from the camera's axis through (0.5, 0.5)."""
+    out = tmp_path / "c.png"
+    code = main(["render", str(MODELS / "Cameras.gltf"), "--set", "camera.gltf=1", "--size", "128x128",
+                 "--samples", "1", "-o", str(out)])
+    _, err = capsys.readouterr()
+    assert code == 0, err
+    assert "camera.gltf = INDEX" not in err                       # (the hint is for a run that picks none)
+    img = np.asarray(Image.open(out).convert("RGB")).astype(int)
+    mask = np.abs(img - img[0, 0]).sum(-1) > 3
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    assert abs(len(cols) - 64) <= 1 and abs(len(rows) - 64 * np.cos(np.pi / 4)) <= 1.5, (len(cols), len(rows))
+    # the quad spans x 0..1 (the camera's axis at x 0.5: centred) and y 0..0.707 at z 0..-0.707 (below the axis)
+    assert abs((cols[0] + cols[-1]) / 2 - 63.5) <= 1
+    assert abs(rows[0] - (64 - (0.707 - 0.5) * 64)) <= 1.5, rows[0]
+
+
+def test_fuze_obj_stands_up_with_its_z_up_named_and_keeps_its_texture(tmp_path, capsys):
+    """Meshlab's fuze.obj is Z up (a bottle lying on its side without --up) and its MTL names `map_Kd fuze uv.jpg`
+    (a space in the name). With `--up +Z` it stands: taller than wide; its label's colours come from the jpg.
+    Without the jpg it still renders, and the warning names the MTL's line and the missing file."""
+    out = tmp_path / "fuze.png"
+    code = main(["render", str(MODELS / "fuze.obj"), "--up", "+Z", "--size", "128x128", "-o", str(out)])
+    _, err = capsys.readouterr()
+    assert code == 0 and "missing" not in err, err
+    img = np.asarray(Image.open(out).convert("RGB")).astype(np.float64)
+    mask = np.abs(img - img[0, 0]).sum(-1) > 3
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    assert (rows[-1] - rows[0]) > 2.2 * (cols[-1] - cols[0]), (rows, cols)
+    assert _median_chroma(img, mask) > 0.15                  # the label's reds and blues, not a white bottle
+    for name in ("fuze.obj", "fuze.obj.mtl"):
+        shutil.copy(MODELS / name, tmp_path / name)
+    code = main(["render", str(tmp_path / "fuze.obj"), "--size", "64x64", "-o", str(tmp_path / "bare.png")])
+    _, err = capsys.readouterr()
+    assert code == 0
+    assert "fuze.obj.mtl:13: map_Kd 'fuze uv.jpg' is missing" in err, err
+    bare = np.asarray(Image.open(tmp_path / "bare.png").convert("RGB")).astype(np.float64)
+    assert _median_chroma(bare, np.abs(bare - bare[0, 0]).sum(-1) > 3) < 0.03        # its white Kd alone
+
+
+def _median_chroma(img: np.ndarray, mask: np.ndarray) -> float:
+    return float(np.median((img[mask].max(-1) - img[mask].min(-1)) / 255))

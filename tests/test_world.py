@@ -6,6 +6,7 @@ die's faces, and two close surfaces far away do not z-fight."""
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -272,3 +273,34 @@ def test_a_camera_path_keeps_an_infinite_far_plane_and_the_depth_mode(tmp_path):
     cams = [s.camera for s in camera_path(load_scene("full"), path)]
     assert len(cams) == 7 and all(math.isinf(c.far) for c in cams[:6]) and cams[6].far == 30
     assert all(c.depth == "reversed" for c in cams)
+
+
+@pytest.mark.parametrize("depth", ["reversed", "standard"])
+def test_an_orthographic_projection_keeps_sizes_at_any_distance_and_depth_linear(depth):
+    """x and y scaled by 1 / (ymag aspect) and -1 / ymag (Vulkan's y down) whatever the distance, w = 1, and
+    depth (far - d) / (far - n) reversed or (d - n) / (far - n) standard: depth_of agrees with the matrix."""
+    cam = Camera(eye=(0.0, 0.0, 0.0), target=(0.0, 0.0, -1.0), projection="orthographic", ymag=2.0,
+                 near=0.5, far=10.5, depth=depth)
+    p = projection_matrix(cam, 2.0)
+    for d in (0.5, 1.0, 9.0, 10.5):
+        clip = p @ [1.0, 1.0, -d, 1.0]
+        assert clip[3] == 1.0
+        np.testing.assert_allclose(clip[:2], [0.25, -0.5])
+        linear = (d - 0.5) / 10.0
+        np.testing.assert_allclose(clip[2], 1 - linear if depth == "reversed" else linear, atol=1e-15)
+        np.testing.assert_allclose(depth_of(cam, d), clip[2], atol=1e-15)
+
+
+def test_an_orthographic_world_scaled_and_moved_renders_the_same(renderer, tmp_path):
+    """ymag is a length: the GPU gets it in mesh sizes like near and far, so a world 1e6 times larger and far
+    from the origin draws the same orthographic image (and the refusals: an infinite far plane, relief)."""
+    images = []
+    for scale, offset in ((1.0, 0.0), (1e6, 3e7)):
+        data = _world(tmp_path, scale, offset, "envmap")
+        data["camera"].update(projection="orthographic", ymag=1.3 * scale)
+        images.append(renderer.render(scene_from_dict(data), precision="8bit").rgba8.astype(int))
+    assert np.abs(images[0] - images[1]).max() <= 3
+    for bad, says in (({"camera": {"projection": "orthographic", "far": math.inf}}, "needs a finite camera.far"),
+                      ({"camera": {"projection": "orthographic"}}, "pixelrelief march(es) perspective rays")):
+        with pytest.raises(UserError, match=re.escape(says)):
+            scene_from_dict(bad)

@@ -96,7 +96,7 @@ Relief parallax(vec3 n) {
     vec3 pu = (dpx * duy.y - dpy * dux.y) / det;       // [Pu Pv] [dux duy] = [dpx dpy]
     vec3 pv = (dpy * dux.x - dpx * duy.x) / det;
     // The view ray V in the frame: V = a Pu + b Pv + vn N; at offset z along N it has moved (a, b) z / vn in uv.
-    vec3 v = normalize(fWorldPos - u.eye.xyz);
+    vec3 v = normalize(fWorldPos * u.eye.w - u.eye.xyz);
     float vn = dot(v, n);
     if (vn > -1e-4) return r;                          // seen edge-on or from behind: nothing to march
     vec3 vt = v - vn * n;
@@ -326,7 +326,7 @@ vec4 shade(vec2 offset, bool first) {
         return vec4(steps, steps, steps, 1.0);
     }
 
-    vec3 v = normalize(u.eye.xyz - P);
+    vec3 v = normalize(u.eye.xyz - P * u.eye.w);        // (eye.w 0: orthographic)
     vec3 l = normalize(u.light_pos.xyz - P);
 #ifdef PBR
     // glTF's BRDF under the scene's light (irradiance light_color, no falloff), world space

@@ -89,7 +89,7 @@ void main() {
     vec3 tw = normalize(fTangent.xyz - nw * dot(nw, fTangent.xyz));
     mat3 tbn = mat3(tw, cross(nw, tw) * fTangent.w, nw);      // orthonormal: its inverse is its transpose
     fTanLight = transpose(tbn) * (u.light_pos.xyz - world.xyz);
-    fTanView = transpose(tbn) * (u.eye.xyz - world.xyz);
+    fTanView = transpose(tbn) * (u.eye.xyz - world.xyz * u.eye.w);
 #endif
 #ifdef MESH_JACOBIAN
     fJacU = mat3(MODEL) * JacU.xyz;

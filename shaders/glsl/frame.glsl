@@ -8,7 +8,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     mat4 normal_matrix;   // inverse-transpose of model (upper 3x3 used)
     mat4 ndc_to_ray;      // (ndc x, y, 0, 1) -> the world-space view ray, for the environment background
     vec4 eye;             // world-space camera position: the origin (vkd20/scene/world.py: relative to the eye,
-                          // in units of the mesh's size)
+                          // in units of the mesh's size), w 1; orthographic: the direction to the eye, w 0
     vec4 light_pos;       // world-space point light
     vec4 light_color;     // linear rgb * intensity
     vec4 ambient;         // linear rgb

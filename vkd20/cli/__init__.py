@@ -93,6 +93,10 @@ def scene_from_args(args: argparse.Namespace):
         value = getattr(args, name, None)
         if value is not None:
             scene = with_overrides(scene, origin=flag, **{name: parse(flag, value)})
+    if getattr(args, "environment", None) is not None:
+        from vkd20.scene.framing import with_environment
+
+        scene = with_environment(scene, args.environment, background=getattr(args, "background", None) is None)
     if getattr(args, "up", None) is not None:
         scene = with_overrides(scene, origin="--up", model={"up": args.up})
     if getattr(args, "camera", None):
@@ -300,6 +304,9 @@ def _add_render(sub) -> None:
     r.add_argument("--effects", help=f"comma list of effects (`vkd20 info --keys` lists them), or none {SCENE}")
     r.add_argument("--view", help=f"shaded|albedo|normal|uv|depth|tangent {SCENE}")
     r.add_argument("--background", metavar="R,G,B|environment", help=f"sRGB colour in 0..1, or environment {SCENE}")
+    r.add_argument("--environment", metavar="FILE",
+                   help="a cube's face prefix or folder, or a .hdr/.exr panorama: lights the scene (the die's "
+                        "reflection, a model's ibl) and backs it (unless --background says otherwise)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="any scene key, top-level or SECTION.KEY, value in TOML syntax; repeatable "
                         "(e.g. --set displacement.pixels_per_segment=8 --set mesh=my.obj)")

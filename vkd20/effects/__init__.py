@@ -111,6 +111,9 @@ class Effect:
     # the GPU, the mesh's own units (vkd20/scene/world.py).
     lengths: tuple[str, ...] = ()
     excludes: tuple[str, ...] = ()           # effects that cannot be on with it (no variants compiled)
+    # it marches rays from the eye point or sizes its work by the distance to it: refused with an orthographic
+    # camera (camera.projection)
+    perspective_only: bool = False
     requires: tuple[str, ...] = ()           # effects that must be on with it (ibl lights pbr's BRDF)
     # Builds the frame's mesh from the scene's, per frame (a relief mesh displaced on the CPU, its level of
     # detail chosen from the view): (scene in GPU units, mesh, mesh key, GPU matrices, get(key, create))
@@ -137,7 +140,7 @@ class Effect:
             return self.sampler(scene)
         from vkd20.gpu.memory import SamplerSettings
 
-        s = scene.sampler
+        s = scene.sampler.for_map(self.name)
         return SamplerSettings(s.filter, s.mipmap, s.wrap, s.anisotropy, s.min_filter, s.wrap_t), False
 
     @property

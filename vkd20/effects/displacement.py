@@ -323,7 +323,7 @@ def describe(scene: Scene, levels: tuple[float, float], patches: int, tris: int,
 
 
 EFFECT = Effect(
-    name="displacement", order=50,
+    name="displacement", perspective_only=True, order=50,
     binding=BindingSpec(4, "displacement_map", "sampler2D", ("tessellation_evaluation", "fragment")),
     keys={"textures.displacement": ("numberline_df_inv.png", string_check)},
     section=(Displacement, CHECKS), lengths=("scale",),

@@ -25,7 +25,7 @@ def load(scene: Scene) -> TextureSource:
     from vkd20.effects.texture import srgb_image
 
     (path,) = paths(scene)
-    return srgb_image("emissive", path, scene)
+    return srgb_image("emissive", path, scene, effect="emission")
 
 
 def check(scene: Scene, origin: str) -> None:

@@ -4,7 +4,8 @@ GL -> Vulkan: one GL_TEXTURE_CUBE_MAP filled face by face through GL_TEXTURE_CUB
 becomes one VkImage with 6 array layers and VK_IMAGE_CREATE_CUBE_COMPATIBLE_BIT (layer i = face i, same
 order), seen through a VK_IMAGE_VIEW_TYPE_CUBE view; samplerCube reads it through binding 2. Cube
 sampling is always seamless in Vulkan (GL needs GL_TEXTURE_CUBE_MAP_SEAMLESS).
-Scene keys: textures.environment, material.reflectivity, background. Shader: ENVMAP in d20.frag.
+Scene keys: textures.environment, material.reflectivity (0: the cube backs the scene only, no reflection is
+compiled), background. Shader: ENVMAP in d20.frag.
 """
 
 from __future__ import annotations
@@ -61,12 +62,15 @@ def _environment(key: str, v):
 
 
 MODE = Mode.of({"fragment": ("ENVMAP",)})
+# material.reflectivity = 0: nothing of the reflection is compiled; the cube is bound for the background alone
+# (a model's `--environment FILE` backdrop, vkd20/scene/framing.py)
+BACKDROP = Mode.of({})
 
 EFFECT = Effect(
     name="envmap", order=20, default_on=True, background="environment",
     binding=BindingSpec(2, "environment", "samplerCube", ("fragment",)),
     keys={"textures.environment": ("cube-room", _environment),      # a prefix, a folder, 6 files, a .hdr/.exr
           "material.reflectivity": (0.25, in_range(0, 1))},       # r in r*env + (1-r)*brdf
-    modes=(MODE,), mode=lambda scene: MODE,
+    modes=(MODE, BACKDROP), mode=lambda scene: MODE if scene.material.reflectivity > 0 else BACKDROP,
     load=load, source_paths=paths, sampler=sampler,
     uniforms={"material.z": lambda scene, frame: scene.material.reflectivity})

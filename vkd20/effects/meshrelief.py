@@ -122,7 +122,7 @@ MODES = {"pixel": Mode.of({"fragment": ("PIXEL_NORMALS",)}, needs=("jacobian",))
          "vertex": Mode.of({})}        # the displaced surface's normal per vertex, interpolated
 
 EFFECT = Effect(
-    name="meshrelief", order=55,
+    name="meshrelief", perspective_only=True, order=55,
     binding=BindingSpec(4, "displacement_map", "sampler2D", ("fragment",)),
     keys={"textures.relief_mesh": ("numberline_df_inv.png", string_check)},
     section=(MeshRelief, CHECKS), lengths=("scale",), excludes=("displacement", "parallax"),

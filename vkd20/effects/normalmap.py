@@ -72,7 +72,7 @@ def load(scene: Scene) -> TextureSource:
     from vkd20.gpu.vk import vk
 
     files = paths(scene)
-    mips = scene.sampler.mipmap != "none"
+    mips = scene.sampler.for_map("normalmap").mipmap != "none"
     if scene.textures.normal == DERIVED:
         from vkd20.effects.displacement import height_texels
 

@@ -50,7 +50,7 @@ def load(scene: Scene) -> TextureSource:
         out[..., 0] = occ[..., 0]
     # rows reversed: v = 0 at the image's bottom row, as the albedo's
     return TextureSource("orm", paths(scene), (np.ascontiguousarray(out[::-1]),), vk.VK_FORMAT_R8G8B8A8_UNORM,
-                         mipmaps=scene.sampler.mipmap != "none")
+                         mipmaps=scene.sampler.for_map("orm").mipmap != "none")
 
 
 def check(scene: Scene, origin: str) -> None:

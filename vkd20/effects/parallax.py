@@ -92,7 +92,7 @@ def specialization(scene: Scene):
 MODE = Mode.of({"fragment": ("PARALLAX",)})
 
 EFFECT = Effect(
-    name="parallax", order=40,
+    name="parallax", perspective_only=True, order=40,
     binding=BindingSpec(5, "height_map", "sampler2D", ("fragment",)),
     keys={"textures.height": ("numberline_df_inv.png", string_check)},
     section=(Parallax, CHECKS), lengths=("scale",), check=check,

@@ -185,7 +185,7 @@ def mode(scene: Scene) -> Mode:
 
 
 EFFECT = Effect(
-    name="pixelrelief", order=45, default_on=True,
+    name="pixelrelief", perspective_only=True, order=45, default_on=True,
     binding=BindingSpec(6, "relief_map", "sampler2D", ("fragment",)),
     keys={"textures.pixel_relief": ("numberline_df_inv.png", string_check)},
     section=(PixelRelief, CHECKS), lengths=("scale",), excludes=("displacement", "parallax", "meshrelief"),

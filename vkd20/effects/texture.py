@@ -32,14 +32,15 @@ def load(scene: Scene) -> TextureSource:
     return srgb_image("albedo", path, scene)
 
 
-def srgb_image(name: str, path, scene: Scene) -> TextureSource:
+def srgb_image(name: str, path, scene: Scene, effect: str = "texture") -> TextureSource:
     """A colour image as R8G8B8A8_SRGB (the sampler decodes it to linear), mipmapped as the scene's sampler
-    asks: the albedo's, and glTF's emissive texture's."""
+    asks (the sampler of `effect`'s texture): the albedo's, and glTF's emissive texture's."""
     from vkd20.gpu.vk import vk
 
     # Rows reversed so that v = 0 is the image's bottom row, as OBJ's and GL's texture coordinates say.
     texels = np.ascontiguousarray(read_rgba8(path)[::-1])
-    return TextureSource(name, (path,), (texels,), vk.VK_FORMAT_R8G8B8A8_SRGB, mipmaps=scene.sampler.mipmap != "none")
+    return TextureSource(name, (path,), (texels,), vk.VK_FORMAT_R8G8B8A8_SRGB,
+                         mipmaps=scene.sampler.for_map(effect).mipmap != "none")
 
 
 def features(scene: Scene) -> frozenset[str]:

@@ -127,7 +127,8 @@ class Frame:
 
 def texture_key(effect: Effect, scene: Scene, gpu_scene: Scene, files: tuple) -> tuple:
     """What decides an effect's uploaded texels: its files (file_key, as they are now), mips, the variant."""
-    return ("image", effect.name, files, scene.sampler.mipmap != "none", effect.texture_variant(gpu_scene))
+    return ("image", effect.name, files, scene.sampler.for_map(effect.name).mipmap != "none",
+            effect.texture_variant(gpu_scene))
 
 
 def part_plans(scenes: list[Scene], extra_features: frozenset[str] = frozenset()) -> list[Plan]:
@@ -240,6 +241,10 @@ class FramePlanner:
         levels = owner.tessellation.levels(scene, max_level, warnings) if owner else (1.0, 1.0)
         mesh_key, mesh = self._mesh(scene, owner, on_stale, part)
         with_material = applied(scene, mesh.material, DEFAULT_SCENE, warnings)   # an MTL's or glTF's own
+        if scene.camera.gltf != "":                  # (the file's cameras listed, one of them picked)
+            from vkd20.model.gltf.nodes import CAMERAS_HINT
+
+            warnings[:] = [w for w in warnings if not w.endswith(CAMERAS_HINT)]
         if with_material is not scene:
             scene, plan = with_material, make_plan(with_material, plan.features)
         gpu = to_gpu(scene, mesh, warnings)

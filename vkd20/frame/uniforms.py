@@ -47,7 +47,9 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
         "model": model, "view": view, "proj": proj, "normal_matrix": normal,
         "ndc_to_ray": _ndc_to_ray(view, proj),
         "eye_clip": proj @ view @ np.array([*cam.eye, 1.0]),
-        "eye": (*cam.eye, 1.0),
+        # a point (w = 1), or for an orthographic camera the direction towards it (w = 0): the shaders' view
+        # vector is normalize(eye.xyz - P eye.w)
+        "eye": (*cam.eye, 1.0) if cam.projection != "orthographic" else (*view[2, :3], 0.0),
         "light_pos": (*light.position, 1.0),
         "light_color": (*(np.asarray(light.color) * light.intensity), 0.0),
         "ambient": (*light.ambient, 0.0),
@@ -91,9 +93,10 @@ def pack(scene: Scene, mats: dict[str, np.ndarray], tess_levels: tuple[float, fl
 def _ndc_to_ray(view: np.ndarray, proj: np.ndarray) -> np.ndarray:
     """The view ray through an NDC point (x, y): the eye is the origin, so only the rotation and the
     projection's x/y scales matter, whatever the depth mapping (an infinite far plane has no inverse depth
-    to unproject to)."""
+    to unproject to); an orthographic view sees one direction of an environment at infinity."""
     ray = np.zeros((4, 4))
-    ray[:3, :3] = view[:3, :3].T @ np.diag([1 / proj[0, 0], 1 / proj[1, 1], 0.0])
+    if proj[3, 3] == 0:                  # (orthographic: every pixel's ray is the view direction)
+        ray[:3, :3] = view[:3, :3].T @ np.diag([1 / proj[0, 0], 1 / proj[1, 1], 0.0])
     ray[:3, 3] = view[:3, :3].T @ [0.0, 0.0, -1.0]
     return ray
 

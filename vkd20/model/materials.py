@@ -8,6 +8,7 @@ What a file names is used unless the scene names its own (a key left at its defa
     map_Bump,    normalTexture                            textures.normal (an 8-bit tangent-space map)
     bump, norm   normalTexture.scale                      material.normal_scale
     -            the texture's sampler                    sampler.filter, sampler.mipmap, sampler.wrap
+    -            the other textures' samplers             sampler.maps (where they differ from it)
 
 Paths are resolved next to the MTL (or the glTF). A missing MTL file or a missing texture it names is a
 warning (the mesh's geometry is fine; the scene's own texture is used instead, as a viewer would do).
@@ -47,6 +48,7 @@ class MeshMaterial:
     emissive_map: Path | None = None                         # glTF emissiveTexture (sRGB; times `emissive`)
     vertex_colors: bool = False                              # the mesh has COLOR_0 (Mesh.colors)
     uv_transform: tuple[float, ...] | None = None            # the albedo's KHR_texture_transform, our uvs
+    map_samplers: dict = field(default_factory=dict)          # effect -> the sampler of its texture (glTF)
 
 
 def used_materials(raw: bytes) -> list[str]:
@@ -146,6 +148,27 @@ def linear_to_srgb(rgb) -> tuple[float, float, float]:
     return tuple(round(float(x), 9) for x in srgb_encode(np.asarray(rgb, np.float64)))  # type: ignore[return-value]
 
 
+# the effect drawing each of a material's other textures: ([textures] key, MeshMaterial field) of its files
+_MAP_TEXTURES = {"normalmap": (("normal", "normal"),),
+                 "orm": (("metallic_roughness", "metallic_roughness"), ("occlusion", "occlusion")),
+                 "emission": (("emissive", "emissive_map"),)}
+
+
+def _map_samplers(material: MeshMaterial, textures, base, given: frozenset) -> tuple:
+    """sampler.maps of a file's textures that the scene draws (`textures`: the scene's [textures], the file's
+    images, not the user's own) whose sampler differs from the albedo's `base`, in the keys the user did not
+    name."""
+    out = {}
+    for effect, settings in material.map_samplers.items():
+        if not any(getattr(material, own) is not None and getattr(textures, key) == str(getattr(material, own))
+                   for key, own in _MAP_TEXTURES[effect]):
+            continue
+        own = {k: v for k, v in settings.items() if f"sampler.{k}" not in given and v != getattr(base, k)}
+        if own:
+            out[effect] = tuple(sorted(own.items()))
+    return tuple(sorted(out.items()))
+
+
 def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str]):
     """The scene with the file's material in the keys the scene leaves at their defaults (`defaults`: a
     Scene() to compare with), and the file's sampler in every [sampler] key the user did not name
@@ -177,6 +200,11 @@ def applied(scene, material: MeshMaterial | None, defaults, warnings: list[str])
     for key, value in material.sampler.items():       # the file's sampler, unless the user named the key
         if f"sampler.{key}" not in scene.given:
             sampler[key] = value
+    final = dataclasses.replace(scene.sampler, **sampler)
+    if "sampler.maps" not in scene.given:
+        maps = _map_samplers(material, dataclasses.replace(scene.textures, **textures), final, scene.given)
+        if maps != final.maps:
+            sampler["maps"] = maps
     changes = {}
     if textures:
         changes["textures"] = dataclasses.replace(scene.textures, **textures)

@@ -48,7 +48,10 @@ def view_matrix(cam: Camera) -> np.ndarray:
 
 def projection_matrix(cam: Camera, aspect: float) -> np.ndarray:
     """Right-handed perspective to Vulkan's clip space: depth 0..1 (GL's -1..1 would waste half of it),
-    reversed or standard, with a finite or infinite far plane; y flipped for Vulkan's y-down clip space."""
+    reversed or standard, with a finite or infinite far plane; y flipped for Vulkan's y-down clip space.
+    An orthographic camera: x and y scaled by 1 / (ymag aspect) and 1 / ymag, w = 1, depth linear."""
+    if cam.projection == "orthographic":
+        return _orthographic(cam, aspect)
     f = 1.0 / math.tan(math.radians(cam.fov_y) / 2)
     n, r = cam.near, cam.near / cam.far          # r = 0 for an infinite far plane; no n * far to overflow
     p = np.zeros((4, 4))
@@ -60,9 +63,24 @@ def projection_matrix(cam: Camera, aspect: float) -> np.ndarray:
     return p
 
 
+def _orthographic(cam: Camera, aspect: float) -> np.ndarray:
+    """glm's orthoRH_ZO with y flipped, or with depth reversed: (far - d) / (far - n) at distance d."""
+    n, f = cam.near, cam.far
+    p = np.zeros((4, 4))
+    p[0, 0], p[1, 1], p[3, 3] = 1 / (cam.ymag * aspect), -1 / cam.ymag, 1.0
+    if cam.depth == "reversed":        # view z = -d
+        p[2, 2], p[2, 3] = 1 / (f - n), f / (f - n)
+    else:
+        p[2, 2], p[2, 3] = -1 / (f - n), -n / (f - n)
+    return p
+
+
 def depth_of(cam: Camera, distance) -> np.ndarray:
     """The depth-buffer value (float64) of a point `distance` in front of the camera."""
     d = np.asarray(distance, np.float64)
+    if cam.projection == "orthographic":
+        linear = (d - cam.near) / (cam.far - cam.near)
+        return 1 - linear if cam.depth == "reversed" else linear
     n, r = cam.near, cam.near / cam.far
     if cam.depth == "reversed":
         return (n / d) * (1 - d / cam.far) / (1 - r)

@@ -67,13 +67,16 @@ def fitted_camera(scene: Scene, mesh: Mesh) -> dict:
     def world(p) -> tuple[float, float, float]:
         return tuple(float(x) for x in origin + unit * np.asarray(p, np.float64))
 
+    lens = {"camera_ymag": cam.ymag * unit} if cam.projection == "orthographic" else {}
     return {"camera_eye": world(cam.eye), "camera_target": world(cam.target), "camera_near": cam.near * unit,
-            "camera_far": cam.far * unit, "camera_fit": False, "light_position": world(scene.light.position)}
+            "camera_far": cam.far * unit, "camera_fit": False, "light_position": world(scene.light.position),
+            **lens}
 
 
 def file_camera(scene: Scene, mesh: Mesh) -> dict:
     """`camera.gltf`: the model's own camera, by its index in the file's `cameras` array or by name, as scene
-    keys (world units; no fit). A camera vkd20 cannot draw (orthographic) is refused as such."""
+    keys (world units; no fit): a perspective or an orthographic one (its ymag; the width is the image's,
+    xmag is not used: viewers fit the image's aspect alike)."""
     wanted = scene.camera.gltf
     if isinstance(wanted, int):
         found = next((c for c in mesh.cameras if c["index"] == wanted), None)
@@ -84,9 +87,42 @@ def file_camera(scene: Scene, mesh: Mesh) -> dict:
         has = f"its {len(names)}: {', '.join(names)}" if names else "it places none"
         raise UserError(f"camera.gltf: the model has no camera {wanted!r} placed by a node ({has})")
     if "type" in found:
-        raise UserError(f"camera.gltf: camera {found['index']} ({found['name']!r}) is {found['type']}: vkd20 "
-                        "draws perspective cameras only")
-    return {**{f"camera_{k}": v for k, v in found.items() if k not in ("name", "index")}, "camera_fit": False}
+        raise UserError(f"camera.gltf: camera {found['index']} ({found['name']!r}) has no {found['type']} table")
+    return {**{f"camera_{k}": v for k, v in found.items() if k not in ("name", "index", "xmag")},
+            "camera_fit": False}
+
+
+def backdrop(scene: Scene, effects: tuple[str, ...], environment) -> dict:
+    """Keys that put the environment behind a scene whose effects lack envmap: envmap added as a backdrop
+    over `environment` (the ibl's, unless the user named textures.environment), with material.reflectivity 0
+    (no reflection compiled) unless the user named one; pbr mixes no reflection by it anyway."""
+    if "envmap" in effects:
+        return {}
+    out: dict = {"effects": (*effects, "envmap")}
+    if "material.reflectivity" not in scene.given and "pbr" not in effects:
+        out["material_reflectivity"] = 0.0
+    if "textures.environment" not in scene.given:
+        out["textures_environment"] = environment
+    return out
+
+
+def with_environment(scene: Scene, environment: str, background: bool = True) -> Scene:
+    """`--environment FILE` (a cube's prefix or folder, a .hdr or .exr): the environment that lights the scene
+    (the die's envmap reflection, a model's ibl) and, with `background`, backs it; a scene whose effects
+    lack envmap gets it as the backdrop. A model's effects ("auto") are resolved with its mesh: model_scene
+    adds the backdrop then."""
+    auto = scene.effects == (AUTO_EFFECTS,)
+    changes: dict = {}
+    if auto or scene.has("envmap") or background:
+        changes["textures_environment"] = environment
+    if auto or scene.has("ibl"):
+        changes["ibl_environment"] = environment
+    if background:
+        changes["background"] = "environment"
+        if not auto:
+            changes.update({k: v for k, v in backdrop(scene, scene.effects, environment).items()
+                            if k != "textures_environment"})
+    return with_overrides(scene, origin="--environment", **changes) if changes else scene
 
 
 def model_scene(scene: Scene, mesh: Mesh, material: MeshMaterial | None = None) -> Scene:
@@ -97,8 +133,11 @@ def model_scene(scene: Scene, mesh: Mesh, material: MeshMaterial | None = None) 
         changes.update(auto_effects(material if material is not None else mesh.material))
         if mesh.lights and scene.light.intensity == preset_light_intensity():
             changes["light_intensity"] = 0.0         # a file lit by its own lights: the key light steps aside
-        if "ibl" in changes["effects"] and scene.ibl.environment == DEFAULT_IBL_ENVIRONMENT:
+        if "ibl" in changes["effects"] and scene.ibl.environment == DEFAULT_IBL_ENVIRONMENT \
+                and "ibl.environment" not in scene.given:
             changes["ibl_environment"] = MODEL_ENVIRONMENT          # (a scene's own environment stays)
+        if scene.background == "environment":
+            changes.update(backdrop(scene, changes["effects"], changes.get("ibl_environment", scene.ibl.environment)))
     if scene.camera.gltf != "":
         changes.update(file_camera(scene, mesh))
         if scene.camera.fit:              # the light as fitted; the file's camera replaces the fitted one

@@ -10,12 +10,12 @@ A scene file is TOML; every key is optional and defaults to the dataclass defaul
     mesh = "d20"               # or a path to an OBJ file with vt, or a glTF 2.0 file (.gltf, .glb)
     normals = "auto"           # the file's, else smooth; "file", "smooth" (angle-weighted) or "flat"
     crease_angle = 30.0        # degrees: faces meeting at more stay sharp (the d20's meet at 41.8)
-    [camera]   eye, target, up, fov_y, near, far, depth, fit
+    [camera]   eye, target, up, fov_y, near, far, depth, fit, gltf, projection, ymag
     [light]    position, color, intensity, ambient, file_lights
     [material] base_color, specular, shininess, double_sided, emissive, alpha, alpha_cutoff, alpha_blend,
                vertex_colors, uv_transform
                (+ the keys effects declare)
-    [sampler]  filter, min_filter, mipmap, wrap, wrap_t, anisotropy
+    [sampler]  filter, min_filter, mipmap, wrap, wrap_t, anisotropy, maps (a texture's own: [sampler.maps.orm])
     [animation] name (a glTF animation's name or index; "" the rest pose), time (seconds)
     [model]    up: the mesh file's up axis ("+Y", "+Z", ...), turned to +Y before anything frames it
     [output]   tonemap ("none", "pbr-neutral", "aces"), exposure: how the PNG shows radiance above 1
@@ -61,12 +61,14 @@ from vkd20.scene.sections import (  # noqa: F401 - the tables re-exported: `from
     Output,
     SamplerOptions,
     file_camera_check,
+    sampler_maps_check,
     span_check,
     uv_transform_check,
 )
 
 VIEWS = ("shaded", "albedo", "normal", "uv", "depth", "tangent", "steps")
 DEPTH_MODES = ("reversed", "standard")
+PROJECTIONS = ("perspective", "orthographic")
 DEFAULT_BACKGROUND: Vec3 = (0.10, 0.10, 0.12)
 
 
@@ -141,6 +143,7 @@ class _SceneMethods:
         d = asdict(self)
         d.pop("base_dir")
         d.pop("given")
+        d["sampler"]["maps"] = {name: dict(own) for name, own in self.sampler.maps}
         return _listify(d)
 
 
@@ -188,7 +191,9 @@ _CHECKS = {
                "near": lambda k, v: length_check(k, v, positive=True),
                "far": lambda k, v: length_check(k, v, positive=True, infinite=True),
                "depth": lambda k, v: choice_check(k, v, DEPTH_MODES), "fit": bool_check,
-               "gltf": lambda k, v: file_camera_check(k, v)},
+               "gltf": lambda k, v: file_camera_check(k, v),
+               "projection": lambda k, v: choice_check(k, v, PROJECTIONS),
+               "ymag": lambda k, v: length_check(k, v, positive=True)},
     "light": {"position": point_check, "color": lambda k, v: vec3_check(k, v, 0), "file_lights": bool_check,
               "intensity": lambda k, v: range_check(k, v, 0), "ambient": lambda k, v: vec3_check(k, v, 0)},
     "material": {"base_color": lambda k, v: vec3_check(k, v, 0, 1), "specular": lambda k, v: range_check(k, v, 0),
@@ -201,7 +206,8 @@ _CHECKS = {
                 "wrap": lambda k, v: choice_check(k, v, ("repeat", "mirror", "clamp", "border")),
                 "anisotropy": lambda k, v: range_check(k, v, 1, 16),
                 "min_filter": lambda k, v: choice_check(k, v, ("", "nearest", "linear")),
-                "wrap_t": lambda k, v: choice_check(k, v, ("", "repeat", "mirror", "clamp", "border"))},
+                "wrap_t": lambda k, v: choice_check(k, v, ("", "repeat", "mirror", "clamp", "border")),
+                "maps": sampler_maps_check},
     "textures": {},
     "animation": {"name": lambda k, v: str(v) if isinstance(v, int) and not isinstance(v, bool) and v >= 0
                   else optional_string_check(k, v),
@@ -321,6 +327,12 @@ def check(scene: Scene, origin: str = "scene") -> None:
     if c.depth == "standard" and c.far / c.near > MAX_DEPTH_RATIO:
         raise UserError(f"{origin}: camera.far / camera.near = {c.far / c.near:.3g} exceeds {MAX_DEPTH_RATIO:g}, "
                         "which standard depth cannot resolve (raise camera.near, or camera.depth = \"reversed\")")
+    if c.projection == "orthographic":
+        if math.isinf(c.far):
+            raise UserError(f"{origin}: an orthographic camera needs a finite camera.far (its depth is linear)")
+        if relief := [e.name for e in REGISTRY.values() if e.perspective_only and scene.has(e.name)]:
+            raise UserError(f"{origin}: camera.projection = \"orthographic\": {', '.join(relief)} march(es) "
+                            "perspective rays from the eye: leave it out (--effects) or use a perspective camera")
     if math.dist(c.eye, c.target) == 0:
         raise UserError(f"{origin}: camera.eye and camera.target coincide")
     if math.hypot(*c.up) == 0:        # parallel to the view is fine: vkd20.scene.camera.effective_up falls back
@@ -329,7 +341,8 @@ def check(scene: Scene, origin: str = "scene") -> None:
         # Anisotropic filtering is defined over a mip chain; lavapipe (Mesa 22.3) takes minutes per frame
         # on it without one (measured: 95 s for the full scene at 800x800).
         raise UserError(f"{origin}: sampler.anisotropy > 1 needs mipmaps (sampler.mipmap = nearest or linear)")
-    if isinstance(scene.background, str) and not scene.has(BACKGROUNDS[scene.background]):
+    if isinstance(scene.background, str) and not scene.has(BACKGROUNDS[scene.background]) \
+            and scene.effects != (AUTO_EFFECTS,):            # (a model's: its backdrop added with the effects)
         raise UserError(f"{origin}: background = {scene.background!r} needs the {BACKGROUNDS[scene.background]} effect")
     for effect in REGISTRY.values():
         if effect.check is not None:

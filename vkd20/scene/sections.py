@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -31,6 +32,36 @@ def span_check(key: str, value) -> tuple:
     return (float(value[0]), float(value[1]))
 
 
+MAP_SAMPLER_EFFECTS = ("normalmap", "orm", "emission")     # the textures sampler.maps may name
+MAP_SAMPLER_KEYS = {"filter": ("nearest", "linear"), "min_filter": ("", "nearest", "linear"),
+                    "mipmap": ("none", "nearest", "linear"), "wrap": ("repeat", "mirror", "clamp", "border"),
+                    "wrap_t": ("", "repeat", "mirror", "clamp", "border")}
+
+
+def sampler_maps_check(key: str, v: Any) -> tuple:
+    """sampler.maps: {effect: {sampler key: value}} (or the pairs it is stored as), as sorted pairs."""
+    items = v.items() if isinstance(v, dict) else v
+    try:
+        pairs = [(name, dict(own.items() if isinstance(own, dict) else own)) for name, own in items]
+    except (TypeError, ValueError, AttributeError):
+        raise UserError(f"{key}: expected a table of textures' samplers, e.g. {{normalmap = {{filter = "
+                        f"\"nearest\"}}}}, got {show(v)}") from None
+    out = []
+    for name, own in pairs:
+        if name not in MAP_SAMPLER_EFFECTS:
+            raise UserError(f"{key}: {show(name)} is not a texture with its own sampler (one of "
+                            f"{', '.join(MAP_SAMPLER_EFFECTS)})")
+        for k, value in own.items():
+            if k not in MAP_SAMPLER_KEYS:
+                raise UserError(f"{key}.{name}: unknown key {show(k)} (one of {', '.join(MAP_SAMPLER_KEYS)})")
+            if value not in MAP_SAMPLER_KEYS[k]:
+                raise UserError(f"{key}.{name}.{k}: expected one of {', '.join(map(repr, MAP_SAMPLER_KEYS[k]))}, "
+                                f"got {show(value)}")
+        if own:
+            out.append((name, tuple(sorted(own.items()))))
+    return tuple(sorted(out))
+
+
 def file_camera_check(key: str, v: Any):
     """camera.gltf: "" (none), an index (an integer from 0) or a camera's name."""
     if isinstance(v, bool) or not (isinstance(v, str) or (isinstance(v, int) and v >= 0)):
@@ -56,6 +87,11 @@ class Camera:
     # a glTF model's own camera, by index (0, 1, ...) or name: its eye, direction, up, field of view and
     # planes replace these (and fit); "" for none (vkd20/scene/framing.py)
     gltf: Any = ""
+    # "orthographic": parallel rays, the view `ymag` high above and below its centre (world units; in mesh
+    # radii with fit), as a glTF orthographic camera's ymag; the width follows the image's aspect. Its depth
+    # is linear in the distance, so far must be finite (vkd20/scene/camera.py).
+    projection: str = "perspective"
+    ymag: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -110,3 +146,12 @@ class SamplerOptions:
     # VkSamplerCreateInfo has minFilter/magFilter and addressModeU/V too): "" is `filter` and `wrap`.
     min_filter: str = ""
     wrap_t: str = ""
+    # Per texture (glTF gives each its own sampler): ((effect, ((key, value), ...)), ...) for the textures
+    # whose sampler differs from these, by effect name (normalmap, orm, emission); TOML
+    # `[sampler.maps.normalmap] filter = "nearest"`. The albedo's is the table itself.
+    maps: tuple = ()
+
+    def for_map(self, effect: str) -> SamplerOptions:
+        """The sampler of `effect`'s texture: these settings with its own entry in `maps` over them."""
+        own = dict(self.maps).get(effect)
+        return dataclasses.replace(self, maps=(), **dict(own)) if own else self

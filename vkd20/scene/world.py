@@ -86,7 +86,7 @@ def to_gpu(scene: Scene, mesh: Mesh, warnings: list[str]) -> GpuWorld:
     if reach > MAX_LIGHT_DISTANCE:
         light *= MAX_LIGHT_DISTANCE / reach
     gpu_cam = dataclasses.replace(cam, eye=(0.0, 0.0, 0.0), target=_tuple(target / np.linalg.norm(target)),
-                                  near=near, far=far)
+                                  near=near, far=far, ymag=cam.ymag / unit)
     sections = {}
     for effect in registry().values():
         if effect.lengths:

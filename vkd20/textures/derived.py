@@ -77,7 +77,7 @@ def prefetch(effects: list[Effect], scene: Scene) -> None:
 def _texels_key(effect: Effect, scene: Scene):
     inputs = _input_hashes(effect, scene)
     return None if inputs is None else ("texels", effect.name, inputs, effect.texture_variant(scene),
-                                        scene.sampler.mipmap != "none")
+                                        scene.sampler.for_map(effect.name).mipmap != "none")
 
 
 def _texels_entry(effect: Effect, scene: Scene, cache: diskcache.DiskCache | None, ahead: bool = True):

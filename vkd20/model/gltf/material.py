@@ -47,6 +47,7 @@ class Materials:
         pbr = mat.pbrMetallicRoughness
         albedo = sampler = transform = None
         maps: dict = {}
+        own: dict = {}                               # each other texture's own sampler, by the effect drawing it
         base = None
         metallic = roughness = 1.0                     # glTF's defaults, with or without the pbr table
         if pbr is not None:
@@ -59,24 +60,25 @@ class Materials:
             metallic = 1.0 if pbr.metallicFactor is None else float(pbr.metallicFactor)
             roughness = 1.0 if pbr.roughnessFactor is None else float(pbr.roughnessFactor)
             if pbr.metallicRoughnessTexture is not None:
-                maps["metallic_roughness"], _ = self._texture(pbr.metallicRoughnessTexture, "metallicRoughnessTexture",
-                                                              notes)
+                maps["metallic_roughness"], own["orm"] = self._texture(pbr.metallicRoughnessTexture,
+                                                                       "metallicRoughnessTexture", notes)
         normal, normal_scale = None, None
         if mat.normalTexture is not None:
-            normal, _ = self._texture(mat.normalTexture, "normalTexture", notes)
+            normal, own["normalmap"] = self._texture(mat.normalTexture, "normalTexture", notes)
             if TEXTURE_TRANSFORM in (mat.normalTexture.extensions or {}):
                 notes.append(f"{self.path}: {where}/normalTexture: its {TEXTURE_TRANSFORM} is not applied (only "
                              "the base colour texture's is)")
             normal_scale = float(mat.normalTexture.scale if mat.normalTexture.scale is not None else 1.0)
         if mat.occlusionTexture is not None:
-            maps["occlusion"], _ = self._texture(mat.occlusionTexture, "occlusionTexture", notes)
+            maps["occlusion"], occlusion_sampler = self._texture(mat.occlusionTexture, "occlusionTexture", notes)
+            own["orm"] = own.get("orm") or occlusion_sampler     # (one texture: metallicRoughness's sampler first)
             strength = mat.occlusionTexture.strength
             maps["occlusion_strength"] = float(1.0 if strength is None else strength)
         if mat.emissiveTexture is not None:
-            maps["emissive_map"], _ = self._texture(mat.emissiveTexture, "emissiveTexture", notes)
+            maps["emissive_map"], own["emission"] = self._texture(mat.emissiveTexture, "emissiveTexture", notes)
         return MeshMaterial(name, albedo, normal, base, sampler or {}, normal_scale=normal_scale, metallic=metallic,
                             roughness=roughness, double_sided=bool(mat.doubleSided), uv_transform=transform,
-                            **maps, **_surface(mat)), self.uv_set
+                            map_samplers={k: v for k, v in own.items() if v}, **maps, **_surface(mat)), self.uv_set
 
     def _texture(self, info, what: str, notes: list[str]) -> tuple[Path | None, dict | None]:
         if (info.texCoord or 0) not in (0, 1) or (info.texCoord or 0) != self.uv_set:

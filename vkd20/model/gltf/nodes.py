@@ -1,6 +1,7 @@
 """A checked glTF's scene graph: the nodes of the default scene (or scene 0, or every root without scenes)
 with their world matrices composed in float64 (posed by an animation where one is asked for), each
-mesh's primitives as triangles in the world, its perspective cameras and its KHR_lights_punctual lights.
+mesh's primitives as triangles in the world, its cameras (perspective and orthographic) and its
+KHR_lights_punctual lights.
 
 Triangle strips and fans become lists (a strip's every other triangle reversed, so all wind as the
 first); points and lines are said once and not drawn. glTF's texture coordinates start at the image's
@@ -59,8 +60,8 @@ class Reader:
         that time (none: the rest pose)."""
         self.g, self.buffers, self.path = g, buffers, buffers.doc.path
         self.materials = Materials(g, buffers)
-        self.cameras: list[dict] = []         # the scene's perspective camera nodes (_camera)
-        self.unusable_cameras: list[dict] = []   # its other camera nodes: index, name, type
+        self.cameras: list[dict] = []         # the scene's camera nodes (_camera)
+        self.unusable_cameras: list[dict] = []   # those without their type's table: index, name, type
         self.lights: list[dict] = []          # the scene's KHR_lights_punctual lights (_light), world units
         self.pose: dict = {}                  # node -> animated {translation, rotation, scale} (an animation's)
         if animation != "":
@@ -93,22 +94,27 @@ class Reader:
 
     def _camera(self, node, world: np.ndarray, once) -> None:
         """A camera node as the scene's camera keys: the eye at the node, looking down its -Z with its +Y up
-        (glTF's convention), yfov in degrees, znear, zfar (none: an infinite far plane); "index" is its
-        place in the file's `cameras` array, which camera.gltf names. Orthographic ones are listed by index
-        and name (not drawn) so that picking one says so."""
+        (glTF's convention), yfov in degrees, znear, zfar (none: an infinite far plane); an orthographic one
+        its ymag (the width follows the image, as viewers do; an xmag / ymag unlike the image's aspect is
+        said) and znear 0 moved to a millionth of zfar (the scene's near is positive; its depth is linear,
+        so nothing is lost). "index" is its place in the file's `cameras` array, which camera.gltf names."""
         cam = self.g.cameras[node.camera]
         name = cam.name or node.name or f"camera {node.camera}"
-        if cam.type != "perspective" or cam.perspective is None:
-            once(f"camera{node.camera}", f"/cameras/{node.camera} is {cam.type}: vkd20 draws perspective cameras "
-                                         "only")
+        p = cam.perspective if cam.type == "perspective" else cam.orthographic
+        if p is None:                     # (the schema requires the table its type names: kept for safety)
             self.unusable_cameras.append({"index": node.camera, "name": name, "type": cam.type})
             return
         axes = world[:3, :3] / np.maximum(np.linalg.norm(world[:3, :3], axis=0), 1e-300)   # scale left out
-        p = cam.perspective
-        self.cameras.append({"name": name, "index": node.camera,
-                             "eye": world[:3, 3].copy(), "forward": -axes[:, 2], "up": axes[:, 1],
-                             "fov_y": float(np.degrees(p.yfov)), "near": float(p.znear),
-                             "far": float(p.zfar) if p.zfar is not None else float("inf")})
+        entry = {"name": name, "index": node.camera, "eye": world[:3, 3].copy(), "forward": -axes[:, 2],
+                 "up": axes[:, 1]}
+        if cam.type == "perspective":
+            entry.update(projection="perspective", fov_y=float(np.degrees(p.yfov)), near=float(p.znear),
+                         far=float(p.zfar) if p.zfar is not None else float("inf"))
+        else:
+            far = float(p.zfar)
+            entry.update(projection="orthographic", ymag=abs(float(p.ymag)), xmag=abs(float(p.xmag)),
+                         near=float(p.znear) if p.znear > 0 else far * 1e-6, far=far)
+        self.cameras.append(entry)
 
     def triangles(self, notes: list[str]) -> list[dict]:
         parts, said = [], set()
@@ -146,8 +152,7 @@ class Reader:
             once("extensions", f"extensionsUsed names what vkd20 does not draw, ignored: {', '.join(unsupported)}")
         if self.cameras:
             names = ", ".join(repr(c["name"]) for c in self.cameras)
-            once("cameras", f"the file has {len(self.cameras)} camera(s) ({names}): camera.gltf = INDEX or NAME "
-                            "picks one, the scene's camera otherwise")
+            once("cameras", f"the file has {len(self.cameras)} camera(s) ({names}){CAMERAS_HINT}")
         if self.g.animations and not self.pose:
             names = ", ".join(repr(a.name or f"animation {i}") for i, a in enumerate(self.g.animations))
             once("animations", f"the file has {len(self.g.animations)} animation(s) ({names}): the rest pose is "
@@ -238,14 +243,19 @@ def _light(g, node, world: np.ndarray, once) -> dict | None:
             "inner": float(spot.get("innerConeAngle", 0.0)), "outer": float(spot.get("outerConeAngle", np.pi / 4))}
 
 
+# the end of the note that lists a file's cameras: left out of a frame whose scene picks one (camera.gltf)
+CAMERAS_HINT = ": camera.gltf = INDEX or NAME picks one, the scene's camera otherwise"
+
+
 def camera_keys(c: dict, mesh: Mesh) -> dict:
     """A file camera as scene camera keys; the target on its axis, as deep as the model's centre (what
     --camera and turntables orbit), or one unit ahead where the model is behind it."""
     depth = float(np.dot(np.asarray(mesh.origin) - c["eye"], c["forward"]))
     target = c["eye"] + c["forward"] * (depth if depth > 0 else 1.0)
+    lens = {"fov_y": c["fov_y"]} if c["projection"] == "perspective" else {"ymag": c["ymag"], "xmag": c["xmag"]}
     return {"name": c["name"], "index": c["index"], "eye": tuple(map(float, c["eye"])),
-            "target": tuple(map(float, target)),
-            "up": tuple(map(float, c["up"])), "fov_y": c["fov_y"], "near": c["near"], "far": c["far"]}
+            "target": tuple(map(float, target)), "up": tuple(map(float, c["up"])),
+            "projection": c["projection"], "near": c["near"], "far": c["far"], **lens}
 
 
 def _local(node, animated: dict | None = None) -> np.ndarray:
