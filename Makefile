@@ -17,7 +17,7 @@ deps:  ## the apt packages, installing only the missing ones
 $(STAMP): pyproject.toml | deps
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test,bench,gl,hdr,draco]'
+	$(PY) -m pip install -q -e '.[test,bench,gl,hdr,draco,dask]'
 	touch $@
 
 venv: $(STAMP)

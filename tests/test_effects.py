@@ -233,7 +233,9 @@ def test_no_effect_is_named_outside_its_module():
     names = set(registry())
     assert {"texture", "envmap", "normalmap", "parallax", "displacement"} <= names
     root = Path(vkd20.__file__).parent
-    for module in ("scene/schema.py", "frame/plan.py", "frame/spirv.py", "renderer.py"):
+    modules = ("scene/schema.py", "frame/plan.py", "frame/spirv.py",
+               *(str(p.relative_to(root)) for p in sorted((root / "renderer").glob("*.py"))))
+    for module in modules:
         found = []
         for tok in tokenize.generate_tokens(io.StringIO((root / module).read_text()).readline):
             if tok.type == tokenize.NAME and tok.string in names:

@@ -108,7 +108,7 @@ def test_functions_and_classes_stay_short():
 # package's own __init__, the public API (it imports lazily: nothing at module level).
 FOUNDATION = ("errors", "colour", "resources", "limits", "atomic", "progress", "checks")
 STAGES = ("gpu", "model", "assets", "relief", "textures", "effects", "scene", "frame", "output", "renderer", "",
-          "gl", "studies", "report", "bench", "cli", "__main__")
+          "gl", "batch", "studies", "report", "bench", "cli", "__main__")
 MAX_TOP_LEVEL_MODULES = 12
 # The public API, pinned: what `import vkd20` offers, and where each name lives.
 PUBLIC_API = {

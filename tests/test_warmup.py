@@ -92,7 +92,7 @@ def test_a_new_size_warms_up_its_target_and_known_pipelines_are_not_drawn_again(
 def test_a_frame_that_fails_after_its_warm_up_leaves_nothing_behind(monkeypatch):
     """The upload fails after the warm-up was submitted: the error is the upload's, the next frame is
     drawn right, and closing the renderer reports no leaked object."""
-    import vkd20.renderer as renderer_module
+    import vkd20.renderer.device as renderer_module
 
     scene = with_overrides(load_scene("full"), size=[64, 64])
     real_upload = renderer_module.upload_texture

@@ -25,6 +25,9 @@ Studies (--study):
 - hybrid: displacement's cost over the frame without it, hybrid and all-tessellated, and where it goes.
 - turntable: frames per second of a 24-frame turntable written while rendering, against the steady-state
   frame time, and whole `render --turntable` processes against the GPU time.
+- batch: 200 jobs (20 models x 10 views) as a shell loop of `vkd20 render`, one process in turn, `vkd20 batch`
+  on the local pool (the cores split between workers and llvmpipe's threads each way) and on a Dask
+  LocalCluster; the batch's own time per job; a worker's memory over 500 jobs.
 
 One module per study in vkd20/studies/ (each with a `run(StudyRun)`), the measuring pieces they share in
 vkd20/studies/common.py; this module only parses the options and dispatches.

@@ -1,6 +1,6 @@
 """One module per technique. Each declares, in its `EFFECT`, everything the technique adds to a frame, and
 the rest of the renderer is derived from these declarations (no effect is named in scene/schema.py, frame/plan.py,
-frame/spirv.py or renderer.py):
+frame/spirv.py or renderer/):
 
 - scene keys: `keys` (shared tables, e.g. "textures.albedo" or "material.reflectivity", with default and
   check) and `section` (a table of its own, named after the effect, e.g. [displacement]);

@@ -7,7 +7,7 @@ From a scene: the plan (stages, variants, bindings, vertex layout), the scene an
 (relative to the eye, in mesh sizes: vkd20/scene/world.py) beside the world's matrices, the fixed tessellation
 levels, the mesh (refined into patches) and its patch info, the predicted tessellation work
 per patch, the patch classes and draw lists (vkd20/relief/drawlists.py), and the warnings. The back ends only
-turn it into API calls (vkd20/renderer.py, vkd20/gl/renderer.py) and cache their own device objects by
+turn it into API calls (vkd20/renderer/, vkd20/gl/renderer.py) and cache their own device objects by
 the keys it carries (`mesh_key`, `patch_info_key`). CPU meshes are cached here, a few at a time.
 """
 

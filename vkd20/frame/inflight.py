@@ -1,6 +1,6 @@
 """Many frames with one in flight: frame i+1 is prepared on the CPU while the GPU draws frame i.
 
-Both back ends' render_many (vkd20/renderer.py, vkd20/gl/renderer.py) are this loop over their own three
+Both back ends' render_many (vkd20/renderer/, vkd20/gl/renderer.py) are this loop over their own three
 steps: prepare (the API-independent frame description, vkd20/frame/description.py: levels, draw lists, CPU meshes),
 start (upload what the frame needs, record and submit it without waiting) and finish (wait for it and read it
 back). Frame i is finished only after frame i+1 is prepared, and frame i+1 is started before frame i is

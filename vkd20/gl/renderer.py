@@ -4,7 +4,7 @@ Everything the frame is made of comes from the same code as the Vulkan path: the
 bindings, vertex layout, specialization), the effects' texels and samplers, the mesh and its patches,
 the tessellation levels and patches per draw, the std140 uniform block. (Draws are not split further at
 2^16 evaluated vertices, lavapipe's limit: primitive counts do not depend on the split.) What differs is
-only the API, side by side with vkd20/renderer.py (the names of the Vulkan calls in the comments):
+only the API, side by side with vkd20/renderer/ (the names of the Vulkan calls in the comments):
 
 - VkInstance + VkDevice + validation  ->  one EGL context (moderngl.create_standalone_context)
 - VkImage + staging copy of levels   ->  glTexImage2D per level (the same CPU mip chain), on a shared

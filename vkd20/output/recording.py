@@ -52,9 +52,10 @@ def animation_output(args: argparse.Namespace) -> Path:
     return Path(args.output or (Path(model).stem + Path(DEFAULT_OUTPUT).suffix if model else DEFAULT_OUTPUT))
 
 
-def render_animation(args: argparse.Namespace, scene, make_renderer) -> int:
+def render_animation(args: argparse.Namespace, scene, make_renderer, extra: dict | None = None) -> int:
     """make_renderer(): the Renderer or GLRenderer, made once the frames, the path and the output are
-    checked (the CLI picks the API)."""
+    checked (the CLI picks the API), closed at the end (a batch's worker lends one it keeps); extra: keys
+    added to the sidecar (a batch job's key)."""
     out = animation_output(args)
     kind = animation_kind(out)
     fps = check_fps(args.fps)
@@ -86,7 +87,7 @@ def render_animation(args: argparse.Namespace, scene, make_renderer) -> int:
             return 1
         sidecar = {"animation": {"kind": kind, "frames": len(scenes), "fps": fps, "cameras": source,
                                  "render_s": render_s, "frames_per_second": len(scenes) / render_s},
-                   **first, "frames": frames}
+                   **first, "frames": frames, **(extra or {})}
         writer.finish(sidecar)
     print(out)
     return 0

@@ -15,13 +15,14 @@ from vkd20.resources import PACKAGE_DIR
 FOUNDATION = ("errors", "colour", "resources", "limits", "atomic", "progress", "checks")
 # lowest first; "" is the package's __init__ (the public API)
 STAGES = ("gpu", "model", "assets", "relief", "textures", "effects", "scene", "frame", "output", "renderer", "",
-          "gl", "studies", "report", "bench", "cli", "__main__")
+          "gl", "batch", "studies", "report", "bench", "cli", "__main__")
 ROLES = {"gpu": "thin Vulkan layer", "model": "meshes, materials, normals, tangents",
          "assets": "procedural data/, image reading", "relief": "levels, counts, draw lists, CPU relief",
          "textures": "derived texels, mips, disk cache", "effects": "one module per technique",
          "scene": "keys, camera, world, framing, motion", "frame": "plan, frame, uniforms, SPIR-V, caches",
          "output": "result, sidecar, image and animation files", "renderer": "Vulkan back end",
-         "": "public API (vkd20.Renderer, ...)", "gl": "the OpenGL twin", "studies": "bench --study NAME",
+         "": "public API (vkd20.Renderer, ...)", "gl": "the OpenGL twin",
+         "batch": "many jobs on a pool or a Dask cluster", "studies": "bench --study NAME",
          "report": "figures, diagrams, docs", "bench": "bench's options", "cli": "the command line",
          "__main__": "python -m vkd20"}
 

@@ -1,7 +1,7 @@
 """What both APIs derive from a scene's files before anything is uploaded, kept in the disk cache.
 
 - `texels(effect, scene)`: an effect's decoded (and derived) layers, opaque RGBA where the image had no
-  alpha, with their mip chain made on the CPU. Both back ends (vkd20/renderer.py, vkd20/gl/renderer.py)
+  alpha, with their mip chain made on the CPU. Both back ends (vkd20/renderer/, vkd20/gl/renderer.py)
   upload it as it is, every level in one copy: no GPU blits (glGenerateMipmap / vkCmdBlitImage), which
   lavapipe pays a shader compile for in every process (vkd20/textures/mipmaps.py).
 - `patch_info(effect, scene, mesh)`: the per-patch flags of adaptive tessellation.

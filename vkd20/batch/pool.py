@@ -1,0 +1,198 @@
+"""The local pool: N worker processes (vkd20/batch/worker.py), each with its own Renderer, fed one job at a
+time. A worker that dies mid-job (a driver crash, the OOM killer, a kill) is replaced, the temporaries its
+job left are removed and the job is tried once more on another worker, then recorded as failed; a stop
+(Ctrl-C) ends every worker and removes their temporaries, so that nothing partial is left.
+
+The cores: W workers each run Python and llvmpipe's rasterizer threads; `threads_per_worker` divides the
+machine's cores between them (measured in `bench --study batch`: docs/batch.md).
+"""
+
+from __future__ import annotations
+
+import collections
+import multiprocessing
+import multiprocessing.connection
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vkd20.batch.jobs import Job
+
+MAX_ATTEMPTS = 2          # a job whose worker died is tried once more elsewhere
+MAX_START_FAILURES = 3    # workers that die before their first job, in all, before the batch gives up
+
+
+def usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def threads_per_worker(workers: int) -> int:
+    """llvmpipe's threads per worker: the cores divided among the workers (at least 1)."""
+    return max(1, usable_cores() // max(1, workers))
+
+
+@dataclass
+class _Worker:
+    process: multiprocessing.Process
+    conn: multiprocessing.connection.Connection
+    job: tuple | None = None          # (job, key, attempt, sent_at) while it works
+    ready: bool = False               # its Renderer made (the start-up is not a job's time)
+    started: float = field(default_factory=time.perf_counter)
+
+
+class LocalPool:
+    def __init__(self, workers: int | None = None, threads: int | None = None, *, validation: bool = False,
+                 device: str | None = None):
+        self.workers = max(1, workers or usable_cores())
+        self.threads = threads or threads_per_worker(self.workers)
+        self.validation, self.device = validation, device
+        self._ctx = multiprocessing.get_context("spawn")     # a fresh interpreter: no parent's threads or driver
+        self._live: list[_Worker] = []
+        self.replaced = 0
+        self.start_failures = 0
+
+    def pids(self) -> list[int]:
+        return [w.process.pid for w in self._live if w.process.pid is not None]
+
+    def _start(self) -> _Worker:
+        from vkd20.batch.worker import serve
+
+        parent, child = self._ctx.Pipe()
+        p = self._ctx.Process(target=serve, args=(child, self.threads, self.validation, self.device),
+                              name="vkd20-batch-worker", daemon=True)
+        p.start()
+        child.close()
+        w = _Worker(p, parent)
+        self._live.append(w)
+        return w
+
+    def run(self, jobs: list[tuple[Job, str]], out_dir: Path) -> Iterator[dict]:
+        """Records as jobs finish: (job, key) pairs in, each job's record out once (done or failed)."""
+        pending = collections.deque((job, key, 1) for job, key in jobs)
+        try:
+            for _ in range(min(self.workers, len(pending))):
+                self._start()
+            while pending or any(w.job is not None for w in self._live):
+                for w in self._live:
+                    if w.ready and w.job is None and pending:
+                        job, key, attempt = pending.popleft()
+                        w.job = (job, key, attempt, time.perf_counter())
+                        try:
+                            w.conn.send((job, str(out_dir), key))
+                        except (BrokenPipeError, OSError):
+                            pass                          # its death is seen below
+                busy = [w for w in self._live if w.job is not None or not w.ready]
+                ready = multiprocessing.connection.wait([w.conn for w in busy] + [w.process.sentinel for w in busy])
+                for w in busy:
+                    if not w.ready:
+                        self._starting(w, ready, pending)
+                        continue
+                    if w.conn in ready:
+                        try:
+                            record = w.conn.recv()
+                        except (EOFError, OSError):
+                            record = None
+                        if record is not None:
+                            job, key, attempt, sent = w.job
+                            w.job = None
+                            record.update(attempts=attempt, round_trip_s=time.perf_counter() - sent)
+                            yield record
+                            continue
+                    if w.job is not None and (w.process.sentinel in ready or not w.process.is_alive()):
+                        yield from self._died(w, pending, out_dir)
+        finally:
+            self.close(out_dir)
+
+    def _starting(self, w: _Worker, ready: list, pending: collections.deque) -> None:
+        """A worker's first word: "ready", or the error that keeps every worker from rendering (the batch's
+        error, raised), or its death before either (replaced, up to MAX_START_FAILURES times in all)."""
+        from vkd20.errors import RenderError, UserError
+
+        message = None
+        if w.conn in ready:
+            try:
+                message = w.conn.recv()
+            except (EOFError, OSError):
+                message = None
+        if message == "ready":
+            w.ready = True
+            return
+        if isinstance(message, tuple) and message[0] == "error":
+            _, code, line = message
+            raise (UserError if code == 2 else RenderError)(f"batch worker: {line}")
+        if message is None and (w.process.sentinel in ready or not w.process.is_alive()):
+            w.process.join(timeout=5)
+            self._live.remove(w)
+            w.conn.close()
+            self.start_failures += 1
+            if self.start_failures >= MAX_START_FAILURES:
+                raise RenderError(f"batch workers die before their first job (exit {w.process.exitcode}); "
+                                  "try `vkd20 render` alone to see why")
+            if pending:
+                self._start()
+
+    def _died(self, w: _Worker, pending: collections.deque, out_dir: Path) -> Iterator[dict]:
+        """A worker that ended mid-job: its temporaries removed, its job tried again or recorded."""
+        w.process.join(timeout=5)
+        job, key, attempt, sent = w.job
+        w.job = None
+        remove_temporaries(out_dir, job.output, w.process.pid)
+        self._live.remove(w)
+        w.conn.close()
+        code = w.process.exitcode
+        how = f"signal {-code}" if code is not None and code < 0 else f"exit {code}"
+        if attempt < MAX_ATTEMPTS:
+            pending.appendleft((job, key, attempt + 1))
+        else:
+            yield {"job": job.name, "model": job.model, "status": "failed", "outputs": [], "warnings": [],
+                   "error": f"its worker died ({how}) on each of {attempt} attempts", "exit_code": 1,
+                   "attempts": attempt, "worker": w.process.pid}
+        self.replaced += 1
+        if pending:
+            self._start()
+
+    def close(self, out_dir: Path | None = None) -> None:
+        """Every worker ended (asked, then terminated), and what a job in flight left removed."""
+        for w in self._live:
+            if w.job is None:
+                try:
+                    w.conn.send(None)
+                except (BrokenPipeError, OSError):
+                    pass
+            else:
+                w.process.terminate()            # SIGTERM: the job's finally blocks remove its temporaries
+        for w in self._live:
+            w.process.join(timeout=10)
+            if w.process.is_alive():
+                w.process.kill()
+                w.process.join(timeout=5)
+            if w.job is not None and out_dir is not None:
+                remove_temporaries(out_dir, w.job[0].output, w.process.pid)
+            w.conn.close()
+        self._live.clear()
+
+
+def remove_temporaries(out_dir, name: str, pid: int | None) -> None:
+    """What a job's writer left beside its output when its process was killed: the hidden `.NAME.tmpPID` and
+    `.NAME.oldPID` names of vkd20/atomic.py (an image, its sidecar, an animation's files). (For an output
+    URL the job wrote into a local temporary folder and uploads only whole files.)"""
+    import shutil
+
+    from vkd20.batch.store import is_url
+
+    if pid is None or is_url(out_dir):
+        return
+    output = Path(out_dir) / name
+    if not output.parent.is_dir():
+        return
+    for pattern in (f".{output.name}*.tmp{pid}", f".{output.name}*.old{pid}"):
+        for p in output.parent.glob(pattern):
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p, ignore_errors=True)       # (a folder of frames being written)
+            else:
+                p.unlink(missing_ok=True)
