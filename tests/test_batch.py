@@ -134,13 +134,19 @@ def test_a_second_run_skips_everything_in_a_tenth_of_the_time_and_a_changed_inpu
 
 
 def test_a_killed_worker_leaves_every_job_done_exactly_once_and_no_partial_file(tmp_path, capsys):
-    """os.kill(SIGKILL) of a worker after its first job: the pool replaces it and tries the job it was given
-    once more elsewhere; every job's record comes once, done; no temporary is left."""
+    """os.kill(SIGKILL) of a worker after its first job, as it renders the next one it was sent: the pool
+    replaces it, tries that job once more elsewhere and queues again the one sent ahead; every job's record
+    comes once, done; no temporary is left."""
+    import dataclasses
+
     import vkd20.batch as batch
     from vkd20.batch.jobs import glob_jobs
 
     folder = _folder(tmp_path)
-    jobs = glob_jobs(str(folder / "**" / "*.*"), ["--turntable", "3", *SMALL])
+    views = glob_jobs(str(folder / "**" / "*.*"), ["--turntable", "8", "--size", "96x96", "--samples", "1"])
+    jobs = [dataclasses.replace(j, name=f"{v}/{j.name}", output=f"{v}/{j.output}", argv=(*j.argv, "--camera",
+                                                                                       f"{v * 90},20,4"))
+            for v in range(2) for j in views]                # each worker has jobs queued when one is killed
     out = tmp_path / "out"
     pools, records = [], []
     for record in batch.run(jobs, out, workers=2, on_start=pools.append):
@@ -152,7 +158,7 @@ def test_a_killed_worker_leaves_every_job_done_exactly_once_and_no_partial_file(
     assert max(r["attempts"] for r in records) == 2 and pools[0].replaced == 1
     for j in jobs:
         with Image.open(out / j.output) as im:
-            assert im.n_frames == 3
+            assert im.n_frames == 8
     _no_temporaries(out)
     capsys.readouterr()
 

@@ -15,6 +15,7 @@ from vkd20.model.loaders import read_mesh
 from vkd20.model.materials import MeshMaterial, map_file, read_obj_materials
 from vkd20.model.mesh import Mesh
 from vkd20.model.obj import write_obj
+from vkd20.scene.camera import orbit_eye
 from vkd20.scene.framing import auto_effects
 from vkd20.scene.schema import load_scene, with_overrides
 
@@ -590,3 +591,24 @@ def test_camera_gltf_indexes_the_files_own_cameras_array_and_draws_an_orthograph
         # orthographic: the sphere's depth at (x, y) is eye_z - sqrt(1 - x^2 - y^2), exactly
         np.testing.assert_allclose(res.depth[ys[inner], xs[inner]], eye_z - np.sqrt(1 - r2[inner]), atol=0.03)
     assert (discs[0] != discs[1]).mean() < 0.002                    # the same disc at 5 and at 20
+
+
+@pytest.mark.parametrize("camera", [{}, {"fit": False, "eye": [3.0, 1.0, 2.0]}, {"gltf": "side"}])
+def test_the_resolved_model_scene_cache_gives_what_resolving_gives(tmp_path, camera):
+    """model_scene keeps its result per scene without its view (eye, target, up, the light's position) and
+    sets the view on it: for any view, the same scene as resolving it from scratch (_model_scene), fitted, not
+    fitted and with a file camera; two scenes apart only in base_dir (which eq leaves out) are not mixed."""
+    import dataclasses
+
+    from vkd20.scene import framing
+
+    path = _die_with_cameras(tmp_path)
+    mesh = read_mesh(path)
+    base = with_overrides(load_scene("model"), mesh=str(path), camera=camera)
+    for az in (0, 50, 130):
+        scene = with_overrides(base, **{"camera.eye": orbit_eye(az, 25, 3.0 + az / 100), "light.position": [az, 2, 1],
+                                        "camera.up": [az / 500, 1.0, 0.0], "camera.target": [0.0, az / 200, 0.0]})
+        assert framing.model_scene(scene, mesh) == framing._model_scene(scene, mesh)
+    other = dataclasses.replace(base, base_dir=str(tmp_path))
+    assert framing.model_scene(other, mesh).base_dir == str(tmp_path)
+    assert framing.model_scene(base, mesh).base_dir == base.base_dir

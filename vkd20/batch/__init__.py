@@ -58,6 +58,7 @@ class Batch:
 
         log = Report(local) if self.report else None
         interrupted = True
+        pool = None
         try:
             todo = []
             for job in self.jobs:
@@ -72,19 +73,32 @@ class Batch:
                     yield record
                 else:
                     todo.append((job, key))
-            for record in self._render(todo):
+                    if pool is None and self.client is None:      # the workers start while the keys are made
+                        pool = self._pool()
+                        pool.start(len(self.jobs))
+            for record in self._render(todo, pool):
                 if log:
                     log.add(record)
                 yield record
             interrupted = False
         finally:
+            if pool is not None:
+                pool.close(self.out_dir)
             if log:
                 self.summary = log.summary(interrupted, total=len(self.jobs))
                 log.close(self.summary)
                 sheet = write_contact_sheet(local, log.records, [j.name for j in self.jobs], self.store)
                 self.store.commit(local, [REPORT] + ([CONTACT] if sheet else []))
 
-    def _render(self, todo: list[tuple[Job, str]]) -> Iterator[dict]:
+    def _pool(self):
+        from vkd20.batch.pool import LocalPool
+
+        pool = LocalPool(self.workers, self.threads, validation=self.validation)
+        if self.on_start is not None:
+            self.on_start(pool)
+        return pool
+
+    def _render(self, todo: list[tuple[Job, str]], pool) -> Iterator[dict]:
         if not todo:
             return
         if self.client is not None:
@@ -92,11 +106,6 @@ class Batch:
 
             yield from run_on_dask(self.client, todo, self.out_dir)
             return
-        from vkd20.batch.pool import LocalPool
-
-        pool = LocalPool(self.workers, self.threads, validation=self.validation)
-        if self.on_start is not None:
-            self.on_start(pool)
         yield from pool.run(todo, self.out_dir)
 
 

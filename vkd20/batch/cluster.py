@@ -1,10 +1,10 @@
-"""The batch on a Dask cluster (the `dask` extra: `pip install 'vkd20[dask]'`): each job one Dask task, each Dask
-worker process keeping one Renderer for all the tasks it runs (a worker plugin closes it when the worker
-ends). `--cluster local:N` starts a LocalCluster of N single-threaded worker processes on this machine;
-`--scheduler tcp://HOST:8786` sends the jobs to a running one (its workers need vkd20 and its inputs at the
-same paths, and the output folder shared). A task whose worker dies is retried once elsewhere
-(distributed.scheduler.allowed-failures = 1 for a LocalCluster; a running scheduler keeps its own setting),
-then recorded as failed."""
+"""The batch on a Dask cluster (the `dask` extra: `pip install 'vkd20[dask]'`): a model's jobs one Dask task (up
+to CHUNK, so that its views share one worker's mesh, textures and pipelines), each Dask worker process keeping
+one Renderer for all the tasks it runs (a worker plugin closes it when the worker ends). `--cluster local:N`
+starts a LocalCluster of N single-threaded worker processes on this machine; `--scheduler tcp://HOST:8786`
+sends the jobs to a running one (its workers need vkd20 and its inputs at the same paths, and the output
+folder shared). A task whose worker dies is retried once elsewhere (distributed.scheduler.allowed-failures =
+1 for a LocalCluster; a running scheduler keeps its own setting), then recorded as failed."""
 
 from __future__ import annotations
 
@@ -77,18 +77,33 @@ def renderer_plugin():
     return RendererPlugin()
 
 
-def render_task(job: Job, out_dir: str, key: str) -> dict:
-    """One job on this Dask worker's Renderer (made on its first task, kept for the next ones)."""
+def render_task(jobs: list[tuple[Job, str]], out_dir: str) -> list[dict]:
+    """A model's jobs (up to CHUNK) on this Dask worker's Renderer (made on its first task, kept for the next
+    ones), in turn: one task per model's views keeps its mesh, textures and pipelines in one worker."""
     from vkd20.batch.execute import execute, resident_mb
     from vkd20.renderer import Renderer
 
-    if not _RENDERER:
-        _RENDERER.append(Renderer())
-    record = execute(job, out_dir, key, _RENDERER[0])
-    if record.pop("broken", False):
-        _RENDERER.pop().close()
-    record.update(worker=os.getpid(), rss_mb=round(resident_mb(), 1))
-    return record
+    records = []
+    for job, key in jobs:
+        if not _RENDERER:
+            _RENDERER.append(Renderer())
+        record = execute(job, out_dir, key, _RENDERER[0])
+        if record.pop("broken", False):
+            _RENDERER.pop().close()
+        record.update(worker=os.getpid(), rss_mb=round(resident_mb(), 1))
+        records.append(record)
+    return records
+
+
+CHUNK = 10        # jobs of one model per Dask task (its records come together)
+
+
+def chunks(todo: list[tuple[Job, str]]) -> list[list[tuple[Job, str]]]:
+    """The jobs grouped by model, in order of first appearance, each group cut into tasks of CHUNK."""
+    groups: dict[str, list] = {}
+    for job, key in todo:
+        groups.setdefault(job.model or "", []).append((job, key))
+    return [g[i:i + CHUNK] for g in groups.values() for i in range(0, len(g), CHUNK)]
 
 
 def run_on_dask(client, todo: list[tuple[Job, str]], out_dir: Path) -> Iterator[dict]:
@@ -97,17 +112,16 @@ def run_on_dask(client, todo: list[tuple[Job, str]], out_dir: Path) -> Iterator[
     from vkd20.batch.store import is_url
 
     target = str(out_dir) if is_url(out_dir) else str(Path(out_dir).resolve())
-    futures = {client.submit(render_task, job, target, key, pure=False,
-                             key=f"vkd20-{i}-{key[:12]}"): job for i, (job, key) in enumerate(todo)}
+    futures = {client.submit(render_task, chunk, target, pure=False, key=f"vkd20-{i}-{chunk[0][1][:12]}"): chunk
+               for i, chunk in enumerate(chunks(todo))}
     try:
         for future in distributed.as_completed(futures):
-            job = futures[future]
             try:
-                record = future.result()
-            except Exception as exc:  # noqa: BLE001 - KilledWorker (died twice) and the like: the job's record
-                record = {"job": job.name, "model": job.model, "status": "failed", "outputs": [], "warnings": [],
-                          "error": f"its Dask task failed: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}",
-                          "exit_code": 1}
-            yield record
+                records = future.result()
+            except Exception as exc:  # noqa: BLE001 - KilledWorker (died twice) and the like: the jobs' records
+                error = f"its Dask task failed: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
+                records = [{"job": job.name, "model": job.model, "status": "failed", "outputs": [], "warnings": [],
+                            "error": error, "exit_code": 1} for job, _ in futures[future]]
+            yield from records
     finally:
         client.cancel(list(futures))

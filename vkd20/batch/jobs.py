@@ -176,7 +176,36 @@ def input_files(job: Job) -> list[Path]:
     return files
 
 
+_MEMO: dict = {}             # (kind, path, mtime_ns, size) -> what it gave: each file read once per batch
+MAX_MEMO = 4096
+
+
+def _stamp(path: Path) -> tuple | None:
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (str(path), st.st_mtime_ns, st.st_size)
+
+
+def _memo(kind: str, path: Path, make):
+    stamp = _stamp(path)
+    if stamp is None:
+        return make()
+    key = (kind, *stamp)
+    if key not in _MEMO:
+        if len(_MEMO) >= MAX_MEMO:
+            _MEMO.clear()
+        _MEMO[key] = make()
+    return _MEMO[key]
+
+
 def model_files(path: Path) -> list[Path]:
+    """The model and the files it names (a .gltf's buffers and images, an OBJ's MTL and its maps)."""
+    return list(_memo("names", path, lambda: _model_files(path)))
+
+
+def _model_files(path: Path) -> list[Path]:
     out = [path]
     suffix = path.suffix.lower()
     try:
@@ -211,9 +240,14 @@ def job_key(job: Job) -> str:
     h.update(json.dumps({"argv": job.argv, "output": job.output, "version": __version__}).encode())
     for f in input_files(job):
         h.update(str(f).encode())
-        try:
-            with open(f, "rb") as fh:
-                h.update(hashlib.file_digest(fh, "sha256").digest())
-        except OSError:
-            h.update(b"missing")
+        h.update(_memo("sha256", f, lambda f=f: _digest(f)))
     return h.hexdigest()
+
+
+def _digest(path: Path) -> bytes:
+    """sha256 of a file's content (memoised by its path, mtime and size: ten views of a model hash it once)."""
+    try:
+        with open(path, "rb") as fh:
+            return hashlib.file_digest(fh, "sha256").digest()
+    except OSError:
+        return b"missing"

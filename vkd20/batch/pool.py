@@ -22,6 +22,7 @@ from vkd20.batch.jobs import Job
 
 MAX_ATTEMPTS = 2          # a job whose worker died is tried once more elsewhere
 MAX_START_FAILURES = 3    # workers that die before their first job, in all, before the batch gives up
+DEPTH = 2                 # jobs sent to a worker ahead: the next one waits in its pipe while this one renders
 
 
 def usable_cores() -> int:
@@ -36,12 +37,45 @@ def threads_per_worker(workers: int) -> int:
     return max(1, usable_cores() // max(1, workers))
 
 
+class JobQueue:
+    """The pending jobs grouped by model, so that a worker keeps to one model while it has jobs (its mesh,
+    textures and pipelines are in that worker's caches: ten views of a model cost one parse, one upload and
+    one set of pipelines, not one in each worker), and an idle worker takes a model no one else is on."""
+
+    def __init__(self, items=()):
+        self._groups: collections.OrderedDict[str, collections.deque] = collections.OrderedDict()
+        self._count = 0
+        for item in items:
+            self.push(item)
+
+    def __len__(self) -> int:
+        return self._count
+
+    def push(self, item, front: bool = False) -> None:
+        group = self._groups.setdefault(item[0].model or "", collections.deque())
+        group.appendleft(item) if front else group.append(item)
+        self._count += 1
+
+    def take(self, model: str | None, busy: set) -> tuple:
+        """The next job for a worker last on `model`: of that model if any is left, else of a model no busy
+        worker is on, else the first."""
+        name = model if model in self._groups else next((g for g in self._groups if g not in busy),
+                                                        next(iter(self._groups)))
+        group = self._groups[name]
+        item = group.popleft()
+        if not group:
+            del self._groups[name]
+        self._count -= 1
+        return item
+
+
 @dataclass
 class _Worker:
     process: multiprocessing.Process
     conn: multiprocessing.connection.Connection
-    job: tuple | None = None          # (job, key, attempt, sent_at) while it works
+    jobs: collections.deque = field(default_factory=collections.deque)   # (job, key, attempt, sent_at) sent
     ready: bool = False               # its Renderer made (the start-up is not a job's time)
+    model: str | None = None          # the model of its last job (JobQueue)
     started: float = field(default_factory=time.perf_counter)
 
 
@@ -71,44 +105,55 @@ class LocalPool:
         self._live.append(w)
         return w
 
+    def start(self, jobs: int) -> None:
+        """Start the workers for `jobs` jobs (at most one each), without waiting for them to be ready."""
+        while len(self._live) < min(self.workers, jobs):
+            self._start()
+
     def run(self, jobs: list[tuple[Job, str]], out_dir: Path) -> Iterator[dict]:
         """Records as jobs finish: (job, key) pairs in, each job's record out once (done or failed)."""
-        pending = collections.deque((job, key, 1) for job, key in jobs)
+        pending = JobQueue((job, key, 1) for job, key in jobs)
         try:
-            for _ in range(min(self.workers, len(pending))):
-                self._start()
-            while pending or any(w.job is not None for w in self._live):
-                for w in self._live:
-                    if w.ready and w.job is None and pending:
-                        job, key, attempt = pending.popleft()
-                        w.job = (job, key, attempt, time.perf_counter())
-                        try:
-                            w.conn.send((job, str(out_dir), key))
-                        except (BrokenPipeError, OSError):
-                            pass                          # its death is seen below
-                busy = [w for w in self._live if w.job is not None or not w.ready]
-                ready = multiprocessing.connection.wait([w.conn for w in busy] + [w.process.sentinel for w in busy])
-                for w in busy:
+            self.start(len(pending))
+            while pending or any(w.jobs for w in self._live):
+                self._dispatch(pending, out_dir)
+                waiting = [w for w in self._live if w.jobs or not w.ready]
+                ready = multiprocessing.connection.wait([w.conn for w in waiting]
+                                                        + [w.process.sentinel for w in waiting])
+                for w in waiting:
                     if not w.ready:
                         self._starting(w, ready, pending)
                         continue
+                    record = None
                     if w.conn in ready:
                         try:
                             record = w.conn.recv()
                         except (EOFError, OSError):
                             record = None
-                        if record is not None:
-                            job, key, attempt, sent = w.job
-                            w.job = None
-                            record.update(attempts=attempt, round_trip_s=time.perf_counter() - sent)
-                            yield record
-                            continue
-                    if w.job is not None and (w.process.sentinel in ready or not w.process.is_alive()):
+                    if record is not None:
+                        job, key, attempt, sent = w.jobs.popleft()
+                        record.update(attempts=attempt, round_trip_s=time.perf_counter() - sent)
+                        self._dispatch(pending, out_dir)          # its next job before the parent's bookkeeping
+                        yield record
+                    elif w.jobs and (w.process.sentinel in ready or not w.process.is_alive()):
                         yield from self._died(w, pending, out_dir)
         finally:
             self.close(out_dir)
 
-    def _starting(self, w: _Worker, ready: list, pending: collections.deque) -> None:
+    def _dispatch(self, pending: JobQueue, out_dir: Path) -> None:
+        """Fill every ready worker up to DEPTH jobs, keeping each to its model (JobQueue)."""
+        for w in self._live:
+            while w.ready and len(w.jobs) < DEPTH and pending:
+                busy = {o.model for o in self._live if o.jobs and o is not w}
+                job, key, attempt = pending.take(w.model, busy)
+                w.model = job.model or ""
+                w.jobs.append((job, key, attempt, time.perf_counter()))
+                try:
+                    w.conn.send((job, str(out_dir), key))
+                except (BrokenPipeError, OSError):
+                    break                                 # its death is seen by the wait
+
+    def _starting(self, w: _Worker, ready: list, pending: JobQueue) -> None:
         """A worker's first word: "ready", or the error that keeps every worker from rendering (the batch's
         error, raised), or its death before either (replaced, up to MAX_START_FAILURES times in all)."""
         from vkd20.errors import RenderError, UserError
@@ -136,18 +181,21 @@ class LocalPool:
             if pending:
                 self._start()
 
-    def _died(self, w: _Worker, pending: collections.deque, out_dir: Path) -> Iterator[dict]:
-        """A worker that ended mid-job: its temporaries removed, its job tried again or recorded."""
+    def _died(self, w: _Worker, pending: JobQueue, out_dir: Path) -> Iterator[dict]:
+        """A worker that ended mid-job: its temporaries removed, its job tried again or recorded (and the
+        job sent ahead to it, which it had not begun, queued again as it was)."""
         w.process.join(timeout=5)
-        job, key, attempt, sent = w.job
-        w.job = None
+        job, key, attempt, sent = w.jobs.popleft()
+        for ahead, ahead_key, ahead_attempt, _ in reversed(w.jobs):
+            pending.push((ahead, ahead_key, ahead_attempt), front=True)
+        w.jobs.clear()
         remove_temporaries(out_dir, job.output, w.process.pid)
         self._live.remove(w)
         w.conn.close()
         code = w.process.exitcode
         how = f"signal {-code}" if code is not None and code < 0 else f"exit {code}"
         if attempt < MAX_ATTEMPTS:
-            pending.appendleft((job, key, attempt + 1))
+            pending.push((job, key, attempt + 1), front=True)
         else:
             yield {"job": job.name, "model": job.model, "status": "failed", "outputs": [], "warnings": [],
                    "error": f"its worker died ({how}) on each of {attempt} attempts", "exit_code": 1,
@@ -159,7 +207,7 @@ class LocalPool:
     def close(self, out_dir: Path | None = None) -> None:
         """Every worker ended (asked, then terminated), and what a job in flight left removed."""
         for w in self._live:
-            if w.job is None:
+            if not w.jobs:
                 try:
                     w.conn.send(None)
                 except (BrokenPipeError, OSError):
@@ -171,8 +219,10 @@ class LocalPool:
             if w.process.is_alive():
                 w.process.kill()
                 w.process.join(timeout=5)
-            if w.job is not None and out_dir is not None:
-                remove_temporaries(out_dir, w.job[0].output, w.process.pid)
+            if out_dir is not None:
+                for job, *_ in w.jobs:
+                    remove_temporaries(out_dir, job.output, w.process.pid)
+            w.jobs.clear()
             w.conn.close()
         self._live.clear()
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 
 
 class Terminated(BaseException):
@@ -40,11 +41,14 @@ def serve(conn, threads: int, validation: bool = False, device: str | None = Non
             conn.send(("error", exc.exit_code, " ".join(str(exc).split())))
             return
         conn.send("ready")
+        first = True
         while True:
+            t0 = time.perf_counter()
             try:
                 message = conn.recv()
             except EOFError:                             # the parent went away
                 return
+            waited = time.perf_counter() - t0            # (its first: the batch's start, not a job's)
             if message is None:
                 return
             job, out_dir, key = message
@@ -54,7 +58,9 @@ def serve(conn, threads: int, validation: bool = False, device: str | None = Non
             if record.pop("broken", False):              # a Vulkan failure: a fresh device for the next job
                 renderer.close()
                 renderer = None
-            record.update(worker=os.getpid(), rss_mb=round(resident_mb(), 1))
+            record.update(worker=os.getpid(), rss_mb=round(resident_mb(), 1),
+                          **({} if first else {"wait_s": waited}))
+            first = False
             conn.send(record)
     except (Terminated, KeyboardInterrupt):
         return

@@ -20,7 +20,10 @@ The resolved scene has world coordinates and a list of effects, so the sidecar s
 
 from __future__ import annotations
 
+import collections
+import dataclasses
 import functools
+import weakref
 
 import numpy as np
 
@@ -125,9 +128,51 @@ def with_environment(scene: Scene, environment: str, background: bool = True) ->
     return with_overrides(scene, origin="--environment", **changes) if changes else scene
 
 
+# model_scene's results by (the scene without its view, the mesh, the material): a turntable's or a batch's
+# views of one model differ in camera.eye, target and up (and the light's position) alone, which are then set
+# on the cached scene instead of validating the whole scene again for every frame and part.
+_RESOLVED: collections.OrderedDict = collections.OrderedDict()
+MAX_RESOLVED = 32
+_VIEW = {"eye": (0.0, 0.0, 1.0), "target": (0.0, 0.0, 0.0), "up": (0.0, 1.0, 0.0)}
+
+
 def model_scene(scene: Scene, mesh: Mesh, material: MeshMaterial | None = None) -> Scene:
     """The scene with its model's keys resolved (itself when it has none to resolve); material: a part's,
     for its effects (the mesh's own otherwise); the framing is the whole mesh's."""
+    cam = scene.camera
+    neutral = dataclasses.replace(scene, camera=dataclasses.replace(cam, **_VIEW),
+                                  light=dataclasses.replace(scene.light, position=(0.0, 0.0, 0.0)))
+    key = (neutral, scene.base_dir, scene.given, id(mesh), id(material))     # (the two fields eq leaves out)
+    hit = _RESOLVED.get(key)
+    if hit is None or hit[0]() is not mesh or (material is not None and hit[1]() is not material):
+        # (weak references: the cache keeps no mesh alive, and an id reused by a new mesh is no hit)
+        hit = (weakref.ref(mesh), weakref.ref(material) if material is not None else None,
+               _model_scene(neutral, mesh, material))
+        _RESOLVED[key] = hit
+        while len(_RESOLVED) > MAX_RESOLVED:
+            _RESOLVED.popitem(last=False)
+    _RESOLVED.move_to_end(key)
+    resolved = hit[2]
+    if resolved is neutral:
+        return scene
+    if cam.gltf != "":                    # the file's camera: the scene's view does not enter it
+        view = resolved.camera
+    elif cam.fit:                         # the view measured from the mesh's centre in its radii, as fitted_camera
+        origin, unit = np.asarray(mesh.origin, np.float64), float(mesh.unit)
+        view = dataclasses.replace(resolved.camera, up=cam.up, **{
+            k: tuple(float(x) for x in origin + unit * np.asarray(getattr(cam, k), np.float64))
+            for k in ("eye", "target")})
+    else:
+        view = cam
+    if cam.fit:
+        light = tuple(float(x) for x in np.asarray(mesh.origin, np.float64)
+                      + float(mesh.unit) * np.asarray(scene.light.position, np.float64))
+    else:
+        light = scene.light.position
+    return dataclasses.replace(resolved, camera=view, light=dataclasses.replace(resolved.light, position=light))
+
+
+def _model_scene(scene: Scene, mesh: Mesh, material: MeshMaterial | None = None) -> Scene:
     changes: dict = {}
     if scene.effects == (AUTO_EFFECTS,):
         changes.update(auto_effects(material if material is not None else mesh.material))

@@ -2,9 +2,10 @@
 1 sample; the checkout's vendored public models and generated ones) through: a shell loop of `vkd20 render`
 processes; one process rendering them in turn with one Renderer; `vkd20 batch` on the local pool with the
 cores divided between workers and llvmpipe's threads in each way; a Dask LocalCluster. Each case one whole
-process, timed from start to exit, one after the other; jobs/s against the shell loop and the one process.
-And the batch's own time per job (the round trip minus the job's time, plus its key), and a worker's memory
-over 500 jobs (RSS from each record)."""
+process, timed from start to exit; the shell loop once, the others in 3 rounds alternated (medians: this
+machine's speed drifts between processes); jobs/s against the shell loop and the one process. And the
+batch's own time per job (the time a worker waited for its next job, over the job's time), and a worker's
+memory over 500 jobs (RSS from each record)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from vkd20.studies.common import StudyRun, markdown_table
 
 COLUMNS = ["case", "workers", "threads", "jobs", "seconds", "jobs_per_second", "over_shell_loop",
            "over_one_process", "batch_overhead_median", "batch_overhead_p90"]
-MEMORY_COLUMNS = ["jobs", "rss_mb", "growth_since_50_mb"]
+MEMORY_COLUMNS = ["jobs", "rss_mb", "growth_since_50_mb", "growth_since_first_pass_mb"]
 VIEWS = 10
 SIZE = "256x256"
 ROOT = Path(__file__).resolve().parents[2]
@@ -77,9 +78,21 @@ def _timed(argv: list[str], env_extra: dict | None = None) -> float:
     return time.perf_counter() - t
 
 
+def _on_running_cluster(py: list[str], man: Path, out: Path, cores: int) -> float:
+    """`vkd20 batch --scheduler` against a LocalCluster started (and its workers' Python ready) before the
+    clock starts, as a cluster that is kept running is; a fresh one each round, so no model is warm in it."""
+    import distributed
+
+    with distributed.LocalCluster(n_workers=cores, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=40, env={"LP_NUM_THREADS": "1"}) as cluster:
+        return _timed([*py, "batch", str(man), "-o", str(out), "--force", "--scheduler", cluster.scheduler_address])
+
+
 def _overheads(out: Path) -> tuple[float, float]:
+    """The batch's own time per job over the job's: the time its worker waited for it (each worker's first
+    job left out: that wait is the batch's start), median and 90th percentile."""
     recs = [json.loads(line) for line in (out / "report.jsonl").read_text().splitlines()]
-    fr = sorted((r["round_trip_s"] - r["job_s"]) / r["job_s"] for r in recs if r.get("round_trip_s"))
+    fr = sorted(r["wait_s"] / r["job_s"] for r in recs if "wait_s" in r)
     return (statistics.median(fr), fr[int(0.9 * (len(fr) - 1))]) if fr else (float("nan"), float("nan"))
 
 
@@ -103,19 +116,32 @@ def batch_study(tmp: Path, quick: bool) -> tuple[list[dict], list[dict]]:
     spec = tmp / "jobs.json"
     spec.write_text(json.dumps([{"name": j.name, "argv": list(j.argv), "output": j.output, "model": j.model}
                                 for j in jobs]))
-    one_s = _timed([sys.executable, "-c", _IN_TURN, str(spec), str(tmp / "in-turn")])
-    rows.append({"case": "one process, one Renderer, in turn", "workers": 1, "threads": cores, "jobs": n,
-                 "seconds": one_s})
     splits = [(cores, 1), (1, cores)] + ([(cores, 2)] if cores > 1 else [])
+    cases = {"one process, one Renderer, in turn": ((1, cores), lambda out: [sys.executable, "-c", _IN_TURN,
+                                                                             str(spec), str(out)])}
     for workers, threads in splits:
-        out = tmp / f"pool-{workers}-{threads}"
-        s = _timed([*py, "batch", str(man), "-o", str(out), "--workers", str(workers), "--threads", str(threads)])
-        med, p90 = _overheads(out)
-        rows.append({"case": f"batch, local pool {workers}x{threads}", "workers": workers, "threads": threads,
-                     "jobs": n, "seconds": s, "batch_overhead_median": med, "batch_overhead_p90": p90})
-    s = _timed([*py, "batch", str(man), "-o", str(tmp / "dask"), "--cluster", f"local:{cores}"])
-    rows.append({"case": f"batch, Dask LocalCluster of {cores}", "workers": cores, "threads": 1, "jobs": n,
-                 "seconds": s})
+        cases[f"batch, local pool {workers}x{threads}"] = ((workers, threads), lambda out, w=workers, t=threads: [
+            *py, "batch", str(man), "-o", str(out), "--force", "--workers", str(w), "--threads", str(t)])
+    cases[f"batch, Dask LocalCluster of {cores}"] = ((cores, 1), lambda out: [
+        *py, "batch", str(man), "-o", str(out), "--force", "--cluster", f"local:{cores}"])
+    running = f"batch, Dask scheduler already running ({cores} workers)"
+    cases[running] = ((cores, 1), None)
+    times: dict[str, list[float]] = {c: [] for c in cases}
+    for _ in range(1 if quick else 5):              # rounds, the cases alternated: this machine's speed drifts
+        for case, (_, argv) in cases.items():
+            out = tmp / case.replace(" ", "-").replace(",", "").replace("(", "").replace(")", "")
+            if argv is None:
+                times[case].append(_on_running_cluster(py, man, out, cores))
+            else:
+                times[case].append(_timed(argv(out)))
+    for case, ((workers, threads), _) in cases.items():
+        row = {"case": case, "workers": workers, "threads": threads, "jobs": n,
+               "seconds": statistics.median(times[case])}
+        if "local pool" in case:
+            row["batch_overhead_median"], row["batch_overhead_p90"] = _overheads(
+                tmp / case.replace(" ", "-").replace(",", "").replace("(", "").replace(")", ""))
+        rows.append(row)
+    one_s = rows[1]["seconds"]
     for r in rows:
         r["jobs_per_second"] = n / r["seconds"]
         r["over_shell_loop"] = loop_s / r["seconds"]
@@ -124,15 +150,17 @@ def batch_study(tmp: Path, quick: bool) -> tuple[list[dict], list[dict]]:
 
 
 def memory_rows(tmp: Path, jobs, count: int) -> list[dict]:
-    """One worker, `count` jobs (the set repeated, each a new output): its RSS after each job."""
+    """One worker, `count` jobs (the set repeated, each a new output): its RSS after each job, and its growth
+    since job 50 and since the first pass over the set (every model seen once: its caches filled)."""
     import dataclasses
 
     import vkd20.batch as batch
 
     many = [dataclasses.replace(jobs[i % len(jobs)], name=f"m{i}.png", output=f"m{i}.png") for i in range(count)]
     rss = [r["rss_mb"] for r in batch.run(many, tmp / "memory", workers=1, report=False)]
-    at50 = rss[min(49, len(rss) - 1)]
-    return [{"jobs": k, "rss_mb": rss[k - 1], "growth_since_50_mb": rss[k - 1] - at50}
+    at50, pass1 = rss[min(49, len(rss) - 1)], rss[min(len(jobs), len(rss)) - 1]
+    return [{"jobs": k, "rss_mb": rss[k - 1], "growth_since_50_mb": rss[k - 1] - at50,
+             "growth_since_first_pass_mb": rss[k - 1] - pass1 if k >= len(jobs) else ""}
             for k in (1, 10, 50, 100, 200, 300, 400, 500) if k <= len(rss)]
 
 
