@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from vkd20.batch.flags import add_job_flags, scene_from_args
+from vkd20.batch.flags import add_job_flags, scene_from_args, scene_inputs
 from vkd20.batch.jobs import Job
 from vkd20.errors import RenderError, UserError
 
@@ -92,14 +92,11 @@ def execute(job: Job, out_dir: str | Path, key: str, renderer) -> dict:
 
 
 def _still(args: argparse.Namespace, out: Path, renderer, extra: dict) -> tuple[int, list[str]]:
-    from vkd20.effects import registry
     from vkd20.output.images import output_kind, refuse_inputs_as_output, write_render
 
     kind = output_kind(out)
     scene = scene_from_args(args)
-    effects = [registry()[e] for e in scene.effects if e in registry()]
-    refuse_inputs_as_output(out, [p for e in effects for p in e.source_paths(scene)]
-                            + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
+    refuse_inputs_as_output(out, scene_inputs(scene))
     result = renderer.render(scene, precision="8bit" if kind == "png" else "float")
     sidecar = result.sidecar
     sidecar.update(extra)
@@ -114,9 +111,11 @@ def _animation(args: argparse.Namespace, renderer, extra: dict) -> tuple[int, li
     """render_animation as the CLI runs it, its console lines kept: the warnings are the record's."""
     import json
 
+    from vkd20.output.images import refuse_inputs_as_output
     from vkd20.output.recording import render_animation
 
     scene = scene_from_args(args)
+    refuse_inputs_as_output(Path(args.output), scene_inputs(scene))
     quiet = io.StringIO()
     with contextlib.redirect_stderr(quiet), contextlib.redirect_stdout(io.StringIO()):
         code = render_animation(args, scene, lambda: _Lent(renderer), extra)

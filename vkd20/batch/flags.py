@@ -136,3 +136,13 @@ def add_job_flags(r: argparse.ArgumentParser) -> None:
     r.add_argument("--device", help="substring of the Vulkan device name (default: prefer lavapipe)")
     r.add_argument("--api", choices=["vulkan", "gl"], default="vulkan",
                    help="vulkan, or gl: the OpenGL twin of the porting study (moderngl, headless EGL; extra [gl])")
+
+
+def scene_inputs(scene) -> list[Path]:
+    """The files the scene reads that an output must not overwrite: its effects' inputs and its mesh (a
+    model's "auto" effects' own files are checked once its mesh is read)."""
+    from vkd20.effects import registry
+
+    effects = [registry()[e] for e in scene.effects if e in registry()]
+    return [p for e in effects for p in e.source_paths(scene)] + ([scene.resolve(scene.mesh)]
+                                                                  if scene.mesh != "d20" else [])

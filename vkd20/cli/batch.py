@@ -9,11 +9,11 @@ import sys
 from pathlib import Path
 
 from vkd20.batch.flags import add_job_flags, scene_from_args
+from vkd20.batch.jobs import JOB_KEYS
 from vkd20.errors import UserError
 
-# the render flags a batch's jobs take, as given on the command line (the model and -o are each job's own)
-_VALUE_FLAGS = ("scene", "turntable", "path", "fps", "up", "animate", "size", "samples", "camera", "effects", "view",
-                "background", "environment", "device", "api")
+# the render flags a batch's jobs take from its command line: a manifest's (jobs.py) and the device's
+_VALUE_FLAGS = (*JOB_KEYS, "device", "api")
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
@@ -82,8 +82,6 @@ def _flags(args: argparse.Namespace) -> list[str]:
         default = {"fps": 24.0, "api": "vulkan"}.get(name)
         if value is not None and value != default:
             argv += [f"--{name}", str(value)]
-    if args.animate is not None and "--animate" not in argv:
-        argv += ["--animate", str(args.animate)]
     for item in args.set or []:
         argv += ["--set", item]
     if args.profile:

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from vkd20.batch.flags import add_job_flags, output_of, scene_from_args
+from vkd20.batch.flags import add_job_flags, output_of, scene_from_args, scene_inputs
 from vkd20.errors import UserError
 
 
@@ -39,8 +39,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     kind = output_kind(out)
     scene = scene_from_args(args)
     effects = [registry()[e] for e in scene.effects if e in registry()]      # ("auto": resolved with the mesh)
-    refuse_inputs_as_output(out, [p for e in effects for p in e.source_paths(scene)]
-                            + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
+    refuse_inputs_as_output(out, scene_inputs(scene))
     derived.prefetch(effects, scene)     # beside the instance and device
     if args.api == "gl":
         return _render_gl(args, scene, out, kind)
@@ -88,7 +87,6 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def _render_animation(args: argparse.Namespace) -> int:
-    from vkd20.effects import registry
     from vkd20.output.animations import animation_kind
     from vkd20.output.images import refuse_inputs_as_output
     from vkd20.output.recording import animation_output, render_animation
@@ -96,8 +94,7 @@ def _render_animation(args: argparse.Namespace) -> int:
     out = animation_output(args)
     animation_kind(out)                          # the output's error before the scene's
     scene = scene_from_args(args)
-    inputs = [p for e in scene.effects if e in registry() for p in registry()[e].source_paths(scene)]
-    refuse_inputs_as_output(out, inputs + ([scene.resolve(scene.mesh)] if scene.mesh != "d20" else []))
+    refuse_inputs_as_output(out, scene_inputs(scene))
     return render_animation(args, scene, lambda: _animation_renderer(args))
 
 
