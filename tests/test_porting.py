@@ -213,3 +213,35 @@ def test_the_diagrams_are_current(tmp_path):
         committed = np.asarray(Image.open(ROOT / "docs" / "img" / name).convert("RGB"), np.int16)
         assert fresh.shape == committed.shape, f"{name} is out of date: run vkd20 figures -o docs/img"
         assert (np.abs(fresh - committed) > 3).any(-1).mean() < 0.01, f"{name} is out of date: run vkd20 figures"
+
+
+def test_both_upload_paths_draw_the_same_texture_and_the_sidecar_says_which(monkeypatch):
+    """Issue 52: glTexImage2D's counterpart that runs on lavapipe is the image written in place
+    (gpu/memory.py::_upload_in_place); VKD20_UPLOAD=staging forces the staging buffer and the copy, so a
+    student can step through both. The same pixels, validation clean, and the sidecar names the path."""
+    from vkd20.gpu.memory import UPLOAD_ENV
+    from vkd20.renderer import Renderer
+    from vkd20.scene.schema import load_scene, with_overrides
+
+    scene = with_overrides(load_scene("lab3-1-texture"), size=[64, 64], samples=1)
+    got = {}
+    for path in ("in place", "staging"):
+        if path == "staging":
+            monkeypatch.setenv(UPLOAD_ENV, "staging")
+        with Renderer(validation=True) as r:
+            res = r.render(scene, precision="8bit")
+            assert not r.validation_messages
+        assert {t["upload"] for t in res.sidecar["textures"]} == {path}
+        got[path] = res.rgba8.astype(int)
+    assert np.abs(got["in place"] - got["staging"]).max() <= 1
+
+
+def test_the_wrong_facts_and_names_issue_52_lists_are_gone():
+    from vkd20.frame import uniforms
+
+    for wrong in ("496 bytes", "vkCmdCopyBufferToImage` per level", "targets Vulkan 1.0", "is refused),",
+                  "gl_source", "GLRenderer._draw_die", "GLRenderer._read`", "all fixed at creation"):
+        assert wrong not in PORTING, wrong
+    assert f"the frame's {uniforms.SIZE} bytes" in PORTING
+    assert "`glViewport`" in PORTING and "`vkCmdSetViewport`" in PORTING and "`vkCreateBuffer`" in PORTING
+    assert "VKD20_UPLOAD=staging" in PORTING

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -257,11 +258,18 @@ def upload_texture(ctx: Context, layers: list[np.ndarray], fmt: int, *, mipmaps:
 IN_PLACE_USAGE = vk.VK_IMAGE_USAGE_SAMPLED_BIT | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT    # (read back by tests)
 
 
+# VKD20_UPLOAD=staging: every texture through a staging buffer and a copy, even where it could be written in
+# place (a unified-memory device such as lavapipe), so that a student can step through both upload paths.
+UPLOAD_ENV = "VKD20_UPLOAD"
+
+
 def _writable_in_place(ctx: Context, spec: ImageSpec) -> bool:
     """Whether the device samples (with linear filtering) a linear image of this shape, in memory both
     device-local and host-visible: a unified-memory device such as lavapipe. Then the texels are written
     straight into the image: what glTexImage2D does behind the scenes, without a staging copy."""
     # (the usage, with TRANSFER_SRC, is checked by vkGetPhysicalDeviceImageFormatProperties below)
+    if os.environ.get(UPLOAD_ENV) == "staging":       # the other path, to step through (docs/porting.md)
+        return False
     needs = vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_BIT | vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT
     if not ctx.format_supports(spec.format, needs, optimal=False):
         return False

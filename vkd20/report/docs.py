@@ -8,7 +8,8 @@ and then this, and a test renders every template from the committed CSVs and com
 In an expression each CSV is a table named after its file (`accuracy`, `relief`, `convergence_cameras`);
 `accuracy["inner 16"]` is the row whose key columns read "inner 16" (see KEYS), and `.gpu_ms_median` its
 value, as a number where it is one. `table("relief", where={"camera": "default"})` writes a markdown table,
-`rows("accuracy")` gives every row (a `where` value that is a tuple matches any of its values).
+`rows("accuracy")` gives every row (a `where` value that is a tuple matches any of its values); `code` holds
+numbers the code decides (code_facts).
 
     python -m vkd20.report.docs            # write docs/*.md from docs/src/*.md
     python -m vkd20.report.docs --check    # exit 1 if any generated doc is out of date
@@ -64,6 +65,17 @@ class Table:
         return SimpleNamespace(**found[0])
 
 
+def code_facts() -> SimpleNamespace:
+    """Numbers the pages quote that the code decides, read from it (`{{ code.uniform_bytes }}`), so that no page
+    can state another."""
+    from vkd20.frame import uniforms
+    from vkd20.gpu.vk import VK_API_1_1, vk
+
+    return SimpleNamespace(
+        uniform_bytes=uniforms.SIZE, push_mvp_bytes=uniforms.PUSH_MVP_BYTES,
+        api_version=f"{vk.VK_VERSION_MAJOR(VK_API_1_1)}.{vk.VK_VERSION_MINOR(VK_API_1_1)}")
+
+
 def namespace(bench: Path) -> dict:
     from vkd20.studies.common import markdown_table
 
@@ -96,8 +108,8 @@ def namespace(bench: Path) -> dict:
             got.setdefault(tuple(getattr(r, c) for c in by), {})[getattr(r, column)] = r
         return [(k, v[a], v[b]) for k, v in got.items() if a in v and b in v]
 
-    return {**tables, "table": table, "rows": rows, "distinct": distinct, "paired": paired, "min": min, "max": max,
-            "len": len, "sum": sum, "sorted": sorted, "str": str, "abs": abs, "round": round}
+    return {**tables, "code": code_facts(), "table": table, "rows": rows, "distinct": distinct, "paired": paired,
+            "min": min, "max": max, "len": len, "sum": sum, "sorted": sorted, "str": str, "abs": abs, "round": round}
 
 
 def render(text: str, bench: Path, source: str = "template") -> str:
