@@ -484,3 +484,128 @@ def test_a_lit_pbr_frame_holds_memory_flat(tmp_path):
                          "camera": {"eye": [0.0, 0.0, 35.0], "target": [0.0, 0.0, 0.0], "far": 1000.0}})
     grown = rss_growth_mb(s)
     assert grown < 2.0, f"RSS grew {grown:.1f} MB over 60 lit pbr frames"
+
+
+# ---- issue 51: tests that see what the furnace and the tables alone let through -------------------------------
+def test_an_ldr_environment_lights_in_linear_radiance(renderer, sphere, tmp_path):
+    """A uniform grey LDR cube (sRGB 128 on every face) is radiance srgb_decode(128/255) = 0.216: the white
+    furnace gives back exactly that, not the encoded 0.502 (the white furnace itself cannot see the decode:
+    1 is 1 either way)."""
+    from vkd20.colour import srgb_decode
+
+    grey = _cube(tmp_path, "grey", [np.full((16, 16, 3), 128, np.uint8)] * 6)
+    s = scene_from_dict(_scene(sphere, light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]},
+                               material={"base_color": [1.0, 1.0, 1.0], "metallic": 1.0, "roughness": 0.5},
+                               ibl={"environment": str(grey)}))
+    img = renderer.render(s).image
+    cover = img[..., 3] > 0.5
+    want = float(srgb_decode(np.float64(128 / 255)))
+    assert abs(float(np.median(img[cover][:, :3])) - want) < 0.03 * want
+
+
+def test_aces_is_hills_fit_as_his_row_major_matrices_say():
+    """Hill's ACESFitted (BakingLab, HLSL): color = mul(ACESInputMat, color), the RRT/ODT fit, then
+    mul(ACESOutputMat, color), the matrices as he writes them (rows). A transposed matrix fails on colour."""
+    from vkd20.colour import tonemap
+
+    inp = np.array([[0.59719, 0.35458, 0.04823], [0.07600, 0.90834, 0.01566], [0.02840, 0.13383, 0.83777]])
+    out = np.array([[1.60475, -0.53108, -0.07367], [-0.10208, 1.10813, -0.00605], [-0.00327, -0.07276, 1.07602]])
+    c = np.array([[0.9, 0.3, 0.05], [0.02, 0.4, 1.7], [3.0, 3.0, 3.0]])
+    v = c @ inp.T
+    v = (v * (v + 0.0245786) - 0.000090537) / (v * (0.983729 * v + 0.4329510) + 0.238081)
+    want = np.clip(v @ out.T, 0.0, 1.0)
+    np.testing.assert_allclose(tonemap(c, "aces"), want, atol=1e-6)
+
+
+def test_the_gltf_defaults_a_reader_may_get_wrong(tmp_path):
+    """A primitive without a material gets glTF's default material, metallic 1 and roughness 1 (not a
+    dielectric); a spot light that gives no cone has inner 0 and outer pi/4 (not pi/2); a node camera's
+    axes are its matrix's columns, normalised (a non-uniform scale on the node leaves them orthonormal)."""
+    import json
+
+    from vkd20.model.gltf import read_gltf, write_gltf
+    from vkd20.model.mesh import d20
+
+    path = tmp_path / "defaults.gltf"
+    write_gltf(d20(), path)
+    g = json.loads(path.read_text())
+    del g["meshes"][0]["primitives"][0]["material"]
+    g.pop("materials", None)
+    g["extensionsUsed"] = ["KHR_lights_punctual"]
+    g["extensions"] = {"KHR_lights_punctual": {"lights": [{"type": "spot", "intensity": 5.0}]}}
+    g["cameras"] = [{"type": "perspective", "perspective": {"yfov": 0.7, "znear": 0.1}}]
+    g["nodes"] += [{"extensions": {"KHR_lights_punctual": {"light": 0}}, "translation": [0, 3, 0]},
+                   {"camera": 0, "rotation": [0.0, np.sin(np.pi / 8), 0.0, np.cos(np.pi / 8)], "scale": [3.0, 0.5, 2.0],
+                    "translation": [4, 0, 0]}]
+    g["scenes"][0]["nodes"] += [len(g["nodes"]) - 2, len(g["nodes"]) - 1]
+    path.write_text(json.dumps(g))
+    mesh = read_gltf(path)
+    assert (mesh.material.metallic, mesh.material.roughness) == (1.0, 1.0)
+    (light,) = mesh.lights
+    assert light["inner"] == 0.0 and light["outer"] == pytest.approx(np.pi / 4)
+    (cam,) = [c for c in mesh.cameras if c["index"] == 0]
+    forward = np.subtract(cam["target"], cam["eye"])
+    forward /= np.linalg.norm(forward)
+    np.testing.assert_allclose(forward, [-np.sqrt(0.5), 0.0, -np.sqrt(0.5)], atol=1e-9)   # -Z turned 45 deg about Y
+    np.testing.assert_allclose(cam["up"], [0.0, 1.0, 0.0], atol=1e-9)
+    # the target on the axis as deep as the model's centre (what turntables orbit): unit axes, not scaled ones
+    depth = float(np.dot(np.subtract(mesh.origin, cam["eye"]), forward))
+    assert np.linalg.norm(np.subtract(cam["target"], cam["eye"])) == pytest.approx(depth, rel=1e-9)
+
+
+def test_a_texture_transform_is_translation_rotation_scale_in_that_order():
+    """KHR_texture_transform: uv' = T(offset) R(rotation) S(scale) uv on glTF's uvs (v down), R = [[cos, sin],
+    [-sin, cos]]; ours are v up, F(u, v) = (u, 1 - v) on both sides. Written out here, against
+    material.py::uv_transform, with a rotation and a non-uniform scale (T S R or R T S differ)."""
+    from vkd20.model.gltf import uv_transform
+
+    ext = {"offset": [0.1, 0.25], "rotation": 0.4, "scale": [2.0, 0.5]}
+    m = np.array(uv_transform(ext)).reshape(2, 3)
+    c, s = np.cos(0.4), np.sin(0.4)
+    for u, v in ((0.0, 0.0), (0.3, 0.7), (1.0, 0.2)):
+        gu, gv = u, 1 - v                                       # ours -> glTF's
+        su, sv = 2.0 * gu, 0.5 * gv                             # S
+        ru, rv = c * su + s * sv, -s * su + c * sv              # R
+        tu, tv = ru + 0.1, rv + 0.25                            # T
+        np.testing.assert_allclose(m @ [u, v, 1.0], [tu, 1 - tv], atol=1e-12)
+
+
+def test_a_cubicspline_rotation_is_a_unit_quaternion_between_keys():
+    """The Hermite curve between two unit quaternions with tangents is not unit: glTF says normalise it."""
+    from vkd20.model.animation import Channel, sample
+
+    s = np.sqrt(0.5)
+    values = np.array([[[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], [0.0, 2.0, 0.0, 0.0]],
+                       [[0.0, 2.0, 0.0, 0.0], [0.0, s, 0.0, s], [0.0, 0.0, 0.0, 0.0]]])
+    q = sample(Channel(0, "rotation", "CUBICSPLINE", np.array([0.0, 1.0]), values), 0.5)
+    assert abs(np.linalg.norm(q) - 1.0) < 1e-12
+
+
+def test_the_file_hash_memo_sees_a_rewritten_file(tmp_path):
+    """diskcache.file_hash remembers by (path, mtime, size): a file rewritten with the same size but another
+    mtime is hashed again (a memo keyed by the path alone would serve the old content's key)."""
+    import os
+
+    from vkd20.textures import diskcache
+
+    p = tmp_path / "env.png"
+    p.write_bytes(b"a" * 64)
+    first = diskcache.file_hash(p)
+    p.write_bytes(b"b" * 64)
+    st = p.stat()
+    os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    assert diskcache.file_hash(p) != first
+
+
+def test_every_ibl_knob_is_in_the_prefiltered_cubes_cache_key():
+    """The prefiltered levels are kept in the disk cache by their inputs' hashes and the texture variant:
+    the face size and the GGX sample count are both in it (a key without the samples served a 96-sample
+    cube to a 4096-sample request)."""
+    from vkd20.effects import registry
+    from vkd20.scene.schema import load_scene, with_overrides
+
+    ibl_effect = registry()["ibl"]
+    base = load_scene("model")
+    keys = {ibl_effect.texture_variant(with_overrides(base, ibl=changes))
+            for changes in ({}, {"samples": 32}, {"size": 32}, {"samples": 32, "size": 32})}
+    assert len(keys) == 4
