@@ -609,3 +609,33 @@ def test_every_ibl_knob_is_in_the_prefiltered_cubes_cache_key():
     keys = {ibl_effect.texture_variant(with_overrides(base, ibl=changes))
             for changes in ({}, {"samples": 32}, {"size": 32}, {"samples": 32, "size": 32})}
     assert len(keys) == 4
+
+
+def _sky_ground(folder: Path, n: int = 16) -> Path:
+    """A cube lit from above: +Y white, -Y black, each side face white above its horizon (rows of t < 0.5: y
+    > 0 in the Vulkan face table) and black below."""
+    white, black = np.full((n, n, 3), 255, np.uint8), np.zeros((n, n, 3), np.uint8)
+    side = np.concatenate([white[: n // 2], black[n // 2:]])
+    return _cube(folder, "sky", [side, side, white, black, side, side])      # +X -X +Y -Y +Z -Z
+
+
+@pytest.mark.parametrize("metallic, roughness", [(1.0, 0.0), (0.0, 1.0)])
+def test_the_environments_light_comes_from_where_it_is(renderer, sphere, tmp_path, metallic, roughness):
+    """Under a sky (white above, black below), a mirror sphere reflects the sky in its upper half and the ground
+    in its lower half (the prefiltered cube read at reflect(-v, n): at reflect(v, n) it is the other way); a
+    rough white sphere's irradiance (the harmonics' band 1 y) is bright on top and dark below, the same left and
+    right (band 1's x and y swapped light it from the side)."""
+    s = scene_from_dict(_scene(sphere, light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]},
+                               material={"base_color": [1.0, 1.0, 1.0], "metallic": metallic, "roughness": roughness},
+                               ibl={"environment": str(_sky_ground(tmp_path))}))
+    img = renderer.render(s).image
+    cover = img[..., 3] > 0.5
+    ys, xs = np.nonzero(cover)
+    cy, cx, r = ys.mean(), xs.mean(), (ys.max() - ys.min()) / 2
+    lum = img[..., :3].mean(-1)
+    band = lambda m: lum[cover & m].mean()  # noqa: E731
+    yy, xx = np.indices(lum.shape)
+    top, bottom = band(yy < cy - 0.3 * r), band(yy > cy + 0.3 * r)
+    left, right = band(xx < cx - 0.3 * r), band(xx > cx + 0.3 * r)
+    assert top > 0.5 and bottom < 0.5 * top, (top, bottom)
+    assert abs(left - right) < 0.05 * top, (left, right)
