@@ -639,3 +639,39 @@ def test_the_environments_light_comes_from_where_it_is(renderer, sphere, tmp_pat
     left, right = band(xx < cx - 0.3 * r), band(xx > cx + 0.3 * r)
     assert top > 0.5 and bottom < 0.5 * top, (top, bottom)
     assert abs(left - right) < 0.05 * top, (left, right)
+
+
+def test_a_point_lights_range_ends_its_light_where_glTF_says(renderer, tmp_path):
+    """A point light of range 40 (world units) 36 from the centre of the sphere scaled 10x: its surface spans
+    26 to 46 from the light, so the window clamp(1 - (d / range)^4, 0, 1) runs from 0.82 to 0 across it, and
+    every point beyond 40 is black (a window dropped, or a range left in world units while the GPU's lengths
+    are in the mesh's size, lights them). Each interior pixel against glTF's formula, within 1% + 2e-3."""
+    import pygltflib
+
+    path, _ = _lit_sphere(tmp_path)
+    g = pygltflib.GLTF2().load(str(path))
+    g.extensions["KHR_lights_punctual"]["lights"] = [{"type": "point", "color": [1.0, 1.0, 1.0], "intensity": 2000.0,
+                                                      "range": 40.0}]
+    g.nodes = g.nodes[:2]
+    g.scenes[0].nodes = g.scenes[0].nodes[:2]
+    g.save(str(path))
+    mesh = read_mesh(path)
+    s = scene_from_dict({"mesh": str(path), "effects": ["pbr"], "size": [128, 128], "samples": 1,
+                         "background": [0, 0, 0],
+                         "camera": {"eye": [35.0, 10.0, 0.0], "target": [0.0, 0.0, 0.0], "far": 1000.0},
+                         "light": {"intensity": 0.0, "ambient": [0, 0, 0]},
+                         "material": {"base_color": [1.0, 1.0, 1.0], "metallic": 0.0, "roughness": 0.8}})
+    res = renderer.render(s)
+    inside, p, n, v = shaded_hits(mesh, res.sidecar)
+    (light,) = mesh.lights
+    d = np.asarray(light["position"]) - p
+    dist = np.linalg.norm(d, axis=1)
+    to_light = d / dist[:, None]
+    falloff = np.clip(1 - (dist / 40.0) ** 4, 0, 1) / dist**2
+    n_l = np.clip(np.sum(n * to_light, axis=1), 0, None)
+    want = appendix_b(n, v, to_light, np.ones(3), 0.0, 0.8) * 2000.0 * (falloff * n_l)[:, None]
+    got = res.image[inside][:, :3]
+    beyond = dist > 40.0
+    assert beyond.sum() > 200 and (n_l[~beyond] > 0.1).sum() > 200
+    assert np.abs(got[beyond]).max() < 2e-3
+    assert np.all(np.abs(got - want) <= 0.01 * want + 2e-3)
