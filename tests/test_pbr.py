@@ -411,6 +411,13 @@ def _lit_sphere(tmp_path: Path) -> tuple[Path, list[dict]]:
     return path, lights
 
 
+def _lit_scene(path: Path, eye: list[float], material: dict):
+    """The lit sphere's file in pbr alone (its own lights only), 128x128, looked at from `eye`."""
+    return scene_from_dict({"mesh": str(path), "effects": ["pbr"], "size": [128, 128], "samples": 1,
+                            "background": [0, 0, 0], "camera": {"eye": eye, "target": [0.0, 0.0, 0.0], "far": 1000.0},
+                            "light": {"intensity": 0.0, "ambient": [0, 0, 0]}, "material": material})
+
+
 def test_a_files_punctual_lights_are_drawn_as_gltf_defines_them(renderer, tmp_path):
     """KHR_lights_punctual: a point light (candela over d^2, in world units whatever the model's scale, with
     the range window), a spot (its smooth cone) and a directional light (lux) on the sphere scaled 10x:
@@ -419,11 +426,7 @@ def test_a_files_punctual_lights_are_drawn_as_gltf_defines_them(renderer, tmp_pa
     path, lights = _lit_sphere(tmp_path)
     mesh = read_mesh(path)
     assert [x["type"] for x in mesh.lights] == ["point", "spot", "directional"]
-    s = scene_from_dict({"mesh": str(path), "effects": ["pbr"], "size": [128, 128], "samples": 1,
-                         "background": [0, 0, 0],
-                         "camera": {"eye": [0.0, 0.0, 35.0], "target": [0.0, 0.0, 0.0], "far": 1000.0},
-                         "light": {"intensity": 0.0, "ambient": [0, 0, 0]},
-                         "material": {"base_color": [0.9, 0.7, 0.5], "metallic": 0.3, "roughness": 0.45}})
+    s = _lit_scene(path, [0.0, 0.0, 35.0], {"base_color": [0.9, 0.7, 0.5], "metallic": 0.3, "roughness": 0.45})
     res = renderer.render(s)
     inside, p, n, v = shaded_hits(mesh, res.sidecar)
     from vkd20.colour import srgb_decode
@@ -656,11 +659,7 @@ def test_a_point_lights_range_ends_its_light_where_glTF_says(renderer, tmp_path)
     g.scenes[0].nodes = g.scenes[0].nodes[:2]
     g.save(str(path))
     mesh = read_mesh(path)
-    s = scene_from_dict({"mesh": str(path), "effects": ["pbr"], "size": [128, 128], "samples": 1,
-                         "background": [0, 0, 0],
-                         "camera": {"eye": [35.0, 10.0, 0.0], "target": [0.0, 0.0, 0.0], "far": 1000.0},
-                         "light": {"intensity": 0.0, "ambient": [0, 0, 0]},
-                         "material": {"base_color": [1.0, 1.0, 1.0], "metallic": 0.0, "roughness": 0.8}})
+    s = _lit_scene(path, [35.0, 10.0, 0.0], {"base_color": [1.0, 1.0, 1.0], "metallic": 0.0, "roughness": 0.8})
     res = renderer.render(s)
     inside, p, n, v = shaded_hits(mesh, res.sidecar)
     (light,) = mesh.lights

@@ -76,7 +76,6 @@ class _Worker:
     jobs: collections.deque = field(default_factory=collections.deque)   # (job, key, attempt, sent_at) sent
     ready: bool = False               # its Renderer made (the start-up is not a job's time)
     model: str | None = None          # the model of its last job (JobQueue)
-    started: float = field(default_factory=time.perf_counter)
 
 
 class LocalPool:
@@ -89,9 +88,6 @@ class LocalPool:
         self._live: list[_Worker] = []
         self.replaced = 0
         self.start_failures = 0
-
-    def pids(self) -> list[int]:
-        return [w.process.pid for w in self._live if w.process.pid is not None]
 
     def _start(self) -> _Worker:
         from vkd20.batch.worker import serve
@@ -124,12 +120,7 @@ class LocalPool:
                     if not w.ready:
                         self._starting(w, ready, pending)
                         continue
-                    record = None
-                    if w.conn in ready:
-                        try:
-                            record = w.conn.recv()
-                        except (EOFError, OSError):
-                            record = None
+                    record = _receive(w, ready)
                     if record is not None:
                         job, key, attempt, sent = w.jobs.popleft()
                         record.update(attempts=attempt, round_trip_s=time.perf_counter() - sent)
@@ -158,12 +149,7 @@ class LocalPool:
         error, raised), or its death before either (replaced, up to MAX_START_FAILURES times in all)."""
         from vkd20.errors import RenderError, UserError
 
-        message = None
-        if w.conn in ready:
-            try:
-                message = w.conn.recv()
-            except (EOFError, OSError):
-                message = None
+        message = _receive(w, ready)
         if message == "ready":
             w.ready = True
             return
@@ -225,6 +211,16 @@ class LocalPool:
             w.jobs.clear()
             w.conn.close()
         self._live.clear()
+
+
+def _receive(w: _Worker, ready: list):
+    """What the worker sent, if its pipe is among the ready ones; None if not, or if it closed (its death)."""
+    if w.conn not in ready:
+        return None
+    try:
+        return w.conn.recv()
+    except (EOFError, OSError):
+        return None
 
 
 def remove_temporaries(out_dir, name: str, pid: int | None) -> None:
