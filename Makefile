@@ -33,11 +33,11 @@ render: $(STAMP) spv-if-stale  ## the default scene -> d20.png
 
 test: $(STAMP)  ## the committed SPIR-V must be current (no silent rebuild): `make spv` if this fails
 	$(PY) -m vkd20.frame.spirv --check
-	$(PY) -m ruff check vkd20 tests tools
+	$(PY) -m ruff check vkd20 tests tools examples
 	$(PY) -m pytest -q
 
 lint: $(STAMP)
-	$(PY) -m ruff check vkd20 tests tools
+	$(PY) -m ruff check vkd20 tests tools examples
 
 fuzz: $(STAMP) spv-if-stale  ## the loaders' long fuzz run: 2000 mutated glTF, GLB and OBJ files through `vkd20 render` (about 5 min); tally in fuzz-report.tsv
 	VKD20_FUZZ_EXAMPLES=$${VKD20_FUZZ_EXAMPLES:-2000} VKD20_FUZZ_REPORT=fuzz-report.tsv $(PY) -m pytest -q -p no:cacheprovider tests/test_fuzz.py

@@ -23,7 +23,8 @@ def test_generated_docs_match_their_templates_and_csvs(path, text):
 def test_every_template_number_names_its_csv_row():
     from vkd20.report.docs import KEYS
 
-    names = "|".join([*KEYS, "table", "rows", "code"])     # code: a number the code decides (docs.code_facts)
+    # code: a number the code decides (docs.code_facts); port: the hand-written port's lines (report/port.py)
+    names = "|".join([*KEYS, "table", "rows", "code", "port"])
     for t in (DOCS / "src").glob("*.md"):
         for m in re.finditer(r"\{\{(.+?)\}\}", t.read_text(), re.DOTALL):
             assert re.search(rf"\b({names})\b", m.group(1)), m.group(0)

@@ -100,7 +100,8 @@ def test_sdist_carries_what_the_tests_need(tmp_path):
     (sdist,) = tmp_path.glob("vkd20-*.tar.gz")
     names = {n.split("/", 1)[1] for n in tarfile.open(sdist).getnames() if "/" in n}
     for want in ("tests/conftest.py", "tests/oracle.py", "tests/__init__.py", "data/scenes/full.toml",
-                 "shaders/spv/manifest.json", "Makefile", "LICENSE", "pyproject.toml"):
+                 "shaders/spv/manifest.json", "Makefile", "LICENSE", "pyproject.toml", "examples/port/lab3_1_vk.py",
+                 "examples/port/d20.obj", "examples/port/shaders/lab3_4.tese"):
         assert want in names, want
     assert any(n.startswith("tests/golden/") and n.endswith(".png") for n in names)
 

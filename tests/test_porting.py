@@ -44,11 +44,24 @@ def test_every_gl_call_of_the_lab_has_a_row_with_its_vulkan_counterpart_and_a_vk
     assert good, f"no table row of porting.md maps {call} to Vulkan and a vkd20 file"
 
 
-def test_the_map_and_the_3_1_table_come_within_the_first_80_lines():
-    head = PORTING.splitlines()[:80]
-    assert any(line.startswith("## The map") for line in head)
-    at = next(i for i, line in enumerate(head) if line.startswith("### 3.1"))
-    assert any("glTexImage2D" in line for line in head[at:]), "the 3.1 table does not start within 80 lines"
+def test_the_port_s_first_3_1_step_comes_within_the_first_60_lines_and_the_map_later():
+    """Issue 52: the page leads with the path from a blank file (the numbered 3.1 checklist, each step linked to
+    its lines in both programs), the production renderer's map after it."""
+    lines = PORTING.splitlines()
+    first = next(i for i, line in enumerate(lines) if line.startswith("| 1 |"))
+    assert first < 60, f"the checklist's step 1 is at line {first + 1}"
+    row = lines[first]
+    assert "lab3_1_gl.py#L" in row and "lab3_1_vk.py#L" in row and "::" in row
+    assert first < next(i for i, line in enumerate(lines) if line.startswith("## The map"))
+
+
+def test_the_checklist_links_land_on_their_steps():
+    """Each of the checklist's line links opens on its step's header in the program it names."""
+    links = re.findall(r"\]\(\.\./examples/port/(lab3_1_\w+\.py)#L(\d+)-L(\d+)\)", PORTING)
+    assert len(links) >= 20
+    for program, a, b in links:
+        text = (ROOT / "examples" / "port" / program).read_text().splitlines()
+        assert text[int(a) - 1].startswith("# ---- ") and int(b) <= len(text), (program, a)
 
 
 # (the lab's line, as a whole shader around it) -> the error glslangValidator prints for it
@@ -166,7 +179,7 @@ def test_the_frame_sync_figure_is_what_a_frame_records(monkeypatch):
     from vkd20.report.diagrams import FRAME_SYNC
     from vkd20.scene.schema import load_scene, with_overrides
 
-    recorded, passes = [], []
+    recorded, passes, begins = [], [], []
     barrier, create_pass = vk.vkCmdPipelineBarrier, vk.vkCreateRenderPass
 
     def record_barrier(cb, src, dst, flags, nm, mem, nb, bufs, ni, imgs):
@@ -179,6 +192,10 @@ def test_the_frame_sync_figure_is_what_a_frame_records(monkeypatch):
     def record_pass(device, info, alloc):
         attachments = [info.pAttachments[i] for i in range(info.attachmentCount)]
         deps = [info.pDependencies[i] for i in range(info.dependencyCount)]
+        sub = info.pSubpasses[0]
+        refs = [sub.pColorAttachments[0], sub.pDepthStencilAttachment]
+        begins.append(({(attachments[r.attachment].initialLayout, r.layout) for r in refs},
+                       any(d.srcSubpass == vk.VK_SUBPASS_EXTERNAL for d in deps)))
         passes.append(([a.finalLayout for a in attachments],
                        [(d.srcStageMask, d.srcAccessMask, d.dstStageMask, d.dstAccessMask) for d in deps]))
         return create_pass(device, info, alloc)
@@ -195,6 +212,10 @@ def test_the_frame_sync_figure_is_what_a_frame_records(monkeypatch):
     for b in FRAME_SYNC:
         want = (b.src[0] and _bits(vk, "PIPELINE_STAGE", b.src[0]), _bits(vk, "ACCESS", b.src[1]),
                 _bits(vk, "PIPELINE_STAGE", b.dst[0]), _bits(vk, "ACCESS", b.dst[1]))
+        if b.when == "render pass begins":       # initialLayout -> the subpass's, by the implicit dependency
+            want_layouts = (getattr(vk, f"VK_IMAGE_LAYOUT_{b.old}"), getattr(vk, f"VK_IMAGE_LAYOUT_{b.new}"))
+            assert any(want_layouts in layouts and not external for layouts, external in begins), b
+            continue
         if b.when == "render pass ends":
             assert any(getattr(vk, f"VK_IMAGE_LAYOUT_{b.new}") in finals and want in deps for finals, deps in passes)
             continue

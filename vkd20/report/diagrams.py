@@ -25,14 +25,13 @@ GLYPH = np.array([[-0.3, -0.5], [-0.3, 0.5], [0.3, 0.5], [None, None], [-0.3, 0.
 
 
 def screen_and_memory(ndc_y: np.ndarray, height: int, api: str) -> tuple[np.ndarray, np.ndarray]:
-    """(height above the screen's bottom edge, height above the bottom of the read-back array shown with its
-    row 0 at the top, as an image viewer shows it) of points at NDC y.
+    """(window y in the API's own convention, read-back row) of points at NDC y.
 
-    Both APIs put NDC y at (y + 1) / 2 * H from their window origin: GL's is the lower left (and
-    glReadPixels's row 0 is the bottom row), Vulkan's the upper left (the copied image's row 0 is the top)."""
+    Both APIs put NDC y at (y + 1) / 2 * H from their window origin: GL's is the lower left, so its window y
+    counts up, and glReadPixels's row 0 is the bottom row; Vulkan's is the upper left, so its y counts down,
+    and the copied image's row 0 is the top. Either way the row index is the window y."""
     y = (np.asarray(ndc_y, np.float64) + 1.0) / 2.0 * height
-    row = y                                      # each API's row index counts from its own origin
-    return (y if api == "gl" else height - y), height - row
+    return y, y
 
 
 @dataclass(frozen=True)
@@ -71,17 +70,18 @@ def coordinate_spaces(path: Path) -> Path:
     h = 8
     for row, route in zip(axes, PATHS, strict=True):
         ndc = _glyph_ndc(route.flip)
-        screen_y, memory_y = screen_and_memory(ndc[:, 1], h, route.api)
+        window_y, rows = screen_and_memory(ndc[:, 1], h, route.api)
         x_win = (ndc[:, 0] + 1.0) / 2.0 * h
         row[0].plot(ndc[:, 0], ndc[:, 1], lw=3)
         row[0].set(xlim=(-1, 1), ylim=(-1, 1), title=f"{route.name}: NDC (y up on the page)")
-        row[1].plot(x_win, screen_y, lw=3, color="C1")
-        origin = (0, 0) if route.api == "gl" else (0, h)
-        row[1].plot(*origin, "ko", ms=7)
-        row[1].set(xlim=(0, h), ylim=(0, h), title="window / framebuffer (origin: dot)")
-        # memory: row 0 drawn at the top of the panel, as an image viewer shows the array
-        row[2].plot(x_win, memory_y, lw=3, color="C2")
-        row[2].set(xlim=(0, h), ylim=(0, h), title="read-back rows (row 0 at the top)")
+        row[1].plot(x_win, window_y, lw=3, color="C1")
+        row[1].plot(0, 0, "ko", ms=7, clip_on=False)                     # the origin, where its ticks start
+        up = route.api == "gl"
+        row[1].set(xlim=(0, h), ylim=(0, h) if up else (h, 0),
+                   title=f"window / framebuffer: y {'up' if up else 'down'} from the dot")
+        # memory: row 0 drawn at the top of the panel, as an image viewer shows the array; the ticks count rows
+        row[2].plot(x_win, rows, lw=3, color="C2")
+        row[2].set(xlim=(0, h), ylim=(h, 0), title="read-back rows (row 0 at the top)")
         for ax in row:
             ax.set_aspect("equal")
             ax.tick_params(labelsize=6)
@@ -102,36 +102,66 @@ class Barrier:
     dst: tuple[str, str]
 
 
-# In the order a frame meets them; "upload, copied" is the portable path, "upload, in place" lavapipe's
-# (unified memory). The render pass's own transitions are in its attachment descriptions.
+# In the order a frame meets them. The upload takes one of two paths: "copied" is the portable one (a staging
+# buffer), "in place" lavapipe's (unified memory: a linear image written through a mapping). The render pass
+# makes its transitions itself, from each attachment's initialLayout to its subpass layout when it begins (with
+# no dependency from VK_SUBPASS_EXTERNAL, the implicit one: after nothing, before the attachment's use) and to
+# its finalLayout when it ends (after the colour writes, before the copy: its one explicit dependency).
 FRAME_SYNC = (
-    Barrier("upload, copied", "texture", "UNDEFINED", "TRANSFER_DST_OPTIMAL", ("TOP_OF_PIPE", "0"),
+    Barrier("upload, copied", "texture (staging copy)", "UNDEFINED", "TRANSFER_DST_OPTIMAL", ("TOP_OF_PIPE", "0"),
             ("TRANSFER", "TRANSFER_WRITE")),
-    Barrier("upload, copied", "texture", "TRANSFER_DST_OPTIMAL", "SHADER_READ_ONLY_OPTIMAL",
+    Barrier("upload, copied", "texture (staging copy)", "TRANSFER_DST_OPTIMAL", "SHADER_READ_ONLY_OPTIMAL",
             ("TRANSFER", "TRANSFER_WRITE"), ("ALL_GRAPHICS", "SHADER_READ")),
-    Barrier("upload, in place", "texture", "PREINITIALIZED", "SHADER_READ_ONLY_OPTIMAL", ("HOST", "HOST_WRITE"),
-            ("ALL_GRAPHICS", "SHADER_READ")),
+    Barrier("upload, in place", "texture (in place)", "PREINITIALIZED", "SHADER_READ_ONLY_OPTIMAL",
+            ("HOST", "HOST_WRITE"), ("ALL_GRAPHICS", "SHADER_READ")),
+    Barrier("render pass begins", "colour / resolve", "UNDEFINED", "COLOR_ATTACHMENT_OPTIMAL", ("TOP_OF_PIPE", "0"),
+            ("ALL_COMMANDS", "COLOR_ATTACHMENT_WRITE")),
+    Barrier("render pass begins", "depth", "UNDEFINED", "DEPTH_STENCIL_ATTACHMENT_OPTIMAL", ("TOP_OF_PIPE", "0"),
+            ("ALL_COMMANDS", "DEPTH_STENCIL_ATTACHMENT_WRITE")),
     Barrier("render pass ends", "colour / resolve", "COLOR_ATTACHMENT_OPTIMAL", "TRANSFER_SRC_OPTIMAL",
             ("COLOR_ATTACHMENT_OUTPUT", "COLOR_ATTACHMENT_WRITE"), ("TRANSFER", "TRANSFER_READ")),
     Barrier("readback", "readback buffer", None, None, ("TRANSFER", "TRANSFER_WRITE"), ("HOST", "HOST_READ")),
 )
 
 
+def _columns() -> list[float]:
+    """Each barrier's x: the copied upload's two steps side by side, the in-place one between them on its own
+    lane (the other path, not a later step), and the render pass's transitions of one moment in one column."""
+    xs, x, last = [], -1.0, None
+    for b in FRAME_SYNC:
+        if b.when == "upload, in place":
+            xs.append(0.5)
+            continue
+        if b.when != last or b.when == "upload, copied":
+            x += 1.0
+        xs.append(x)
+        last = b.when
+    return xs
+
+
 def frame_sync(path: Path) -> Path:
     from vkd20.studies.plots import grid, save_figure
 
-    fig, ((ax,),) = grid(10.0, 3.6, 1, 1)
-    objects = list(dict.fromkeys(b.obj for b in FRAME_SYNC))
-    for i, b in enumerate(FRAME_SYNC):
+    fig, ((ax,),) = grid(12.5, 4.8, 1, 1)
+    objects = list(dict.fromkeys(b.obj for b in FRAME_SYNC))[::-1]     # the upload's lanes at the top
+    xs = _columns()
+    for b, x in zip(FRAME_SYNC, xs, strict=True):
         y = objects.index(b.obj)
-        ax.annotate("", xy=(i + 0.85, y), xytext=(i + 0.15, y),
+        ax.annotate("", xy=(x + 0.85, y), xytext=(x + 0.15, y),
                     arrowprops={"arrowstyle": "->", "lw": 2, "color": f"C{y}"})
-        ax.text(i + 0.5, y + 0.12, f"{b.old}\n→ {b.new}" if b.old else "(a buffer: no layout)",
+        ax.text(x + 0.5, y + 0.12, f"{b.old}\n→ {b.new}" if b.old else "(a buffer: no layout)",
                 ha="center", va="bottom", fontsize=6)
-        ax.text(i + 0.5, y - 0.3, f"after {b.src[0]}/{b.src[1]}\nbefore {b.dst[0]}/{b.dst[1]}", ha="center",
-                fontsize=6, color="0.3")
-        ax.text(i + 0.5, len(objects) - 0.35, b.when, ha="center", fontsize=7, weight="bold")
-    ax.set(xlim=(0, len(FRAME_SYNC)), ylim=(-0.7, len(objects) - 0.1), yticks=range(len(objects)),
+        implicit = "\n(the implicit dependency)" if b.when == "render pass begins" else ""
+        label = f"after {b.src[0]}/{b.src[1]}\nbefore {b.dst[0]}/{b.dst[1]}{implicit}"
+        ax.text(x + 0.5, y - 0.4 if implicit else y - 0.3, label, ha="center", fontsize=6, color="0.3")
+    heads = {"upload: copied, or in place": 1.0, "render pass begins": xs[3] + 0.5, "render pass ends": xs[5] + 0.5,
+             "readback": xs[6] + 0.5}
+    for text, x in heads.items():
+        ax.text(x, len(objects) - 0.35, text, ha="center", fontsize=7, weight="bold")
+    ax.axhline(len(objects) - 1.5, xmax=2.0 / (xs[-1] + 1), color="0.7", lw=0.8, ls="--")   # between the paths
+    ax.text(0.05, len(objects) - 1.5, "or", va="center", fontsize=7, style="italic", color="0.4",
+            backgroundcolor="white")
+    ax.set(xlim=(0, xs[-1] + 1), ylim=(-0.7, len(objects) - 0.1), yticks=range(len(objects)),
            yticklabels=objects, xticks=[])
     ax.tick_params(labelsize=7)
     ax.set_title("one frame's layout changes and barriers (then the fence, then the host reads)", fontsize=8)

@@ -9,7 +9,8 @@ In an expression each CSV is a table named after its file (`accuracy`, `relief`,
 `accuracy["inner 16"]` is the row whose key columns read "inner 16" (see KEYS), and `.gpu_ms_median` its
 value, as a number where it is one. `table("relief", where={"camera": "default"})` writes a markdown table,
 `rows("accuracy")` gives every row (a `where` value that is a tuple matches any of its values); `code` holds
-numbers the code decides (code_facts).
+numbers the code decides (code_facts); `port` the hand-written port's line ranges, diffs and
+lengths (vkd20/report/port.py).
 
     python -m vkd20.report.docs            # write docs/*.md from docs/src/*.md
     python -m vkd20.report.docs --check    # exit 1 if any generated doc is out of date
@@ -108,8 +109,11 @@ def namespace(bench: Path) -> dict:
             got.setdefault(tuple(getattr(r, c) for c in by), {})[getattr(r, column)] = r
         return [(k, v[a], v[b]) for k, v in got.items() if a in v and b in v]
 
-    return {**tables, "code": code_facts(), "table": table, "rows": rows, "distinct": distinct, "paired": paired,
-            "min": min, "max": max, "len": len, "sum": sum, "sorted": sorted, "str": str, "abs": abs, "round": round}
+    from vkd20.report import port
+
+    return {**tables, "code": code_facts(), "port": port.facts(), "table": table, "rows": rows, "distinct": distinct,
+            "paired": paired, "min": min, "max": max, "len": len, "sum": sum, "sorted": sorted, "str": str, "abs": abs,
+            "round": round}
 
 
 def render(text: str, bench: Path, source: str = "template") -> str:

@@ -1,0 +1,49 @@
+#version 450
+// Lab 3.2, fragment stage: lab 3.1's textured Blinn-Phong die, mixed with a mirror reflection of the room
+// from a cube map: r * (colour from the environment map) + (1 - r) * (colour from Lab 2).
+#ifdef VULKAN
+#define UNIFORM
+layout(std140, set = 0, binding = 0) uniform Frame {
+#else
+#define UNIFORM uniform
+#endif
+    UNIFORM mat4 model;
+    UNIFORM mat4 view;
+    UNIFORM mat4 proj;
+    UNIFORM mat4 normal_matrix;
+    UNIFORM vec4 eye;
+    UNIFORM vec4 light_pos;
+    UNIFORM vec4 light_color;
+    UNIFORM vec4 ambient;
+    UNIFORM vec4 base_color;
+    UNIFORM vec4 material;        // x specular, y shininess, z reflectivity r
+#ifdef VULKAN
+};
+// "Texture unit 0" becomes binding 1 of set 0: a combined image sampler (the image and its VkSampler).
+layout(set = 0, binding = 1) uniform sampler2D tex_sampler;
+layout(set = 0, binding = 2) uniform samplerCube env_sampler;   // one image of six layers, a cube view
+#else
+uniform sampler2D tex_sampler;          // its texture unit set by glUniform1i
+uniform samplerCube env_sampler;        // GL_TEXTURE_CUBE_MAP on texture unit 1
+#endif
+
+layout(location = 0) in vec3 fWorldPos;
+layout(location = 1) in vec3 fNormal;
+layout(location = 2) in vec2 fTexCoord;
+layout(location = 0) out vec4 outColor;
+
+void main() {
+    vec4 tex = texture(tex_sampler, fTexCoord);   // an sRGB image: the sampler returns linear light
+    vec3 albedo = base_color.rgb * tex.rgb;
+    vec3 n = normalize(fNormal);
+    vec3 v = normalize(eye.xyz - fWorldPos);
+    vec3 l = normalize(light_pos.xyz - fWorldPos);
+    vec3 h = normalize(l + v);
+    float ndl = max(dot(n, l), 0.0);
+    float spec = ndl > 0.0 ? material.x * pow(max(dot(n, h), 0.0), material.y) : 0.0;
+    vec3 color = ambient.rgb * albedo + light_color.rgb * (albedo * ndl + spec);
+    // The view ray reflected about the normal, in world space: the room stays put as the camera moves.
+    vec3 r = reflect(-v, n);
+    color = mix(color, texture(env_sampler, r).rgb, material.z);
+    outColor = vec4(color, 1.0);
+}
