@@ -1,62 +1,12 @@
-"""Analytic references in numpy: ray casting triangle meshes through the sidecar's matrices."""
+"""Analytic references in numpy: ray casting triangle meshes through the sidecar's matrices (pixel_rays, raycast and
+interior live in vkd20/studies/light_reference.py, whose reference renderer casts the same rays), projections,
+polygons, sRGB and the cube-face table."""
 
 from __future__ import annotations
 
 import numpy as np
 
-
-def pixel_rays(sidecar: dict) -> tuple[np.ndarray, np.ndarray]:
-    """World-space origin (the eye) and unit direction of the ray through every pixel centre (H, W, 3)."""
-    w, h = sidecar["size"]
-    m = sidecar["matrices"]
-    pv = np.array(m["projection"]) @ np.array(m["view"]) @ np.array(m["model"])
-    inv = np.linalg.inv(pv)
-    xs = (np.arange(w) + 0.5) / w * 2 - 1
-    ys = (np.arange(h) + 0.5) / h * 2 - 1        # Vulkan NDC: y down, row 0 at the top
-    X, Y = np.meshgrid(xs, ys)
-    p = np.stack([X, Y, np.full_like(X, 0.5), np.ones_like(X)], axis=-1) @ inv.T
-    p = p[..., :3] / p[..., 3:4]     # depth 0.5: in front of the eye with standard or reversed depth, finite or not
-    eye = np.linalg.inv(np.array(m["view"]) @ np.array(m["model"]))[:3, 3]
-    d = p - eye
-    return np.broadcast_to(eye, p.shape).copy(), d / np.linalg.norm(d, axis=-1, keepdims=True)
-
-
-def raycast(positions: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> dict[str, np.ndarray]:
-    """Nearest front-or-back hit of each ray with triangles (3F, 3): face id (-1 = miss), t, barycentrics."""
-    tri = positions.reshape(-1, 3, 3)
-    shape = origin.shape[:-1]
-    o = origin.reshape(-1, 3)
-    d = direction.reshape(-1, 3)
-    best_t = np.full(len(o), np.inf)
-    face = np.full(len(o), -1)
-    bary = np.zeros((len(o), 3))
-    for f, (a, b, c) in enumerate(tri):       # Moller-Trumbore
-        e1, e2 = b - a, c - a
-        pvec = np.cross(d, e2)
-        det = pvec @ e1
-        ok = np.abs(det) > 1e-12
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        tvec = o - a
-        u = np.sum(tvec * pvec, axis=1) * inv
-        qvec = np.cross(tvec, e1)
-        v = np.sum(d * qvec, axis=1) * inv
-        t = (qvec @ e2) * inv
-        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < best_t)
-        best_t = np.where(hit, t, best_t)
-        face = np.where(hit, f, face)
-        bary[hit] = np.stack([1 - u - v, u, v], axis=1)[hit]
-    return {"face": face.reshape(shape), "t": best_t.reshape(shape), "bary": bary.reshape(shape + (3,))}
-
-
-def interior(face: np.ndarray, radius: int = 1) -> np.ndarray:
-    """Pixels whose (2r+1)^2 neighbourhood all hit the same face (away from edges and silhouettes)."""
-    ok = face >= 0
-    h, w = face.shape
-    pad = np.pad(face, radius, constant_values=-2)
-    for dy in range(-radius, radius + 1):
-        for dx in range(-radius, radius + 1):
-            ok &= pad[radius + dy:radius + dy + h, radius + dx:radius + dx + w] == face
-    return ok
+from vkd20.studies.light_reference import interior, pixel_rays, raycast  # noqa: F401 - the tests' oracle
 
 
 def project(points: np.ndarray, sidecar: dict) -> np.ndarray:

@@ -68,6 +68,29 @@ def test_a_panoramas_cube_holds_the_function_it_was_made_of(tmp_path, suffix, st
     assert np.quantile(excess, 0.999) < 1 and excess.max() < 2, (np.quantile(excess, 0.999), excess.max())
 
 
+
+def _patterned(d: np.ndarray) -> np.ndarray:
+    """Bright at +Y (4.5), dim at -Y (0.5); a steep but continuous ramp across the panorama's seam (-X); and 24
+    stripes around the vertical axis."""
+    phi = np.arctan2(d[..., 2], d[..., 0])
+    ramp = 0.5 * np.tanh(20 * np.sin(phi)) * (1 - d[..., 1] ** 2)
+    stripes = 0.25 * np.sin(24 * phi) * (1 - d[..., 1] ** 2)
+    return np.repeat((2.5 + 2 * d[..., 1] + ramp + stripes)[..., None], 3, axis=-1)
+
+
+def test_a_panoramas_seam_poles_and_detail_survive_the_conversion(tmp_path):
+    """A ramp across the seam (u wraps there: clamped, the seam's column of texels reads one side twice), poles of
+    different radiance (v clamps there: unclamped, the top row reads the bottom one) and stripes 21 texels apart
+    (a panorama halved once more than it needs blurs them): every cube texel within 0.5% of the function."""
+    path = _write(tmp_path / "stripes.exr", _panorama(_patterned, 512))
+    from vkd20.textures.environment import linear_cube
+
+    cube = linear_cube([path])
+    want = np.stack([_patterned(d / np.linalg.norm(d, axis=-1, keepdims=True)) for d in
+                     (face_directions(f, 128) for f in range(6))])
+    rel = np.abs(cube - want) / want
+    assert rel.max() < 0.005, float(rel.max())
+
 def test_a_bright_spot_lands_on_the_face_the_spec_picks(tmp_path):
     """A sun of radiance 50 at direction (0.3, 0.2, 0.93) in a dark panorama: the cube's brightest texel is on
     +Z (layer 4: |z| largest), where the face table puts that direction, and radiance above 1 is kept."""
@@ -238,3 +261,16 @@ def test_a_data_view_is_never_tone_mapped(renderer, tmp_path):
     s = scene_from_dict(_die_in(env, view="normal", output={"tonemap": "aces"}))
     r = renderer.render(s, precision="8bit")
     assert "tonemap" not in r.sidecar
+
+
+def test_the_panorama_lookup_wraps_at_the_seam_and_clamps_at_the_poles():
+    """The bilinear lookup's two edges, at their texel-centre offsets: at u = 0 (the seam) halfway between the first
+    and the last column, which are neighbours on the sphere; at v = 0 and 1 (the poles) the edge row alone, never
+    the opposite pole's row."""
+    img = np.full((8, 16, 3), 0.5, np.float32)
+    img[:, 0], img[:, -1] = 0.0, 1.0
+    img[0, 1:-1], img[-1, 1:-1] = 4.0, 2.0
+    u = np.array([0.0, 1.0, 0.5 / 16, 15.5 / 16, 0.5, 0.5])
+    v = np.array([0.5, 0.5, 0.5, 0.5, 0.0, 1.0])
+    got = hdr.sample_equirect(img, u, v)[:, 0]
+    np.testing.assert_allclose(got, [0.5, 0.5, 0.0, 1.0, 4.0, 2.0], atol=1e-6)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.oracle import interior, pixel_rays, raycast
+from tests.oracle import pixel_rays
 from vkd20.errors import UserError
 from vkd20.model.loaders import read_mesh
 from vkd20.scene.schema import scene_from_dict
@@ -30,16 +30,11 @@ def sphere(tmp_path_factory) -> Path:
 
 def shaded_hits(mesh, side: dict) -> tuple:
     """A numpy ray cast of mesh's triangles through every pixel of the sidecar's camera: which pixels to
-    compare (off the rim: a sample at the centre may fall either side), their hit points, unit normals
-    interpolated as the rasteriser does, and view directions."""
-    origin, direction = pixel_rays(side)
-    hit = raycast(mesh.world_positions(), origin, direction)
-    inside = interior(np.where(hit["face"] >= 0, 0, -1), 1)
-    normals = mesh.normals.reshape(-1, 3, 3)[hit["face"][inside]]
-    n = np.einsum("nk,nkc->nc", hit["bary"][inside], normals)
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    p = origin[inside] + direction[inside] * hit["t"][inside][:, None]
-    return inside, p, n, -direction[inside]
+    compare (off the rim), their hit points, unit normals interpolated as the rasteriser does, and view
+    directions (vkd20/studies/light_reference.py::surface_points)."""
+    from vkd20.studies.light_reference import surface_points
+
+    return surface_points(mesh, side)
 
 
 @pytest.fixture(scope="module")

@@ -33,7 +33,8 @@ KEYS = {"accuracy": ("knob", "setting"), "relief": ("camera", "technique"), "sea
         "turntable": ("preset",), "turntable_processes": ("case",), "models": ("case",), "meshrelief": ("case",),
         "pixelrelief": ("camera", "size", "config"), "pbr": ("shading",), "pbr_tables": ("table", "setting"),
         "pbr_furnace": ("metallic", "roughness"),
-        "processes": ("process", "api", "disk_cache"), "batch": ("case",), "batch_memory": ("jobs",)}
+        "processes": ("process", "api", "disk_cache"), "batch": ("case",), "batch_memory": ("jobs",),
+        "light": ("knob", "setting"), "light_tonemap": ("tonemap",), "light_reference": ("samples",)}
 _PLACEHOLDER = re.compile(r"\{\{(.+?)\}\}", re.DOTALL)
 _SPEC = re.compile(r"^\s*[<>=^]?[+\- ]?#?0?\d*[,_]?(\.\d+)?[bcdeEfFgGnosxX%]?\s*$")
 

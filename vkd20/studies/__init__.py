@@ -12,7 +12,8 @@ from types import ModuleType
 
 # In the order `--study all` runs them.
 STUDIES = ("accuracy", "relief", "effects", "draws", "memory", "mesh", "convergence", "overhead", "search", "gl",
-           "profile", "hybrid", "turntable", "models", "meshrelief", "pixelrelief", "pushconstants", "pbr", "batch")
+           "profile", "hybrid", "turntable", "models", "meshrelief", "pixelrelief", "pushconstants", "pbr", "light",
+           "batch")
 KNOBS = ("relief", "levels", "subdivide", "pps", "normals", "normal_step", "inner", "outer", "spacing", "sampling",
          "msaa", "filtering", "resolution", "grid-tess", "grid-aa")
 DEFAULT_LEVELS = (1, 2, 4, 8, 16, 24, 32, 48, 64)

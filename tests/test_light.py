@@ -1,0 +1,138 @@
+"""Issue 51: glTF's light against the truth. The reference (vkd20/studies/light.py: Appendix B's BRDF integrated
+over an analytic environment by Monte Carlo, written from the specification, not from the shaders) is shown right
+on its own first (a white furnace, a mirror, its convergence), then vkd20's frame of a sphere in environments that
+see direction is compared with it, per 6 x 6 block of pixels (the block means leave the reference's own error
+below 1% of the radiance), within bounds measured and stated here."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.test_pbr import _scene, shaded_hits
+from vkd20.colour import srgb_decode
+from vkd20.studies import light as study
+from vkd20.studies import light_reference as light
+from vkd20.studies.light import ENVIRONMENTS, block_means
+
+SIZE, SAMPLES = 48, 384
+
+
+def _white(d: np.ndarray) -> np.ndarray:
+    return np.ones_like(d)
+
+
+def _views(count: int, seed: int = 0, min_n_dot_v: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Random unit normals and view directions in front of them."""
+    rng = np.random.default_rng(seed)
+    n = rng.normal(size=(count, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    v = rng.normal(size=(count, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    v[np.sum(n * v, axis=1) < 0] *= -1
+    keep = np.sum(n * v, axis=1) > min_n_dot_v
+    return n[keep], v[keep]
+
+
+# ---- the reference on its own ------------------------------------------------------------------------------
+@pytest.mark.parametrize("roughness", [0.2, 0.6, 1.0])
+def test_the_reference_keeps_a_white_furnace_white(roughness):
+    """A white metal in a uniform environment of radiance 1: single scattering keeps only the lobe's directional
+    albedo (0.29 to 0.48 at roughness 1); with the multiple-scattering lobe all of it comes back."""
+    n, v = _views(60)
+    single, err = light.environment_light(n, v, np.ones(3), 1.0, roughness, _white, 1024)
+    multiple, _ = light.environment_light(n, v, np.ones(3), 1.0, roughness, _white, 1024, multiple=True)
+    assert np.isfinite(single).all() and np.all(single <= 1 + 4 * err + 1e-9)
+    assert abs(float(multiple.mean()) - 1) < 0.015 and np.abs(multiple - 1).max() < 0.06
+    if roughness == 1.0:
+        assert single.mean() < 0.6
+
+
+def test_a_mirror_reflects_the_environment_exactly():
+    """A white metal at roughness 0.02 under the sky: L(reflect(-v, n)), Fresnel 1, within 0.5%."""
+    n, v = _views(200, seed=3, min_n_dot_v=0.2)
+    sky = ENVIRONMENTS["sky"]
+    got, _ = light.environment_light(n, v, np.ones(3), 1.0, 0.02, sky, 256)
+    r = 2 * np.sum(n * v, axis=1, keepdims=True) * n - v
+    np.testing.assert_allclose(got, sky(r), rtol=5e-3, atol=1e-3)
+
+
+def test_the_reference_converges_at_its_stated_rate():
+    """A rough coloured dielectric under the lobe: the error against a 4096-sample run halves with every 4x the
+    samples, and stays within four of its own stated standard errors (95% of the values: the lobe makes
+    the cosine-sampled estimate heavy-tailed at 64 samples)."""
+    n, v = _views(80, seed=5)
+    args = (np.array([0.6, 0.3, 0.1]), 0.0, 0.7, ENVIRONMENTS["lobe"])
+    truth, _ = light.environment_light(n, v, *args, samples=4096, seed=99)
+    rms = []
+    for samples in (64, 256, 1024):
+        got, err = light.environment_light(n, v, *args, samples=samples, seed=samples)
+        assert (np.abs(got - truth) <= 4 * err + 1e-4).mean() > 0.95      # heavy-tailed at 64: the lobe
+        rms.append(float(np.sqrt(np.mean((got - truth) ** 2))))
+    assert 0.3 < rms[1] / rms[0] < 0.7 and 0.3 < rms[2] / rms[1] < 0.75, rms
+
+
+def test_the_prefiltered_cube_s_level_0_is_the_mirror_at_its_size():
+    """Roughness 0 reads level 0: the environment itself, each texel the mean of the 2 x 2 source texels it covers
+    (a level taken from the wrong mip of the source would blur or alias the mirror)."""
+    from vkd20.textures.ibl import prefiltered
+
+    faces = np.random.default_rng(4).uniform(0, 4, (6, 32, 32, 3))
+    level0 = prefiltered(faces, size=16, samples=4)[0]
+    np.testing.assert_allclose(level0, faces.reshape(6, 16, 2, 16, 2, 3).mean(axis=(2, 4)), atol=1e-9)
+
+
+# ---- vkd20 against the reference ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def environments(tmp_path_factory) -> dict[str, Path]:
+    pytest.importorskip("OpenImageIO")
+    from vkd20.assets import hdr
+
+    folder = tmp_path_factory.mktemp("light")
+    return {name: hdr.write_panorama(folder / f"{name}.exr", f(hdr.panorama_directions(512)))
+            for name, f in ENVIRONMENTS.items()}
+
+
+# bench --study light's five materials (vkd20/studies/light.py::CASES) and the blocks' median and largest relative
+# error allowed for each, about 1.3x what this machine measures (0.012/0.067, 0.013/0.056, 0.011/0.113,
+# 0.038/0.154, 0.146/0.271). The last is the split sum's own cost: a rough metal under one bright lobe, whose real
+# lobe leans off the mirror direction towards the normal (the prefiltered cube assumes n = v = r).
+BOUNDS = [(0.02, 0.10), (0.02, 0.08), (0.02, 0.15), (0.05, 0.20), (0.18, 0.32)]
+CASES = [(*case, *bound) for case, bound in zip(study.CASES, BOUNDS, strict=True)]
+
+
+@pytest.mark.parametrize("env, metallic, roughness, base, median, worst", CASES,
+                         ids=[f"{c[0]}-m{c[1]:g}-r{c[2]:g}" for c in CASES])
+def test_vkd20_s_environment_light_is_the_reference_s(renderer, sphere_mesh, environments, env, metallic, roughness,
+                                                       base, median, worst):
+    from vkd20.scene.schema import scene_from_dict
+
+    mesh, path = sphere_mesh
+    scene = scene_from_dict(_scene(path, size=[SIZE, SIZE], light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]},
+                                   material={"base_color": list(base), "metallic": metallic, "roughness": roughness},
+                                   ibl={"environment": str(environments[env])}))
+    res = renderer.render(scene)
+    inside, _, n, v = shaded_hits(mesh, res.sidecar)
+    want, err = light.environment_light(n, v, srgb_decode(np.array(base)), metallic, roughness, ENVIRONMENTS[env],
+                                        SAMPLES, multiple=True)
+    got = res.image[inside][:, :3]
+    assert np.isfinite(res.image).all() and inside.sum() > 1000
+    g, w = block_means(got, inside), block_means(want, inside)
+    # the reference's own error: a block mean's standard error, about sqrt(mean se^2 / BLOCK^2)
+    assert np.median(np.sqrt(block_means(err ** 2, inside)) / study.BLOCK / (w + 0.02)) < 0.01
+    rel = np.abs(g - w) / (w + 0.02)
+    assert np.median(rel) <= median and rel.max() <= worst, (float(np.median(rel)), float(rel.max()))
+
+
+@pytest.fixture(scope="module")
+def sphere_mesh(tmp_path_factory):
+    from vkd20.assets import samples
+    from vkd20.model.loaders import read_mesh
+    from vkd20.model.normals import shading_normals
+    from vkd20.model.obj import write_obj
+
+    path = tmp_path_factory.mktemp("light-sphere") / "sphere.obj"
+    write_obj(samples.sphere(20, 40), path, normals=False)
+    return shading_normals(read_mesh(path), "smooth", 30.0), path

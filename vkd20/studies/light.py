@@ -1,0 +1,188 @@
+"""`bench --study light`: the model path's light knobs against the converged reference (issue 51).
+
+The scenes are tests/test_light.py's: a smooth UV sphere (1 600 triangles) at the centre of an analytic HDR
+environment, written as a 512 x 256 panorama (a bright lobe off every axis over a dim sky; a coloured sky over a
+dark ground), in five materials from a shiny metal to a rough dielectric, pbr + ibl and no other light. The
+reference is vkd20/studies/light_reference.py: Appendix B's BRDF integrated over the analytic environment by Monte
+Carlo, with the multiple-scattering lobe, per pixel of a numpy ray cast of the same triangles; its own standard
+error is reported with it.
+
+- `light.csv`, the prefiltered cube's knobs (ibl.size, ibl.samples): the relative error of 6 x 6 blocks of pixels
+  against the reference (median and 95th percentile over every block of every scene, and the worst scene's median),
+  ꟻLIP of the 8-bit frame (interior pixels; the rest copied from vkd20's frame, so the rim adds nothing), what the
+  tables cost to build (the first image without the disk cache: the prefiltered cube and the harmonics of both
+  environments, numpy) and the frame's GPU time (median after warm-up); `front` marks the settings no other beats
+  on both error and build time.
+- `light-tonemap.csv`, the 8-bit frame's error through each output.tonemap (the reference tone-mapped alike): what
+  the tone mapping does to the error a PNG shows.
+- `light-reference.csv`: the reference's own convergence, the error of 64 to 1024 samples against 4096.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vkd20.studies import light_reference as ref
+from vkd20.studies.common import StudyRun, flip_error, markdown_table
+
+ENVIRONMENTS = {"lobe": ref.lobe(), "sky": ref.sky_ground(sky=(1.0, 0.9, 0.8), ground=(0.1, 0.2, 0.05))}
+# (environment, metallic, roughness, sRGB base colour): a shiny metal (the prefiltered cube's sharp end), a rough
+# dielectric (the harmonics' irradiance), a mid metal, and a rough metal under the sky and under the lobe
+CASES = [("lobe", 1.0, 0.15, (0.95, 0.9, 0.8)), ("lobe", 0.0, 0.9, (0.8, 0.5, 0.3)),
+         ("lobe", 1.0, 0.4, (0.9, 0.6, 0.3)), ("sky", 1.0, 0.8, (0.9, 0.9, 0.9)), ("lobe", 1.0, 0.8, (0.9, 0.9, 0.9))]
+SETTINGS = ((16, 32), (32, 32), (32, 96), (64, 32), (64, 96), (64, 256), (128, 96), (128, 256))
+DEFAULT = (64, 96)              # vkd20/effects/ibl.py's [ibl] size and samples
+BLOCK = 6
+COLUMNS = ["knob", "setting", "median_error", "p95_error", "worst_case_median", "flip", "build_s", "gpu_ms", "front"]
+TONEMAP_COLUMNS = ["tonemap", "flip", "median_error_8bit"]
+REFERENCE_COLUMNS = ["samples", "rms_error", "stated_stderr"]
+
+
+def block_means(values: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """Means of (N, C) per-pixel values over the BLOCK x BLOCK blocks of the image the N pixels (inside) fill at
+    least three quarters of: where the reference's own error averages away."""
+    ys, xs = np.nonzero(inside)
+    _, index = np.unique((ys // BLOCK) * 10_000 + xs // BLOCK, return_inverse=True)
+    count = np.bincount(index)
+    means = np.stack([np.bincount(index, values[:, c]) for c in range(values.shape[1])], axis=1) / count[:, None]
+    return means[count >= 0.75 * BLOCK * BLOCK]
+
+
+def _scene(mesh_path: Path, env: Path, size: int, metallic: float, roughness: float, base, ibl: dict, **keys):
+    from vkd20.scene.schema import scene_from_dict
+
+    return scene_from_dict({"mesh": str(mesh_path), "effects": ["pbr", "ibl"], "size": [size, size], "samples": 1,
+                            "background": [0, 0, 0], "normals": "smooth",
+                            "camera": {"eye": [0.0, 0.0, 3.5], "target": [0.0, 0.0, 0.0]},
+                            "light": {"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]},
+                            "material": {"base_color": list(base), "metallic": metallic, "roughness": roughness},
+                            "ibl": {"environment": str(env), **ibl}, **keys})
+
+
+def _setup(work: Path, size: int, samples: int, renderer):
+    """The sphere, the environments' panoramas, and each case's surface points and reference."""
+    from vkd20.assets import hdr
+    from vkd20.assets import samples as sample_meshes
+    from vkd20.colour import srgb_decode
+    from vkd20.model.loaders import read_mesh
+    from vkd20.model.normals import shading_normals
+    from vkd20.model.obj import write_obj
+
+    mesh_path = work / "sphere.obj"
+    write_obj(sample_meshes.sphere(20, 40), mesh_path, normals=False)
+    mesh = shading_normals(read_mesh(mesh_path), "smooth", 30.0)
+    envs = {k: hdr.write_panorama(work / f"{k}.exr", f(hdr.panorama_directions(512))) for k, f in ENVIRONMENTS.items()}
+    cases = []
+    for env, metallic, roughness, base in CASES:
+        side = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, {})).sidecar
+        inside, _, n, v = ref.surface_points(mesh, side)
+        want, err = ref.environment_light(n, v, srgb_decode(np.array(base)), metallic, roughness, ENVIRONMENTS[env],
+                                          samples, multiple=True)
+        cases.append((env, metallic, roughness, base, inside, want, err))
+    return mesh_path, envs, cases
+
+
+def _errors(res, inside, want) -> np.ndarray:
+    g, w = block_means(res.image[inside][:, :3], inside), block_means(want, inside)
+    return (np.abs(g - w) / (w + 0.02)).max(axis=1)
+
+
+def _flip(res, inside, want, tonemap: str = "none") -> float:
+    from vkd20.colour import srgb_encode
+    from vkd20.colour import tonemap as tone
+
+    got = res.image[..., :3].astype(np.float64)
+    truth = got.copy()
+    truth[inside] = want
+    enc = lambda x: np.round(srgb_encode(tone(x, tonemap)) * 255) / 255  # noqa: E731
+    return flip_error(enc(truth), enc(got))
+
+
+def _build_seconds(envs: dict, size: int, samples: int) -> float:
+    from vkd20.textures.environment import linear_cube
+    from vkd20.textures.ibl import irradiance_sh, prefiltered
+
+    t = time.perf_counter()
+    for path in envs.values():
+        faces = linear_cube([path])
+        prefiltered(faces, size, samples)
+        irradiance_sh(faces)
+    return time.perf_counter() - t
+
+
+def settings_rows(renderer, mesh_path, envs, cases, size: int, repeats: int) -> list[dict]:
+    rows = []
+    for s, n in SETTINGS:
+        errors, medians, flips, gpu = [], [], [], []
+        for env, metallic, roughness, base, inside, want, _ in cases:
+            scene = _scene(mesh_path, envs[env], size, metallic, roughness, base, {"size": s, "samples": n})
+            res = renderer.render(scene)
+            e = _errors(res, inside, want)
+            errors.append(e)
+            medians.append(float(np.median(e)))
+            flips.append(_flip(res, inside, want))
+            gpu += [renderer.render(scene).sidecar["timings"]["gpu_ms"] for _ in range(repeats)]
+        every = np.concatenate(errors)
+        rows.append({"knob": "prefiltered", "setting": f"size {s}, samples {n}" + (" (default)" if (s, n) == DEFAULT
+                                                                                  else ""),
+                     "median_error": float(np.median(every)), "p95_error": float(np.percentile(every, 95)),
+                     "worst_case_median": max(medians), "flip": float(np.mean(flips)),
+                     "build_s": _build_seconds(envs, s, n), "gpu_ms": statistics.median(gpu), "front": ""})
+    for r in rows:      # the front: no other setting both more accurate and cheaper to build
+        beaten = any(o["median_error"] < r["median_error"] and o["build_s"] < r["build_s"] for o in rows)
+        r["front"] = "" if beaten else "yes"
+    return rows
+
+
+def tonemap_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
+    from vkd20.colour import tonemap as tone
+
+    rows = []
+    for op in ("none", "pbr-neutral", "aces"):
+        flips, errs = [], []
+        for env, metallic, roughness, base, inside, want, _ in cases:
+            res = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, {}))
+            flips.append(_flip(res, inside, want, op))
+            g, w = tone(res.image[inside][:, :3], op), tone(want, op)
+            errs.append(float(np.median(np.abs(g - w).max(axis=1))) * 255)
+        rows.append({"tonemap": op, "flip": float(np.mean(flips)), "median_error_8bit": float(np.mean(errs))})
+    return rows
+
+
+def reference_rows(quick: bool) -> list[dict]:
+    rng = np.random.default_rng(5)
+    n = rng.normal(size=(200, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    v = rng.normal(size=(200, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    v[np.sum(n * v, axis=1) < 0] *= -1
+    args = (np.array([0.6, 0.3, 0.1]), 0.0, 0.7, ENVIRONMENTS["lobe"])
+    truth, _ = ref.environment_light(n, v, *args, samples=1024 if quick else 4096, seed=99)
+    rows = []
+    for samples in (64, 256) if quick else (64, 128, 256, 512, 1024):
+        got, err = ref.environment_light(n, v, *args, samples=samples, seed=samples)
+        rows.append({"samples": samples, "rms_error": float(np.sqrt(np.mean((got - truth) ** 2))),
+                     "stated_stderr": float(np.sqrt(np.mean(err ** 2)))})
+    return rows
+
+
+def run(ctx: StudyRun) -> None:
+    size, samples = (48, 256) if ctx.quick else (96, 1024)
+    renderer = ctx.renderer
+    with tempfile.TemporaryDirectory() as tmp:
+        mesh_path, envs, cases = _setup(Path(tmp), size, samples, renderer)
+        stated = max(float(np.median(block_means(c[6] ** 2, c[4]) ** 0.5 / BLOCK / (block_means(c[5], c[4]) + 0.02)))
+                     for c in cases)
+        rows = settings_rows(renderer, mesh_path, envs, cases, size, 2 if ctx.quick else ctx.repeats)
+        tones = tonemap_rows(renderer, mesh_path, envs, cases, size)
+    head = (f"One Renderer on {ctx.device}, {size}x{size}, one sample per pixel; the reference at {samples} samples "
+            f"per pixel and lobe, its own error on the median block at most {stated:.4f} of the radiance.\n\n")
+    ctx.write("light", rows, COLUMNS, head + markdown_table(rows, COLUMNS))
+    ctx.write("light-tonemap", tones, TONEMAP_COLUMNS, markdown_table(tones, TONEMAP_COLUMNS))
+    conv = reference_rows(ctx.quick)
+    ctx.write("light-reference", conv, REFERENCE_COLUMNS, markdown_table(conv, REFERENCE_COLUMNS))
