@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.oracle import srgb_encode
 from tests.test_pbr import _scene, shaded_hits
 from vkd20.colour import srgb_decode
 from vkd20.studies import light as study
@@ -136,3 +137,55 @@ def sphere_mesh(tmp_path_factory):
     path = tmp_path_factory.mktemp("light-sphere") / "sphere.obj"
     write_obj(samples.sphere(20, 40), path, normals=False)
     return shading_normals(read_mesh(path), "smooth", 30.0), path
+
+
+def _cube_radiance(faces: np.ndarray):
+    """The radiance of six linear faces (6, n, n, 3) at directions, read bilinearly by the Vulkan spec's face table
+    (tests/oracle.py's, not vkd20's), each face clamped at its edges."""
+    from tests.oracle import cube_select
+
+    size = faces.shape[1]
+
+    def radiance(d: np.ndarray) -> np.ndarray:
+        face, s, t = cube_select(d)
+        x, y = np.clip(s * size - 0.5, 0, size - 1), np.clip(t * size - 0.5, 0, size - 1)
+        x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+        x1, y1 = np.minimum(x0 + 1, size - 1), np.minimum(y0 + 1, size - 1)
+        fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+        top = faces[face, y0, x0] * (1 - fx) + faces[face, y0, x1] * fx
+        bottom = faces[face, y1, x0] * (1 - fx) + faces[face, y1, x1] * fx
+        return top * (1 - fy) + bottom * fy
+    return radiance
+
+
+# bounds about 1.3x what this machine measures: 0.014/0.032 and 0.0075/0.164
+@pytest.mark.parametrize("metallic, roughness, median, worst", [(0.0, 0.9, 0.02, 0.05), (1.0, 0.4, 0.02, 0.21)])
+def test_an_ldr_cube_s_light_is_the_reference_s(renderer, sphere_mesh, tmp_path, metallic, roughness, median, worst):
+    """The 8-bit path: the sky over the ground as six sRGB PNG faces (64 texels a face), decoded to linear for the
+    light and its prefiltered levels kept as 8-bit sRGB; the reference lit by the same decoded faces."""
+    from PIL import Image
+
+    from vkd20.assets.cubes import face_directions
+    from vkd20.scene.schema import scene_from_dict
+
+    sky = ENVIRONMENTS["sky"]
+    codes = []
+    for f, name in enumerate(("posx", "negx", "posy", "negy", "posz", "negz")):
+        d = face_directions(f, 64)
+        lin = sky(d / np.linalg.norm(d, axis=-1, keepdims=True))
+        code = np.round(np.clip(srgb_encode(lin), 0, 1) * 255).astype(np.uint8)
+        Image.fromarray(code).save(tmp_path / f"sky_{name}.png")
+        codes.append(code)
+    faces = srgb_decode(np.stack(codes) / 255.0)
+    mesh, path = sphere_mesh
+    base = (0.8, 0.5, 0.3)
+    scene = scene_from_dict(_scene(path, size=[SIZE, SIZE], light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]},
+                                   material={"base_color": list(base), "metallic": metallic, "roughness": roughness},
+                                   ibl={"environment": str(tmp_path / "sky")}))
+    res = renderer.render(scene)
+    inside, _, n, v = shaded_hits(mesh, res.sidecar)
+    want, _ = light.environment_light(n, v, srgb_decode(np.array(base)), metallic, roughness, _cube_radiance(faces),
+                                      SAMPLES, multiple=True)
+    g, w = block_means(res.image[inside][:, :3], inside), block_means(want, inside)
+    rel = np.abs(g - w) / (w + 0.02)
+    assert np.median(rel) <= median and rel.max() <= worst, (float(np.median(rel)), float(rel.max()))

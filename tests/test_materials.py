@@ -306,3 +306,37 @@ def test_box_vertex_colors_shows_each_points_coordinates_as_its_colour(renderer)
     assert inside.sum() > 1500 and np.isfinite(res.image).all()
     np.testing.assert_allclose(res.image[inside][:, :3], points, atol=2e-3)
     assert np.abs(res.image[inside][:, :3].max(axis=0) - 1.0).max() < 0.05      # the (1, 1, 1) corner's white
+
+
+def test_blend_parts_test_depth_but_do_not_write_it(renderer, tmp_path):
+    """Per-primitive sorting can put a BLEND part that is in front first: seen from the side, quad A (z = 1, left)
+    has the farther centre along the view and is drawn before quad B (z = 0.5, right), though A covers B where
+    they overlap. Without depth writes B still blends there, over A over the opaque red (what the Sample Viewer
+    shows); a BLEND pipeline writing depth would cut B out of the overlap. Both still test depth: neither shows
+    through the opaque red quad from behind it, and the overlap is drawn at all."""
+    from vkd20.scene.schema import with_overrides
+
+    quads = [{"name": "red", "centre": (0.0, 0.0, 0.0), "half": 2.5, "color": RGB["red"]},
+             {"name": "green", "centre": (-1.0, 0.0, 1.0), "half": 1.2, "color": (*RGB["green"][:3], 0.5),
+              "mode": "BLEND"},
+             {"name": "blue", "centre": (0.5, 0.0, 0.5), "half": 1.2, "color": (*RGB["blue"][:3], 0.5),
+              "mode": "BLEND"}]
+    path = _quads_gltf(tmp_path / "side.gltf", quads)
+    scene = with_overrides(_face_on(path), camera={"eye": [3.0, 0.0, 4.5], "target": [0.0, 0.0, 0.5]})
+    res = renderer.render(scene, precision="float")
+    side = res.sidecar
+    assert [p["material"] for p in side["parts"]] == ["red", "green", "blue"]       # green (in front) drawn first
+    origin, direction = pixel_rays(side)
+    hits, missed = {}, {}
+    for q in quads:      # each quad's pixels, and the pixels it misses, a pixel clear of its edges either way
+        corners = np.asarray(q["centre"]) + q["half"] * np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
+        hit = raycast(corners[[0, 1, 2, 0, 2, 3]], origin, direction)["face"] >= 0
+        hits[q["name"]], missed[q["name"]] = interior(np.where(hit, 0, -1), 1), interior(np.where(hit, -1, 0), 1)
+    red, green, blue = (np.asarray(RGB[k][:3]) for k in ("red", "green", "blue"))
+    over = lambda top, under: 0.5 * top + 0.5 * under  # noqa: E731
+    both = hits["red"] & hits["green"] & hits["blue"]
+    only_blue = hits["red"] & hits["blue"] & missed["green"]
+    assert both.sum() > 40 and only_blue.sum() > 40
+    want = over(blue, over(green, red))
+    np.testing.assert_allclose(res.image[both][:, :3], np.tile(want, (both.sum(), 1)), atol=2e-3)
+    np.testing.assert_allclose(res.image[only_blue][:, :3], np.tile(over(blue, red), (only_blue.sum(), 1)), atol=2e-3)

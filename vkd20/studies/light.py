@@ -15,7 +15,8 @@ error is reported with it.
   on both error and build time.
 - `light-tonemap.csv`, the 8-bit frame's error through each output.tonemap (the reference tone-mapped alike): what
   the tone mapping does to the error a PNG shows.
-- `light-reference.csv`: the reference's own convergence, the error of 64 to 1024 samples against 4096.
+- `light-reference.csv` and `.png`: the reference's own convergence, the error of 64 to 1024 samples against
+  4096, and the standard error it states.
 """
 
 from __future__ import annotations
@@ -186,3 +187,20 @@ def run(ctx: StudyRun) -> None:
     ctx.write("light-tonemap", tones, TONEMAP_COLUMNS, markdown_table(tones, TONEMAP_COLUMNS))
     conv = reference_rows(ctx.quick)
     ctx.write("light-reference", conv, REFERENCE_COLUMNS, markdown_table(conv, REFERENCE_COLUMNS))
+    convergence_plot(conv, ctx.out / "light-reference.png")
+
+
+def convergence_plot(rows: list[dict], path: Path) -> Path:
+    """The reference's error against 4096 samples, and the error it states, against the samples (log-log), with
+    the 1 / sqrt(samples) of an unbiased estimate through the first point."""
+    from vkd20.studies.plots import figure, save_figure
+
+    fig, ax = figure(5.0, 3.4)
+    n = np.array([r["samples"] for r in rows], float)
+    ax.loglog(n, [r["rms_error"] for r in rows], "o-", label="rms error against 4096 samples")
+    ax.loglog(n, [r["stated_stderr"] for r in rows], "s--", label="its stated standard error")
+    ax.loglog(n, rows[0]["rms_error"] * np.sqrt(n[0] / n), ":", color="0.5", label="1 / sqrt(samples)")
+    ax.set(xlabel="samples per pixel and lobe", ylabel="linear radiance")
+    ax.legend(fontsize=7)
+    save_figure(fig, path)
+    return path
