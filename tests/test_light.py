@@ -85,6 +85,24 @@ def test_the_prefiltered_cube_s_level_0_is_the_mirror_at_its_size():
     np.testing.assert_allclose(level0, faces.reshape(6, 16, 2, 16, 2, 3).mean(axis=(2, 4)), atol=1e-9)
 
 
+def test_the_reference_s_point_light_is_appendix_b_with_glTF_s_window():
+    """punctual_light against test_pbr's line-by-line Appendix B (written apart from it) times the candela over
+    d^2 and the range window clamp(1 - (d / range)^4, 0, 1): the same numbers, and black beyond the range."""
+    from tests.test_pbr import appendix_b
+
+    n, v = _views(300, seed=8)
+    p = np.random.default_rng(9).uniform(-1, 1, (len(n), 3))
+    light_at, base = np.array([0.5, 2.0, 1.5]), np.array([0.7, 0.4, 0.2])
+    got = light.punctual_light(n, v, p, base, 0.3, 0.6, light_at, (1.0, 0.9, 0.8), 5.0, range_=3.0)
+    d = light_at - p
+    dist = np.linalg.norm(d, axis=1)
+    to_light = d / dist[:, None]
+    e = 5.0 * np.clip(1 - (dist / 3.0) ** 4, 0, 1) / dist ** 2 * np.clip(np.sum(n * to_light, axis=1), 0, None)
+    want = appendix_b(n, v, to_light, base, 0.3, 0.6) * np.array([1.0, 0.9, 0.8]) * e[:, None]
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    assert (dist > 3.0).any() and np.all(got[dist > 3.0] == 0)
+
+
 # ---- vkd20 against the reference ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def environments(tmp_path_factory) -> dict[str, Path]:

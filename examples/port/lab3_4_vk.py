@@ -227,6 +227,7 @@ def make_texture(layers_rgba, fmt, mipmapped=True):
     image, image_view = make_image(w, h, fmt, usage, levels, n,
                                    vk.VK_IMAGE_CREATE_CUBE_COMPATIBLE_BIT if n == 6 else 0)
     texels = b"".join(layer.tobytes() for layer in layers_rgba)
+    # (kept, like every object here, until the teardown; a long-running program frees it after the upload)
     staging, _ = make_buffer(len(texels), vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT, texels)
     T, FRAG = vk.VK_PIPELINE_STAGE_TRANSFER_BIT, vk.VK_PIPELINE_STAGE_FRAGMENT_SHADER_BIT
     READ, WRITE, SHADER = vk.VK_ACCESS_TRANSFER_READ_BIT, vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_ACCESS_SHADER_READ_BIT

@@ -101,9 +101,10 @@ def _cosine_directions(n, u1, u2) -> tuple[np.ndarray, np.ndarray]:
 def environment_light(n: np.ndarray, v: np.ndarray, base, metallic: float, roughness: float, radiance: Radiance,
                       samples: int = 512, seed: int = 0, multiple: bool = False,
                       chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
-    """(radiance leaving each point towards v (N, 3), its standard error (N, 3)) under the environment, by
-    `samples` GGX and `samples` cosine directions per point; with `multiple`, Kulla-Conty's multiple-scattering
-    lobe added (its directional albedos from directional_albedo, at the same roughness)."""
+    """(radiance leaving each point towards v (N, 3), the standard error of its single-scattering part (N, 3))
+    under the environment, by `samples` GGX and `samples` cosine directions per point; with `multiple`,
+    Kulla-Conty's multiple-scattering lobe added (its directional albedos from directional_albedo, at the same
+    roughness)."""
     rng = np.random.default_rng(seed)
     base = np.broadcast_to(np.asarray(base, np.float64), n.shape).copy()
     roughness = max(roughness, 0.01)     # a perfect mirror is the limit: a lobe of alpha 1e-4, below a texel
@@ -145,7 +146,8 @@ def directional_albedo(mu: np.ndarray, roughness: float, samples: int = 4096, se
 
 
 def _multiple_scattering(n, v, base, metallic, roughness, radiance, samples, seed) -> np.ndarray:
-    """Kulla-Conty's lobe under the environment: F_avg E_ms-weighted, cosine-distributed in l."""
+    """Kulla-Conty's lobe under the environment, by cosine-weighted directions (its own noise is not in the
+    stated standard error: the lobe is smooth in l, a few tenths of a per cent of the light at `samples`)."""
     mus = np.linspace(0.0, 1.0, 33)[1:]
     e_table = directional_albedo(mus, roughness, 4096, seed + 7)
     g = e_table * mus
