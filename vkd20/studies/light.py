@@ -13,6 +13,8 @@ error is reported with it.
   tables cost to build (the first image without the disk cache: the prefiltered cube and the harmonics of both
   environments, numpy) and the frame's GPU time (median after warm-up); `front` marks the settings no other beats
   on both error and build time.
+  Then the split-sum (A, B) table's size and samples (constants of vkd20/effects/pbr.py, set for the study): the
+  same errors and the table's build time.
 - `light-tonemap.csv`, the 8-bit frame's error through each output.tonemap (the reference tone-mapped alike): what
   the tone mapping does to the error a PNG shows.
 - `light-reference.csv` and `.png`: the reference's own convergence, the error of 64 to 1024 samples against
@@ -140,6 +142,39 @@ def settings_rows(renderer, mesh_path, envs, cases, size: int, repeats: int) -> 
     return rows
 
 
+LUT_SETTINGS = ((8, 64), (16, 128), (32, 512), (64, 1024))     # the split-sum table's size and samples
+
+
+def lut_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
+    """The split-sum (A, B) table's size and samples (vkd20/effects/pbr.py's LUT_SIZE, LUT_SAMPLES: constants, set
+    here for the study; its texture's cache key holds them, so each setting is a new table), default ibl."""
+    from vkd20.effects import pbr
+    from vkd20.textures.ibl import dfg_lut
+
+    saved = pbr.LUT_SIZE, pbr.LUT_SAMPLES
+    rows = []
+    try:
+        for s, n in LUT_SETTINGS:
+            pbr.LUT_SIZE, pbr.LUT_SAMPLES = s, n
+            errors, medians = [], []
+            for env, metallic, roughness, base, inside, want, _ in cases:
+                res = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, {}))
+                e = _errors(res, inside, want)
+                errors.append(e)
+                medians.append(float(np.median(e)))
+            t = time.perf_counter()
+            dfg_lut(s, n)
+            every = np.concatenate(errors)
+            default = " (default)" if (s, n) == saved else ""
+            rows.append({"knob": "split-sum table", "setting": f"size {s}, samples {n}{default}",
+                         "median_error": float(np.median(every)), "p95_error": float(np.percentile(every, 95)),
+                         "worst_case_median": max(medians), "flip": "", "build_s": time.perf_counter() - t,
+                         "gpu_ms": "", "front": ""})
+    finally:
+        pbr.LUT_SIZE, pbr.LUT_SAMPLES = saved
+    return rows
+
+
 def tonemap_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
     from vkd20.colour import tonemap as tone
 
@@ -180,6 +215,7 @@ def run(ctx: StudyRun) -> None:
         stated = max(float(np.median(block_means(c[6] ** 2, c[4]) ** 0.5 / BLOCK / (block_means(c[5], c[4]) + 0.02)))
                      for c in cases)
         rows = settings_rows(renderer, mesh_path, envs, cases, size, 2 if ctx.quick else ctx.repeats)
+        rows += lut_rows(renderer, mesh_path, envs, cases, size)
         tones = tonemap_rows(renderer, mesh_path, envs, cases, size)
     head = (f"One Renderer on {ctx.device}, {size}x{size}, one sample per pixel; the reference at {samples} samples "
             f"per pixel and lobe, its own error on the median block at most {stated:.4f} of the radiance.\n\n")
