@@ -115,23 +115,21 @@ def environments(tmp_path_factory) -> dict[str, Path]:
 
 
 # bench --study light's five materials (vkd20/studies/light.py::CASES) and the blocks' median and largest relative
-# error allowed for each, about 1.3x what this machine measures (0.012/0.067, 0.013/0.056, 0.011/0.113,
-# 0.038/0.154, 0.146/0.271). The last is the split sum's own cost: a rough metal under one bright lobe, whose real
-# lobe leans off the mirror direction towards the normal (the prefiltered cube assumes n = v = r).
-BOUNDS = [(0.02, 0.10), (0.02, 0.08), (0.02, 0.15), (0.05, 0.20), (0.18, 0.32)]
+# error allowed for each, about 1.3x what this machine measures (0.014/0.072, 0.011/0.075, 0.023/0.091,
+# 0.012/0.061, 0.037/0.083). The rough metal under one bright lobe was the split sum's worst (0.146/0.271 read at
+# the mirror direction, ibl.dominant_direction = false: test_the_dominant_direction_is_what_the_rough_metal_needs).
+BOUNDS = [(0.02, 0.10), (0.015, 0.10), (0.03, 0.12), (0.02, 0.08), (0.05, 0.11)]
 CASES = [(*case, *bound) for case, bound in zip(study.CASES, BOUNDS, strict=True)]
 
 
-@pytest.mark.parametrize("env, metallic, roughness, base, median, worst", CASES,
-                         ids=[f"{c[0]}-m{c[1]:g}-r{c[2]:g}" for c in CASES])
-def test_vkd20_s_environment_light_is_the_reference_s(renderer, sphere_mesh, environments, env, metallic, roughness,
-                                                       base, median, worst):
+def _block_errors(renderer, sphere_mesh, environments, env, metallic, roughness, base, **ibl) -> np.ndarray:
+    """vkd20's frame of the sphere against the reference: the relative error of each 6 x 6 block."""
     from vkd20.scene.schema import scene_from_dict
 
     mesh, path = sphere_mesh
     scene = scene_from_dict(_scene(path, size=[SIZE, SIZE], light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]},
                                    material={"base_color": list(base), "metallic": metallic, "roughness": roughness},
-                                   ibl={"environment": str(environments[env])}))
+                                   ibl={"environment": str(environments[env]), **ibl}))
     res = renderer.render(scene)
     inside, _, n, v = shaded_hits(mesh, res.sidecar)
     want, err = light.environment_light(n, v, srgb_decode(np.array(base)), metallic, roughness, ENVIRONMENTS[env],
@@ -141,8 +139,25 @@ def test_vkd20_s_environment_light_is_the_reference_s(renderer, sphere_mesh, env
     g, w = block_means(got, inside), block_means(want, inside)
     # the reference's own error: a block mean's standard error, about sqrt(mean se^2 / BLOCK^2)
     assert np.median(np.sqrt(block_means(err ** 2, inside)) / study.BLOCK / (w + 0.02)) < 0.01
-    rel = np.abs(g - w) / (w + 0.02)
+    return np.abs(g - w) / (w + 0.02)
+
+
+@pytest.mark.parametrize("env, metallic, roughness, base, median, worst", CASES,
+                         ids=[f"{c[0]}-m{c[1]:g}-r{c[2]:g}" for c in CASES])
+def test_vkd20_s_environment_light_is_the_reference_s(renderer, sphere_mesh, environments, env, metallic, roughness,
+                                                       base, median, worst):
+    rel = _block_errors(renderer, sphere_mesh, environments, env, metallic, roughness, base)
     assert np.median(rel) <= median and rel.max() <= worst, (float(np.median(rel)), float(rel.max()))
+
+
+def test_the_dominant_direction_is_what_the_rough_metal_needs(renderer, sphere_mesh, environments):
+    """ibl.dominant_direction's reason: the rough metal under one bright lobe read at the mirror direction (the
+    split sum as the Khronos Sample Viewer reads it) errs 15% on the median block; at the lobe's dominant
+    direction (the default) under 5%."""
+    case = study.CASES[-1]
+    mirror = float(np.median(_block_errors(renderer, sphere_mesh, environments, *case, dominant_direction=False)))
+    dominant = float(np.median(_block_errors(renderer, sphere_mesh, environments, *case)))
+    assert mirror > 0.10 and dominant < 0.05, (mirror, dominant)
 
 
 @pytest.fixture(scope="module")

@@ -28,7 +28,8 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 albedo_v;        // u' = dot(albedo_u.xyz, (u, v, 1)), v' = dot(albedo_v.xyz, (u, v, 1))
     vec4 pbr;             // x metallic, y perceptual roughness (glTF's metallicFactor, roughnessFactor),
                           // z occlusion strength (orm)
-    vec4 ibl;             // x intensity, y the prefiltered cube's last level (roughness 1)
+    vec4 ibl;             // x intensity, y the prefiltered cube's last level (roughness 1), z 1: read it at the
+                          // lobe's dominant direction (ibl.dominant_direction), 0: at the mirror direction
     vec4 sh0;             // sh0..sh8: the environment's irradiance over pi as spherical harmonics (rgb)
     vec4 sh1;
     vec4 sh2;

@@ -65,7 +65,13 @@ vec3 sh_irradiance(vec3 n) {        // E(n) / pi from 9 spherical harmonics
 // lobe loses at high roughness comes back as Fms Ems of the irradiance; the diffuse takes what is left.
 vec3 ibl_light(vec3 n, vec3 v, vec3 base, float metallic, float roughness) {
     float n_dot_v = clamp(dot(n, v), 1e-4, 1.0);
-    vec3 radiance = textureLod(prefiltered, reflect(-v, n), roughness * u.ibl.y).rgb * u.ibl.x;
+    // The split sum prefilters as if n = v = r; a rough lobe's energy leans from the mirror direction towards the
+    // normal, so the cube is read at the lobe's dominant direction (Lagarde and de Rousiers 2014, "Moving
+    // Frostbite to PBR", getSpecularDominantDir), or with ibl.z = 0 at the mirror direction itself.
+    vec3 r = reflect(-v, n);
+    float alpha = roughness * roughness, smooth_ = 1.0 - alpha;
+    r = normalize(mix(n, r, mix(1.0, smooth_ * (sqrt(smooth_) + alpha), u.ibl.z)));
+    vec3 radiance = textureLod(prefiltered, r, roughness * u.ibl.y).rgb * u.ibl.x;
     vec3 irradiance = sh_irradiance(n);
     vec2 ab = texture(brdf_lut, vec2(n_dot_v, roughness)).rg;
     vec3 f0 = mix(vec3(0.04), base, metallic);

@@ -11,7 +11,7 @@ All computed in numpy once per environment (vkd20/textures/ibl.py) and kept in t
 
 GL -> Vulkan: a cube with its own mip chain (R8G8B8A8_SRGB for an LDR environment, else R32G32B32A32_SFLOAT),
 binding 8.
-Scene keys: [ibl] environment, intensity, size, samples. Shader: IBL in d20.frag.
+Scene keys: [ibl] environment, intensity, size, samples, dominant_direction. Shader: IBL in d20.frag.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vkd20.assets.files import file_key
-from vkd20.checks import in_range, string_check
+from vkd20.checks import bool_check, in_range, string_check
 from vkd20.effects import Effect, Mode, TextureSource
 from vkd20.effects.pbr import RELIEF
 from vkd20.gpu.spec import BindingSpec
@@ -41,6 +41,11 @@ class Ibl:
     intensity: float = 1.0              # scales the environment's radiance
     size: int = 64                      # the prefiltered cube's level-0 face (level m: roughness m / log2 size)
     samples: int = 96                   # GGX samples per prefiltered texel
+    # Read the prefiltered cube at the lobe's dominant direction, between the mirror direction and the normal as
+    # roughness grows (Lagarde and de Rousiers 2014), not at the mirror direction the split sum assumes: against
+    # the converged reference a rough metal under a bright lobe errs about a quarter as much on the median block
+    # (docs/light.md, bench --study light). false: the mirror direction, as the Khronos Sample Viewer reads it.
+    dominant_direction: bool = True
 
 
 def _power_of_two(key: str, v) -> int:
@@ -53,7 +58,7 @@ def _power_of_two(key: str, v) -> int:
 
 
 CHECKS = {"environment": string_check, "intensity": in_range(0, 1e6), "size": _power_of_two,
-          "samples": in_range(1, 4096, integer=True)}
+          "samples": in_range(1, 4096, integer=True), "dominant_direction": bool_check}
 
 
 def paths(scene: Scene):
@@ -151,5 +156,6 @@ EFFECT = Effect(
     modes=(MODE,), mode=lambda scene: MODE,
     load=load, source_paths=paths, sampler=sampler, check=check,
     texture_variant=lambda scene: (scene.ibl.size, scene.ibl.samples),
-    uniforms={"ibl": lambda scene, frame: (scene.ibl.intensity, float(np.log2(scene.ibl.size)), 0.0, 0.0),
+    uniforms={"ibl": lambda scene, frame: (scene.ibl.intensity, float(np.log2(scene.ibl.size)),
+                                           1.0 if scene.ibl.dominant_direction else 0.0, 0.0),
               **{f"sh{k}": _sh(k) for k in range(9)}})

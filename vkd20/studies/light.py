@@ -14,7 +14,8 @@ error is reported with it.
   environments, numpy) and the frame's GPU time (median after warm-up); `front` marks the settings no other beats
   on both error and build time.
   Then the split-sum (A, B) table's size and samples (constants of vkd20/effects/pbr.py, set for the study): the
-  same errors and the table's build time.
+  same errors and the table's build time; and where the cube is read (ibl.dominant_direction): the mirror
+  direction or the lobe's dominant direction.
 - `light-tonemap.csv`, the 8-bit frame's error through each output.tonemap (the reference tone-mapped alike): what
   the tone mapping does to the error a PNG shows.
 - `light-reference.csv` and `.png`: the reference's own convergence, the error of 64 to 1024 samples against
@@ -145,6 +146,28 @@ def settings_rows(renderer, mesh_path, envs, cases, size: int, repeats: int) -> 
 LUT_SETTINGS = ((8, 64), (16, 128), (32, 512), (64, 1024))     # the split-sum table's size and samples
 
 
+def direction_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
+    """Where the prefiltered cube is read (ibl.dominant_direction): the mirror direction the split sum assumes, or
+    the lobe's dominant direction, default tables."""
+    rows = []
+    for dominant in (False, True):
+        errors, medians, flips = [], [], []
+        for env, metallic, roughness, base, inside, want, _ in cases:
+            res = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base,
+                                         {"dominant_direction": dominant}))
+            e = _errors(res, inside, want)
+            errors.append(e)
+            medians.append(float(np.median(e)))
+            flips.append(_flip(res, inside, want))
+        every = np.concatenate(errors)
+        rows.append({"knob": "specular direction",
+                     "setting": "dominant (default)" if dominant else "mirror (the split sum's)",
+                     "median_error": float(np.median(every)), "p95_error": float(np.percentile(every, 95)),
+                     "worst_case_median": max(medians), "flip": float(np.mean(flips)), "build_s": "", "gpu_ms": "",
+                     "front": ""})
+    return rows
+
+
 def lut_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
     """The split-sum (A, B) table's size and samples (vkd20/effects/pbr.py's LUT_SIZE, LUT_SAMPLES: constants, set
     here for the study; its texture's cache key holds them, so each setting is a new table), default ibl."""
@@ -216,6 +239,7 @@ def run(ctx: StudyRun) -> None:
                      for c in cases)
         rows = settings_rows(renderer, mesh_path, envs, cases, size, 2 if ctx.quick else ctx.repeats)
         rows += lut_rows(renderer, mesh_path, envs, cases, size)
+        rows += direction_rows(renderer, mesh_path, envs, cases, size)
         tones = tonemap_rows(renderer, mesh_path, envs, cases, size)
     head = (f"One Renderer on {ctx.device}, {size}x{size}, one sample per pixel; the reference at {samples} samples "
             f"per pixel and lobe, its own error on the median block at most {stated:.4f} of the radiance.\n\n")
