@@ -152,8 +152,8 @@ def test_vkd20_s_environment_light_is_the_reference_s(renderer, sphere_mesh, env
 
 def test_the_dominant_direction_is_what_the_rough_metal_needs(renderer, sphere_mesh, environments):
     """ibl.dominant_direction's reason: the rough metal under one bright lobe read at the mirror direction (the
-    split sum as the Khronos Sample Viewer reads it) errs 15% on the median block; at the lobe's dominant
-    direction (the default) under 5%."""
+    split sum as the Khronos Sample Viewer reads it) errs about 15% on the median block at this size; at the
+    lobe's dominant direction (the default) under 5%."""
     case = study.CASES[-1]
     mirror = float(np.median(_block_errors(renderer, sphere_mesh, environments, *case, dominant_direction=False)))
     dominant = float(np.median(_block_errors(renderer, sphere_mesh, environments, *case)))

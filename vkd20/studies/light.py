@@ -119,24 +119,34 @@ def _build_seconds(envs: dict, size: int, samples: int) -> float:
     return time.perf_counter() - t
 
 
+def _measure(renderer, mesh_path, envs, cases, size: int, ibl: dict) -> tuple[np.ndarray, list[float], list[float]]:
+    """Every case rendered with these [ibl] keys: (every block's error, each case's median, each case's FLIP)."""
+    errors, medians, flips = [], [], []
+    for env, metallic, roughness, base, inside, want, _ in cases:
+        res = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, ibl))
+        e = _errors(res, inside, want)
+        errors.append(e)
+        medians.append(float(np.median(e)))
+        flips.append(_flip(res, inside, want))
+    return np.concatenate(errors), medians, flips
+
+
+def _row(knob: str, setting: str, every: np.ndarray, medians: list[float], flips, build_s="", gpu_ms="") -> dict:
+    return {"knob": knob, "setting": setting, "median_error": float(np.median(every)),
+            "p95_error": float(np.percentile(every, 95)), "worst_case_median": max(medians),
+            "flip": float(np.mean(flips)) if flips else "", "build_s": build_s, "gpu_ms": gpu_ms, "front": ""}
+
+
 def settings_rows(renderer, mesh_path, envs, cases, size: int, repeats: int) -> list[dict]:
     rows = []
     for s, n in SETTINGS:
-        errors, medians, flips, gpu = [], [], [], []
-        for env, metallic, roughness, base, inside, want, _ in cases:
-            scene = _scene(mesh_path, envs[env], size, metallic, roughness, base, {"size": s, "samples": n})
-            res = renderer.render(scene)
-            e = _errors(res, inside, want)
-            errors.append(e)
-            medians.append(float(np.median(e)))
-            flips.append(_flip(res, inside, want))
-            gpu += [renderer.render(scene).sidecar["timings"]["gpu_ms"] for _ in range(repeats)]
-        every = np.concatenate(errors)
-        rows.append({"knob": "prefiltered", "setting": f"size {s}, samples {n}" + (" (default)" if (s, n) == DEFAULT
-                                                                                  else ""),
-                     "median_error": float(np.median(every)), "p95_error": float(np.percentile(every, 95)),
-                     "worst_case_median": max(medians), "flip": float(np.mean(flips)),
-                     "build_s": _build_seconds(envs, s, n), "gpu_ms": statistics.median(gpu), "front": ""})
+        ibl = {"size": s, "samples": n}
+        every, medians, flips = _measure(renderer, mesh_path, envs, cases, size, ibl)
+        gpu = [renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, ibl))
+               .sidecar["timings"]["gpu_ms"] for env, metallic, roughness, base, *_ in cases for _ in range(repeats)]
+        default = " (default)" if (s, n) == DEFAULT else ""
+        rows.append(_row("prefiltered", f"size {s}, samples {n}{default}", every, medians, flips,
+                         _build_seconds(envs, s, n), statistics.median(gpu)))
     for r in rows:      # the front: no other setting both more accurate and cheaper to build
         beaten = any(o["median_error"] < r["median_error"] and o["build_s"] < r["build_s"] for o in rows)
         r["front"] = "" if beaten else "yes"
@@ -144,28 +154,6 @@ def settings_rows(renderer, mesh_path, envs, cases, size: int, repeats: int) -> 
 
 
 LUT_SETTINGS = ((8, 64), (16, 128), (32, 512), (64, 1024))     # the split-sum table's size and samples
-
-
-def direction_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
-    """Where the prefiltered cube is read (ibl.dominant_direction): the mirror direction the split sum assumes, or
-    the lobe's dominant direction, default tables."""
-    rows = []
-    for dominant in (False, True):
-        errors, medians, flips = [], [], []
-        for env, metallic, roughness, base, inside, want, _ in cases:
-            res = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base,
-                                         {"dominant_direction": dominant}))
-            e = _errors(res, inside, want)
-            errors.append(e)
-            medians.append(float(np.median(e)))
-            flips.append(_flip(res, inside, want))
-        every = np.concatenate(errors)
-        rows.append({"knob": "specular direction",
-                     "setting": "dominant (default)" if dominant else "mirror (the split sum's)",
-                     "median_error": float(np.median(every)), "p95_error": float(np.percentile(every, 95)),
-                     "worst_case_median": max(medians), "flip": float(np.mean(flips)), "build_s": "", "gpu_ms": "",
-                     "front": ""})
-    return rows
 
 
 def lut_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
@@ -179,23 +167,23 @@ def lut_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
     try:
         for s, n in LUT_SETTINGS:
             pbr.LUT_SIZE, pbr.LUT_SAMPLES = s, n
-            errors, medians = [], []
-            for env, metallic, roughness, base, inside, want, _ in cases:
-                res = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, {}))
-                e = _errors(res, inside, want)
-                errors.append(e)
-                medians.append(float(np.median(e)))
+            every, medians, _ = _measure(renderer, mesh_path, envs, cases, size, {})
             t = time.perf_counter()
             dfg_lut(s, n)
-            every = np.concatenate(errors)
             default = " (default)" if (s, n) == saved else ""
-            rows.append({"knob": "split-sum table", "setting": f"size {s}, samples {n}{default}",
-                         "median_error": float(np.median(every)), "p95_error": float(np.percentile(every, 95)),
-                         "worst_case_median": max(medians), "flip": "", "build_s": time.perf_counter() - t,
-                         "gpu_ms": "", "front": ""})
+            rows.append(_row("split-sum table", f"size {s}, samples {n}{default}", every, medians, [],
+                             time.perf_counter() - t))
     finally:
         pbr.LUT_SIZE, pbr.LUT_SAMPLES = saved
     return rows
+
+
+def direction_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
+    """Where the prefiltered cube is read (ibl.dominant_direction): the mirror direction the split sum assumes, or
+    the lobe's dominant direction, default tables."""
+    return [_row("specular direction", "dominant (default)" if dominant else "mirror (the split sum's)",
+                 *_measure(renderer, mesh_path, envs, cases, size, {"dominant_direction": dominant}))
+            for dominant in (False, True)]
 
 
 def tonemap_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
