@@ -152,3 +152,17 @@ def test_each_later_step_is_a_small_diff_on_the_one_before(before, after, api):
     changed = [line for line in difflib.unified_diff(old, new, lineterm="", n=0)
                if line[:1] in "+-" and not line.startswith(("+++", "---"))]
     assert 10 < len(changed) <= 80, (before, after, api, len(changed))
+
+
+@pytest.mark.parametrize("program, argv, message", [
+    ("lab3_1_vk.py", ["--size", "0"], "--size: a whole number of pixels from 16 to 4096, got '0'"),
+    ("lab3_4_gl.py", ["--size", "big"], "--size: a whole number of pixels from 16 to 4096, got 'big'"),
+    ("lab3_2_gl.py", ["--size", "32", "-o", "{missing}/x.png"], "cannot write {missing}/x.png: No such file"),
+])
+def test_a_port_program_refuses_bad_input_in_one_line(tmp_path, program, argv, message):
+    missing = str(tmp_path / "no-such-folder")
+    argv = [a.replace("{missing}", missing) for a in argv]
+    run = subprocess.run([sys.executable, str(PORT / program), *argv], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 1 and run.stderr.strip().splitlines() == [run.stderr.strip()], run.stderr
+    assert run.stderr.startswith(message.replace("{missing}", missing))
+    assert not list(tmp_path.rglob("*.png")) and not list(tmp_path.rglob("*.partial"))

@@ -32,7 +32,8 @@ DEPTH_FORMAT = vk.VK_FORMAT_D32_SFLOAT
 
 args = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 args.add_argument("-o", "--output", default=Path(__file__).stem + ".png")
-args.add_argument("--size", type=int, default=512)
+args.add_argument("--size", type=lambda s: int(s) if s.isdigit() and 16 <= int(s) <= 4096 else
+                  sys.exit(f"--size: a whole number of pixels from 16 to 4096, got {s!r}"), default=512)
 args.add_argument("--dynamic-rendering", action="store_true",
                   help="Vulkan 1.3's vkCmdBeginRendering and vkCmdPipelineBarrier2 instead of a render pass")
 args = args.parse_args()
@@ -476,8 +477,12 @@ vk.vkUnmapMemory(device, readback_memory)
 
 # ---- 11. PNG (row 0 is the top in Vulkan: no flip, unlike glReadPixels), then tear down in reverse -----
 partial = Path(args.output).with_name(Path(args.output).name + ".partial")
-Image.fromarray(pixels, "RGBA").save(partial, format="PNG")
-os.replace(partial, args.output)          # written whole or not at all
+try:
+    Image.fromarray(pixels, "RGBA").save(partial, format="PNG")
+    os.replace(partial, args.output)      # written whole or not at all
+except OSError as exc:
+    partial.unlink(missing_ok=True)
+    raise SystemExit(f"cannot write {args.output}: {exc.strerror or exc}") from None
 vk.vkDeviceWaitIdle(device)
 for destroy in reversed(cleanup):
     destroy()

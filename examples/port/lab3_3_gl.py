@@ -12,6 +12,7 @@ import argparse
 import ctypes
 import math
 import os
+import sys
 from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")      # no window, no display: EGL on Mesa's llvmpipe
@@ -28,7 +29,8 @@ DATA = HERE.parent.parent / "data"
 
 args = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 args.add_argument("-o", "--output", default=Path(__file__).stem + ".png")
-args.add_argument("--size", type=int, default=512)
+args.add_argument("--size", type=lambda s: int(s) if s.isdigit() and 16 <= int(s) <= 4096 else
+                  sys.exit(f"--size: a whole number of pixels from 16 to 4096, got {s!r}"), default=512)
 args = args.parse_args()
 W = H = args.size
 
@@ -196,8 +198,12 @@ pixels = np.frombuffer(data, np.uint8).reshape(H, W, 4)[::-1]    # glReadPixels'
 
 # ---- 11. PNG, then tear down ------------------------------------------------------------------------
 partial = Path(args.output).with_name(Path(args.output).name + ".partial")
-Image.fromarray(np.ascontiguousarray(pixels), "RGBA").save(partial, format="PNG")
-os.replace(partial, args.output)          # written whole or not at all
+try:
+    Image.fromarray(np.ascontiguousarray(pixels), "RGBA").save(partial, format="PNG")
+    os.replace(partial, args.output)      # written whole or not at all
+except OSError as exc:
+    partial.unlink(missing_ok=True)
+    raise SystemExit(f"cannot write {args.output}: {exc.strerror or exc}") from None
 glDeleteProgram(program)
 glDeleteTextures([texture_handle, normal_handle])
 glDeleteBuffers(1, [vbo])
