@@ -84,6 +84,9 @@ set = {{ "camera.fov_y" = 30.0 }}
             assert len(json.loads((out / f"{name}.json").read_text())["batch"]["key"]) == 64
     records, summary = _records(pool)
     assert summary["done"] == 4 and summary["failed"] == 0 and len({r["worker"] for r in records}) <= 2
+    # each record says what its worker's renderer holds beside its RSS: after the die, its atlas (28 MiB with mips)
+    for r in records + _records(dask)[0]:
+        assert r["rss_mb"] > r["held_mb"] >= 0 and (r["held_mb"] > 25 or r["outputs"] != ["die.png"]), r
     assert (pool / "contact.png").is_file() and (dask / "contact.png").is_file()
     capsys.readouterr()
 

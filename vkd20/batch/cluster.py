@@ -80,7 +80,7 @@ def renderer_plugin():
 def render_task(jobs: list[tuple[Job, str]], out_dir: str) -> list[dict]:
     """A model's jobs (up to CHUNK) on this Dask worker's Renderer (made on its first task, kept for the next
     ones), in turn: one task per model's views keeps its mesh, textures and pipelines in one worker."""
-    from vkd20.batch.execute import execute, resident_mb
+    from vkd20.batch.execute import execute, memory_fields
     from vkd20.renderer import Renderer
 
     records = []
@@ -90,7 +90,7 @@ def render_task(jobs: list[tuple[Job, str]], out_dir: str) -> list[dict]:
         record = execute(job, out_dir, key, _RENDERER[0])
         if record.pop("broken", False):
             _RENDERER.pop().close()
-        record.update(worker=os.getpid(), rss_mb=round(resident_mb(), 1))
+        record.update(worker=os.getpid(), **memory_fields(_RENDERER[0] if _RENDERER else None))
         records.append(record)
     return records
 

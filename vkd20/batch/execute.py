@@ -131,6 +131,13 @@ def _one_line(exc: BaseException, limit: int = 400) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
+def memory_fields(renderer) -> dict:
+    """A record's memory: the worker's resident MB now and the MB its renderer's bounded caches hold (textures,
+    vertex buffers, targets, CPU meshes; Renderer.memory), so that growth can be told from what the caches keep."""
+    held = sum(renderer.memory().values()) / 2**20 if renderer is not None else 0.0
+    return {"rss_mb": round(resident_mb(), 1), "held_mb": round(held, 1)}
+
+
 def resident_mb() -> float:
     """This process's resident memory now (MB), from /proc (0 where there is none)."""
     try:

@@ -27,7 +27,7 @@ def serve(conn, threads: int, validation: bool = False, device: str | None = Non
     os.environ["LP_NUM_THREADS"] = str(threads)          # before the Vulkan driver is loaded
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _terminated)
-    from vkd20.batch.execute import execute, quiet_stderr, resident_mb
+    from vkd20.batch.execute import execute, memory_fields, quiet_stderr
     from vkd20.errors import RenderError, UserError
     from vkd20.renderer import Renderer
 
@@ -58,8 +58,7 @@ def serve(conn, threads: int, validation: bool = False, device: str | None = Non
             if record.pop("broken", False):              # a Vulkan failure: a fresh device for the next job
                 renderer.close()
                 renderer = None
-            record.update(worker=os.getpid(), rss_mb=round(resident_mb(), 1),
-                          **({} if first else {"wait_s": waited}))
+            record.update(worker=os.getpid(), **memory_fields(renderer), **({} if first else {"wait_s": waited}))
             first = False
             conn.send(record)
     except (Terminated, KeyboardInterrupt):

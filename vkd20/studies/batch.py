@@ -21,7 +21,8 @@ from vkd20.studies.common import StudyRun, markdown_table
 
 COLUMNS = ["case", "workers", "threads", "jobs", "seconds", "jobs_per_second", "over_shell_loop",
            "over_one_process", "batch_overhead_median", "batch_overhead_p90"]
-MEMORY_COLUMNS = ["jobs", "rss_mb", "growth_since_50_mb", "growth_since_first_pass_mb"]
+MEMORY_COLUMNS = ["jobs", "rss_mb", "growth_since_50_mb", "growth_since_first_pass_mb", "held_mb",
+                  "unheld_growth_since_50_mb"]
 VIEWS = 10
 SIZE = "256x256"
 ROOT = Path(__file__).resolve().parents[2]
@@ -150,17 +151,21 @@ def batch_study(tmp: Path, quick: bool) -> tuple[list[dict], list[dict]]:
 
 
 def memory_rows(tmp: Path, jobs, count: int) -> list[dict]:
-    """One worker, `count` jobs (the set repeated, each a new output): its RSS after each job, and its growth
-    since job 50 and since the first pass over the set (every model seen once: its caches filled)."""
+    """One worker, `count` jobs (the set repeated, each a new output): its RSS after each job, its growth since job
+    50 and since the first pass over the set (every model seen once: its caches filled), what its renderer's
+    bounded caches hold, and the growth since job 50 that they do not hold."""
     import dataclasses
 
     import vkd20.batch as batch
 
     many = [dataclasses.replace(jobs[i % len(jobs)], name=f"m{i}.png", output=f"m{i}.png") for i in range(count)]
-    rss = [r["rss_mb"] for r in batch.run(many, tmp / "memory", workers=1, report=False)]
-    at50, pass1 = rss[min(49, len(rss) - 1)], rss[min(len(jobs), len(rss)) - 1]
-    return [{"jobs": k, "rss_mb": rss[k - 1], "growth_since_50_mb": rss[k - 1] - at50,
-             "growth_since_first_pass_mb": rss[k - 1] - pass1 if k >= len(jobs) else ""}
+    records = list(batch.run(many, tmp / "memory", workers=1, report=False))
+    rss, held = [r["rss_mb"] for r in records], [r["held_mb"] for r in records]
+    at50, pass1 = min(49, len(rss) - 1), min(len(jobs), len(rss)) - 1
+    # unheld: the growth the renderer's bounded caches do not account for (a leak would show here)
+    return [{"jobs": k, "rss_mb": rss[k - 1], "growth_since_50_mb": rss[k - 1] - rss[at50],
+             "growth_since_first_pass_mb": rss[k - 1] - rss[pass1] if k >= len(jobs) else "", "held_mb": held[k - 1],
+             "unheld_growth_since_50_mb": (rss[k - 1] - held[k - 1]) - (rss[at50] - held[at50])}
             for k in (1, 10, 50, 100, 200, 300, 400, 500) if k <= len(rss)]
 
 
