@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tests.oracle import srgb_encode
-from tests.test_pbr import _scene, shaded_hits
+from tests.test_pbr import shaded_hits
 from vkd20.colour import srgb_decode
 from vkd20.studies import light as study
 from vkd20.studies import light_reference as light
@@ -25,24 +25,12 @@ def _white(d: np.ndarray) -> np.ndarray:
     return np.ones_like(d)
 
 
-def _views(count: int, seed: int = 0, min_n_dot_v: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
-    """Random unit normals and view directions in front of them."""
-    rng = np.random.default_rng(seed)
-    n = rng.normal(size=(count, 3))
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    v = rng.normal(size=(count, 3))
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    v[np.sum(n * v, axis=1) < 0] *= -1
-    keep = np.sum(n * v, axis=1) > min_n_dot_v
-    return n[keep], v[keep]
-
-
 # ---- the reference on its own ------------------------------------------------------------------------------
 @pytest.mark.parametrize("roughness", [0.2, 0.6, 1.0])
 def test_the_reference_keeps_a_white_furnace_white(roughness):
     """A white metal in a uniform environment of radiance 1: single scattering keeps only the lobe's directional
     albedo (0.29 to 0.48 at roughness 1); with the multiple-scattering lobe all of it comes back."""
-    n, v = _views(60)
+    n, v = light.random_views(60, min_n_dot_v=0.05)
     single, err = light.environment_light(n, v, np.ones(3), 1.0, roughness, _white, 1024)
     multiple, _ = light.environment_light(n, v, np.ones(3), 1.0, roughness, _white, 1024, multiple=True)
     assert np.isfinite(single).all() and np.all(single <= 1 + 4 * err + 1e-9)
@@ -53,7 +41,7 @@ def test_the_reference_keeps_a_white_furnace_white(roughness):
 
 def test_a_mirror_reflects_the_environment_exactly():
     """A white metal at roughness 0.02 under the sky: L(reflect(-v, n)), Fresnel 1, within 0.5%."""
-    n, v = _views(200, seed=3, min_n_dot_v=0.2)
+    n, v = light.random_views(200, seed=3, min_n_dot_v=0.2)
     sky = ENVIRONMENTS["sky"]
     got, _ = light.environment_light(n, v, np.ones(3), 1.0, 0.02, sky, 256)
     r = 2 * np.sum(n * v, axis=1, keepdims=True) * n - v
@@ -64,7 +52,7 @@ def test_the_reference_converges_at_its_stated_rate():
     """A rough coloured dielectric under the lobe: the error against a 4096-sample run halves with every 4x the
     samples, and stays within four of its own stated standard errors (95% of the values: the lobe makes
     the cosine-sampled estimate heavy-tailed at 64 samples)."""
-    n, v = _views(80, seed=5)
+    n, v = light.random_views(80, seed=5, min_n_dot_v=0.05)
     args = (np.array([0.6, 0.3, 0.1]), 0.0, 0.7, ENVIRONMENTS["lobe"])
     truth, _ = light.environment_light(n, v, *args, samples=4096, seed=99)
     rms = []
@@ -90,7 +78,7 @@ def test_the_reference_s_point_light_is_appendix_b_with_glTF_s_window():
     d^2 and the range window clamp(1 - (d / range)^4, 0, 1): the same numbers, and black beyond the range."""
     from tests.test_pbr import appendix_b
 
-    n, v = _views(300, seed=8)
+    n, v = light.random_views(300, seed=8, min_n_dot_v=0.05)
     p = np.random.default_rng(9).uniform(-1, 1, (len(n), 3))
     light_at, base = np.array([0.5, 2.0, 1.5]), np.array([0.7, 0.4, 0.2])
     got = light.punctual_light(n, v, p, base, 0.3, 0.6, light_at, (1.0, 0.9, 0.8), 5.0, range_=3.0)
@@ -107,11 +95,7 @@ def test_the_reference_s_point_light_is_appendix_b_with_glTF_s_window():
 @pytest.fixture(scope="module")
 def environments(tmp_path_factory) -> dict[str, Path]:
     pytest.importorskip("OpenImageIO")
-    from vkd20.assets import hdr
-
-    folder = tmp_path_factory.mktemp("light")
-    return {name: hdr.write_panorama(folder / f"{name}.exr", f(hdr.panorama_directions(512)))
-            for name, f in ENVIRONMENTS.items()}
+    return study.write_environments(tmp_path_factory.mktemp("light"))
 
 
 # bench --study light's five materials (vkd20/studies/light.py::CASES) and the blocks' median and largest relative
@@ -124,13 +108,8 @@ CASES = [(*case, *bound) for case, bound in zip(study.CASES, BOUNDS, strict=True
 
 def _block_errors(renderer, sphere_mesh, environments, env, metallic, roughness, base, **ibl) -> np.ndarray:
     """vkd20's frame of the sphere against the reference: the relative error of each 6 x 6 block."""
-    from vkd20.scene.schema import scene_from_dict
-
     mesh, path = sphere_mesh
-    scene = scene_from_dict(_scene(path, size=[SIZE, SIZE], light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]},
-                                   material={"base_color": list(base), "metallic": metallic, "roughness": roughness},
-                                   ibl={"environment": str(environments[env]), **ibl}))
-    res = renderer.render(scene)
+    res = renderer.render(study.sphere_scene(path, environments[env], SIZE, metallic, roughness, base, ibl))
     inside, _, n, v = shaded_hits(mesh, res.sidecar)
     want, err = light.environment_light(n, v, srgb_decode(np.array(base)), metallic, roughness, ENVIRONMENTS[env],
                                         SAMPLES, multiple=True)
@@ -162,14 +141,7 @@ def test_the_dominant_direction_is_what_the_rough_metal_needs(renderer, sphere_m
 
 @pytest.fixture(scope="module")
 def sphere_mesh(tmp_path_factory):
-    from vkd20.assets import samples
-    from vkd20.model.loaders import read_mesh
-    from vkd20.model.normals import shading_normals
-    from vkd20.model.obj import write_obj
-
-    path = tmp_path_factory.mktemp("light-sphere") / "sphere.obj"
-    write_obj(samples.sphere(20, 40), path, normals=False)
-    return shading_normals(read_mesh(path), "smooth", 30.0), path
+    return study.write_sphere(tmp_path_factory.mktemp("light-sphere"))
 
 
 def _cube_radiance(faces: np.ndarray):
@@ -199,7 +171,6 @@ def test_an_ldr_cube_s_light_is_the_reference_s(renderer, sphere_mesh, tmp_path,
     from PIL import Image
 
     from vkd20.assets.cubes import face_directions
-    from vkd20.scene.schema import scene_from_dict
 
     sky = ENVIRONMENTS["sky"]
     codes = []
@@ -212,10 +183,7 @@ def test_an_ldr_cube_s_light_is_the_reference_s(renderer, sphere_mesh, tmp_path,
     faces = srgb_decode(np.stack(codes) / 255.0)
     mesh, path = sphere_mesh
     base = (0.8, 0.5, 0.3)
-    scene = scene_from_dict(_scene(path, size=[SIZE, SIZE], light={"intensity": 0.0, "ambient": [0.0, 0.0, 0.0]},
-                                   material={"base_color": list(base), "metallic": metallic, "roughness": roughness},
-                                   ibl={"environment": str(tmp_path / "sky")}))
-    res = renderer.render(scene)
+    res = renderer.render(study.sphere_scene(path, tmp_path / "sky", SIZE, metallic, roughness, base, {}))
     inside, _, n, v = shaded_hits(mesh, res.sidecar)
     want, _ = light.environment_light(n, v, srgb_decode(np.array(base)), metallic, roughness, _cube_radiance(faces),
                                       SAMPLES, multiple=True)

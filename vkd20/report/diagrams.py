@@ -154,10 +154,12 @@ def frame_sync(path: Path) -> Path:
         implicit = "\n(the implicit dependency)" if b.when == "render pass begins" else ""
         label = f"after {b.src[0]}/{b.src[1]}\nbefore {b.dst[0]}/{b.dst[1]}{implicit}"
         ax.text(x + 0.5, y - 0.4 if implicit else y - 0.3, label, ha="center", fontsize=6, color="0.3")
-    heads = {"upload: copied, or in place": 1.0, "render pass begins": xs[3] + 0.5, "render pass ends": xs[5] + 0.5,
-             "readback": xs[6] + 0.5}
-    for text, x in heads.items():
-        ax.text(x, len(objects) - 0.35, text, ha="center", fontsize=7, weight="bold")
+    heads: dict[str, list[float]] = {}     # each moment's columns; the two upload paths under one head
+    for b, x in zip(FRAME_SYNC, xs, strict=True):
+        when = "upload: copied, or in place" if b.when.startswith("upload") else b.when
+        heads.setdefault(when, []).extend((x, x + 1.0))
+    for text, span in heads.items():
+        ax.text((min(span) + max(span)) / 2, len(objects) - 0.35, text, ha="center", fontsize=7, weight="bold")
     ax.axhline(len(objects) - 1.5, xmax=2.0 / (xs[-1] + 1), color="0.7", lw=0.8, ls="--")   # between the paths
     ax.text(0.05, len(objects) - 1.5, "or", va="center", fontsize=7, style="italic", color="0.4",
             backgroundcolor="white")

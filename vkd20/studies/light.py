@@ -57,7 +57,9 @@ def block_means(values: np.ndarray, inside: np.ndarray) -> np.ndarray:
     return means[count >= 0.75 * BLOCK * BLOCK]
 
 
-def _scene(mesh_path: Path, env: Path, size: int, metallic: float, roughness: float, base, ibl: dict, **keys):
+def sphere_scene(mesh_path: Path, env: Path, size: int, metallic: float, roughness: float, base, ibl: dict, **keys):
+    """The study's (and tests/test_light.py's) frame: the sphere seen from +Z, pbr + ibl in the environment at
+    `env` and no other light, one sample per pixel."""
     from vkd20.scene.schema import scene_from_dict
 
     return scene_from_dict({"mesh": str(mesh_path), "effects": ["pbr", "ibl"], "size": [size, size], "samples": 1,
@@ -68,22 +70,35 @@ def _scene(mesh_path: Path, env: Path, size: int, metallic: float, roughness: fl
                             "ibl": {"environment": str(env), **ibl}, **keys})
 
 
-def _setup(work: Path, size: int, samples: int, renderer):
-    """The sphere, the environments' panoramas, and each case's surface points and reference."""
-    from vkd20.assets import hdr
+def write_sphere(folder: Path):
+    """The smooth UV sphere of 1 600 triangles as folder/sphere.obj: (the mesh as shaded, its path)."""
     from vkd20.assets import samples as sample_meshes
-    from vkd20.colour import srgb_decode
     from vkd20.model.loaders import read_mesh
     from vkd20.model.normals import shading_normals
     from vkd20.model.obj import write_obj
 
-    mesh_path = work / "sphere.obj"
-    write_obj(sample_meshes.sphere(20, 40), mesh_path, normals=False)
-    mesh = shading_normals(read_mesh(mesh_path), "smooth", 30.0)
-    envs = {k: hdr.write_panorama(work / f"{k}.exr", f(hdr.panorama_directions(512))) for k, f in ENVIRONMENTS.items()}
+    path = folder / "sphere.obj"
+    write_obj(sample_meshes.sphere(20, 40), path, normals=False)
+    return shading_normals(read_mesh(path), "smooth", 30.0), path
+
+
+def write_environments(folder: Path) -> dict[str, Path]:
+    """ENVIRONMENTS as 512 x 256 .exr panoramas in folder (needs OpenImageIO, the [hdr] extra)."""
+    from vkd20.assets import hdr
+
+    return {k: hdr.write_panorama(folder / f"{k}.exr", f(hdr.panorama_directions(512)))
+            for k, f in ENVIRONMENTS.items()}
+
+
+def _setup(work: Path, size: int, samples: int, renderer):
+    """The sphere, the environments' panoramas, and each case's surface points and reference."""
+    from vkd20.colour import srgb_decode
+
+    mesh, mesh_path = write_sphere(work)
+    envs = write_environments(work)
     cases = []
     for env, metallic, roughness, base in CASES:
-        side = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, {})).sidecar
+        side = renderer.render(sphere_scene(mesh_path, envs[env], size, metallic, roughness, base, {})).sidecar
         inside, _, n, v = ref.surface_points(mesh, side)
         want, err = ref.environment_light(n, v, srgb_decode(np.array(base)), metallic, roughness, ENVIRONMENTS[env],
                                           samples, multiple=True)
@@ -97,13 +112,13 @@ def _errors(res, inside, want) -> np.ndarray:
 
 
 def _flip(res, inside, want, tonemap: str = "none") -> float:
-    from vkd20.colour import srgb_encode
+    from vkd20.colour import srgb_encode, to_u8
     from vkd20.colour import tonemap as tone
 
     got = res.image[..., :3].astype(np.float64)
     truth = got.copy()
     truth[inside] = want
-    enc = lambda x: np.round(srgb_encode(tone(x, tonemap)) * 255) / 255  # noqa: E731
+    enc = lambda x: to_u8(srgb_encode(tone(x, tonemap))) / 255.0  # noqa: E731
     return flip_error(enc(truth), enc(got))
 
 
@@ -123,7 +138,7 @@ def _measure(renderer, mesh_path, envs, cases, size: int, ibl: dict) -> tuple[np
     """Every case rendered with these [ibl] keys: (every block's error, each case's median, each case's FLIP)."""
     errors, medians, flips = [], [], []
     for env, metallic, roughness, base, inside, want, _ in cases:
-        res = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, ibl))
+        res = renderer.render(sphere_scene(mesh_path, envs[env], size, metallic, roughness, base, ibl))
         e = _errors(res, inside, want)
         errors.append(e)
         medians.append(float(np.median(e)))
@@ -142,7 +157,7 @@ def settings_rows(renderer, mesh_path, envs, cases, size: int, repeats: int) -> 
     for s, n in SETTINGS:
         ibl = {"size": s, "samples": n}
         every, medians, flips = _measure(renderer, mesh_path, envs, cases, size, ibl)
-        gpu = [renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, ibl))
+        gpu = [renderer.render(sphere_scene(mesh_path, envs[env], size, metallic, roughness, base, ibl))
                .sidecar["timings"]["gpu_ms"] for env, metallic, roughness, base, *_ in cases for _ in range(repeats)]
         default = " (default)" if (s, n) == DEFAULT else ""
         rows.append(_row("prefiltered", f"size {s}, samples {n}{default}", every, medians, flips,
@@ -193,7 +208,7 @@ def tonemap_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
     for op in ("none", "pbr-neutral", "aces"):
         flips, errs = [], []
         for env, metallic, roughness, base, inside, want, _ in cases:
-            res = renderer.render(_scene(mesh_path, envs[env], size, metallic, roughness, base, {}))
+            res = renderer.render(sphere_scene(mesh_path, envs[env], size, metallic, roughness, base, {}))
             flips.append(_flip(res, inside, want, op))
             g, w = tone(res.image[inside][:, :3], op), tone(want, op)
             errs.append(float(np.median(np.abs(g - w).max(axis=1))) * 255)
@@ -202,12 +217,7 @@ def tonemap_rows(renderer, mesh_path, envs, cases, size: int) -> list[dict]:
 
 
 def reference_rows(quick: bool) -> list[dict]:
-    rng = np.random.default_rng(5)
-    n = rng.normal(size=(200, 3))
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    v = rng.normal(size=(200, 3))
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    v[np.sum(n * v, axis=1) < 0] *= -1
+    n, v = ref.random_views(200, seed=5)
     args = (np.array([0.6, 0.3, 0.1]), 0.0, 0.7, ENVIRONMENTS["lobe"])
     truth, _ = ref.environment_light(n, v, *args, samples=1024 if quick else 4096, seed=99)
     rows = []

@@ -179,6 +179,17 @@ def punctual_light(n, v, p, base, metallic, roughness, position, color, intensit
     return (diffuse + specular) * np.asarray(color, np.float64) * e[:, None]
 
 
+def random_views(count: int, seed: int = 0, min_n_dot_v: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Random unit normals and view directions in front of them (n . v above min_n_dot_v), for checks of the
+    shading alone."""
+    rng = np.random.default_rng(seed)
+    n = _unit(rng.normal(size=(count, 3)))
+    v = _unit(rng.normal(size=(count, 3)))
+    v[_dot(n, v) < 0] *= -1
+    keep = _dot(n, v) > min_n_dot_v
+    return n[keep], v[keep]
+
+
 # ---- the primary rays: the frame's own triangles, through its sidecar's matrices ---------------------------
 def pixel_rays(sidecar: dict) -> tuple[np.ndarray, np.ndarray]:
     """World-space origin (the eye) and unit direction of the ray through every pixel centre (H, W, 3)."""
